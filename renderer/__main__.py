@@ -1,0 +1,101 @@
+"""Command line: ``python -m renderer render REQUEST.json -o out.png`` (or ``-o out.npy``).
+
+``.png`` writes the display image (exposure, tone map, sRGB); ``.npy`` writes linear float32 (H, W, 3)
+radiance with row 0 at the top, for comparison with a path tracer. Flags override request fields.
+The per-pass time breakdown goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from renderer.request import VIEWS, RequestError, describe_fields, load_request, parse_request
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m renderer", description="ISM global illumination renderer")
+    commands = parser.add_subparsers(dest="command", required=True)
+    render = commands.add_parser("render", help="render one request to PNG or NPY")
+    render.add_argument("request", nargs="?", help="request JSON file (default: all defaults, the Cornell box)")
+    render.add_argument("-o", "--output", required=True, help="output file: .png (display) or .npy (linear)")
+    render.add_argument("--scene", help="built-in scene name or scene file")
+    render.add_argument("--width", type=int)
+    render.add_argument("--height", type=int)
+    render.add_argument("--size", type=int, help="width and height")
+    render.add_argument("--vpls", dest="vpl_count", type=int, help="number of VPLs")
+    render.add_argument("--points", dest="point_count", type=int, help="points in the cloud")
+    render.add_argument("--points-per-ism", dest="points_per_ism", type=int)
+    render.add_argument("--ism-size", dest="ism_size", type=int)
+    render.add_argument("--interleave", type=int)
+    render.add_argument("--view", choices=VIEWS)
+    render.add_argument("--exposure", type=float)
+    render.add_argument("--seed", type=int)
+    render.add_argument("--visibility", choices=("ism", "none"))
+    render.add_argument("--timing", choices=("query", "finish"), default="query",
+                        help="per-pass times from GL timer queries or from glFinish around each pass")
+    commands.add_parser("fields", help="print the request fields, defaults and ranges (markdown)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "fields":
+        print(describe_fields())
+        return 0
+    output = Path(args.output)
+    if output.suffix.lower() not in (".png", ".npy"):
+        print(f"error: output must end in .png or .npy, not {output.name!r}", file=sys.stderr)
+        return 2
+    try:
+        request = load_request(args.request) if args.request else parse_request({})
+        overrides = {k: getattr(args, k) for k in (
+            "scene", "width", "height", "vpl_count", "point_count", "points_per_ism", "ism_size", "interleave",
+            "view", "exposure", "seed", "visibility")}
+        if args.size is not None:
+            overrides["width"] = overrides["height"] = args.size
+        request = request.with_overrides(**overrides)
+    except (RequestError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    from renderer.gl import GLContextError
+    from renderer.renderer import Renderer
+
+    try:
+        renderer = Renderer(timing=args.timing)
+        result = renderer.render(request, read_linear=output.suffix.lower() == ".npy")
+    except RequestError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except GLContextError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
+    output.parent.mkdir(parents=True, exist_ok=True)
+    if output.suffix.lower() == ".npy":
+        assert result.linear is not None
+        np.save(output, result.linear.astype(np.float32))
+    else:
+        from PIL import Image
+
+        Image.fromarray(result.display).save(output)
+    print_timings(request, result, renderer.device)
+    return 0
+
+
+def print_timings(request, result, device: dict[str, str]) -> None:  # type: ignore[no-untyped-def]
+    print(f"{request.scene} {request.width}x{request.height}, {request.vpl_count} VPLs, "
+          f"{request.point_count} points ({request.resolved_points_per_ism} per ISM), ISM {request.ism_size}^2, "
+          f"view {request.view} on {device['renderer']}", file=sys.stderr)
+    for name, ms in result.timings.passes.items():
+        print(f"  {name:<12} {ms:8.2f} ms" if ms == ms else f"  {name:<12}      n/a", file=sys.stderr)
+    print(f"  {'total':<12} {result.timings.total_ms:8.2f} ms (wall {result.frame_ms:.1f} ms, first frame "
+          "includes shader compilation)", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

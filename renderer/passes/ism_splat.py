@@ -1,0 +1,62 @@
+"""ISM splatting (method step "imperfect shadow maps"): the point cloud into every VPL's paraboloid
+depth map, all VPLs in one compute dispatch.
+
+Reads ``scene.points`` and ``vpl.lights``; writes ``ism.words``, the atlas as 32-bit words (float bits
+of depth / scene diagonal, 0xffffffff = empty) filled with atomicMin. Tile i of the atlas, at
+(i mod tiles_per_row, i div tiles_per_row) * ism_size, is VPL i's ISM.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from renderer.frame import Frame, set_uniforms
+from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+
+LOCAL_SIZE = 256
+MAX_GROUPS_X = 65535
+MAX_SPLAT_RADIUS = 2  # a splat covers at most 5 x 5 texels; pull-push fills what is left
+
+
+def dispatch_grid(invocations: int, local_size: int) -> tuple[int, int]:
+    """Work groups as (x, y) so that x stays under the GL minimum maximum of 65535."""
+    groups = -(-invocations // local_size)
+    groups_x = min(groups, MAX_GROUPS_X)
+    return groups_x, -(-groups // groups_x)
+
+
+class IsmSplatPass(RenderPass):
+    name = "ism_splat"
+    inputs = ("scene.points", "vpl.lights")
+    outputs = (Slot("ism.words", "ssbo", "atlas_words", "ISM atlas depth bits, atomicMin target"),)
+
+    def enabled(self, layout: Layout) -> bool:
+        return layout.visibility == "ism"
+
+    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
+        self.ctx = gpu.ctx
+        self.shader = gpu.shaders.compute("ism_splat.comp", {"MAX_SPLAT_RADIUS": MAX_SPLAT_RADIUS})
+        self.layout = layout
+        words = resources.buffer("ism.words")
+        # Empty once here; from then on the pull-push resolve resets every word it reads.
+        words.write(np.full(words.size // 4, 0xFFFFFFFF, dtype=np.uint32).tobytes())
+
+    def execute(self, frame: Frame, resources: Resources) -> None:
+        layout = self.layout
+        points = frame.scene_gpu.points
+        assert points is not None and frame.scene_gpu.point_buffer is not None
+        frame.scene_gpu.point_buffer.bind_to_storage_buffer(0)
+        resources.buffer("vpl.lights").bind_to_storage_buffer(1)
+        resources.buffer("ism.words").bind_to_storage_buffer(2)
+        # Each ISM sees points_per_ism of the points, so each stands for total area / points_per_ism.
+        area = points.area_per_point * points.count / layout.points_per_ism
+        set_uniforms(
+            self.shader, uVplCount=layout.vpl_count, uPointCount=points.count,
+            uPointsPerIsm=layout.points_per_ism, uTileSize=layout.ism_size, uTilesPerRow=layout.tiles_per_row,
+            uAtlasWidth=layout.atlas_size[0], uDepthScale=frame.depth_scale,
+            uSplatRadius=math.sqrt(area / math.pi), uSeed=frame.request.seed,
+        )
+        self.shader.run(*dispatch_grid(layout.vpl_count * layout.points_per_ism, LOCAL_SIZE))
+        self.ctx.memory_barrier()

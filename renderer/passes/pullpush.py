@@ -1,0 +1,77 @@
+"""Pull-push hole filling (method step "pull-push") inside each ISM tile.
+
+Reads ``ism.words``; writes ``ism.raw`` (level-0 depths, holes = -1: the atlas before filling) and
+``ism.filled`` (after pull-push). The pyramid has log2(ism_size) coarser levels; every level keeps the
+tile grid, so no depth crosses from one VPL's ISM into another's.
+"""
+
+from __future__ import annotations
+
+import moderngl
+
+from renderer.frame import Frame, set_uniforms
+from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+
+LOCAL_SIZE = 16
+
+
+def _groups(size: tuple[int, int]) -> tuple[int, int]:
+    return -(-size[0] // LOCAL_SIZE), -(-size[1] // LOCAL_SIZE)
+
+
+class PullPushPass(RenderPass):
+    name = "pullpush"
+    inputs = ("ism.words",)
+    outputs = (
+        Slot("ism.raw", "r32f", "atlas", "ISM depths as splatted (depth / scene diagonal, holes -1)"),
+        Slot("ism.filled", "r32f", "atlas", "ISM depths after pull-push"),
+    )
+
+    def enabled(self, layout: Layout) -> bool:
+        return layout.visibility == "ism"
+
+    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
+        self.ctx = gpu.ctx
+        self.resolve = gpu.shaders.compute("pullpush.comp", {"STAGE_RESOLVE": 1, "STAGE_PULL": 0})
+        self.pull = gpu.shaders.compute("pullpush.comp", {"STAGE_RESOLVE": 0, "STAGE_PULL": 1})
+        self.push = gpu.shaders.compute("pullpush.comp", {"STAGE_RESOLVE": 0, "STAGE_PULL": 0})
+        self.layout = layout
+        width, height = layout.atlas_size
+        self.levels: list[moderngl.Texture] = []  # pyramid levels 1 .. log2(ism_size)
+        tile = layout.ism_size // 2
+        while tile >= 1:
+            width, height = width // 2, height // 2
+            self.levels.append(gpu.ctx.texture((width, height), 1, dtype="f4"))
+            tile //= 2
+
+    def execute(self, frame: Frame, resources: Resources) -> None:
+        raw, filled = resources.texture("ism.raw"), resources.texture("ism.filled")
+        # Resolve: words -> level-0 depths (and reset the words for the next frame's splat).
+        resources.buffer("ism.words").bind_to_storage_buffer(0)
+        raw.bind_to_image(0, read=False, write=True)
+        set_uniforms(self.resolve, uAtlasWidth=self.layout.atlas_size[0])
+        self.resolve.run(*_groups(raw.size))
+        self.ctx.memory_barrier()
+        # Pull: each coarser level averages the valid texels of its 2x2 blocks.
+        finer = raw
+        for coarse in self.levels:
+            finer.bind_to_image(0, read=True, write=False)
+            coarse.bind_to_image(1, read=False, write=True)
+            self.pull.run(*_groups(coarse.size))
+            self.ctx.memory_barrier()
+            finer = coarse
+        # Push: from the coarsest level down, holes take the filled coarser level's bilinear value.
+        chain = [raw, *self.levels]
+        for level in range(len(self.levels) - 1, -1, -1):
+            fine, coarse = chain[level], chain[level + 1]
+            target = filled if level == 0 else fine
+            fine.bind_to_image(0, read=True, write=False)
+            coarse.bind_to_image(1, read=True, write=False)
+            target.bind_to_image(2, read=False, write=True)
+            set_uniforms(self.push, uTileSizeFine=self.layout.ism_size >> level)
+            self.push.run(*_groups(fine.size))
+            self.ctx.memory_barrier()
+
+    def release(self) -> None:
+        for texture in self.levels:
+            texture.release()

@@ -1,0 +1,331 @@
+"""The render request: one JSON format for the CLI, the REST endpoint and the tests.
+
+A request is a JSON object. Every field is optional; a missing field takes the default documented in
+:data:`FIELDS` (``camera`` and ``light`` fields default to the scene's own camera and light, field by
+field). Unknown fields and out-of-range values raise :class:`RequestError` naming the field, e.g.
+``light.cutoff_deg: must be <= 89``.
+
+The parsed form is a tree of frozen dataclasses that the renderer consumes; it knows nothing of HTTP.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+Vec3 = tuple[float, float, float]
+
+BUFFER_VIEWS = (
+    "gbuffer.position",
+    "gbuffer.normal",
+    "gbuffer.albedo",
+    "gbuffer.depth",
+    "shadow.depth",
+    "rsm.position",
+    "rsm.normal",
+    "rsm.flux",
+    "vpl.positions",
+    "ism.raw",
+    "ism.filled",
+)
+RADIANCE_VIEWS = ("final", "direct", "indirect")
+VIEWS = RADIANCE_VIEWS + BUFFER_VIEWS
+TONE_MAPS = ("aces", "reinhard", "clamp")
+VISIBILITY_MODES = ("ism", "none")
+VPL_SAMPLING_MODES = ("stratified", "importance")
+
+MAX_ATLAS_TEXELS = 1 << 28  # 4096 VPLs at 256^2: 1 GiB of 32-bit depth, the largest atlas allowed
+MAX_SPLATS = 1 << 28  # vpl_count * points_per_ism: one compute invocation each
+
+
+class RequestError(ValueError):
+    """A request field is missing its type, out of range or unknown. The message names the field."""
+
+    def __init__(self, field_name: str, message: str) -> None:
+        super().__init__(f"{field_name}: {message}")
+        self.field = field_name
+        self.reason = message
+
+
+@dataclass(frozen=True)
+class Spec:
+    """How one scalar or vector field is checked: its kind, bounds, choices and documentation."""
+
+    kind: str  # "int", "float", "str", "vec3", "bool"
+    default: Any
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] | None = None
+    nullable: bool = False
+    power_of_two: bool = False
+
+
+CAMERA_FIELDS: dict[str, Spec] = {
+    "position": Spec("vec3", None, "eye position in metres (default: the scene's camera)"),
+    "target": Spec("vec3", None, "point looked at, metres"),
+    "up": Spec("vec3", None, "up direction (need not be unit length)"),
+    "fov_y": Spec("float", None, "vertical field of view, degrees", 1.0, 170.0),
+}
+
+LIGHT_FIELDS: dict[str, Spec] = {
+    "type": Spec("str", "spot", "light type; the spot light of the method", choices=("spot",)),
+    "position": Spec("vec3", None, "light position, metres (default: the scene's light)"),
+    "target": Spec("vec3", None, "point the spot axis aims at, metres"),
+    "intensity": Spec("vec3", None, "radiant intensity on the axis, RGB, W/sr", 0.0, 1.0e6),
+    "cutoff_deg": Spec("float", None, "half-angle where the falloff reaches 0, degrees", 1.0, 89.0),
+    "beam_deg": Spec("float", None, "half-angle of full intensity, degrees (<= cutoff_deg)", 0.0, 89.0),
+}
+
+FIELDS: dict[str, Spec] = {
+    "scene": Spec("str", "cornell_box", "built-in scene name or path to an OBJ/glTF/GLB file"),
+    "width": Spec("int", 512, "image width, pixels", 16, 4096),
+    "height": Spec("int", 512, "image height, pixels", 16, 4096),
+    "vpl_count": Spec("int", 256, "number of virtual point lights", 1, 4096),
+    "point_count": Spec("int", 100_000, "points sampled on the scene for the ISMs", 1000, 1_000_000),
+    "points_per_ism": Spec(
+        "int", None, "points splatted into each ISM (default: min(point_count, 2048))", 16, 1_000_000,
+        nullable=True,
+    ),
+    "ism_size": Spec("int", 64, "ISM tile size in texels (power of two)", 16, 256, power_of_two=True),
+    "view": Spec("str", "final", "what to output: final, direct, indirect or a buffer", choices=VIEWS),
+    "seed": Spec("int", 0, "seed of the point cloud and of the static VPL pattern", 0, 2**31 - 1),
+    "exposure": Spec("float", 0.0, "exposure in stops (PNG only; .npy is unexposed)", -20.0, 20.0),
+    "tone_map": Spec("str", "aces", "display tone map (PNG only)", choices=TONE_MAPS),
+    "interleave": Spec("int", 4, "interleaved sampling: k x k VPL groups, 1 = every VPL per pixel", 1, 8),
+    "visibility": Spec("str", "ism", "indirect visibility: ISM lookups or none", choices=VISIBILITY_MODES),
+    "vpl_sampling": Spec(
+        "str", "stratified", "VPL placement inside each RSM stratum: uniform or by flux",
+        choices=VPL_SAMPLING_MODES,
+    ),
+    "r_min": Spec(
+        "float", None, "clamp of the VPL distance, metres (default: 2% of the scene diagonal)", 0.0, 1.0e4,
+        nullable=True,
+    ),
+    "ism_bias": Spec(
+        "float", None, "ISM depth-test bias, metres (default: 1% of the scene diagonal)", 0.0, 1.0e4,
+        nullable=True,
+    ),
+    "visibility_jitter": Spec("float", 0.0, "random offset of ISM lookups, texels", 0.0, 4.0),
+    "rsm_size": Spec("int", 256, "reflective shadow map size (power of two)", 16, 1024, power_of_two=True),
+    "shadow_map_size": Spec("int", 1024, "spot shadow map size (power of two)", 256, 4096, power_of_two=True),
+}
+
+
+@dataclass(frozen=True)
+class Camera:
+    position: Vec3
+    target: Vec3
+    up: Vec3 = (0.0, 1.0, 0.0)
+    fov_y: float = 45.0
+
+
+@dataclass(frozen=True)
+class SpotLight:
+    """A spot light: radiant intensity on the axis (W/sr), linear falloff between beam and cutoff."""
+
+    position: Vec3
+    target: Vec3
+    intensity: Vec3 = (1.0, 1.0, 1.0)
+    cutoff_deg: float = 45.0
+    beam_deg: float = 30.0
+    type: str = "spot"
+
+
+@dataclass(frozen=True)
+class RenderRequest:
+    """A validated render request. ``camera``/``light`` hold only the fields the request set."""
+
+    scene: str = "cornell_box"
+    width: int = 512
+    height: int = 512
+    camera: tuple[tuple[str, Any], ...] = ()
+    light: tuple[tuple[str, Any], ...] = ()
+    vpl_count: int = 256
+    point_count: int = 100_000
+    points_per_ism: int | None = None
+    ism_size: int = 64
+    view: str = "final"
+    seed: int = 0
+    exposure: float = 0.0
+    tone_map: str = "aces"
+    interleave: int = 4
+    visibility: str = "ism"
+    vpl_sampling: str = "stratified"
+    r_min: float | None = None
+    ism_bias: float | None = None
+    visibility_jitter: float = 0.0
+    rsm_size: int = 256
+    shadow_map_size: int = 1024
+    base_dir: str | None = field(default=None, compare=False)
+
+    @property
+    def resolved_points_per_ism(self) -> int:
+        return self.points_per_ism if self.points_per_ism is not None else min(self.point_count, 2048)
+
+    def resolve_camera(self, default: Camera) -> Camera:
+        """The scene's default camera with this request's camera fields applied."""
+        camera = replace(default, **dict(self.camera))
+        _check_frame("camera", camera.position, camera.target, camera.up)
+        return camera
+
+    def resolve_light(self, default: SpotLight) -> SpotLight:
+        """The scene's default light with this request's light fields applied."""
+        light = replace(default, **dict(self.light))
+        _check_frame("light", light.position, light.target, None)
+        if light.beam_deg > light.cutoff_deg:
+            raise RequestError("light.beam_deg", f"must be <= light.cutoff_deg ({light.cutoff_deg})")
+        return light
+
+    def with_overrides(self, **changes: Any) -> RenderRequest:
+        """A copy with top-level fields replaced, validated like a parsed request."""
+        data = self.to_dict()
+        data.update({k: v for k, v in changes.items() if v is not None})
+        return parse_request(data, base_dir=self.base_dir)
+
+    def to_dict(self) -> dict[str, Any]:
+        data: dict[str, Any] = {}
+        for f in fields(self):
+            if f.name == "base_dir":
+                continue
+            value = getattr(self, f.name)
+            if f.name in ("camera", "light"):
+                value = {k: list(v) if isinstance(v, tuple) else v for k, v in value}
+            data[f.name] = value
+        return data
+
+
+def parse_request(data: Mapping[str, Any], base_dir: str | Path | None = None) -> RenderRequest:
+    """Validate a JSON-like mapping into a :class:`RenderRequest`.
+
+    Raises
+    ------
+    RequestError
+        Naming the first field that is unknown, of the wrong type or out of range.
+    """
+    if not isinstance(data, Mapping):
+        raise RequestError("request", "must be a JSON object")
+    values: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in ("camera", "light"):
+            specs = CAMERA_FIELDS if key == "camera" else LIGHT_FIELDS
+            values[key] = _parse_object(key, value, specs)
+        elif key in FIELDS:
+            values[key] = _check(key, value, FIELDS[key])
+        else:
+            raise RequestError(key, f"unknown field (known: {', '.join(sorted([*FIELDS, 'camera', 'light']))})")
+    request = RenderRequest(**values, base_dir=str(base_dir) if base_dir is not None else None)
+    _check_combinations(request)
+    return request
+
+
+def load_request(path: str | Path) -> RenderRequest:
+    """Read and validate a request JSON file; relative scene paths resolve from its folder."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise RequestError("request", f"{path} is not valid JSON: {exc}") from None
+    return parse_request(data, base_dir=path.parent)
+
+
+def _parse_object(name: str, value: Any, specs: dict[str, Spec]) -> tuple[tuple[str, Any], ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, Mapping):
+        raise RequestError(name, "must be an object")
+    parsed = []
+    for key, item in value.items():
+        if key not in specs:
+            raise RequestError(f"{name}.{key}", f"unknown field (known: {', '.join(specs)})")
+        checked = _check(f"{name}.{key}", item, specs[key])
+        if checked is not None:
+            parsed.append((key, checked))
+    return tuple(sorted(parsed))
+
+
+def _check(name: str, value: Any, spec: Spec) -> Any:
+    """Type- and range-check one value against its spec."""
+    if value is None:
+        if spec.nullable or spec.default is None:
+            return None
+        raise RequestError(name, "must not be null")
+    if spec.kind == "vec3":
+        if not isinstance(value, list | tuple) or len(value) != 3:
+            raise RequestError(name, "must be a list of 3 numbers")
+        vector = tuple(_number(f"{name}[{i}]", v, spec) for i, v in enumerate(value))
+        return vector
+    if spec.kind == "str":
+        if not isinstance(value, str):
+            raise RequestError(name, "must be a string")
+        if spec.choices is not None and value not in spec.choices:
+            raise RequestError(name, f"must be one of {', '.join(spec.choices)}, not {value!r}")
+        return value
+    if spec.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int | float) or int(value) != value:
+            raise RequestError(name, "must be an integer")
+        value = int(value)
+        _range(name, value, spec)
+        if spec.power_of_two and value & (value - 1):
+            raise RequestError(name, f"must be a power of two, not {value}")
+        return value
+    return _number(name, value, spec)
+
+
+def _number(name: str, value: Any, spec: Spec) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise RequestError(name, "must be a finite number")
+    value = float(value)
+    _range(name, value, spec)
+    return value
+
+
+def _range(name: str, value: float, spec: Spec) -> None:
+    if spec.lo is not None and value < spec.lo:
+        raise RequestError(name, f"must be >= {spec.lo:g}, not {value:g}")
+    if spec.hi is not None and value > spec.hi:
+        raise RequestError(name, f"must be <= {spec.hi:g}, not {value:g}")
+
+
+def _check_combinations(request: RenderRequest) -> None:
+    """Bounds that involve several fields."""
+    per_ism = request.resolved_points_per_ism
+    if per_ism > request.point_count:
+        raise RequestError("points_per_ism", f"must be <= point_count ({request.point_count})")
+    if request.vpl_count * per_ism > MAX_SPLATS:
+        raise RequestError("points_per_ism", f"vpl_count * points_per_ism must be <= {MAX_SPLATS}")
+    if request.vpl_count * request.ism_size**2 > MAX_ATLAS_TEXELS:
+        raise RequestError("ism_size", f"vpl_count * ism_size^2 must be <= {MAX_ATLAS_TEXELS}")
+    if request.vpl_count > request.rsm_size**2:
+        raise RequestError("vpl_count", f"must be <= rsm_size^2 ({request.rsm_size**2})")
+
+
+def _check_frame(name: str, position: Vec3, target: Vec3, up: Vec3 | None) -> None:
+    forward = [t - p for t, p in zip(target, position, strict=True)]
+    if math.hypot(*forward) < 1e-9:
+        raise RequestError(f"{name}.target", "must differ from the position")
+    if up is not None:
+        cross = (
+            forward[1] * up[2] - forward[2] * up[1],
+            forward[2] * up[0] - forward[0] * up[2],
+            forward[0] * up[1] - forward[1] * up[0],
+        )
+        if math.hypot(*cross) < 1e-9 * max(math.hypot(*up), 1e-30):
+            raise RequestError(f"{name}.up", "must not be parallel to the view direction")
+
+
+def describe_fields() -> str:
+    """A markdown table of every request field, its default and bounds (for the README and --help)."""
+    rows = ["| field | default | range | meaning |", "|---|---|---|---|"]
+    for prefix, specs in (("", FIELDS), ("camera.", CAMERA_FIELDS), ("light.", LIGHT_FIELDS)):
+        for key, spec in specs.items():
+            bounds = ", ".join(spec.choices) if spec.choices else (
+                f"{spec.lo:g} .. {spec.hi:g}" if spec.lo is not None and spec.hi is not None else ""
+            )
+            default = "scene's" if spec.default is None and prefix else json.dumps(spec.default)
+            rows.append(f"| `{prefix}{key}` | {default} | {bounds} | {spec.doc} |")
+    return "\n".join(rows)

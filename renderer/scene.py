@@ -1,0 +1,341 @@
+"""Scenes: triangle soup sorted by material, Lambertian albedo, a default camera and spot light.
+
+The built-in ``cornell_box`` is the measured Cornell box in metres with a spot light under the ceiling
+and needs no files. Any OBJ+MTL or glTF/GLB file loads through trimesh, with ``Kd`` / ``baseColorFactor``
+and the diffuse / base-colour texture. The real scenes of ``../shared/scenes`` get hand-set default
+views; other files get a camera and light placed from their bounding box.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from renderer.request import Camera, RequestError, SpotLight
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+SHARED_SCENES_DIR = Path(os.environ.get("ISM_SCENES_DIR", REPO_ROOT.parent / "shared" / "scenes"))
+SCENE_SUFFIXES = (".obj", ".glb", ".gltf")
+MAX_TRIANGLES = 5_000_000
+MAX_TEXTURE_SIZE = 4096
+
+# Reflectances used by physically based renderers for the Cornell box (RGB).
+CORNELL_WHITE = (0.725, 0.71, 0.68)
+CORNELL_RED = (0.63, 0.065, 0.05)
+CORNELL_GREEN = (0.14, 0.45, 0.091)
+
+
+@dataclass
+class Material:
+    """A Lambertian material: linear albedo, optionally times an sRGB texture (HxWx4 uint8)."""
+
+    name: str
+    albedo: tuple[float, float, float]
+    texture: np.ndarray | None = None
+
+
+@dataclass
+class Scene:
+    """A static triangle scene; triangles are sorted by material so each draws as one range.
+
+    Arrays: ``positions`` (T, 3, 3) float32 metres, ``normals`` (T, 3, 3) float32 unit vertex
+    normals, ``uvs`` (T, 3, 2) float32, ``material_ids`` (T,) int32, non-decreasing.
+    """
+
+    name: str
+    positions: np.ndarray
+    normals: np.ndarray
+    uvs: np.ndarray
+    material_ids: np.ndarray
+    materials: list[Material]
+    default_camera: Camera
+    default_light: SpotLight
+    credits: str = ""
+    key: str = field(default="")
+
+    @property
+    def triangle_count(self) -> int:
+        return int(self.positions.shape[0])
+
+    @cached_property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float64: min and max corner."""
+        flat = self.positions.reshape(-1, 3).astype(np.float64)
+        return np.stack([flat.min(axis=0), flat.max(axis=0)])
+
+    @property
+    def diagonal(self) -> float:
+        return float(np.linalg.norm(self.bounds[1] - self.bounds[0]))
+
+    @cached_property
+    def triangle_areas(self) -> np.ndarray:
+        """(T,) float64 world-space triangle areas, m^2."""
+        p = self.positions.astype(np.float64)
+        return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+    def material_ranges(self) -> list[tuple[int, int, int]]:
+        """(material index, first triangle, triangle count) for each material that has triangles."""
+        ids = self.material_ids
+        starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+        ends = np.r_[starts[1:], len(ids)]
+        return [(int(ids[s]), int(s), int(e - s)) for s, e in zip(starts, ends, strict=True)]
+
+
+# -- the built-in Cornell box -----------------------------------------------------------------------
+# Cornell University's measured data (mm), quads in the order given there.
+_CORNELL_QUADS_MM = {
+    "floor": ([552.8, 0, 0], [0, 0, 0], [0, 0, 559.2], [549.6, 0, 559.2]),
+    "ceiling": ([556.0, 548.8, 0], [556.0, 548.8, 559.2], [0, 548.8, 559.2], [0, 548.8, 0]),
+    "back": ([549.6, 0, 559.2], [0, 0, 559.2], [0, 548.8, 559.2], [556.0, 548.8, 559.2]),
+    "green": ([0, 0, 559.2], [0, 0, 0], [0, 548.8, 0], [0, 548.8, 559.2]),
+    "red": ([552.8, 0, 0], [549.6, 0, 559.2], [556.0, 548.8, 559.2], [556.0, 548.8, 0]),
+}
+_SHORT_BLOCK_MM = [[130, 165, 65], [82, 165, 225], [240, 165, 272], [290, 165, 114]]
+_TALL_BLOCK_MM = [[423, 330, 247], [265, 330, 296], [314, 330, 456], [472, 330, 406]]
+
+
+def _block_quads(top: list[list[float]]) -> list[np.ndarray]:
+    """The top and four sides of a block standing on the floor."""
+    top_arr = np.array(top, dtype=np.float64)
+    bottom = top_arr.copy()
+    bottom[:, 1] = 0.0
+    quads = [top_arr]
+    for i in range(4):
+        j = (i + 1) % 4
+        quads.append(np.array([bottom[i], top_arr[i], top_arr[j], bottom[j]]))
+    return quads
+
+
+def _oriented_quad_triangles(quad: np.ndarray, toward: np.ndarray, outward: bool) -> np.ndarray:
+    """Two triangles of a planar quad, wound so the normal faces `toward` (or away, if outward)."""
+    tris = np.array([[quad[0], quad[1], quad[2]], [quad[0], quad[2], quad[3]]])
+    normal = np.cross(quad[1] - quad[0], quad[2] - quad[0])
+    facing = np.dot(normal, toward - quad.mean(axis=0)) > 0
+    if facing == outward:
+        tris = tris[:, ::-1]
+    return tris
+
+
+def build_cornell_box() -> Scene:
+    """The measured Cornell box (metres), white/red/green walls, two blocks, a spot under the ceiling."""
+    centre = np.array([278.0, 274.4, 279.6])
+    materials = [Material("white", CORNELL_WHITE), Material("red", CORNELL_RED), Material("green", CORNELL_GREEN)]
+    groups: dict[int, list[np.ndarray]] = {0: [], 1: [], 2: []}
+    for name, quad in _CORNELL_QUADS_MM.items():
+        material = {"red": 1, "green": 2}.get(name, 0)
+        groups[material].append(_oriented_quad_triangles(np.array(quad, dtype=np.float64), centre, False))
+    for block in (_SHORT_BLOCK_MM, _TALL_BLOCK_MM):
+        block_centre = np.mean(np.array(block, dtype=np.float64), axis=0) * np.array([1, 0.5, 1])
+        for quad in _block_quads(block):
+            groups[0].append(_oriented_quad_triangles(quad, block_centre, True))
+    tris = np.concatenate([np.concatenate(groups[m]) for m in (0, 1, 2)]) / 1000.0
+    ids = np.concatenate([np.full(sum(len(q) for q in groups[m]), m) for m in (0, 1, 2)])
+    camera = Camera(position=(0.278, 0.273, -0.8), target=(0.278, 0.273, 0.0), fov_y=39.3)
+    light = SpotLight(
+        position=(0.278, 0.53, 0.28), target=(0.25, 0.0, 0.30), intensity=(1.0, 1.0, 1.0),
+        cutoff_deg=60.0, beam_deg=40.0,
+    )
+    return _make_scene("cornell_box", tris, None, None, ids, materials, camera, light,
+                       "Cornell box: measured data, Cornell University Program of Computer Graphics")
+
+
+BUILTIN_SCENES = {"cornell_box": build_cornell_box}
+
+
+# -- file scenes ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ScenePreset:
+    camera: Camera
+    light: SpotLight
+    credits: str
+
+
+SCENE_PRESETS = {
+    "cornellbox-original": ScenePreset(
+        Camera((0.0, 1.0, 3.4), (0.0, 1.0, 0.0), fov_y=39.3),
+        SpotLight((0.0, 1.9, 0.0), (-0.05, 0.0, 0.1), (3.0, 3.0, 3.0), 60.0, 40.0),
+        "Cornell box OBJ by Guedis Cardenas and Morgan McGuire (Williams College, 2011), public domain",
+    ),
+    "cornellbox-sphere": ScenePreset(
+        Camera((0.0, 1.0, 3.4), (0.0, 1.0, 0.0), fov_y=39.3),
+        SpotLight((0.0, 1.9, 0.0), (-0.05, 0.0, 0.1), (3.0, 3.0, 3.0), 60.0, 40.0),
+        "Cornell box OBJ by Guedis Cardenas and Morgan McGuire (Williams College, 2011), public domain",
+    ),
+    "sibenik": ScenePreset(
+        Camera((-17.5, -11.0, 0.0), (0.0, -9.0, 0.0), fov_y=60.0),
+        SpotLight((-4.0, 2.0, 0.0), (4.0, -14.0, 0.0), (200.0, 200.0, 200.0), 50.0, 35.0),
+        "Sibenik cathedral by Marko Dabrovic (RNA.HR), holes corrected by Kenzie Lamar, textures by "
+        "Morgan McGuire (non-commercial use)",
+    ),
+    "sponza": ScenePreset(
+        Camera((-13.0, 2.0, 0.0), (0.0, 3.5, 0.0), fov_y=60.0),
+        SpotLight((8.0, 12.0, 0.5), (-2.0, 0.0, 0.0), (300.0, 300.0, 300.0), 45.0, 30.0),
+        "Sponza atrium by Marko Dabrovic",
+    ),
+}
+
+
+def _read_mtl_albedos(obj_path: Path) -> dict[str, tuple[float, float, float]]:
+    """Exact Kd values from the OBJ's material libraries (trimesh rounds them to 8 bits)."""
+    albedos: dict[str, tuple[float, float, float]] = {}
+    for line in obj_path.read_text(errors="replace").splitlines():
+        if not line.startswith("mtllib"):
+            continue
+        mtl = obj_path.parent / line.split(maxsplit=1)[1].strip()
+        if not mtl.is_file():
+            continue
+        current = None
+        for raw in mtl.read_text(errors="replace").splitlines():
+            parts = raw.split("#")[0].split()
+            if len(parts) >= 2 and parts[0] == "newmtl":
+                current = parts[1]
+            elif len(parts) >= 4 and parts[0] == "Kd" and current is not None:
+                albedos[current] = (float(parts[1]), float(parts[2]), float(parts[3]))
+    return albedos
+
+
+def _texture_array(image: object) -> np.ndarray | None:
+    """A PIL image as HxWx4 uint8 rows top-first, downscaled to MAX_TEXTURE_SIZE."""
+    if image is None:
+        return None
+    from PIL import Image
+
+    assert isinstance(image, Image.Image)
+    image = image.convert("RGBA")
+    if max(image.size) > MAX_TEXTURE_SIZE:
+        image.thumbnail((MAX_TEXTURE_SIZE, MAX_TEXTURE_SIZE))
+    return np.asarray(image, dtype=np.uint8)
+
+
+def _material_of(visual: object, exact_kd: dict[str, tuple[float, float, float]]) -> Material:
+    material = getattr(visual, "material", None)
+    name = str(getattr(material, "name", None) or "default")
+    albedo: tuple[float, float, float] = (0.8, 0.8, 0.8)
+    image = None
+    if material is not None and hasattr(material, "baseColorFactor"):  # glTF PBR
+        factor = material.baseColorFactor
+        if factor is not None:
+            factor = np.asarray(factor, dtype=np.float64)
+            factor = factor / 255.0 if factor.dtype.kind != "f" or factor.max() > 1.0 else factor
+            albedo = (float(factor[0]), float(factor[1]), float(factor[2]))
+        else:
+            albedo = (1.0, 1.0, 1.0)
+        image = material.baseColorTexture
+    elif material is not None:
+        if name in exact_kd:
+            albedo = exact_kd[name]
+        elif getattr(material, "diffuse", None) is not None:
+            albedo = tuple(float(c) / 255.0 for c in material.diffuse[:3])  # type: ignore[assignment]
+        image = getattr(material, "image", None)
+    return Material(name, albedo, _texture_array(image))
+
+
+def load_scene_file(path: Path) -> Scene:
+    """Load an OBJ/glTF/GLB file into a :class:`Scene` through trimesh."""
+    import trimesh
+
+    if path.suffix.lower() not in SCENE_SUFFIXES:
+        raise RequestError("scene", f"{path.name}: unsupported format (use {', '.join(SCENE_SUFFIXES)})")
+    try:
+        loaded = trimesh.load(str(path), force="scene", process=False)
+    except Exception as exc:
+        raise RequestError("scene", f"could not load {path}: {exc}") from None
+    exact_kd = _read_mtl_albedos(path) if path.suffix.lower() == ".obj" else {}
+    materials: list[Material] = []
+    index_of: dict[tuple[str, int], int] = {}
+    parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+    for node in loaded.graph.nodes_geometry:
+        transform, geometry_name = loaded.graph[node]
+        mesh = loaded.geometry[geometry_name]
+        if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+            continue
+        material = _material_of(mesh.visual, exact_kd)
+        key = (material.name, id(getattr(mesh.visual, "material", None)))
+        if key not in index_of:
+            index_of[key] = len(materials)
+            materials.append(material)
+        vertices = trimesh.transform_points(mesh.vertices, transform)
+        normal_matrix = np.linalg.inv(transform[:3, :3]).T
+        normals = mesh.vertex_normals @ normal_matrix.T
+        uv = getattr(mesh.visual, "uv", None)
+        uv = np.zeros((len(mesh.vertices), 2)) if uv is None or len(uv) != len(mesh.vertices) else uv
+        faces = mesh.faces
+        parts.append((index_of[key], vertices[faces], normals[faces], np.asarray(uv)[faces]))
+    if not parts:
+        raise RequestError("scene", f"{path} holds no triangles")
+    parts.sort(key=lambda p: p[0])
+    tris = np.concatenate([p[1] for p in parts])
+    if len(tris) > MAX_TRIANGLES:
+        raise RequestError("scene", f"{path} has {len(tris)} triangles; at most {MAX_TRIANGLES} are supported")
+    ids = np.concatenate([np.full(len(p[1]), p[0]) for p in parts])
+    preset = SCENE_PRESETS.get(path.stem.lower())
+    camera, light = (preset.camera, preset.light) if preset else _auto_camera_light(tris)
+    return _make_scene(
+        path.stem, tris, np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]), ids,
+        materials, camera, light, preset.credits if preset else "", key=str(path.resolve()),
+    )
+
+
+def _auto_camera_light(tris: np.ndarray) -> tuple[Camera, SpotLight]:
+    """A view from the +z side of the bounding box and a spot light above its centre, aimed down."""
+    lo, hi = tris.reshape(-1, 3).min(axis=0), tris.reshape(-1, 3).max(axis=0)
+    centre, size = (lo + hi) / 2, hi - lo
+    diagonal = float(np.linalg.norm(size))
+    eye = centre + np.array([0.0, 0.1 * size[1], 0.5 * size[2] + 1.2 * max(size[0], size[1])])
+    camera = Camera(tuple(eye.tolist()), tuple(centre.tolist()), fov_y=50.0)  # type: ignore[arg-type]
+    light_pos = centre + np.array([0.0, 0.45 * size[1], 0.0])
+    power = max(diagonal, 1e-3) ** 2
+    light = SpotLight(
+        tuple(light_pos.tolist()), tuple((centre - np.array([0, size[1], 0])).tolist()),  # type: ignore[arg-type]
+        (power, power, power), 60.0, 45.0,
+    )
+    return camera, light
+
+
+def _make_scene(
+    name: str, tris: np.ndarray, normals: np.ndarray | None, uvs: np.ndarray | None, ids: np.ndarray,
+    materials: list[Material], camera: Camera, light: SpotLight, credits: str, key: str = "",
+) -> Scene:
+    """Drop degenerate triangles, fill missing normals with face normals, fix dtypes."""
+    tris = np.asarray(tris, dtype=np.float64)
+    face_normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    area2 = np.linalg.norm(face_normals, axis=1)
+    keep = area2 > 1e-12
+    face_normals = face_normals[keep] / area2[keep, None]
+    tris = tris[keep]
+    if normals is None:
+        normals = np.repeat(face_normals[:, None, :], 3, axis=1)
+    else:
+        normals = np.asarray(normals, dtype=np.float64)[keep]
+        length = np.linalg.norm(normals, axis=2, keepdims=True)
+        bad = ~np.isfinite(length) | (length < 1e-8)
+        normals = np.where(bad, face_normals[:, None, :], normals / np.maximum(length, 1e-8))
+    uvs = np.zeros((len(tris), 3, 2)) if uvs is None else np.asarray(uvs)[keep]
+    return Scene(
+        name=name, positions=tris.astype(np.float32), normals=normals.astype(np.float32),
+        uvs=uvs.astype(np.float32), material_ids=np.asarray(ids)[keep].astype(np.int32), materials=materials,
+        default_camera=camera, default_light=light, credits=credits, key=key or name,
+    )
+
+
+def resolve_scene_path(name: str, base_dir: str | None = None) -> Path:
+    """Find a scene file: as given, then relative to the request's folder, then the shared scenes."""
+    candidates = [Path(name)]
+    if base_dir is not None:
+        candidates.append(Path(base_dir) / name)
+    candidates.append(SHARED_SCENES_DIR / name)
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise RequestError("scene", f"{name!r} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}) nor a file")
+
+
+def load_scene(name: str, base_dir: str | None = None) -> Scene:
+    """A built-in scene by name, or a scene file by path."""
+    if name in BUILTIN_SCENES:
+        return BUILTIN_SCENES[name]()
+    return load_scene_file(resolve_scene_path(name, base_dir))

@@ -1,0 +1,22 @@
+// Shared constants, the VPL record and small helpers.
+const float PI = 3.14159265358979323846;
+const float INV_PI = 0.31830988618379067154;
+
+// One virtual point light, as written by vpl_sample.comp (std430, 48 bytes).
+// position.w = 1 for a VPL that landed on geometry, 0 for an empty stratum.
+struct Vpl {
+    vec4 position;
+    vec4 normal;
+    vec4 flux;   // rgb: reflected flux Phi_i in W
+};
+
+float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
+
+// PCG hash (Jarzynski & Olano 2020): well-mixed 32-bit values from an index.
+uint hashUint(uint v) {
+    uint state = v * 747796405u + 2891336453u;
+    uint word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+float hashFloat(uint v) { return float(hashUint(v) >> 8) * (1.0 / 16777216.0); }

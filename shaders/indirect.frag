@@ -1,0 +1,69 @@
+// One-bounce indirect light, deferred, with ISM visibility. For VPL i:
+//   E_i = Phi_i / pi * max(0, n_i . w) * max(0, n . -w) / max(r^2, r_min^2),  w = (x - x_i) / r.
+// Interleaved sampling: pixel (x, y) sums only the VPLs of group (x mod k) + k (y mod k), scaled by
+// vpl_count / group size; the blur pass then averages each k x k window, which holds every group once.
+#include "common.glsl"
+#include "ism.glsl"
+
+layout(std430, binding = 0) readonly buffer VplLights { Vpl vplLights[]; };
+
+uniform sampler2D gbufferPosition;
+uniform sampler2D gbufferNormal;
+uniform int uVplCount;
+uniform int uInterleave;
+uniform float uRMin2;  // r_min^2, m^2
+
+#if VISIBILITY
+uniform sampler2D ismFilled;
+uniform int uTileSize;
+uniform int uTilesPerRow;
+uniform float uDepthScale;  // 1 / scene diagonal
+uniform float uDepthBias;   // ism_bias / scene diagonal
+uniform float uJitter;      // lookup jitter, texels
+
+float ismVisibility(int vpl, Vpl light, vec3 x, ivec2 pixel) {
+    vec2 uv;
+    float dist, cosToNormal;
+    if (!paraboloidProject(light.position.xyz, light.normal.xyz, x, uv, dist, cosToNormal)) return 0.0;
+    if (uJitter > 0.0) {
+        uint h = hashUint(uint(pixel.x) * 73856093u ^ uint(pixel.y) * 19349663u ^ uint(vpl) * 83492791u);
+        vec2 r = vec2(hashFloat(h), hashFloat(h ^ 0x9e3779b9u)) - 0.5;
+        uv += r * (2.0 * uJitter / float(uTileSize));
+    }
+    return ismDepthTest(ismFilled, vpl, uv, dist, uTileSize, uTilesPerRow, uDepthScale, uDepthBias);
+}
+#endif
+
+out vec4 outIrradiance;
+
+void main() {
+    ivec2 pixel = ivec2(gl_FragCoord.xy);
+    vec4 position = texelFetch(gbufferPosition, pixel, 0);
+    if (position.w == 0.0) {
+        outIrradiance = vec4(0.0);
+        return;
+    }
+    vec3 x = position.xyz;
+    vec3 n = texelFetch(gbufferNormal, pixel, 0).xyz;
+    int k = uInterleave;
+    int stride = k * k;
+    int group = (pixel.x % k) + k * (pixel.y % k);
+    int groupSize = (uVplCount - group + stride - 1) / stride;
+
+    vec3 irradiance = vec3(0.0);
+    for (int i = group; i < uVplCount; i += stride) {
+        Vpl light = vplLights[i];
+        vec3 d = x - light.position.xyz;
+        float r2 = dot(d, d);
+        vec3 w = d * inversesqrt(max(r2, 1e-20));
+        float cosLight = dot(light.normal.xyz, w);
+        float cosReceiver = -dot(n, w);
+        if (light.position.w == 0.0 || cosLight <= 0.0 || cosReceiver <= 0.0) continue;
+        float visibility = 1.0;
+#if VISIBILITY
+        visibility = ismVisibility(i, light, x, pixel);
+#endif
+        irradiance += light.flux.rgb * (INV_PI * cosLight * cosReceiver * visibility / max(r2, uRMin2));
+    }
+    outIrradiance = vec4(irradiance * (float(uVplCount) / float(max(groupSize, 1))), 1.0);
+}

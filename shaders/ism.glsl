@@ -1,0 +1,45 @@
+// Paraboloid imperfect shadow maps (Brabec et al. 2002, Ritschel et al. 2008) in one atlas.
+// The same functions serve the splat (ism_splat.comp) and the lookup (indirect.frag), so the two
+// can never disagree on the mapping.
+
+// Orthonormal basis around n without a branch on a "not parallel" helper vector
+// (Duff et al. 2017, "Building an Orthonormal Basis, Revisited").
+void vplBasis(vec3 n, out vec3 t, out vec3 b) {
+    float s = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (s + n.z);
+    float c = n.x * n.y * a;
+    t = vec3(1.0 + s * n.x * n.x * a, s * c, -s * n.x);
+    b = vec3(c, s + n.y * n.y * a, -n.y);
+}
+
+// Map world point q into the paraboloid of a VPL at origin with normal n.
+// uv in the unit disk, dist = |q - origin|, cosToNormal = l.z. False behind the hemisphere.
+bool paraboloidProject(vec3 origin, vec3 n, vec3 q, out vec2 uv, out float dist, out float cosToNormal) {
+    vec3 v = q - origin;
+    dist = length(v);
+    if (dist < 1e-7) return false;
+    vec3 t, b;
+    vplBasis(n, t, b);
+    vec3 l = vec3(dot(v, t), dot(v, b), dot(v, n)) / dist;
+    cosToNormal = l.z;
+    if (l.z <= 0.0) return false;
+    uv = l.xy / (1.0 + l.z);
+    return true;
+}
+
+ivec2 ismTileOrigin(int vpl, int tilesPerRow, int tileSize) {
+    return ivec2(vpl % tilesPerRow, vpl / tilesPerRow) * tileSize;
+}
+
+ivec2 ismTexelInTile(vec2 uv, int tileSize) {
+    return clamp(ivec2(floor((uv * 0.5 + 0.5) * float(tileSize))), ivec2(0), ivec2(tileSize - 1));
+}
+
+// The ISM depth test: 1 where the point at `dist` along uv is not behind the stored occluder.
+// A tile that stayed empty after pull-push (-1) occludes nothing.
+float ismDepthTest(sampler2D atlas, int vpl, vec2 uv, float dist, int tileSize, int tilesPerRow,
+                   float depthScale, float depthBias) {
+    ivec2 texel = ismTileOrigin(vpl, tilesPerRow, tileSize) + ismTexelInTile(uv, tileSize);
+    float occluder = texelFetch(atlas, texel, 0).r;
+    return (occluder < 0.0 || dist * depthScale <= occluder + depthBias) ? 1.0 : 0.0;
+}

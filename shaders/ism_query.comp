@@ -1,0 +1,31 @@
+// Diagnostic: ISM visibility of query points from given VPLs, with the very lookup of indirect.frag
+// (ism.glsl, same bias, no jitter). Used to check ISMs against exact ray casts.
+#include "common.glsl"
+#include "ism.glsl"
+
+layout(local_size_x = 64) in;
+layout(std430, binding = 0) readonly buffer Queries { vec4 queries[]; };  // xyz point, w = VPL id bits
+layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };
+layout(std430, binding = 2) writeonly buffer Results { uint results[]; };
+
+uniform sampler2D ismFilled;
+uniform int uQueryCount;
+uniform int uTileSize;
+uniform int uTilesPerRow;
+uniform float uDepthScale;
+uniform float uDepthBias;
+
+void main() {
+    uint q = gl_GlobalInvocationID.x;
+    if (q >= uint(uQueryCount)) return;
+    int vpl = floatBitsToInt(queries[q].w);
+    Vpl light = vplLights[vpl];
+    vec2 uv;
+    float dist, cosToNormal;
+    uint visible = 0u;
+    if (paraboloidProject(light.position.xyz, light.normal.xyz, queries[q].xyz, uv, dist, cosToNormal)) {
+        float test = ismDepthTest(ismFilled, vpl, uv, dist, uTileSize, uTilesPerRow, uDepthScale, uDepthBias);
+        visible = test > 0.0 ? 1u : 0u;
+    }
+    results[q] = visible;
+}

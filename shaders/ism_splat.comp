@@ -1,0 +1,57 @@
+// Splat the point cloud into every VPL's paraboloid ISM in one dispatch: invocation g handles point
+// j = g % points_per_ism of VPL i = g / points_per_ism. Each VPL reads its own random subset of the
+// cloud (a contiguous run from a hashed offset; the cloud is in random order). The depth, the
+// distance over the scene diagonal, goes in with atomicMin on its float bits (ordered for
+// positive floats). A splat covers (2h+1)^2 texels, h growing with the point's area over d^2.
+#include "common.glsl"
+#include "ism.glsl"
+
+#ifndef MAX_SPLAT_RADIUS
+#define MAX_SPLAT_RADIUS 2
+#endif
+
+layout(local_size_x = 256) in;
+
+layout(std430, binding = 0) readonly buffer ScenePoints { vec4 scenePoints[]; };
+layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };
+layout(std430, binding = 2) buffer IsmWords { uint ismWords[]; };
+
+uniform int uVplCount;
+uniform int uPointCount;
+uniform int uPointsPerIsm;
+uniform int uTileSize;
+uniform int uTilesPerRow;
+uniform int uAtlasWidth;
+uniform float uDepthScale;     // 1 / scene diagonal
+uniform float uSplatRadius;    // sqrt(area per splatted point / pi), metres
+uniform uint uSeed;
+
+void main() {
+    uint g = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x;
+    uint vpl = g / uint(uPointsPerIsm);
+    if (vpl >= uint(uVplCount)) return;
+    Vpl light = vplLights[vpl];
+    if (light.position.w == 0.0) return;
+    uint offset = hashUint(vpl * 2654435761u ^ uSeed) % uint(uPointCount);
+    uint pointIndex = (offset + g % uint(uPointsPerIsm)) % uint(uPointCount);
+    vec3 q = scenePoints[pointIndex].xyz;
+
+    vec2 uv;
+    float dist, cosToNormal;
+    if (!paraboloidProject(light.position.xyz, light.normal.xyz, q, uv, dist, cosToNormal)) return;
+    uint depthBits = floatBitsToUint(dist * uDepthScale);
+    ivec2 origin = ismTileOrigin(int(vpl), uTilesPerRow, uTileSize);
+    ivec2 centre = ismTexelInTile(uv, uTileSize);
+
+    // Footprint: angular radius r/d, and d(uv)/d(angle) = 1 / (1 + cos) on the paraboloid.
+    float radiusTexels = uSplatRadius / dist * float(uTileSize) * 0.5 / (1.0 + cosToNormal);
+    int h = min(int(radiusTexels), MAX_SPLAT_RADIUS);
+    ivec2 lo = max(centre - h, ivec2(0));
+    ivec2 hi = min(centre + h, ivec2(uTileSize - 1));
+    for (int y = lo.y; y <= hi.y; ++y) {
+        for (int x = lo.x; x <= hi.x; ++x) {
+            ivec2 texel = origin + ivec2(x, y);
+            atomicMin(ismWords[texel.y * uAtlasWidth + texel.x], depthBits);
+        }
+    }
+}

@@ -1,0 +1,40 @@
+// The last pass: the selected slot as linear values (the .npy output) and as display sRGB.
+// Radiance views get exposure and the tone map; buffer views get a fixed mapping to [0, 1].
+uniform sampler2D sourceSlot;
+uniform int uMode;          // see renderer/passes/present.py: PRESENT_MODES
+uniform float uExposure;    // linear factor 2^EV
+uniform int uToneMap;       // 0 clamp, 1 reinhard, 2 aces
+uniform vec3 uBoundsMin;
+uniform vec3 uBoundsSize;
+uniform float uScale;       // depth / flux normalisation
+
+in vec2 vUV;
+layout(location = 0) out vec4 outLinear;
+layout(location = 1) out vec4 outDisplay;
+
+vec3 toneMap(vec3 c) {
+    if (uToneMap == 1) return c / (1.0 + c);
+    if (uToneMap == 2) return clamp(c * (2.51 * c + 0.03) / (c * (2.43 * c + 0.59) + 0.14), 0.0, 1.0);  // ACES fit (Narkowicz 2015)
+    return c;
+}
+
+vec3 encodeSrgb(vec3 c) {
+    c = clamp(c, 0.0, 1.0);
+    return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(0.0031308, c));
+}
+
+void main() {
+    vec4 s = texture(sourceSlot, vUV);
+    vec3 value;
+    if (uMode == 0) value = s.rgb;                                              // radiance
+    else if (uMode == 1) value = s.a > 0.0 ? (s.rgb - uBoundsMin) / uBoundsSize : vec3(0.0);  // position
+    else if (uMode == 2) value = dot(s.rgb, s.rgb) > 0.0 ? s.rgb * 0.5 + 0.5 : vec3(0.0);   // normal
+    else if (uMode == 3) value = s.rgb;                                         // albedo, overlay
+    else if (uMode == 4) value = vec3(s.r > 0.0 ? 1.0 - s.r * uScale : 0.0);    // distance to eye
+    else if (uMode == 5) value = vec3(1.0 - s.r);                               // shadow-map depth
+    else if (uMode == 6) value = s.rgb * uScale;                                // RSM flux
+    else value = s.r < 0.0 ? vec3(0.35, 0.0, 0.0) : vec3(1.0 - s.r);            // ISM depth, holes red
+    outLinear = vec4(value, 1.0);
+    vec3 display = uMode == 0 ? toneMap(value * uExposure) : value;
+    outDisplay = vec4(encodeSrgb(display), 1.0);
+}

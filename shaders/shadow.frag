@@ -1,0 +1,8 @@
+// Depth-only spot shadow map; alpha-tested surfaces cast no shadow where they are cut out.
+#include "material.glsl"
+in vec3 vPosition;
+in vec3 vNormal;
+in vec2 vUV;
+void main() {
+    if (surfaceAlbedo(vUV).a < 0.5) discard;
+}
