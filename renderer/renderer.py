@@ -65,6 +65,10 @@ class Renderer:
         self.passes: list[RenderPass] = build_passes()
         check_edges(self.passes)
         self.timing = timing
+        # Bound while passes are rebuilt: moderngl rebinds the current framebuffer after creating one,
+        # which must not be a framebuffer that was just released.
+        self._idle_target = self.ctx.texture((1, 1), 4)
+        self._idle_framebuffer = self.ctx.framebuffer([self._idle_target])
         self.resources = Resources()
         self.layout: Layout | None = None
         self.active: list[RenderPass] = []
@@ -129,6 +133,7 @@ class Renderer:
         check_gl_error(self.ctx, "allocating the pipeline")
 
     def _release_passes(self) -> None:
+        self._idle_framebuffer.use()
         for render_pass in self.active:
             render_pass.release()
             self.resources.release([slot.name for slot in render_pass.outputs])
@@ -187,16 +192,18 @@ class Renderer:
         return {"position": records[:, 0:3], "valid": records[:, 3] > 0, "normal": records[:, 4:7],
                 "flux": records[:, 8:11]}
 
-    def query_ism_visibility(self, vpl_ids: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """ISM visibility of world points from VPLs of the last frame, with the lookup the indirect
-        pass uses (ism.glsl, same bias). vpl_ids (K,) int, points (K, 3) -> (K,) bool."""
+    def query_ism_visibility(self, vpl_ids: np.ndarray, points: np.ndarray, normals: np.ndarray) -> np.ndarray:
+        """ISM visibility of receiver points (with their normals) from VPLs of the last frame, with the
+        lookup the indirect pass uses (ism.glsl, same biases). vpl_ids (K,) int, points and normals
+        (K, 3) -> (K,) bool."""
         frame, layout = self.last_frame, self.layout
         assert frame is not None and layout is not None and layout.visibility == "ism"
         count = len(vpl_ids)
         shader = self.shaders.compute("ism_query.comp")
-        queries = np.zeros((count, 4), dtype=np.float32)
-        queries[:, :3] = points
-        queries[:, 3] = np.asarray(vpl_ids, dtype=np.int32).view(np.float32)  # bit-cast, read as int
+        queries = np.zeros((count, 2, 4), dtype=np.float32)
+        queries[:, 0, :3] = points
+        queries[:, 0, 3] = np.asarray(vpl_ids, dtype=np.int32).view(np.float32)  # bit-cast, read as int
+        queries[:, 1, :3] = normals
         query_buffer = self.ctx.buffer(queries.tobytes())
         result_buffer = self.ctx.buffer(reserve=4 * count)
         query_buffer.bind_to_storage_buffer(0)

@@ -20,3 +20,10 @@ uint hashUint(uint v) {
 }
 
 float hashFloat(uint v) { return float(hashUint(v) >> 8) * (1.0 / 16777216.0); }
+
+// acos through atan: llvmpipe's acos is off by up to 1.6e-4 rad, this by 3.5e-6. The spot falloff is
+// linear in the angle, so its accuracy is the light's accuracy near the cutoff.
+float preciseAcos(float c) {
+    c = clamp(c, -1.0, 1.0);
+    return atan(sqrt(max(1.0 - c * c, 0.0)), c);
+}

@@ -11,16 +11,18 @@ uniform float uShadowTexelAngle;      // 2 tan(fov/2) / size: a texel's width at
 
 out vec4 outRadiance;
 
-// 3x3 PCF; the lookup point moves along the normal by about one texel's footprint, which removes
-// acne on lit surfaces without the light leaking of a large constant bias.
-float shadowVisibility(vec3 x, vec3 n, float distanceToLight) {
-    vec3 offsetPosition = x + n * (1.5 * uShadowTexelAngle * distanceToLight);
+// 3x3 PCF. The lookup point moves one texel footprint along the normal, and toward the light (a pure
+// depth bias: it stays on the same shadow-map ray) by what a surface tilted by the incidence angle
+// gains in depth across the 1.5-texel PCF radius. That removes acne at grazing angles without the
+// light leaking of a large constant bias.
+float shadowVisibility(vec3 x, vec3 n, vec3 w, float cosSurface, float distanceToLight) {
+    float texelWorld = uShadowTexelAngle * distanceToLight;
+    float tanIncidence = min(sqrt(max(1.0 - cosSurface * cosSurface, 0.0)) / cosSurface, 10.0);
+    vec3 offsetPosition = x + n * texelWorld + w * ((1.5 * tanIncidence + 0.5) * texelWorld);
     vec4 clip = uLightViewProjection * vec4(offsetPosition, 1.0);
-    vec3 ndc = clip.xyz / clip.w;
-    vec3 coord = ndc * 0.5 + 0.5;
-    if (clip.w <= 0.0 || any(lessThan(coord.xy, vec2(0.0))) || any(greaterThan(coord.xy, vec2(1.0)))) {
-        return 0.0;  // outside the light's frustum is outside its cone
-    }
+    if (clip.w <= 0.0) return 0.0;
+    // The cone lies inside the frustum; clamping keeps PCF taps at its border on the map.
+    vec3 coord = clamp(clip.xyz / clip.w * 0.5 + 0.5, 0.0, 1.0);
     vec2 texel = 1.0 / vec2(textureSize(shadowDepth, 0));
     float lit = 0.0;
     for (int dy = -1; dy <= 1; ++dy) {
@@ -48,7 +50,7 @@ void main() {
     float falloff = spotFalloffToward(x);
     vec3 radiance = vec3(0.0);
     if (cosSurface > 0.0 && falloff > 0.0) {
-        float visibility = shadowVisibility(x, n, sqrt(r2));
+        float visibility = shadowVisibility(x, n, w, cosSurface, sqrt(r2));
         radiance = albedo * INV_PI * uLightIntensity * (falloff * visibility * cosSurface / r2);
     }
     outRadiance = vec4(radiance, 1.0);

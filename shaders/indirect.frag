@@ -21,7 +21,7 @@ uniform float uDepthScale;  // 1 / scene diagonal
 uniform float uDepthBias;   // ism_bias / scene diagonal
 uniform float uJitter;      // lookup jitter, texels
 
-float ismVisibility(int vpl, Vpl light, vec3 x, ivec2 pixel) {
+float ismVisibility(int vpl, Vpl light, vec3 x, float cosReceiver, ivec2 pixel) {
     vec2 uv;
     float dist, cosToNormal;
     if (!paraboloidProject(light.position.xyz, light.normal.xyz, x, uv, dist, cosToNormal)) return 0.0;
@@ -30,7 +30,8 @@ float ismVisibility(int vpl, Vpl light, vec3 x, ivec2 pixel) {
         vec2 r = vec2(hashFloat(h), hashFloat(h ^ 0x9e3779b9u)) - 0.5;
         uv += r * (2.0 * uJitter / float(uTileSize));
     }
-    return ismDepthTest(ismFilled, vpl, uv, dist, uTileSize, uTilesPerRow, uDepthScale, uDepthBias);
+    return ismDepthTest(ismFilled, vpl, uv, dist, cosToNormal, cosReceiver, uTileSize, uTilesPerRow, uDepthScale,
+                        uDepthBias);
 }
 #endif
 
@@ -61,7 +62,7 @@ void main() {
         if (light.position.w == 0.0 || cosLight <= 0.0 || cosReceiver <= 0.0) continue;
         float visibility = 1.0;
 #if VISIBILITY
-        visibility = ismVisibility(i, light, x, pixel);
+        visibility = ismVisibility(i, light, x, cosReceiver, pixel);
 #endif
         irradiance += light.flux.rgb * (INV_PI * cosLight * cosReceiver * visibility / max(r2, uRMin2));
     }

@@ -35,11 +35,24 @@ ivec2 ismTexelInTile(vec2 uv, int tileSize) {
     return clamp(ivec2(floor((uv * 0.5 + 0.5) * float(tileSize))), ivec2(0), ivec2(tileSize - 1));
 }
 
+// ISM_SLOPE_TEXELS: how many texels of a receiver's own tilted surface the depth test forgives. A
+// texel spans the angle 2 (1 + l.z) / S; across it a surface at incidence angle i (to the VPL ray)
+// changes its distance by about dist * angle * tan(i), and splats and pull-push spread depths over
+// a few texels, so the bias grows with that.
+#ifndef ISM_SLOPE_TEXELS
+#define ISM_SLOPE_TEXELS 3.0
+#endif
+
 // The ISM depth test: 1 where the point at `dist` along uv is not behind the stored occluder.
-// A tile that stayed empty after pull-push (-1) occludes nothing.
-float ismDepthTest(sampler2D atlas, int vpl, vec2 uv, float dist, int tileSize, int tilesPerRow,
-                   float depthScale, float depthBias) {
+// cosToNormal is l.z at the VPL, cosReceiver the cosine at the receiver. A tile that stayed empty
+// after pull-push (-1) occludes nothing.
+float ismDepthTest(sampler2D atlas, int vpl, vec2 uv, float dist, float cosToNormal, float cosReceiver,
+                   int tileSize, int tilesPerRow, float depthScale, float depthBias) {
     ivec2 texel = ismTileOrigin(vpl, tilesPerRow, tileSize) + ismTexelInTile(uv, tileSize);
     float occluder = texelFetch(atlas, texel, 0).r;
-    return (occluder < 0.0 || dist * depthScale <= occluder + depthBias) ? 1.0 : 0.0;
+    float texelAngle = 2.0 * (1.0 + cosToNormal) / float(tileSize);
+    float c = max(cosReceiver, 0.1);
+    float slope = sqrt(1.0 - c * c) / c;
+    float bias = depthBias + ISM_SLOPE_TEXELS * dist * depthScale * texelAngle * slope;
+    return (occluder < 0.0 || dist * depthScale <= occluder + bias) ? 1.0 : 0.0;
 }

@@ -4,7 +4,8 @@
 #include "ism.glsl"
 
 layout(local_size_x = 64) in;
-layout(std430, binding = 0) readonly buffer Queries { vec4 queries[]; };  // xyz point, w = VPL id bits
+// Per query: xyz point, w VPL id (int bits); then xyz the receiver's normal.
+layout(std430, binding = 0) readonly buffer Queries { vec4 queries[]; };
 layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };
 layout(std430, binding = 2) writeonly buffer Results { uint results[]; };
 
@@ -18,13 +19,17 @@ uniform float uDepthBias;
 void main() {
     uint q = gl_GlobalInvocationID.x;
     if (q >= uint(uQueryCount)) return;
-    int vpl = floatBitsToInt(queries[q].w);
+    int vpl = floatBitsToInt(queries[2u * q].w);
+    vec3 point = queries[2u * q].xyz;
+    vec3 normal = queries[2u * q + 1u].xyz;
     Vpl light = vplLights[vpl];
     vec2 uv;
     float dist, cosToNormal;
     uint visible = 0u;
-    if (paraboloidProject(light.position.xyz, light.normal.xyz, queries[q].xyz, uv, dist, cosToNormal)) {
-        float test = ismDepthTest(ismFilled, vpl, uv, dist, uTileSize, uTilesPerRow, uDepthScale, uDepthBias);
+    if (paraboloidProject(light.position.xyz, light.normal.xyz, point, uv, dist, cosToNormal)) {
+        float cosReceiver = -dot(normal, normalize(point - light.position.xyz));
+        float test = ismDepthTest(ismFilled, vpl, uv, dist, cosToNormal, cosReceiver, uTileSize, uTilesPerRow,
+                                  uDepthScale, uDepthBias);
         visible = test > 0.0 ? 1u : 0u;
     }
     results[q] = visible;

@@ -24,7 +24,7 @@ void main() {
     float cosAlpha = inversesqrt(1.0 + dot(imagePlane, imagePlane));
     float texelWidth = 2.0 * uTanHalfFov / uRsmSize;
     float solidAngle = texelWidth * texelWidth * cosAlpha * cosAlpha * cosAlpha;
-    float falloff = spotFalloff(acos(cosAlpha));
+    float falloff = spotFalloff(preciseAcos(cosAlpha));
     outPosition = vec4(vPosition, 1.0);
     outNormal = vec4(faceToward(vNormal, vPosition, uLightPosition), 0.0);
     outFlux = vec4(albedo.rgb * uLightIntensity * (falloff * solidAngle), 1.0);

@@ -15,5 +15,5 @@ float spotFalloff(float theta) {
 // Falloff toward a world point: theta is the angle between the axis and the direction to x.
 float spotFalloffToward(vec3 x) {
     vec3 w = normalize(x - uLightPosition);
-    return spotFalloff(acos(clamp(dot(w, uLightAxis), -1.0, 1.0)));
+    return spotFalloff(preciseAcos(dot(w, uLightAxis)));
 }

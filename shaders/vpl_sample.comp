@@ -1,21 +1,29 @@
 // VPLs from the RSM. The RSM's texels, in Morton (Z-curve) order, are cut into vpl_count runs of
 // equal length: compact strata that partition the RSM exactly. VPL i carries the total flux of its
 // stratum, so the VPL flux sums to the RSM flux exactly. It sits on one texel of its stratum, chosen
-// by a fixed per-VPL random number (a static pattern: stable while the light moves):
-//   VPL_IMPORTANCE 0: the first lit texel at or after a fixed uniform offset in the run;
+// by a fixed per-VPL random number u (a static pattern: stable while the light moves):
+//   VPL_IMPORTANCE 0: the first lit texel at or after offset u * run length (cyclically);
 //   VPL_IMPORTANCE 1: the texel where the run's cumulative flux luminance passes u * total.
+// One work group of 64 threads per VPL, each thread a contiguous chunk of the run. (Loops stay far
+// below llvmpipe's cap of 65535 iterations per loop.)
 #include "common.glsl"
 
-layout(local_size_x = 64) in;
+#ifndef THREADS
+#define THREADS 64
+#endif
+layout(local_size_x = THREADS) in;
 
 layout(std430, binding = 0) writeonly buffer VplLights { Vpl vplLights[]; };
 
 uniform sampler2D rsmPosition;
 uniform sampler2D rsmNormal;
 uniform sampler2D rsmFlux;
-uniform int uVplCount;
 uniform int uRsmSize;
+uniform int uVplCount;
 uniform uint uSeed;
+
+shared vec4 chunkSums[THREADS];  // rgb flux, a luminance
+shared uint firstLitOffset;
 
 uint compactBits(uint v) {
     v &= 0x55555555u;
@@ -28,43 +36,58 @@ uint compactBits(uint v) {
 
 ivec2 mortonTexel(uint m) { return ivec2(compactBits(m), compactBits(m >> 1)); }
 
+vec3 fluxAt(uint m) { return texelFetch(rsmFlux, mortonTexel(m), 0).rgb; }
+
 void main() {
-    uint vpl = gl_GlobalInvocationID.x;
-    if (vpl >= uint(uVplCount)) return;
+    uint vpl = gl_WorkGroupID.x;
+    uint thread = gl_LocalInvocationID.x;
     uint texels = uint(uRsmSize * uRsmSize);
     uint quotient = texels / uint(uVplCount);
     uint remainder = texels % uint(uVplCount);
     uint start = vpl * quotient + min(vpl, remainder);
     uint count = quotient + (vpl < remainder ? 1u : 0u);
-
-    vec3 fluxSum = vec3(0.0);
-    float luminanceSum = 0.0;
-    for (uint k = 0u; k < count; ++k) {
-        vec3 flux = texelFetch(rsmFlux, mortonTexel(start + k), 0).rgb;
-        fluxSum += flux;
-        luminanceSum += luminance(flux);
-    }
-
+    uint chunk = (count + THREADS - 1u) / THREADS;
+    uint chunkStart = min(thread * chunk, count);
+    uint chunkEnd = min(chunkStart + chunk, count);
     float u = hashFloat(vpl ^ hashUint(uSeed));
+    uint first = min(uint(u * float(count)), count - 1u);
+
+    if (thread == 0u) firstLitOffset = 0xffffffffu;
+    barrier();
+    vec4 sum = vec4(0.0);
+    uint nearest = 0xffffffffu;  // smallest (k - first) mod count over lit texels of this chunk
+    for (uint k = chunkStart; k < chunkEnd; ++k) {
+        vec3 flux = fluxAt(start + k);
+        sum += vec4(flux, luminance(flux));
+        if (flux.r + flux.g + flux.b > 0.0) nearest = min(nearest, (k + count - first) % count);
+    }
+    chunkSums[thread] = sum;
+    atomicMin(firstLitOffset, nearest);
+    barrier();
+    if (thread != 0u) return;
+
+    vec4 total = vec4(0.0);
+    for (int t = 0; t < THREADS; ++t) total += chunkSums[t];
     int chosen = -1;
 #if VPL_IMPORTANCE
-    float target = u * luminanceSum;
-    float running = 0.0;
-    for (uint k = 0u; k < count && fluxSum.r + fluxSum.g + fluxSum.b > 0.0; ++k) {
-        running += luminance(texelFetch(rsmFlux, mortonTexel(start + k), 0).rgb);
-        chosen = int(k);
-        if (running >= target) break;
+    if (total.a > 0.0) {
+        float target = u * total.a;
+        float running = 0.0;
+        uint t = 0u;
+        while (t < THREADS - 1u && running + chunkSums[t].a < target) running += chunkSums[t++].a;
+        uint k = min(t * chunk, count - 1u);
+        uint end = min(k + chunk, count);
+        for (; k < end; ++k) {
+            running += luminance(fluxAt(start + k));
+            chosen = int(k);
+            if (running >= target) break;
+        }
+        // Land on a lit texel even if rounding ran past the last one.
+        if (luminance(fluxAt(start + uint(chosen))) <= 0.0 && firstLitOffset != 0xffffffffu)
+            chosen = int((first + firstLitOffset) % count);
     }
 #else
-    uint first = min(uint(u * float(count)), count - 1u);
-    for (uint k = 0u; k < count; ++k) {
-        uint candidate = (first + k) % count;
-        vec3 flux = texelFetch(rsmFlux, mortonTexel(start + candidate), 0).rgb;
-        if (flux.r + flux.g + flux.b > 0.0) {
-            chosen = int(candidate);
-            break;
-        }
-    }
+    if (firstLitOffset != 0xffffffffu) chosen = int((first + firstLitOffset) % count);
 #endif
     Vpl light;
     light.position = vec4(0.0);
@@ -74,7 +97,7 @@ void main() {
         ivec2 texel = mortonTexel(start + uint(chosen));
         light.position = vec4(texelFetch(rsmPosition, texel, 0).xyz, 1.0);
         light.normal = vec4(normalize(texelFetch(rsmNormal, texel, 0).xyz), 0.0);
-        light.flux = vec4(fluxSum, 0.0);
+        light.flux = vec4(total.rgb, 0.0);
     }
     vplLights[vpl] = light;
 }

@@ -11,7 +11,12 @@ from __future__ import annotations
 from renderer.frame import Frame, bind_textures, set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 
-LOCAL_SIZE = 64
+
+
+def threads_per_vpl(texels_per_stratum: int) -> int:
+    """Work-group size: about 32 texels a thread, 4 to 64 threads (measured best on llvmpipe)."""
+    wanted = -(-texels_per_stratum // 32)
+    return min(64, max(4, 1 << (wanted - 1).bit_length()))
 
 
 class VplPass(RenderPass):
@@ -21,8 +26,9 @@ class VplPass(RenderPass):
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
+        threads = threads_per_vpl(layout.rsm_size**2 // layout.vpl_count)
         self.shader = gpu.shaders.compute(
-            "vpl_sample.comp", {"VPL_IMPORTANCE": layout.vpl_sampling == "importance"}
+            "vpl_sample.comp", {"VPL_IMPORTANCE": layout.vpl_sampling == "importance", "THREADS": threads}
         )
         self.layout = layout
 
@@ -37,5 +43,5 @@ class VplPass(RenderPass):
             self.shader, uVplCount=self.layout.vpl_count, uRsmSize=self.layout.rsm_size,
             uSeed=frame.request.seed,
         )
-        self.shader.run(-(-self.layout.vpl_count // LOCAL_SIZE))
+        self.shader.run(self.layout.vpl_count)  # one work group per VPL
         self.ctx.memory_barrier()

@@ -1,0 +1,70 @@
+"""Shared fixtures: one GL context for the session, GL error checks around every test that uses it,
+small synthetic scenes, and diff images for failed image comparisons."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from renderer.request import Camera, SpotLight
+from renderer.scene import SHARED_SCENES_DIR, Material, Scene, _make_scene
+
+FAILURE_DIR = Path(__file__).parent / "_failures"
+
+
+@pytest.fixture(scope="session")
+def renderer():
+    from renderer.renderer import Renderer
+
+    instance = Renderer(timing="finish")
+    yield instance
+    instance.release()
+
+
+@pytest.fixture(autouse=True)
+def gl_errors_checked(request):
+    """The GL error flag must be clear before and after each test that touches the context."""
+    if "renderer" not in request.fixturenames:
+        yield
+        return
+    renderer = request.getfixturevalue("renderer")
+    assert renderer.ctx.error == "GL_NO_ERROR", "GL error left by an earlier test"
+    yield
+    assert renderer.ctx.error == "GL_NO_ERROR", "this test left a GL error"
+
+
+def plane_scene(albedo=(0.5, 0.5, 0.5), half_size=50.0, light_height=1.0, cutoff=50.0, beam=30.0,
+                intensity=(2.0, 2.0, 2.0)) -> Scene:
+    """A large square floor at y = 0 with a spot light looking straight down and a camera above."""
+    s = half_size
+    quad = np.array([[-s, 0, -s], [s, 0, -s], [s, 0, s], [-s, 0, s]], dtype=np.float64)
+    tris = np.array([[quad[0], quad[2], quad[1]], [quad[0], quad[3], quad[2]]])  # normal +y
+    camera = Camera((0.0, 3.0, 0.001), (0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y=60.0)
+    light = SpotLight((0.0, light_height, 0.0), (0.0, 0.0, 0.0), intensity, cutoff, beam)
+    return _make_scene("plane", tris, None, None, np.zeros(2, int), [Material("floor", albedo)], camera, light, "")
+
+
+def requires_shared_scene(relative: str) -> Path:
+    path = SHARED_SCENES_DIR / relative
+    if not path.is_file():
+        pytest.skip(f"shared scene {relative} not found under {SHARED_SCENES_DIR}")
+    return path
+
+
+def save_diff(name: str, actual: np.ndarray, expected: np.ndarray) -> Path:
+    """Write actual | expected | |difference| x 10 side by side as a PNG; returns its path."""
+    from PIL import Image
+
+    FAILURE_DIR.mkdir(exist_ok=True)
+
+    def to_8bit(image: np.ndarray) -> np.ndarray:
+        image = np.clip(image / max(float(np.percentile(expected, 99)), 1e-6), 0, 1) ** (1 / 2.2)
+        return (image * 255).astype(np.uint8)
+
+    diff = np.abs(actual - expected) * 10
+    strip = np.concatenate([to_8bit(actual), to_8bit(expected), to_8bit(diff)], axis=1)
+    path = FAILURE_DIR / f"{name}.png"
+    Image.fromarray(strip).save(path)
+    return path

@@ -1,0 +1,119 @@
+"""Whole-pipeline tests on the built-in Cornell box: ISM visibility against exact ray casts, colour
+bleeding, indirect light in shadow, and a reference image."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from conftest import save_diff
+from renderer.request import parse_request
+
+REFERENCE = Path(__file__).parent / "references" / "cornell_final_96.npy"
+
+
+def exact_visibility(scene, origins: np.ndarray, targets: np.ndarray, epsilon: float) -> np.ndarray:
+    """True where the segment origin -> target hits no triangle (trimesh ray casts)."""
+    mesh = trimesh.Trimesh(scene.positions.reshape(-1, 3), np.arange(scene.triangle_count * 3).reshape(-1, 3),
+                           process=False)
+    direction = targets - origins
+    distance = np.linalg.norm(direction, axis=1)
+    direction /= distance[:, None]
+    locations, ray_index, _ = mesh.ray.intersects_location(origins + direction * epsilon, direction,
+                                                           multiple_hits=True)
+    hit_distance = np.linalg.norm(locations - origins[ray_index], axis=1)
+    blocked = np.zeros(len(origins), dtype=bool)
+    blocked[ray_index[hit_distance < distance[ray_index] - 2 * epsilon]] = True
+    return ~blocked
+
+
+@pytest.mark.parametrize(("points_per_ism", "floor"), [(2048, 0.88), (8192, 0.92)])
+def test_ism_visibility_agrees_with_exact_ray_casts(renderer, capsys, points_per_ism, floor):
+    """Measured on llvmpipe: 0.913 agreement at the default 2048 points per ISM, 0.940 at 8192."""
+    request = parse_request({"width": 96, "height": 96, "vpl_count": 256, "point_count": 100_000,
+                             "points_per_ism": points_per_ism})
+    renderer.render(request)
+    vpls = renderer.read_vpls()
+    position = renderer.read_slot("gbuffer.position")
+    normal = renderer.read_slot("gbuffer.normal")[..., :3]
+    rng = np.random.default_rng(7)
+    pixels = np.argwhere(position[..., 3] > 0)
+    chosen_pixels = pixels[rng.integers(0, len(pixels), 6000)]
+    chosen_vpls = rng.choice(np.flatnonzero(vpls["valid"]), 6000)
+    x = position[chosen_pixels[:, 0], chosen_pixels[:, 1], :3].astype(np.float64)
+    n = normal[chosen_pixels[:, 0], chosen_pixels[:, 1]].astype(np.float64)
+    xi, ni = vpls["position"][chosen_vpls].astype(np.float64), vpls["normal"][chosen_vpls].astype(np.float64)
+    w = x - xi
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    # Only pairs that exchange light matter: both cosines positive.
+    facing = (np.einsum("ij,ij->i", w, ni) > 0.05) & (np.einsum("ij,ij->i", -w, n) > 0.05)
+    x, n, xi, chosen_vpls = x[facing], n[facing], xi[facing], chosen_vpls[facing]
+    ism = renderer.query_ism_visibility(chosen_vpls, x.astype(np.float32), n.astype(np.float32))
+    exact = exact_visibility(renderer.last_frame.scene, xi, x, epsilon=1e-4)
+    agreement = float(np.mean(ism == exact))
+    with capsys.disabled():
+        print(f"\nISM vs ray casts, {points_per_ism} points per ISM: {agreement:.3f} agreement over {len(x)} pairs "
+              f"({exact.mean():.3f} exactly visible, {ism.mean():.3f} ISM-visible)")
+    assert len(x) > 1500
+    assert 0.05 < exact.mean() < 0.95, "the sample must hold both visible and occluded pairs"
+    assert agreement >= floor
+
+
+def _floor_indirect(renderer, request):
+    result = renderer.render(request)
+    position = renderer.read_slot("gbuffer.position")
+    normal = renderer.read_slot("gbuffer.normal")[..., :3]
+    floor = (position[..., 3] > 0) & (np.abs(position[..., 1]) < 1e-3) & (normal[..., 1] > 0.99)
+    return result.linear, position, floor
+
+
+def test_colour_bleeding_from_the_red_and_green_walls(renderer):
+    request = parse_request({"width": 128, "height": 128, "vpl_count": 256, "view": "indirect"})
+    indirect, position, floor = _floor_indirect(renderer, request)
+    x = position[..., 0]
+    near_red = floor & (x > 0.45)
+    near_green = floor & (x < 0.10)
+    assert near_red.sum() > 100 and near_green.sum() > 100
+
+    def chroma(mask):
+        mean = indirect[mask].astype(np.float64).mean(axis=0)
+        return mean[0] / mean.sum(), mean[1] / mean.sum()
+
+    red_by_red, green_by_red = chroma(near_red)
+    red_by_green, green_by_green = chroma(near_green)
+    # Tolerance: the red share must be at least 10% larger near the red wall, and likewise for green.
+    assert red_by_red > 1.10 * red_by_green
+    assert green_by_green > 1.10 * green_by_red
+
+
+def test_indirect_light_reaches_regions_the_spot_does_not(renderer):
+    base = {"width": 96, "height": 96, "vpl_count": 256}
+    direct = renderer.render(parse_request({**base, "view": "direct"})).linear
+    final = renderer.render(parse_request({**base, "view": "final"})).linear
+    geometry = renderer.read_slot("gbuffer.position")[..., 3] > 0
+    dark = geometry & (direct.sum(axis=2) == 0)  # shadows, and the ceiling outside the cone
+    assert dark.mean() > 0.1
+    lit_by_bounce = final[dark].sum(axis=1) > 1e-4
+    # Tolerance: at least 95% of the pixels the spot misses get some one-bounce light.
+    assert lit_by_bounce.mean() > 0.95
+    assert final[dark].mean() > 0.01 * final[geometry].mean()
+
+
+def test_cornell_box_matches_the_reference_image(renderer):
+    """96x96, 256 VPLs, seed 0, defaults otherwise; reference made on llvmpipe by
+    scripts/make_references.py. Tolerance: mean absolute error under 2% of the mean radiance and
+    99% of the pixels within 10% (+ 0.002 absolute)."""
+    if not REFERENCE.is_file():
+        pytest.skip("no reference image (run scripts/make_references.py)")
+    expected = np.load(REFERENCE)
+    actual = renderer.render(parse_request({"width": 96, "height": 96, "vpl_count": 256})).linear
+    error = np.abs(actual - expected)
+    mean_ok = error.mean() < 0.02 * expected.mean()
+    within = np.mean(np.all(error <= 0.1 * expected + 0.002, axis=2))
+    if not (mean_ok and within >= 0.99):
+        path = save_diff("cornell_final_96", actual, expected)
+        pytest.fail(f"image differs from the reference: mean error {error.mean():.5f}, {within:.3f} of the "
+                    f"pixels within tolerance; diff image {path}")

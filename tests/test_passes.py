@@ -1,0 +1,202 @@
+"""Analytic tests, one or more per pass, on small targets (llvmpipe)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import plane_scene
+from renderer.request import parse_request
+
+
+def cone_flux(intensity: float, cutoff_deg: float, beam_deg: float) -> float:
+    """Flux of the spot into its cone: I * 2 pi * integral of f(theta) sin(theta) over [0, cutoff]."""
+    c, b = math.radians(cutoff_deg), math.radians(beam_deg)
+    ramp = ((c - b) * math.cos(b) + math.sin(b) - math.sin(c)) / (c - b)
+    return intensity * 2.0 * math.pi * (1.0 - math.cos(b) + ramp)
+
+
+def duff_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = 1.0 if n[2] >= 0 else -1.0
+    a = -1.0 / (s + n[2])
+    c = n[0] * n[1] * a
+    return (np.array([1 + s * n[0] ** 2 * a, s * c, -s * n[0]]), np.array([c, s + n[1] ** 2 * a, -n[1]]))
+
+
+def render_plane(renderer, name="plane", **fields):
+    data = {"scene": name, "width": 64, "height": 64, "vpl_count": 64, "point_count": 1000, "ism_size": 32}
+    data.update(fields)
+    return renderer.render(parse_request(data))
+
+
+def test_rsm_flux_sums_to_the_cone_flux_times_albedo(renderer):
+    albedo = (0.5, 0.25, 0.8)
+    renderer.add_scene("plane_rsm", plane_scene(albedo=albedo, intensity=(2.0, 2.0, 2.0), cutoff=50, beam=30))
+    render_plane(renderer, "plane_rsm", rsm_size=512)
+    flux = renderer.read_slot("rsm.flux")[..., :3].astype(np.float64).sum(axis=(0, 1))
+    expected = np.array(albedo) * cone_flux(2.0, 50, 30)
+    np.testing.assert_allclose(flux, expected, rtol=2e-3)
+
+
+@pytest.mark.parametrize("sampling", ["stratified", "importance"])
+@pytest.mark.parametrize("vpl_count", [1, 7, 256, 1000])
+def test_vpl_flux_sums_to_the_rsm_flux(renderer, sampling, vpl_count):
+    renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": vpl_count, "vpl_sampling": sampling,
+                                   "visibility": "none"}))
+    rsm_flux = renderer.read_slot("rsm.flux")[..., :3].astype(np.float64).sum(axis=(0, 1))
+    vpls = renderer.read_vpls()
+    np.testing.assert_allclose(vpls["flux"].astype(np.float64).sum(axis=0), rsm_flux, rtol=1e-4)
+    # Every VPL that carries flux sits on lit geometry with a unit normal.
+    carrying = vpls["flux"].sum(axis=1) > 0
+    assert np.all(vpls["valid"][carrying])
+    np.testing.assert_allclose(np.linalg.norm(vpls["normal"][carrying], axis=1), 1.0, atol=1e-5)
+
+
+def test_vpl_pattern_is_static_from_frame_to_frame(renderer):
+    request = parse_request({"width": 32, "height": 32, "vpl_count": 100, "visibility": "none"})
+    renderer.render(request)
+    first = renderer.read_vpls()["position"].copy()
+    renderer.render(request.with_overrides(exposure=1.0))
+    np.testing.assert_array_equal(renderer.read_vpls()["position"], first)
+
+
+def _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index):
+    """Render once, then re-run splat + pull-push with one VPL record and every cloud point at `point`."""
+    renderer.add_scene("plane_small", plane_scene(half_size=0.5))
+    render_plane(renderer, "plane_small", vpl_count=4, points_per_ism=1000, ism_size=32)
+    frame, resources = renderer.last_frame, renderer.resources
+    records = np.zeros((4, 12), dtype=np.float32)
+    records[vpl_index, 0:3], records[vpl_index, 3] = vpl_position, 1.0
+    records[vpl_index, 4:7] = vpl_normal
+    records[vpl_index, 8:11] = 1.0
+    resources.buffer("vpl.lights").write(records.tobytes())
+    points = np.tile(np.array([*point, 1.0], dtype=np.float32), (1000, 1))
+    frame.scene_gpu.point_buffer.write(points.tobytes())
+    passes = {p.name: p for p in renderer.active}
+    passes["ism_splat"].execute(frame, resources)
+    passes["pullpush"].execute(frame, resources)
+    raw = renderer.read_slot("ism.raw", flip=False)[..., 0]
+    filled = renderer.read_slot("ism.filled", flip=False)[..., 0]
+    renderer.add_scene("plane_small", plane_scene(half_size=0.5))  # drop the edited point buffer
+    return raw, filled, frame
+
+
+def test_one_splatted_point_lands_in_the_expected_texel(renderer):
+    vpl_position = np.array([0.1, 0.0, -0.2])
+    vpl_normal = np.array([0.0, 1.0, 0.0])
+    point = np.array([0.3, 0.5, 0.1])
+    raw, filled, frame = _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index=3)
+    # Independent paraboloid mapping: local direction in the VPL's basis, (u, v) = l.xy / (1 + l.z).
+    t, b = duff_basis(vpl_normal)
+    v = point - vpl_position
+    d = np.linalg.norm(v)
+    local = np.array([v @ t, v @ b, v @ vpl_normal]) / d
+    uv = local[:2] / (1 + local[2])
+    tile = 32
+    texel = np.floor((uv * 0.5 + 0.5) * tile).astype(int)
+    origin = np.array([1, 1]) * tile  # VPL 3 of 4: tiles_per_row 2 -> tile (1, 1)
+    expected_x, expected_y = origin + texel
+    valid = np.argwhere(raw >= 0)
+    assert valid.tolist() == [[expected_y, expected_x]], f"expected texel {(expected_x, expected_y)}"
+    assert raw[expected_y, expected_x] == pytest.approx(d / frame.scene.diagonal, rel=1e-6)
+    # Pull-push spreads that one depth over its own tile only.
+    assert np.allclose(filled[tile:, tile:], d / frame.scene.diagonal, rtol=1e-6)
+    assert np.all(filled[:tile, :] == -1) and np.all(filled[:, :tile] == -1)
+
+
+def test_points_behind_the_vpl_hemisphere_are_not_splatted(renderer):
+    raw, _, _ = _splat_single_point(renderer, np.array([0.0, -0.5, 0.0]), np.zeros(3), np.array([0, 1.0, 0]), 0)
+    assert np.all(raw == -1)
+
+
+def test_pull_push_fills_holes_from_their_neighbours_inside_each_tile(renderer):
+    renderer.add_scene("plane_small", plane_scene(half_size=0.5))
+    render_plane(renderer, "plane_small", vpl_count=4, ism_size=32)
+    frame, resources = renderer.last_frame, renderer.resources
+    tile = 32
+    depth = np.full((2 * tile, 2 * tile), np.nan, dtype=np.float32)  # NaN = hole
+    depth[:tile, :tile] = 0.25  # tile 0: constant with one hole
+    depth[10, 20] = np.nan
+    yy, xx = np.mgrid[0:tile, 0:tile]
+    depth[:tile, tile:] = 0.1 + 0.001 * xx + 0.002 * yy  # tile 1: a ramp with one hole
+    depth[16, tile + 16] = np.nan
+    # tile 2 stays empty; tile 3 has one valid texel only
+    depth[tile + 3, tile + 5] = 0.6
+    words = np.where(np.isnan(depth), np.uint32(0xFFFFFFFF), depth.view(np.uint32)).astype(np.uint32)
+    resources.buffer("ism.words").write(words.tobytes())
+    passes = {p.name: p for p in renderer.active}
+    passes["pullpush"].execute(frame, resources)
+    raw = renderer.read_slot("ism.raw", flip=False)[..., 0]
+    filled = renderer.read_slot("ism.filled", flip=False)[..., 0]
+    np.testing.assert_array_equal(raw >= 0, ~np.isnan(depth))
+    assert filled[10, 20] == pytest.approx(0.25, abs=1e-7)
+    neighbours = depth[15:18, tile + 15:tile + 18]
+    assert filled[16, tile + 16] == pytest.approx(np.nanmean(neighbours), abs=2e-3)
+    assert np.all(filled[tile:, :tile] == -1), "an empty tile must stay empty: no bleeding between tiles"
+    np.testing.assert_allclose(filled[tile:, tile:], 0.6, rtol=1e-6)
+    valid = ~np.isnan(depth)
+    np.testing.assert_array_equal(filled[valid], depth[valid])  # valid texels are kept as they were
+
+
+def test_zero_intensity_gives_zero_light(renderer):
+    for view in ("final", "direct", "indirect"):
+        result = renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": 16, "view": view,
+                                                "light": {"intensity": [0, 0, 0]}}))
+        assert np.all(result.linear == 0.0), view
+
+
+def test_direct_light_on_a_plane_matches_the_formula(renderer):
+    albedo, intensity, height, cutoff, beam = (0.6, 0.4, 0.2), (3.0, 2.0, 1.0), 1.0, 50.0, 30.0
+    renderer.add_scene("plane_direct", plane_scene(albedo=albedo, light_height=height, cutoff=cutoff, beam=beam,
+                                                   intensity=intensity))
+    result = render_plane(renderer, "plane_direct", view="direct", width=96, height=96)
+    position = renderer.read_slot("gbuffer.position")
+    mask = position[..., 3] > 0
+    x = position[..., :3].astype(np.float64)
+    to_light = np.array([0.0, height, 0.0]) - x
+    r2 = np.sum(to_light**2, axis=-1)
+    cos_surface = to_light[..., 1] / np.sqrt(r2)
+    # The axis points down (0, -1, 0); the direction from the light to x is -to_light / r.
+    theta = np.arccos(np.clip(to_light[..., 1] / np.sqrt(r2), -1, 1))
+    c, b = math.radians(cutoff), math.radians(beam)
+    falloff = np.clip((c - theta) / (c - b), 0.0, 1.0)
+    expected = np.array(albedo) / math.pi * np.array(intensity) * (falloff * cos_surface / r2)[..., None]
+    actual = result.linear
+    assert mask.mean() > 0.9
+    np.testing.assert_allclose(actual[mask], expected[mask], rtol=2e-3, atol=1e-6)
+    assert actual[mask].max() > 0.1
+
+
+def test_indirect_without_visibility_matches_numpy_over_the_same_vpls(renderer):
+    request = parse_request({"width": 48, "height": 48, "vpl_count": 64, "interleave": 1, "visibility": "none",
+                             "view": "indirect"})
+    result = renderer.render(request)
+    frame = renderer.last_frame
+    vpls = renderer.read_vpls()
+    position = renderer.read_slot("gbuffer.position").astype(np.float64)
+    normal = renderer.read_slot("gbuffer.normal")[..., :3].astype(np.float64)
+    albedo = renderer.read_slot("gbuffer.albedo")[..., :3].astype(np.float64)
+    mask = position[..., 3] > 0
+    x, n = position[mask][:, :3], normal[mask]
+    keep = vpls["valid"]
+    xi, ni, phi = (vpls[k][keep].astype(np.float64) for k in ("position", "normal", "flux"))
+    d = x[:, None, :] - xi[None, :, :]  # (P, N, 3)
+    r2 = np.sum(d**2, axis=-1)
+    w = d / np.sqrt(r2)[..., None]
+    cos_light = np.clip(np.einsum("pnc,nc->pn", w, ni), 0, None)
+    cos_receiver = np.clip(-np.einsum("pnc,pc->pn", w, n), 0, None)
+    geometry = cos_light * cos_receiver / np.maximum(r2, frame.r_min**2) / math.pi
+    expected = albedo[mask] / math.pi * (geometry @ phi)
+    actual = result.linear[mask]
+    assert expected.max() > 1e-3
+    np.testing.assert_allclose(actual, expected, rtol=1e-3, atol=1e-7)
+
+
+def test_interleaving_and_blur_keep_the_indirect_energy(renderer):
+    base = {"width": 96, "height": 96, "vpl_count": 256, "visibility": "none", "view": "indirect"}
+    full = renderer.render(parse_request({**base, "interleave": 1})).linear
+    interleaved = renderer.render(parse_request({**base, "interleave": 4})).linear
+    assert interleaved.mean() == pytest.approx(full.mean(), rel=0.03)
+    assert np.abs(interleaved - full).mean() < 0.15 * full.mean()

@@ -1,0 +1,93 @@
+"""The render request format: defaults, validation messages that name the field, overrides."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from renderer.request import FIELDS, RenderRequest, RequestError, load_request, parse_request
+from renderer.scene import build_cornell_box
+
+
+def test_defaults_match_the_documented_table():
+    request = RenderRequest()
+    for name, spec in FIELDS.items():
+        assert getattr(request, name) == spec.default, name
+
+
+def test_empty_request_renders_the_cornell_box_with_its_own_camera_and_light():
+    request = parse_request({})
+    scene = build_cornell_box()
+    assert request.scene == "cornell_box"
+    assert request.resolve_camera(scene.default_camera) == scene.default_camera
+    assert request.resolve_light(scene.default_light) == scene.default_light
+
+
+def test_partial_camera_and_light_override_field_by_field():
+    request = parse_request({"camera": {"fov_y": 20}, "light": {"intensity": [0, 1, 2]}})
+    scene = build_cornell_box()
+    camera = request.resolve_camera(scene.default_camera)
+    assert camera.fov_y == 20.0 and camera.position == scene.default_camera.position
+    light = request.resolve_light(scene.default_light)
+    assert light.intensity == (0.0, 1.0, 2.0) and light.cutoff_deg == scene.default_light.cutoff_deg
+
+
+@pytest.mark.parametrize(
+    ("data", "field", "words"),
+    [
+        ({"widht": 5}, "widht", "unknown field"),
+        ({"camera": {"fov": 40}}, "camera.fov", "unknown field"),
+        ({"width": 8}, "width", ">= 16"),
+        ({"width": 12.5}, "width", "integer"),
+        ({"width": "512"}, "width", "integer"),
+        ({"vpl_count": 5000}, "vpl_count", "<= 4096"),
+        ({"point_count": 10}, "point_count", ">= 1000"),
+        ({"ism_size": 48}, "ism_size", "power of two"),
+        ({"view": "albedo"}, "view", "must be one of"),
+        ({"light": {"cutoff_deg": 95}}, "light.cutoff_deg", "<= 89"),
+        ({"light": {"intensity": [1, 2]}}, "light.intensity", "3 numbers"),
+        ({"light": {"intensity": [1, -2, 3]}}, "light.intensity[1]", ">= 0"),
+        ({"light": {"type": "area"}}, "light.type", "must be one of"),
+        ({"camera": {"position": [0, float("nan"), 0]}}, "camera.position[1]", "finite"),
+        ({"points_per_ism": 5000, "point_count": 2000}, "points_per_ism", "<= point_count"),
+        ({"vpl_count": 4096, "rsm_size": 32}, "vpl_count", "rsm_size"),
+        ({"camera": "front"}, "camera", "object"),
+    ],
+)
+def test_bad_fields_are_named_in_the_error(data, field, words):
+    with pytest.raises(RequestError) as info:
+        parse_request(data)
+    assert info.value.field == field
+    assert words in str(info.value)
+
+
+def test_frame_errors_name_the_field():
+    scene = build_cornell_box()
+    with pytest.raises(RequestError, match="light.beam_deg"):
+        parse_request({"light": {"beam_deg": 70, "cutoff_deg": 60}}).resolve_light(scene.default_light)
+    with pytest.raises(RequestError, match="camera.target"):
+        parse_request({"camera": {"position": [1, 1, 1], "target": [1, 1, 1]}}).resolve_camera(scene.default_camera)
+    with pytest.raises(RequestError, match="camera.up"):
+        parse_request({"camera": {"position": [0, 0, 0], "target": [0, 1, 0], "up": [0, 2, 0]}}).resolve_camera(
+            scene.default_camera
+        )
+
+
+def test_overrides_are_validated_and_round_trip(tmp_path):
+    path = tmp_path / "request.json"
+    path.write_text(json.dumps({"width": 64, "height": 32, "light": {"intensity": [1, 1, 1]}}))
+    request = load_request(path)
+    assert request.base_dir == str(tmp_path)
+    changed = request.with_overrides(vpl_count=16, view="direct")
+    assert (changed.width, changed.vpl_count, changed.view) == (64, 16, "direct")
+    assert dict(changed.light)["intensity"] == (1.0, 1.0, 1.0)
+    with pytest.raises(RequestError, match="vpl_count"):
+        request.with_overrides(vpl_count=0)
+    assert parse_request(changed.to_dict()) == changed
+
+
+def test_requests_are_frozen():
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        parse_request({}).width = 3  # type: ignore[misc]
