@@ -163,12 +163,13 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu) -> Frame:
         light_pos, light_pos + axis, any_up(axis)
     )
     diagonal = scene.diagonal
-    interleave = min(request.interleave, math.isqrt(request.vpl_count))
+    # k x k groups need at least k^2 VPLs; k stays a power of two (shifts, not divisions, in the shaders).
+    interleave = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     return Frame(
         request=request, scene_gpu=scene_gpu, camera=camera, light=light, eye=eye,
         view_projection=view_projection, light_view_projection=light_view_projection, light_axis=axis,
         light_tan_half_fov=math.tan(math.radians(light.cutoff_deg)),
         r_min=request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal,
         ism_bias=request.ism_bias if request.ism_bias is not None else ISM_BIAS_FRACTION * diagonal,
-        interleave=max(interleave, 1),
+        interleave=interleave,
     )

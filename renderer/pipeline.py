@@ -69,6 +69,8 @@ class Layout:
     def size_of(self, size_class: str) -> tuple[int, int]:
         sizes = {
             "screen": (self.width, self.height),
+            # room for k x k deinterleaved sub-images of ceil(size / k) pixels, any k <= 8
+            "screen_interleaved": (self.width + 7, self.height + 7),
             "shadow": (self.shadow_map_size, self.shadow_map_size),
             "rsm": (self.rsm_size, self.rsm_size),
             "atlas": self.atlas_size,
@@ -229,7 +231,3 @@ class PassTimer:
         if self.mode == "query":
             return PassTimings({name: _elapsed_ms(self.queries[name]) for name in ran})
         return PassTimings({name: self._cpu[name] for name in ran})
-
-    def release(self) -> None:
-        for query in self.queries.values():
-            query.release()

@@ -72,7 +72,8 @@ class Renderer:
         self.resources = Resources()
         self.layout: Layout | None = None
         self.active: list[RenderPass] = []
-        self.timer: PassTimer | None = None
+        # One query per pass for the renderer's lifetime (moderngl queries cannot be released).
+        self.timer = PassTimer(self.ctx, [p.name for p in self.passes] + ["readback"], timing)
         self._scenes: OrderedDict[tuple[str, str | None], SceneGpu] = OrderedDict()
         self._custom_scenes: dict[str, Scene] = {}
         self.last_frame: Frame | None = None
@@ -128,7 +129,6 @@ class Renderer:
                 self.resources[slot.name] = allocate_slot(self.ctx, slot, layout)
         for render_pass in self.active:
             render_pass.setup(self.gpu, layout, self.resources)
-        self.timer = PassTimer(self.ctx, [p.name for p in self.active] + ["readback"], self.timing)
         self.layout = layout
         check_gl_error(self.ctx, "allocating the pipeline")
 
@@ -137,8 +137,6 @@ class Renderer:
         for render_pass in self.active:
             render_pass.release()
             self.resources.release([slot.name for slot in render_pass.outputs])
-        if self.timer is not None:
-            self.timer.release()
         self.active = []
         self.layout = None
 
@@ -151,7 +149,6 @@ class Renderer:
         scene_gpu = self.scene_gpu(request)
         frame = build_frame(request, scene_gpu)
         self._configure(layout_of(request))
-        assert self.timer is not None
         ran = []
         for render_pass in self.active:
             if render_pass.wanted(frame):

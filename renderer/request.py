@@ -96,7 +96,10 @@ FIELDS: dict[str, Spec] = {
     "seed": Spec("int", 0, "seed of the point cloud and of the static VPL pattern", 0, 2**31 - 1),
     "exposure": Spec("float", 0.0, "exposure in stops (PNG only; .npy is unexposed)", -20.0, 20.0),
     "tone_map": Spec("str", "aces", "display tone map (PNG only)", choices=TONE_MAPS),
-    "interleave": Spec("int", 4, "interleaved sampling: k x k VPL groups, 1 = every VPL per pixel", 1, 8),
+    "interleave": Spec(
+        "int", 4, "interleaved sampling: k x k VPL groups (power of two), 1 = every VPL per pixel", 1, 8,
+        power_of_two=True,
+    ),
     "visibility": Spec("str", "ism", "indirect visibility: ISM lookups or none", choices=VISIBILITY_MODES),
     "vpl_sampling": Spec(
         "str", "stratified", "VPL placement inside each RSM stratum: uniform or by flux",

@@ -8,7 +8,7 @@ in vec3 vNormal;
 in vec2 vUV;
 
 layout(location = 0) out vec4 outPosition;  // xyz metres, w = 1 where geometry is
-layout(location = 1) out vec4 outNormal;    // xyz unit normal facing the camera
+layout(location = 1) out vec4 outNormal;    // xyz unit normal facing the camera, w distance to the eye
 layout(location = 2) out vec4 outAlbedo;    // rgb linear albedo
 layout(location = 3) out vec4 outDepth;     // r: distance to the eye, metres
 
@@ -16,7 +16,7 @@ void main() {
     vec4 albedo = surfaceAlbedo(vUV);
     if (albedo.a < 0.5) discard;
     outPosition = vec4(vPosition, 1.0);
-    outNormal = vec4(faceToward(vNormal, vPosition, uEyePosition), 0.0);
+    outNormal = vec4(faceToward(vNormal, vPosition, uEyePosition), distance(vPosition, uEyePosition));
     outAlbedo = vec4(albedo.rgb, 1.0);
     outDepth = vec4(distance(vPosition, uEyePosition), 0.0, 0.0, 1.0);
 }

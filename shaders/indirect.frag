@@ -2,6 +2,9 @@
 //   E_i = Phi_i / pi * max(0, n_i . w) * max(0, n . -w) / max(r^2, r_min^2),  w = (x - x_i) / r.
 // Interleaved sampling: pixel (x, y) sums only the VPLs of group (x mod k) + k (y mod k), scaled by
 // vpl_count / group size; the blur pass then averages each k x k window, which holds every group once.
+// The output is deinterleaved (Segovia et al. 2006): group (gx, gy) owns the sub-image at
+// (gx, gy) * subSize, drawn in its own draw call with the group as a uniform, so every shader lane
+// walks the same VPLs (coherent loads) and pixel (x, y) lands at (x mod k, y mod k) * subSize + (x, y) / k.
 #include "common.glsl"
 #include "ism.glsl"
 
@@ -11,6 +14,8 @@ uniform sampler2D gbufferPosition;
 uniform sampler2D gbufferNormal;
 uniform int uVplCount;
 uniform int uInterleave;
+uniform ivec2 uGroup;    // (gx, gy) of this draw
+uniform ivec2 uSubSize;  // ceil(screen / k)
 uniform float uRMin2;  // r_min^2, m^2
 
 #if VISIBILITY
@@ -38,7 +43,12 @@ float ismVisibility(int vpl, Vpl light, vec3 x, float cosReceiver, ivec2 pixel) 
 out vec4 outIrradiance;
 
 void main() {
-    ivec2 pixel = ivec2(gl_FragCoord.xy);
+    int k = uInterleave;
+    ivec2 pixel = (ivec2(gl_FragCoord.xy) - uGroup * uSubSize) * k + uGroup;
+    if (any(greaterThanEqual(pixel, textureSize(gbufferPosition, 0)))) {
+        outIrradiance = vec4(0.0);
+        return;
+    }
     vec4 position = texelFetch(gbufferPosition, pixel, 0);
     if (position.w == 0.0) {
         outIrradiance = vec4(0.0);
@@ -46,9 +56,8 @@ void main() {
     }
     vec3 x = position.xyz;
     vec3 n = texelFetch(gbufferNormal, pixel, 0).xyz;
-    int k = uInterleave;
     int stride = k * k;
-    int group = (pixel.x % k) + k * (pixel.y % k);
+    int group = uGroup.x + k * uGroup.y;
     int groupSize = (uVplCount - group + stride - 1) / stride;
 
     vec3 irradiance = vec3(0.0);

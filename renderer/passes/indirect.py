@@ -15,11 +15,17 @@ from renderer.passes._fullscreen import draw_fullscreen, fullscreen_vao, output_
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 
 
+def sub_image_size(layout: Layout, interleave: int) -> tuple[int, int]:
+    """Size of one VPL group's deinterleaved sub-image: the screen divided by k, rounded up."""
+    return -(-layout.width // interleave), -(-layout.height // interleave)
+
+
 class IndirectPass(RenderPass):
     name = "indirect"
     inputs = ("gbuffer.position", "gbuffer.normal", "vpl.lights", "ism.filled")
     outputs = (
-        Slot("indirect.interleaved", "rgba32f", "screen", "irradiance from the pixel's VPL group, W/m^2"),
+        Slot("indirect.interleaved", "rgba32f", "screen_interleaved",
+             "irradiance from each pixel's VPL group (W/m^2), deinterleaved into k x k sub-images"),
     )
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
@@ -42,12 +48,21 @@ class IndirectPass(RenderPass):
         bind_textures(self.program, textures)
         resources.buffer("vpl.lights").bind_to_storage_buffer(0)
         layout = self.layout
+        k = frame.interleave
+        sub_size = sub_image_size(layout, k)
         set_uniforms(
-            self.program, uVplCount=layout.vpl_count, uInterleave=frame.interleave, uRMin2=frame.r_min**2,
+            self.program, uVplCount=layout.vpl_count, uInterleave=k, uRMin2=frame.r_min**2,
             uTileSize=layout.ism_size, uTilesPerRow=layout.tiles_per_row, uDepthScale=frame.depth_scale,
             uDepthBias=frame.ism_bias * frame.depth_scale, uJitter=frame.request.visibility_jitter,
+            uSubSize=sub_size,
         )
-        draw_fullscreen(self.vao)
+        # One draw per VPL group, each into its own sub-image.
+        for gy in range(k):
+            for gx in range(k):
+                self.framebuffer.viewport = (gx * sub_size[0], gy * sub_size[1], *sub_size)
+                set_uniforms(self.program, uGroup=(gx, gy))
+                draw_fullscreen(self.vao)
+        self.framebuffer.viewport = (0, 0, *self.framebuffer.size)
 
     def release(self) -> None:
         self.framebuffer.release()

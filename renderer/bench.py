@@ -1,0 +1,201 @@
+"""Benchmark: the thesis' tables at 800x800, ms per frame against VPL count and against point count.
+
+    python -m renderer.bench                      # both sweeps, Cornell box and Sibenik (when present)
+    python -m renderer.bench --scene cornell_box --vpls 1024 --points 100000   # one row
+    python -m renderer.bench --json rows.json --out bench-out
+
+Every row renders `--warmup` frames, then `--frames` timed frames; `frame_ms` is the median wall time
+of a render call (all passes and the readback of the display image), `passes` the median per-pass
+times from GL timer queries. Writes a markdown table and a PNG plot beside the thesis' numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from renderer.request import RequestError, parse_request
+from renderer.scene import SHARED_SCENES_DIR
+
+VPL_SWEEP = (16, 32, 64, 128, 256, 512, 1024, 2048, 4096)
+POINT_SWEEP = (1_000, 10_000, 50_000, 100_000, 200_000)
+SWEEP_POINT_VPLS = 128
+DEFAULT_POINTS = 100_000
+
+# Thesis, GeForce 9800 GT, 800x800, ISM 256^2, 100k points (ms per frame).
+THESIS_VPLS = {
+    "cornell_box": {16: 34.68, 32: 51.99, 64: 103.45, 128: 137.61},
+    "sibenik": {16: 42.31, 32: 92.56, 64: 106.38, 128: 149.25},
+}
+THESIS_POINTS = {
+    "cornell_box": {1_000: 96.15, 10_000: 116.28, 50_000: 128.21, 100_000: 134.53, 200_000: 198.68},
+    "sibenik": {1_000: 121.95, 10_000: 128.76, 50_000: 104.53, 100_000: 113.21, 200_000: 136.99},
+}
+SCENE_FILES = {"sibenik": "sibenik/sibenik.obj", "sponza": "sponza/sponza.glb"}
+
+
+@dataclass(frozen=True)
+class Row:
+    sweep: str
+    scene: str
+    vpl_count: int
+    point_count: int
+
+
+def scene_argument(name: str) -> str | None:
+    """A bench scene name as a request's scene (None when its file is absent)."""
+    if name not in SCENE_FILES:
+        return name
+    path = SHARED_SCENES_DIR / SCENE_FILES[name]
+    return str(path) if path.is_file() else None
+
+
+def plan_rows(args: argparse.Namespace) -> list[Row]:
+    scenes = args.scene or ["cornell_box", "sibenik"]
+    if args.vpls or args.points:
+        vpls = args.vpls or [SWEEP_POINT_VPLS]
+        points = args.points or [DEFAULT_POINTS]
+        return [Row("single", s, v, p) for s in scenes for v in vpls for p in points]
+    rows = [Row("vpls", s, v, DEFAULT_POINTS) for s in scenes for v in VPL_SWEEP]
+    rows += [Row("points", s, SWEEP_POINT_VPLS, p) for s in scenes for p in POINT_SWEEP]
+    return rows
+
+
+def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any] | None:
+    scene = scene_argument(row.scene)
+    if scene is None:
+        print(f"skipping {row.scene}: {SCENE_FILES[row.scene]} not found under {SHARED_SCENES_DIR}", file=sys.stderr)
+        return None
+    fields: dict[str, Any] = {"scene": scene, "width": args.width, "height": args.height,
+                              "vpl_count": row.vpl_count, "point_count": row.point_count,
+                              "ism_size": args.ism_size, "interleave": args.interleave}
+    if args.points_per_ism is not None:
+        fields["points_per_ism"] = min(args.points_per_ism, row.point_count)
+    request = parse_request(fields)
+    for _ in range(args.warmup):
+        renderer.render(request, read_linear=False)
+    walls, per_pass = [], []
+    for _ in range(args.frames):
+        result = renderer.render(request, read_linear=False)
+        walls.append(result.frame_ms)
+        per_pass.append(result.timings.passes)
+    passes = {name: round(statistics.median(f[name] for f in per_pass), 3) for name in per_pass[0]}
+    return {
+        "sweep": row.sweep, "scene": row.scene, "width": request.width, "height": request.height,
+        "vpl_count": row.vpl_count, "point_count": row.point_count,
+        "points_per_ism": request.resolved_points_per_ism, "ism_size": request.ism_size,
+        "interleave": renderer.last_frame.interleave, "frame_ms": round(statistics.median(walls), 3),
+        "passes": passes,
+    }
+
+
+def markdown_table(rows: list[dict[str, Any]], device: str) -> str:
+    pass_names = list(rows[0]["passes"]) if rows else []
+    lines = [f"Device: {device}; host: {platform.machine()}, {platform.system()}", ""]
+    head = ["scene", "VPLs", "points", "per ISM", "ISM", "k", "frame ms", "thesis ms", *pass_names]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        thesis_table = THESIS_VPLS if r["sweep"] == "vpls" else THESIS_POINTS
+        key = r["vpl_count"] if r["sweep"] == "vpls" else r["point_count"]
+        thesis = thesis_table.get(r["scene"], {}).get(key) if r["sweep"] != "single" else None
+        cells = [r["scene"], r["vpl_count"], r["point_count"], r["points_per_ism"], r["ism_size"], r["interleave"],
+                 f"{r['frame_ms']:.1f}", f"{thesis:.1f}" if thesis else "", *(f"{r['passes'][p]:.1f}" for p in pass_names)]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def plot(rows: list[dict[str, Any]], path: Path, device: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for axis, sweep, key, thesis, label in (
+        (axes[0], "vpls", "vpl_count", THESIS_VPLS, "VPLs"),
+        (axes[1], "points", "point_count", THESIS_POINTS, "points (128 VPLs)"),
+    ):
+        for scene, marker in (("cornell_box", "o"), ("sibenik", "s")):
+            mine = [r for r in rows if r["sweep"] == sweep and r["scene"] == scene]
+            if mine:
+                axis.scatter([r[key] for r in mine], [r["frame_ms"] for r in mine], marker=marker,
+                             label=f"{scene}, this renderer")
+            axis.scatter(list(thesis[scene]), list(thesis[scene].values()), marker=marker, facecolors="none",
+                         edgecolors="grey", label=f"{scene}, thesis (9800 GT)")
+        axis.set_xscale("log", base=2 if sweep == "vpls" else 10)
+        axis.set_xlabel(label)
+        axis.set_ylabel("ms per frame (800x800)")
+        axis.grid(True, alpha=0.3)
+        axis.legend(fontsize=8)
+    figure.suptitle(f"ISM global illumination, {device}", fontsize=10)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m renderer.bench", description=__doc__.split("\n")[0])
+    parser.add_argument("--scene", action="append", choices=["cornell_box", "sibenik", "sponza"],
+                        help="scene(s) to run (default: cornell_box and sibenik)")
+    parser.add_argument("--vpls", type=int, action="append", help="VPL count(s) for single rows")
+    parser.add_argument("--points", type=int, action="append", help="point count(s) for single rows")
+    parser.add_argument("--width", type=int, default=800)
+    parser.add_argument("--height", type=int, default=800)
+    parser.add_argument("--ism-size", type=int, default=64)
+    parser.add_argument("--points-per-ism", type=int, help="default: the renderer's (min(points, 2048))")
+    parser.add_argument("--interleave", type=int, default=4)
+    parser.add_argument("--frames", type=int, default=5, help="timed frames per row (median)")
+    parser.add_argument("--warmup", type=int, default=2, help="untimed frames per row")
+    parser.add_argument("--json", type=Path, help="write the rows as JSON here")
+    parser.add_argument("--out", type=Path, default=Path("bench-out"), help="folder for the table and plot")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.frames < 1 or args.warmup < 0:
+        print("error: --frames must be >= 1 and --warmup >= 0", file=sys.stderr)
+        return 2
+    from tqdm import tqdm
+
+    from renderer.renderer import Renderer
+
+    renderer = Renderer(timing="query")
+    device = renderer.device["renderer"]
+    rows: list[dict[str, Any]] = []
+    progress = tqdm(plan_rows(args), unit="row", file=sys.stderr)
+    for row in progress:
+        progress.set_description(f"{row.scene} {row.vpl_count} VPLs {row.point_count} pts")
+        try:
+            measured = measure(renderer, row, args)
+        except RequestError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        if measured is not None:
+            rows.append(measured)
+            progress.write(f"{row.scene:<12} {row.vpl_count:>5} VPLs {row.point_count:>7} points: "
+                           f"{measured['frame_ms']:8.1f} ms  " +
+                           " ".join(f"{k} {v:.1f}" for k, v in measured["passes"].items()))
+    if not rows:
+        print("no rows measured", file=sys.stderr)
+        return 1
+    args.out.mkdir(parents=True, exist_ok=True)
+    table = markdown_table(rows, device)
+    (args.out / "bench.md").write_text(table + "\n")
+    print(table)
+    if any(r["sweep"] != "single" for r in rows):
+        plot(rows, args.out / "bench.png", device)
+        print(f"\nplot: {args.out / 'bench.png'}", file=sys.stderr)
+    if args.json:
+        args.json.write_text(json.dumps({"device": device, "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
