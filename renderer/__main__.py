@@ -8,7 +8,6 @@ The per-pass time breakdown goes to stderr.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 

@@ -105,7 +105,8 @@ def markdown_table(rows: list[dict[str, Any]], device: str) -> str:
         key = r["vpl_count"] if r["sweep"] == "vpls" else r["point_count"]
         thesis = thesis_table.get(r["scene"], {}).get(key) if r["sweep"] != "single" else None
         cells = [r["scene"], r["vpl_count"], r["point_count"], r["points_per_ism"], r["ism_size"], r["interleave"],
-                 f"{r['frame_ms']:.1f}", f"{thesis:.1f}" if thesis else "", *(f"{r['passes'][p]:.1f}" for p in pass_names)]
+                 f"{r['frame_ms']:.1f}", f"{thesis:.1f}" if thesis else "",
+                 *(f"{r['passes'][p]:.1f}" for p in pass_names)]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines)
 

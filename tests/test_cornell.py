@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import save_diff
+
 from renderer.request import parse_request
 
 REFERENCE = Path(__file__).parent / "references" / "cornell_final_96.npy"

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import plane_scene
+
 from renderer.request import parse_request
 
 

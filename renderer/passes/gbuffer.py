@@ -18,7 +18,7 @@ class GBufferPass(RenderPass):
     inputs = ("scene.vertices",)
     outputs = (
         Slot("gbuffer.position", "rgba32f", "screen", "world position (m), w = 1 where geometry is"),
-        Slot("gbuffer.normal", "rgba32f", "screen", "unit normal turned toward the camera, w distance from the eye (m)"),
+        Slot("gbuffer.normal", "rgba32f", "screen", "unit normal toward the camera, w distance from the eye (m)"),
         Slot("gbuffer.albedo", "rgba32f", "screen", "linear Lambertian albedo"),
         Slot("gbuffer.depth", "r32f", "screen", "distance from the eye (m)"),
     )

@@ -63,10 +63,11 @@ class PresentPass(RenderPass):
         # RSM flux shown relative to a texel on the axis seen head-on: rho f cos^3 in [0, 1].
         texel_angle = 2.0 * frame.light_tan_half_fov / request.rsm_size
         axis_flux = max(max(light.intensity), 1e-30) * texel_angle**2
+        eye_range = scene.diagonal + math.dist(frame.eye, scene.bounds.mean(0))
         set_uniforms(
             self.program, uMode=mode, uExposure=2.0**request.exposure, uToneMap=TONE_MAP_CODES[request.tone_map],
             uBoundsMin=scene.bounds[0], uBoundsSize=scene.bounds[1] - scene.bounds[0],
-            uScale=1.0 / axis_flux if mode == 6 else 1.0 / (scene.diagonal + math.dist(frame.eye, scene.bounds.mean(0))),
+            uScale=1.0 / axis_flux if mode == 6 else 1.0 / eye_range,
         )
         draw_fullscreen(self.vao)
 

@@ -12,7 +12,6 @@ from renderer.frame import Frame, bind_textures, set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 
 
-
 def threads_per_vpl(texels_per_stratum: int) -> int:
     """Work-group size: about 32 texels a thread, 4 to 64 threads (measured best on llvmpipe)."""
     wanted = -(-texels_per_stratum // 32)

@@ -1,0 +1,139 @@
+"""The CLI end to end, scene loading (built-in and the shared real scenes), the point cloud, and the
+pipeline's edge checks and shader error messages."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import requires_shared_scene
+from PIL import Image
+
+from renderer.passes import build_passes
+from renderer.pipeline import PipelineError, RenderPass, Slot, check_edges
+from renderer.points import sample_point_cloud
+from renderer.request import parse_request
+from renderer.scene import build_cornell_box, load_scene_file
+from renderer.shaders import ShaderError, ShaderLibrary
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "renderer", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+def test_cli_renders_png_and_linear_npy(tmp_path):
+    request = tmp_path / "request.json"
+    request.write_text(json.dumps({"width": 64, "height": 48, "vpl_count": 32, "point_count": 5000}))
+    png, npy = tmp_path / "out.png", tmp_path / "out.npy"
+    done = run_cli("render", str(request), "-o", str(png))
+    assert done.returncode == 0, done.stderr
+    assert "indirect" in done.stderr and "ms" in done.stderr  # the per-pass breakdown
+    image = Image.open(png)
+    assert image.size == (64, 48) and image.mode == "RGB"
+    done = run_cli("render", str(request), "-o", str(npy), "--view", "direct", "--size", "40")
+    assert done.returncode == 0, done.stderr
+    radiance = np.load(npy)
+    assert radiance.shape == (40, 40, 3) and radiance.dtype == np.float32
+    # Row 0 is the top: the spot points down, so the floor (bottom rows) is lit and the ceiling is not.
+    assert radiance[-8:].mean() > 10 * radiance[:4].mean()
+
+
+def test_cli_reports_bad_input_with_the_field_and_exit_code_2(tmp_path):
+    done = run_cli("render", "-o", str(tmp_path / "x.png"), "--vpls", "5000")
+    assert done.returncode == 2 and "vpl_count" in done.stderr
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"width": 64, "colour": 1}')
+    done = run_cli("render", str(bad), "-o", str(tmp_path / "x.png"))
+    assert done.returncode == 2 and "colour: unknown field" in done.stderr
+    done = run_cli("render", "-o", str(tmp_path / "x.jpg"))
+    assert done.returncode == 2 and ".png or .npy" in done.stderr
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_cornell_box_geometry_is_the_measured_box():
+    scene = build_cornell_box()
+    np.testing.assert_allclose(scene.bounds, [[0, 0, 0], [0.556, 0.5488, 0.5592]], atol=1e-6)
+    assert scene.triangle_count == 30
+    # Walls face into the box: the floor's normals point up, the red wall's toward -x.
+    floor = np.all(np.abs(scene.positions[..., 1]) < 1e-9, axis=1)
+    assert floor.sum() == 2 and np.all(scene.normals[floor][..., 1] > 0.99)
+    red = scene.material_ids == 1
+    assert np.all(scene.normals[red][..., 0] < -0.99)
+
+
+def test_point_cloud_is_area_weighted_with_triangle_ids_and_barycentrics():
+    scene = build_cornell_box()
+    points = sample_point_cloud(scene, 200_000, seed=3)
+    corners = scene.positions[points.triangle_ids].astype(np.float64)
+    rebuilt = np.einsum("mk,mkc->mc", points.barycentrics.astype(np.float64), corners)
+    np.testing.assert_allclose(rebuilt, points.positions, atol=1e-5)
+    assert np.all(points.barycentrics >= 0) and np.allclose(points.barycentrics.sum(axis=1), 1, atol=1e-6)
+    share = np.bincount(points.triangle_ids, minlength=scene.triangle_count) / points.count
+    expected = scene.triangle_areas / scene.triangle_areas.sum()
+    np.testing.assert_allclose(share, expected, atol=4 * np.sqrt(expected.max() / points.count))
+    assert points.area_per_point == pytest.approx(scene.triangle_areas.sum() / points.count)
+    again = sample_point_cloud(scene, 200_000, seed=3)
+    np.testing.assert_array_equal(again.positions, points.positions)
+
+
+@pytest.mark.parametrize(("relative", "min_triangles", "textured"), [
+    ("cornell/CornellBox-Original.obj", 30, False),
+    ("sibenik/sibenik.obj", 70_000, True),
+    ("sponza/sponza.glb", 60_000, True),
+])
+def test_shared_scenes_load_and_render(renderer, relative, min_triangles, textured):
+    path = requires_shared_scene(relative)
+    scene = load_scene_file(path)
+    assert scene.triangle_count >= min_triangles
+    assert any(m.texture is not None for m in scene.materials) == textured
+    assert scene.credits
+    result = renderer.render(parse_request({"scene": str(path), "width": 64, "height": 64, "vpl_count": 64,
+                                            "point_count": 20_000}))
+    geometry = renderer.read_slot("gbuffer.position")[..., 3] > 0
+    assert geometry.mean() > 0.9, "the default camera must look at the scene"
+    direct = renderer.render(parse_request({"scene": str(path), "width": 64, "height": 64, "vpl_count": 64,
+                                            "point_count": 20_000, "view": "direct"})).linear
+    assert (direct.sum(axis=2) > 0).mean() > 0.05, "the default light must light part of the view"
+    assert result.linear.mean() > direct.mean(), "indirect light adds to the direct light"
+
+
+def test_exact_kd_is_read_from_the_mtl():
+    path = requires_shared_scene("cornell/CornellBox-Original.obj")
+    albedos = {m.name: m.albedo for m in load_scene_file(path).materials}
+    assert albedos["leftWall"] == (0.63, 0.065, 0.05)
+
+
+def test_pipeline_edges_are_checked_and_both_ends_named():
+    passes = build_passes()
+    check_edges(passes)
+
+    class Early(RenderPass):
+        name = "early"
+        inputs = ("vpl.lights",)
+        outputs = (Slot("early.out", "rgba8", "screen", ""),)
+
+    with pytest.raises(PipelineError, match="'early' reads slot 'vpl.lights'.*written later, by vpl"):
+        check_edges([Early(), *passes])
+
+    class Twice(RenderPass):
+        name = "twice"
+        outputs = (Slot("gbuffer.albedo", "rgba8", "screen", ""),)
+
+    with pytest.raises(PipelineError, match="'gbuffer.albedo' is written by both 'gbuffer' and 'twice'"):
+        check_edges([*passes, Twice()])
+
+
+def test_shader_errors_name_the_file_and_line(renderer, tmp_path):
+    (tmp_path / "lib.glsl").write_text("float helper() {\n    return 1.0;\n}\n")
+    (tmp_path / "broken.comp").write_text(
+        'layout(local_size_x = 1) in;\n#include "lib.glsl"\nvoid main() {\n    float x = undefined_name;\n}\n'
+    )
+    library = ShaderLibrary(renderer.ctx, tmp_path)
+    with pytest.raises(ShaderError, match=r"broken\.comp:4"):
+        library.compute("broken.comp")
+    with pytest.raises(ShaderError, match="shader file not found"):
+        library.compute("missing.comp")
