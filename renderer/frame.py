@@ -54,7 +54,11 @@ class SceneGpu:
         vertices = np.concatenate([scene.positions, scene.normals, scene.uvs], axis=2).reshape(-1, 8)
         self.vertex_buffer = ctx.buffer(np.ascontiguousarray(vertices, dtype=np.float32).tobytes())
         self.ranges = scene.material_ranges()
+        # Anisotropic filtering is nearly free on a GPU but doubled the G-buffer and shadow passes of
+        # the Sibenik cathedral on llvmpipe (138 -> 62 ms at 800x800).
+        self.anisotropy = 1.0 if "llvmpipe" in str(ctx.info["GL_RENDERER"]) else 8.0
         self.textures = [self._upload_texture(m.texture) for m in scene.materials]
+        self.cutout = [m.texture is not None and int(m.texture[..., 3].min()) < 128 for m in scene.materials]
         self._vaos: dict[int, moderngl.VertexArray] = {}
         self.points: PointCloud | None = None
         self.points_seed: int | None = None
@@ -68,7 +72,7 @@ class SceneGpu:
         texture = self.ctx.texture((image.shape[1], image.shape[0]), 4, data.tobytes(), internal_format=SRGB8_ALPHA8)
         texture.build_mipmaps()
         texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-        texture.anisotropy = 8.0
+        texture.anisotropy = self.anisotropy
         return texture
 
     def vertex_array(self, program: moderngl.Program) -> moderngl.VertexArray:
@@ -84,7 +88,7 @@ class SceneGpu:
         vao = self.vertex_array(program)
         for material_index, first, count in self.ranges:
             material = self.scene.materials[material_index]
-            set_uniforms(program, uAlbedo=tuple(material.albedo))
+            set_uniforms(program, uAlbedo=tuple(material.albedo), uCutout=self.cutout[material_index])
             if "uAlbedoTexture" in program:
                 self.textures[material_index].use(15)
                 program["uAlbedoTexture"].value = 15

@@ -3,6 +3,7 @@
 in vec3 vPosition;
 in vec3 vNormal;
 in vec2 vUV;
+uniform bool uCutout;  // false for materials without cut-outs: no texture fetch at all
 void main() {
-    if (surfaceAlbedo(vUV).a < 0.5) discard;
+    if (uCutout && surfaceAlbedo(vUV).a < 0.5) discard;
 }
