@@ -56,6 +56,7 @@ class Layout:
     shadow_map_size: int
     visibility: str
     vpl_sampling: str
+    indirect_scale: int = 1
 
     @property
     def tiles_per_row(self) -> int:
@@ -66,11 +67,16 @@ class Layout:
         rows = -(-self.vpl_count // self.tiles_per_row)
         return self.tiles_per_row * self.ism_size, rows * self.ism_size
 
+    @property
+    def indirect_size(self) -> tuple[int, int]:
+        return -(-self.width // self.indirect_scale), -(-self.height // self.indirect_scale)
+
     def size_of(self, size_class: str) -> tuple[int, int]:
         sizes = {
             "screen": (self.width, self.height),
-            # room for k x k deinterleaved sub-images of ceil(size / k) pixels, any k <= 8
-            "screen_interleaved": (self.width + 7, self.height + 7),
+            # the indirect gather's resolution, and room for its k x k deinterleaved sub-images
+            "indirect": self.indirect_size,
+            "indirect_interleaved": (self.indirect_size[0] + 7, self.indirect_size[1] + 7),
             "shadow": (self.shadow_map_size, self.shadow_map_size),
             "rsm": (self.rsm_size, self.rsm_size),
             "atlas": self.atlas_size,

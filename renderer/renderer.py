@@ -51,7 +51,7 @@ def layout_of(request: RenderRequest) -> Layout:
         width=request.width, height=request.height, vpl_count=request.vpl_count, ism_size=request.ism_size,
         points_per_ism=request.resolved_points_per_ism, point_count=request.point_count,
         rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size, visibility=request.visibility,
-        vpl_sampling=request.vpl_sampling,
+        vpl_sampling=request.vpl_sampling, indirect_scale=request.indirect_scale,
     )
 
 

@@ -100,6 +100,9 @@ FIELDS: dict[str, Spec] = {
         "int", 4, "interleaved sampling: k x k VPL groups (power of two), 1 = every VPL per pixel", 1, 8,
         power_of_two=True,
     ),
+    "indirect_scale": Spec(
+        "int", 1, "indirect light gathered at 1/s of the resolution, upsampled edge-aware (1 or 2)", 1, 2,
+    ),
     "visibility": Spec("str", "ism", "indirect visibility: ISM lookups or none", choices=VISIBILITY_MODES),
     "vpl_sampling": Spec(
         "str", "stratified", "VPL placement inside each RSM stratum: uniform or by flux",
@@ -157,6 +160,7 @@ class RenderRequest:
     exposure: float = 0.0
     tone_map: str = "aces"
     interleave: int = 4
+    indirect_scale: int = 1
     visibility: str = "ism"
     vpl_sampling: str = "stratified"
     r_min: float | None = None

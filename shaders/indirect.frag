@@ -15,7 +15,9 @@ uniform sampler2D gbufferNormal;
 uniform int uVplCount;
 uniform int uInterleave;
 uniform ivec2 uGroup;    // (gx, gy) of this draw
-uniform ivec2 uSubSize;  // ceil(screen / k)
+uniform ivec2 uSubSize;  // ceil(indirect resolution / k)
+uniform int uScale;      // indirect_scale s: the gather runs at screen / s ...
+uniform ivec2 uSize;     // ... and its pixel p shades full-resolution pixel p * s + s / 2
 uniform float uRMin2;  // r_min^2, m^2
 
 #if VISIBILITY
@@ -44,11 +46,12 @@ out vec4 outIrradiance;
 
 void main() {
     int k = uInterleave;
-    ivec2 pixel = (ivec2(gl_FragCoord.xy) - uGroup * uSubSize) * k + uGroup;
-    if (any(greaterThanEqual(pixel, textureSize(gbufferPosition, 0)))) {
+    ivec2 lowPixel = (ivec2(gl_FragCoord.xy) - uGroup * uSubSize) * k + uGroup;
+    if (any(greaterThanEqual(lowPixel, uSize))) {
         outIrradiance = vec4(0.0);
         return;
     }
+    ivec2 pixel = min(lowPixel * uScale + uScale / 2, textureSize(gbufferPosition, 0) - 1);
     vec4 position = texelFetch(gbufferPosition, pixel, 0);
     if (position.w == 0.0) {
         outIrradiance = vec4(0.0);

@@ -1,8 +1,8 @@
-"""Geometry-aware blur (method step "interleaved sampling"): averages each k x k window, which holds
-every VPL group once, over neighbours of similar depth and normal.
+"""Geometry-aware blur (method step "interleaved sampling"): a separable k-tap box, horizontal then
+vertical, that holds every VPL group once, over neighbours of similar depth and normal.
 
-Reads ``indirect.interleaved`` and the G-buffer; writes ``indirect.irradiance`` (W/m^2). With k = 1 it
-passes the gathered irradiance through unchanged.
+Reads ``indirect.interleaved`` and ``gbuffer.normal``; writes ``indirect.irradiance`` (W/m^2) at the
+indirect resolution (screen / indirect_scale). With k = 1 it passes the gathered irradiance through.
 """
 
 from __future__ import annotations
@@ -21,29 +21,35 @@ NORMAL_TOLERANCE = 0.9  # minimum cosine between their normals
 class BlurPass(RenderPass):
     name = "blur"
     inputs = ("indirect.interleaved", "gbuffer.normal")
-    outputs = (Slot("indirect.irradiance", "rgba32f", "screen", "one-bounce irradiance E1, W/m^2"),)
+    outputs = (Slot("indirect.irradiance", "rgba32f", "indirect", "one-bounce irradiance E1, W/m^2"),)
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
-        self.program = gpu.shaders.program("fullscreen.vert", "blur.frag")
-        self.vao = fullscreen_vao(gpu.ctx, self.program)
-        self.framebuffer = output_framebuffer(gpu.ctx, resources, self.outputs)
+        self.programs = [gpu.shaders.program("fullscreen.vert", "blur.frag", {"BLUR_VERTICAL": v}) for v in (0, 1)]
+        self.vaos = [fullscreen_vao(gpu.ctx, program) for program in self.programs]
+        self.horizontal = gpu.ctx.texture(layout.size_of("indirect"), 4, dtype="f4")  # between the two passes
+        self.framebuffers = [gpu.ctx.framebuffer([self.horizontal]),
+                             output_framebuffer(gpu.ctx, resources, self.outputs)]
         self.layout = layout
 
     def execute(self, frame: Frame, resources: Resources) -> None:
-        self.framebuffer.use()
         self.ctx.disable(moderngl.DEPTH_TEST)
-        bind_textures(self.program, {
-            "indirectInterleaved": resources.texture("indirect.interleaved"),
-            "gbufferNormal": resources.texture("gbuffer.normal"),
-        })
-        set_uniforms(
-            self.program, uInterleave=frame.interleave, uInterleaveShift=frame.interleave.bit_length() - 1,
-            uSubSize=sub_image_size(self.layout, frame.interleave),
-            uDepthTolerance=DEPTH_TOLERANCE, uNormalTolerance=NORMAL_TOLERANCE,
-        )
-        draw_fullscreen(self.vao)
+        k = frame.interleave
+        sources = [resources.texture("indirect.interleaved"), self.horizontal]
+        for program, vao, framebuffer, source in zip(self.programs, self.vaos, self.framebuffers, sources,
+                                                     strict=True):
+            framebuffer.use()
+            bind_textures(program, {"blurSource": source, "gbufferNormal": resources.texture("gbuffer.normal")})
+            set_uniforms(
+                program, uInterleave=k, uInterleaveShift=k.bit_length() - 1,
+                uSubSize=sub_image_size(self.layout, k), uScale=self.layout.indirect_scale,
+                uSize=self.layout.size_of("indirect"), uDepthTolerance=DEPTH_TOLERANCE,
+                uNormalTolerance=NORMAL_TOLERANCE,
+            )
+            draw_fullscreen(vao)
 
     def release(self) -> None:
-        self.framebuffer.release()
-        self.vao.release()
+        for framebuffer, vao in zip(self.framebuffers, self.vaos, strict=True):
+            framebuffer.release()
+            vao.release()
+        self.horizontal.release()

@@ -16,15 +16,16 @@ from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 
 
 def sub_image_size(layout: Layout, interleave: int) -> tuple[int, int]:
-    """Size of one VPL group's deinterleaved sub-image: the screen divided by k, rounded up."""
-    return -(-layout.width // interleave), -(-layout.height // interleave)
+    """Size of one VPL group's deinterleaved sub-image: the indirect resolution over k, rounded up."""
+    width, height = layout.indirect_size
+    return -(-width // interleave), -(-height // interleave)
 
 
 class IndirectPass(RenderPass):
     name = "indirect"
     inputs = ("gbuffer.position", "gbuffer.normal", "vpl.lights", "ism.filled")
     outputs = (
-        Slot("indirect.interleaved", "rgba32f", "screen_interleaved",
+        Slot("indirect.interleaved", "rgba32f", "indirect_interleaved",
              "irradiance from each pixel's VPL group (W/m^2), deinterleaved into k x k sub-images"),
     )
 
@@ -54,7 +55,7 @@ class IndirectPass(RenderPass):
             self.program, uVplCount=layout.vpl_count, uInterleave=k, uRMin2=frame.r_min**2,
             uTileSize=layout.ism_size, uTilesPerRow=layout.tiles_per_row, uDepthScale=frame.depth_scale,
             uDepthBias=frame.ism_bias * frame.depth_scale, uJitter=frame.request.visibility_jitter,
-            uSubSize=sub_size,
+            uSubSize=sub_size, uScale=layout.indirect_scale, uSize=layout.indirect_size,
         )
         # One draw per VPL group, each into its own sub-image.
         for gy in range(k):

@@ -1,7 +1,9 @@
 """Pull-push hole filling (method step "pull-push") inside each ISM tile.
 
 Reads ``ism.words``; writes ``ism.raw`` (level-0 depths, holes = -1: the atlas before filling) and
-``ism.filled`` (after pull-push). The pyramid has log2(ism_size) coarser levels; every level keeps the
+``ism.filled`` (after pull-push). 2 log2(ism_size) dispatches, each invocation a 2x2 block. (One work
+group per tile with the pyramid in shared memory was tried: 2.5x slower on llvmpipe, whose barriers
+switch coroutines.) The pyramid has log2(ism_size) coarser levels; every level keeps the
 tile grid, so no depth crosses from one VPL's ISM into another's.
 """
 
@@ -12,7 +14,7 @@ import moderngl
 from renderer.frame import Frame, set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 
-LOCAL_SIZE = 16
+LOCAL_SIZE = 8
 
 
 def _groups(size: tuple[int, int]) -> tuple[int, int]:
@@ -32,9 +34,9 @@ class PullPushPass(RenderPass):
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
-        self.resolve = gpu.shaders.compute("pullpush.comp", {"STAGE_RESOLVE": 1, "STAGE_PULL": 0})
-        self.pull = gpu.shaders.compute("pullpush.comp", {"STAGE_RESOLVE": 0, "STAGE_PULL": 1})
-        self.push = gpu.shaders.compute("pullpush.comp", {"STAGE_RESOLVE": 0, "STAGE_PULL": 0})
+        self.first_pull = gpu.shaders.compute("pullpush.comp", {"STAGE_PULL": 1, "FROM_WORDS": 1})
+        self.pull = gpu.shaders.compute("pullpush.comp", {"STAGE_PULL": 1, "FROM_WORDS": 0})
+        self.push = gpu.shaders.compute("pullpush.comp", {"STAGE_PULL": 0, "FROM_WORDS": 0})
         self.layout = layout
         width, height = layout.atlas_size
         self.levels: list[moderngl.Texture] = []  # pyramid levels 1 .. log2(ism_size)
@@ -46,20 +48,19 @@ class PullPushPass(RenderPass):
 
     def execute(self, frame: Frame, resources: Resources) -> None:
         raw, filled = resources.texture("ism.raw"), resources.texture("ism.filled")
-        # Resolve: words -> level-0 depths (and reset the words for the next frame's splat).
+        # Pull, first level: resolve the splat words into ism.raw (resetting them) and average 2x2.
         resources.buffer("ism.words").bind_to_storage_buffer(0)
         raw.bind_to_image(0, read=False, write=True)
-        set_uniforms(self.resolve, uAtlasWidth=self.layout.atlas_size[0])
-        self.resolve.run(*_groups(raw.size))
+        self.levels[0].bind_to_image(1, read=False, write=True)
+        set_uniforms(self.first_pull, uAtlasWidth=self.layout.atlas_size[0])
+        self.first_pull.run(*_groups(self.levels[0].size))
         self.ctx.memory_barrier()
         # Pull: each coarser level averages the valid texels of its 2x2 blocks.
-        finer = raw
-        for coarse in self.levels:
+        for finer, coarse in zip(self.levels, self.levels[1:], strict=False):
             finer.bind_to_image(0, read=True, write=False)
             coarse.bind_to_image(1, read=False, write=True)
             self.pull.run(*_groups(coarse.size))
             self.ctx.memory_barrier()
-            finer = coarse
         # Push: from the coarsest level down, holes take the filled coarser level's bilinear value.
         chain = [raw, *self.levels]
         for level in range(len(self.levels) - 1, -1, -1):
@@ -68,8 +69,8 @@ class PullPushPass(RenderPass):
             fine.bind_to_image(0, read=True, write=False)
             coarse.bind_to_image(1, read=True, write=False)
             target.bind_to_image(2, read=False, write=True)
-            set_uniforms(self.push, uTileSizeFine=self.layout.ism_size >> level)
-            self.push.run(*_groups(fine.size))
+            set_uniforms(self.push, uCoarseTile=self.layout.ism_size >> (level + 1))
+            self.push.run(*_groups(coarse.size))
             self.ctx.memory_barrier()
 
     def release(self) -> None:
