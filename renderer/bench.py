@@ -74,7 +74,8 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
         return None
     fields: dict[str, Any] = {"scene": scene, "width": args.width, "height": args.height,
                               "vpl_count": row.vpl_count, "point_count": row.point_count,
-                              "ism_size": args.ism_size, "interleave": args.interleave}
+                              "ism_size": args.ism_size, "interleave": args.interleave,
+                              "indirect_scale": args.indirect_scale}
     if args.points_per_ism is not None:
         fields["points_per_ism"] = min(args.points_per_ism, row.point_count)
     request = parse_request(fields)
@@ -90,7 +91,7 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
         "sweep": row.sweep, "scene": row.scene, "width": request.width, "height": request.height,
         "vpl_count": row.vpl_count, "point_count": row.point_count,
         "points_per_ism": request.resolved_points_per_ism, "ism_size": request.ism_size,
-        "interleave": renderer.last_frame.interleave, "frame_ms": round(statistics.median(walls), 3),
+        "interleave": renderer.last_frame.interleave, "indirect_scale": request.indirect_scale, "frame_ms": round(statistics.median(walls), 3),
         "passes": passes,
     }
 
@@ -98,14 +99,14 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
 def markdown_table(rows: list[dict[str, Any]], device: str) -> str:
     pass_names = list(rows[0]["passes"]) if rows else []
     lines = [f"Device: {device}; host: {platform.machine()}, {platform.system()}", ""]
-    head = ["scene", "VPLs", "points", "per ISM", "ISM", "k", "frame ms", "thesis ms", *pass_names]
+    head = ["scene", "VPLs", "points", "per ISM", "ISM", "k", "s", "frame ms", "thesis ms", *pass_names]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         thesis_table = THESIS_VPLS if r["sweep"] == "vpls" else THESIS_POINTS
         key = r["vpl_count"] if r["sweep"] == "vpls" else r["point_count"]
         thesis = thesis_table.get(r["scene"], {}).get(key) if r["sweep"] != "single" else None
         cells = [r["scene"], r["vpl_count"], r["point_count"], r["points_per_ism"], r["ism_size"], r["interleave"],
-                 f"{r['frame_ms']:.1f}", f"{thesis:.1f}" if thesis else "",
+                 r["indirect_scale"], f"{r['frame_ms']:.1f}", f"{thesis:.1f}" if thesis else "",
                  *(f"{r['passes'][p]:.1f}" for p in pass_names)]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines)
@@ -151,6 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ism-size", type=int, default=64)
     parser.add_argument("--points-per-ism", type=int, help="default: the renderer's (min(points, 2048))")
     parser.add_argument("--interleave", type=int, default=4)
+    parser.add_argument("--indirect-scale", type=int, default=1, choices=(1, 2),
+                        help="gather indirect light at 1/s resolution (see the README's fast settings)")
     parser.add_argument("--frames", type=int, default=5, help="timed frames per row (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed frames per row")
     parser.add_argument("--json", type=Path, help="write the rows as JSON here")

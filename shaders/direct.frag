@@ -11,9 +11,9 @@ uniform float uShadowTexelAngle;      // 2 tan(fov/2) / size: a texel's width at
 
 out vec4 outRadiance;
 
-// 3x3 PCF. The lookup point moves one texel footprint along the normal, and toward the light (a pure
+// PCF over a 3x3-texel footprint from four hardware 2x2 comparisons. The lookup point moves one texel footprint along the normal, and toward the light (a pure
 // depth bias: it stays on the same shadow-map ray) by what a surface tilted by the incidence angle
-// gains in depth across the 1.5-texel PCF radius. That removes acne at grazing angles without the
+// gains in depth across the PCF radius. That removes acne at grazing angles without the
 // light leaking of a large constant bias.
 float shadowVisibility(vec3 x, vec3 n, vec3 w, float cosSurface, float distanceToLight) {
     float texelWorld = uShadowTexelAngle * distanceToLight;
@@ -25,12 +25,11 @@ float shadowVisibility(vec3 x, vec3 n, vec3 w, float cosSurface, float distanceT
     vec3 coord = clamp(clip.xyz / clip.w * 0.5 + 0.5, 0.0, 1.0);
     vec2 texel = 1.0 / vec2(textureSize(shadowDepth, 0));
     float lit = 0.0;
-    for (int dy = -1; dy <= 1; ++dy) {
-        for (int dx = -1; dx <= 1; ++dx) {
-            lit += texture(shadowDepth, vec3(coord.xy + vec2(dx, dy) * texel, coord.z));
-        }
+    for (int i = 0; i < 4; ++i) {
+        vec2 offset = (vec2(i & 1, i >> 1) - 0.5) * texel;
+        lit += texture(shadowDepth, vec3(coord.xy + offset, coord.z));
     }
-    return lit / 9.0;
+    return lit * 0.25;
 }
 
 void main() {

@@ -200,3 +200,14 @@ def test_interleaving_and_blur_keep_the_indirect_energy(renderer):
     interleaved = renderer.render(parse_request({**base, "interleave": 4})).linear
     assert interleaved.mean() == pytest.approx(full.mean(), rel=0.03)
     assert np.abs(interleaved - full).mean() < 0.15 * full.mean()
+
+
+def test_half_resolution_indirect_keeps_the_energy_and_the_edges(renderer):
+    base = {"width": 128, "height": 128, "vpl_count": 256, "visibility": "none", "view": "indirect"}
+    full = renderer.render(parse_request({**base, "interleave": 1})).linear
+    half = renderer.render(parse_request({**base, "interleave": 4, "indirect_scale": 2})).linear
+    assert half.mean() == pytest.approx(full.mean(), rel=0.04)
+    # The joint bilateral upsampling keeps the colour of each wall: no red spills onto the green wall.
+    green_wall = renderer.read_slot("gbuffer.albedo")[..., 1] > 0.4
+    assert (half[green_wall, 0] / half[green_wall, 1]).mean() == pytest.approx(
+        (full[green_wall, 0] / full[green_wall, 1]).mean(), rel=0.1)
