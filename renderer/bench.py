@@ -91,7 +91,8 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
         "sweep": row.sweep, "scene": row.scene, "width": request.width, "height": request.height,
         "vpl_count": row.vpl_count, "point_count": row.point_count,
         "points_per_ism": request.resolved_points_per_ism, "ism_size": request.ism_size,
-        "interleave": renderer.last_frame.interleave, "indirect_scale": request.indirect_scale, "frame_ms": round(statistics.median(walls), 3),
+        "interleave": renderer.last_frame.interleave, "indirect_scale": request.indirect_scale,
+        "frame_ms": round(statistics.median(walls), 3),
         "passes": passes,
     }
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Install what is needed and render the built-in Cornell box (800x800, 1024 VPLs) to cornell.png.
+# Install what is needed and start the browser demo on the built-in Cornell box.
+# Listens on 127.0.0.1:8000 (ISM_HOST / ISM_PORT or --host / --port change that) and prints the URL.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-.venv/bin/python -m renderer render -o cornell.png --size 800 --vpls 1024 "$@"
-echo "wrote $(pwd)/cornell.png"
+exec .venv/bin/python -m server "$@"

@@ -17,6 +17,10 @@ if ! "$PYTHON" -c 'import sys; assert sys.version_info >= (3, 11)' 2>/dev/null; 
     exit 1
 fi
 "$PYTHON" -c 'import ensurepip, venv' 2>/dev/null || missing+=(python3-venv)
+# The browser tests drive Debian's Chromium (never a downloaded one).
+if [ "${1:-}" = "--dev" ] && ! command -v chromium >/dev/null 2>&1; then
+    missing+=(chromium)
+fi
 if [ ${#missing[@]} -gt 0 ]; then
     echo "installing system packages: ${missing[*]}"
     SUDO=""

@@ -3,6 +3,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh --dev
-.venv/bin/python -m ruff check renderer tests scripts
+.venv/bin/python -m ruff check renderer server tests scripts
 # pytest exits 5 when it collects no test: that fails this script too, as it should.
 .venv/bin/python -m pytest -q "$@"

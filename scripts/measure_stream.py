@@ -1,0 +1,74 @@
+"""Measure what a browser gets from a running server: frames per second delivered over the WebSocket
+and the time from a control message to the first frame that reflects it.
+
+    python -m server &            # or scripts/demo.sh
+    python scripts/measure_stream.py --url ws://127.0.0.1:8000/api/stream --size 512 --vpls 256
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+from websockets.sync.client import connect
+
+
+def next_frame(ws):  # type: ignore[no-untyped-def]
+    """(stats of the next frame, arrival time), skipping the binary payload's own message."""
+    while True:
+        message = ws.recv()
+        if isinstance(message, str):
+            data = json.loads(message)
+            if data["type"] == "stats":
+                return data, time.perf_counter()
+            if data["type"] == "error":
+                raise RuntimeError(data["message"])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--url", default="ws://127.0.0.1:8000/api/stream")
+    parser.add_argument("--size", type=int, default=512)
+    parser.add_argument("--vpls", type=int, default=256)
+    parser.add_argument("--seconds", type=float, default=15.0)
+    parser.add_argument("--latency-samples", type=int, default=8)
+    args = parser.parse_args()
+    with connect(args.url, max_size=None) as ws:
+        json.loads(ws.recv())  # hello
+        ws.send(json.dumps({"width": args.size, "height": args.size, "vpl_count": args.vpls}))
+        stats, _ = next_frame(ws)
+        while stats["width"] != args.size or stats["vpl_count"] != args.vpls:
+            stats, _ = next_frame(ws)
+        # Continuous interaction: a small orbit per frame keeps frames coming (previews while dragging).
+        start, count, previews = time.perf_counter(), 0, 0
+        while time.perf_counter() - start < args.seconds:
+            ws.send(json.dumps({"orbit": [0.5, 0], "interactive": True}))
+            stats, _ = next_frame(ws)
+            count += 1
+            previews += stats["preview"]
+        dragging_fps = count / (time.perf_counter() - start)
+        # Full quality only: one control, wait for its frame; repeat.
+        latencies, full_ms = [], []
+        for i in range(args.latency_samples):
+            sent = time.perf_counter()
+            ws.send(json.dumps({"exposure": 0.01 * (i + 1)}))
+            while True:
+                stats, arrived = next_frame(ws)
+                if abs(stats["settings"]["exposure"] - 0.01 * (i + 1)) < 1e-9 and not stats["preview"]:
+                    break
+            latencies.append((arrived - sent) * 1e3)
+            full_ms.append(stats["render_ms"])
+        print(json.dumps({
+            "size": args.size, "vpl_count": args.vpls,
+            "fps_while_dragging": round(dragging_fps, 2), "preview_share": round(previews / max(count, 1), 2),
+            "fps_full_quality": round(1e3 / statistics.median(latencies), 2),
+            "control_to_frame_ms_median": round(statistics.median(latencies), 1),
+            "control_to_frame_ms_max": round(max(latencies), 1),
+            "full_render_ms_median": round(statistics.median(full_ms), 1),
+        }, indent=1))
+
+
+if __name__ == "__main__":
+    main()

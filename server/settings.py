@@ -1,0 +1,34 @@
+"""Server settings from the environment, prefix ``ISM_`` (e.g. ``ISM_PORT=9000``,
+``ISM_SCENE_DIRS='["/data/scenes"]'``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from renderer.scene import SHARED_SCENES_DIR
+
+
+def default_scene_dirs() -> list[Path]:
+    return [SHARED_SCENES_DIR] if SHARED_SCENES_DIR.is_dir() else []
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="ISM_", extra="ignore")
+
+    host: str = Field("127.0.0.1", description="bind address; 127.0.0.1 unless told otherwise")
+    port: int = Field(8000, ge=1, le=65535)
+    scene_dirs: list[Path] = Field(default_factory=default_scene_dirs, description="folders searched for scenes")
+    default_scene: str = "cornell_box"
+    max_pixels: int = Field(2048 * 2048, description="largest width * height a request may ask for")
+    max_clients: int = Field(16, ge=1, description="WebSocket streams served at once")
+    rest_queue: int = Field(8, ge=1, description="REST renders waiting at once; more get 503")
+    stream_width: int = Field(512, ge=16, le=4096)
+    stream_height: int = Field(512, ge=16, le=4096)
+    stream_vpl_count: int = Field(256, ge=1, le=4096)
+    preview_divisor: int = Field(2, ge=1, le=8, description="resolution divisor while the user drags")
+    preview_vpl_count: int = Field(64, ge=1, le=4096, description="VPL cap while the user drags")
+    idle_refine_ms: float = Field(120.0, ge=0, description="quiet time before the full-quality frame")
+    timing: str = Field("query", pattern="^(query|finish)$")

@@ -1,0 +1,145 @@
+"""The real page in headless Chromium (Debian's package, driven by Playwright) against a real server."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshot.png"
+LAUNCH_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server_url():
+    port = free_port()
+    env = {**os.environ, "ISM_PORT": str(port), "ISM_STREAM_WIDTH": "256", "ISM_STREAM_HEIGHT": "256",
+           "ISM_STREAM_VPL_COUNT": "64"}
+    process = subprocess.Popen([sys.executable, "-m", "server"], env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            with urllib.request.urlopen(f"{url}/api/health", timeout=1) as response:
+                if response.status == 200:
+                    break
+        except OSError:
+            time.sleep(0.2)
+    else:
+        process.kill()
+        pytest.fail(f"server did not start: {process.stdout.read() if process.stdout else ''}")
+    yield url
+    process.terminate()
+    process.wait(timeout=20)
+
+
+@pytest.fixture(scope="module")
+def page(server_url):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        # launch() gives the browser a fresh temporary profile of its own.
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
+        page = browser.new_page(viewport={"width": 1100, "height": 900})
+        page.goto(server_url)
+        yield page
+        browser.close()
+
+
+def frames(page) -> int:
+    return int(page.eval_on_selector("#view", "c => Number(c.dataset.frames || 0)"))
+
+
+def wait_for_frames(page, more_than: int, timeout_ms: int = 30000) -> None:
+    page.wait_for_function(f"Number(document.getElementById('view').dataset.frames || 0) > {more_than}",
+                           timeout=timeout_ms)
+
+
+def canvas_pixels(page) -> list[int]:
+    return page.evaluate("""() => {
+        const c = document.getElementById('view');
+        return Array.from(c.getContext('2d').getImageData(0, 0, c.width, c.height).data);
+    }""")
+
+
+def wait_for_stats(page, predicate: str, timeout_ms: int = 30000) -> dict:
+    page.wait_for_function(f"window.ism.lastStats && ({predicate})(window.ism.lastStats)", timeout=timeout_ms)
+    return page.evaluate("window.ism.lastStats")
+
+
+def test_page_loads_and_frames_arrive_on_the_canvas(page):
+    wait_for_frames(page, 0)
+    stats = wait_for_stats(page, "s => !s.preview")
+    assert stats["passes"]["indirect"] is not None or "indirect" in stats["passes"]
+    pixels = canvas_pixels(page)
+    assert max(pixels) > 100, "the canvas shows a lit image"
+    assert page.locator("#scene option").count() >= 1
+    assert "fps" in page.inner_text("#fps")
+    assert "Cornell" in page.inner_text("#credits")
+
+
+def test_moving_the_vpl_slider_changes_the_image_and_the_stats(page):
+    wait_for_stats(page, "s => !s.preview")
+    before = canvas_pixels(page)
+    page.eval_on_selector("#vpl_count", "e => { e.value = 2; e.dispatchEvent(new Event('input')); }")
+    stats = wait_for_stats(page, "s => s.vpl_count === 4 && !s.preview")
+    assert stats["settings"]["vpl_count"] == 4
+    page.wait_for_timeout(200)
+    after = canvas_pixels(page)
+    assert sum(abs(a - b) for a, b in zip(before, after, strict=True)) > 0.002 * 255 * len(before)
+
+
+def test_a_debug_view_shows(page):
+    page.select_option("#viewmode", "gbuffer.normal")
+    stats = wait_for_stats(page, "s => s.settings.view === 'gbuffer.normal' && !s.preview")
+    assert stats["settings"]["view"] == "gbuffer.normal"
+    page.wait_for_timeout(200)
+    pixels = canvas_pixels(page)
+    # Normals map to bright pastel colours: most of the frame is far from black.
+    bright = sum(1 for i in range(0, len(pixels), 4) if pixels[i] + pixels[i + 1] + pixels[i + 2] > 200)
+    assert bright > 0.5 * len(pixels) / 4
+    page.select_option("#viewmode", "final")
+    wait_for_stats(page, "s => s.settings.view === 'final' && !s.preview")
+
+
+def test_dragging_orbits_the_camera_with_preview_frames_then_refines(page):
+    wait_for_stats(page, "s => !s.preview")
+    start = page.evaluate("window.ism.lastStats.settings.camera.position")
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    for step in range(8):
+        page.mouse.move(box["x"] + box["width"] / 2 + 12 * (step + 1), box["y"] + box["height"] / 2)
+        page.wait_for_timeout(40)
+    page.mouse.up()
+    stats = wait_for_stats(page, f"s => !s.preview && s.settings.camera.position[0] !== {start[0]}")
+    assert stats["settings"]["camera"]["position"] != start
+
+
+def test_readme_screenshot(page):
+    """The README's screenshot of the page, taken here (from the scene's own camera again)."""
+    page.evaluate("window.ism.socket.send(JSON.stringify({scene: 'cornell_box'}))")
+    page.eval_on_selector("#vpl_count", "e => { e.value = 8; e.dispatchEvent(new Event('input')); }")
+    wait_for_stats(page, "s => s.vpl_count === 256 && !s.preview")
+    page.wait_for_timeout(300)
+    SCREENSHOT.parent.mkdir(exist_ok=True)
+    page.screenshot(path=str(SCREENSHOT))
+    assert SCREENSHOT.stat().st_size > 10_000

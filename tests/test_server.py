@@ -1,0 +1,195 @@
+"""REST and WebSocket through FastAPI's TestClient against the real renderer on small frames."""
+
+from __future__ import annotations
+
+import io
+import json
+import threading
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from PIL import Image
+
+from renderer.request import parse_request
+from server import Settings, create_app
+from server.routes.stream import FRAME_HEADER, FRAME_MAGIC
+from server.worker import QueueFull, RenderWorker
+
+SMALL = {"width": 48, "height": 48, "vpl_count": 16, "point_count": 5000}
+
+
+@pytest.fixture(scope="module")
+def client():
+    settings = Settings(stream_width=64, stream_height=64, stream_vpl_count=16, max_clients=6,
+                        max_pixels=512 * 512, idle_refine_ms=50)
+    with TestClient(create_app(settings)) as test_client:
+        yield test_client
+
+
+def test_health_scenes_and_docs(client):
+    health = client.get("/api/health").json()
+    assert health["status"] == "ok" and "renderer" in health["device"]
+    scenes = client.get("/api/scenes").json()
+    names = [s["name"] for s in scenes["scenes"]]
+    assert scenes["default"] == "cornell_box" and "cornell_box" in names
+    assert client.get("/docs").status_code == 200
+    schema = client.get("/openapi.json").json()
+    assert "/api/render" in schema["paths"]
+
+
+def test_render_returns_png_jpeg_and_npy(client):
+    png = client.post("/api/render", json=SMALL)
+    assert png.status_code == 200 and png.headers["content-type"] == "image/png"
+    assert Image.open(io.BytesIO(png.content)).size == (48, 48)
+    jpeg = client.post("/api/render", json=SMALL, headers={"Accept": "image/jpeg"})
+    assert jpeg.headers["content-type"] == "image/jpeg"
+    assert Image.open(io.BytesIO(jpeg.content)).format == "JPEG"
+    npy = client.post("/api/render", json={**SMALL, "format": "npy", "view": "indirect"})
+    assert npy.headers["content-type"] == "application/x-npy"
+    radiance = np.load(io.BytesIO(npy.content))
+    assert radiance.shape == (48, 48, 3) and radiance.dtype == np.float32 and radiance.max() > 0
+
+
+def test_rest_npy_equals_a_direct_render(client, renderer):
+    body = {**SMALL, "view": "final", "format": "npy", "light": {"intensity": [2, 1, 1]}}
+    served = np.load(io.BytesIO(client.post("/api/render", json=body).content))
+    fields = {k: v for k, v in body.items() if k != "format"}
+    local = renderer.render(parse_request(fields)).linear
+    np.testing.assert_allclose(served, local, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize(("body", "location"), [
+    ({"colour": 1}, ["colour"]),
+    ({"width": 5}, ["width"]),
+    ({"vpl_count": 10_000}, ["vpl_count"]),
+    ({"light": {"cutoff_deg": 120}}, ["light", "cutoff_deg"]),
+    ({"camera": {"fov": 30}}, ["camera", "fov"]),
+    ({"view": "nonsense"}, ["view"]),
+    ({"scene": "/etc/passwd"}, ["scene"]),
+    ({"point_count": 2000, "points_per_ism": 4000}, ["points_per_ism"]),
+    ({"width": 2048, "height": 2048}, ["width"]),
+    ({"format": "gif"}, ["format"]),
+])
+def test_bad_render_requests_get_422_naming_the_field(client, body, location):
+    response = client.post("/api/render", json={**SMALL, **body})
+    assert response.status_code == 422, response.text
+    assert response.json()["detail"][0]["loc"][: len(location)] == location
+
+
+def receive_frame(ws):
+    """Next binary frame and the stats that follow it (skipping other text messages)."""
+    while True:
+        message = ws.receive()
+        if message.get("bytes") is not None:
+            data = message["bytes"]
+            magic, frame_id, width, height, fmt, flags, _, render_ms = FRAME_HEADER.unpack_from(data)
+            assert magic == FRAME_MAGIC and fmt == 1
+            image = Image.open(io.BytesIO(data[FRAME_HEADER.size:]))
+            assert image.size == (width, height)
+            while True:
+                stats = json.loads(ws.receive_text())
+                if stats["type"] == "stats":
+                    assert stats["frame_id"] == frame_id
+                    return image, stats
+        text = json.loads(message["text"])
+        assert text["type"] in ("hello", "error")
+
+
+def receive_until(ws, predicate, limit=20):
+    for _ in range(limit):
+        image, stats = receive_frame(ws)
+        if predicate(stats):
+            return image, stats
+    raise AssertionError("no frame matched")
+
+
+def test_stream_sends_frames_and_stats_and_applies_controls(client):
+    with client.websocket_connect("/api/stream") as ws:
+        hello = ws.receive_json()
+        assert hello["type"] == "hello" and "final" in hello["views"]
+        image, stats = receive_frame(ws)
+        assert stats["passes"] and stats["settings"]["vpl_count"] == 16 and stats["fps"] >= 0
+        ws.send_text(json.dumps({"vpl_count": 8, "view": "direct", "width": 40, "height": 32}))
+        image, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 8 and not s["preview"])
+        assert image.size == (40, 32) and stats["settings"]["view"] == "direct"
+        position = stats["settings"]["camera"]["position"]
+        ws.send_text(json.dumps({"orbit": [20, 5], "interactive": True}))
+        _, preview = receive_until(ws, lambda s: s["settings"]["camera"]["position"] != position)
+        assert preview["preview"] and preview["width"] == 20  # reduced while dragging
+        _, refined = receive_until(ws, lambda s: not s["preview"])
+        assert refined["width"] == 40 and refined["settings"]["camera"]["position"] != position
+
+
+def test_stream_reports_bad_messages_and_goes_on(client):
+    with client.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        receive_frame(ws)
+        for bad, field in (("not json", "message"), ('{"vpl_count": 0}', "vpl_count"), ('{"warp": 9}', "warp"),
+                           ('{"light": {"cutoff_deg": 200}}', "light.cutoff_deg"), ('{"scene": "../x.obj"}', "scene"),
+                           ('{"orbit": [1]}', "orbit"), ('{"quality": 0}', "quality")):
+            ws.send_text(bad)
+            while True:
+                message = json.loads(ws.receive_text())
+                if message["type"] == "error":
+                    assert message["field"] == field, message
+                    break
+        ws.send_text(json.dumps({"vpl_count": 4}))
+        _, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 4)
+        assert stats["settings"]["vpl_count"] == 4
+
+
+def test_four_clients_all_get_frames_and_a_dropped_one_stops_no_one(client):
+    sockets = [client.websocket_connect("/api/stream") for _ in range(4)]
+    entered = [s.__enter__() for s in sockets]
+    try:
+        for ws in entered:
+            assert ws.receive_json()["type"] == "hello"
+        for ws in entered:
+            ws.send_text(json.dumps({"vpl_count": 4}))
+        for ws in entered:
+            receive_until(ws, lambda s: s["settings"]["vpl_count"] == 4)
+        # Drop one mid-stream, with a frame requested.
+        entered[0].send_text(json.dumps({"orbit": [10, 0]}))
+        sockets[0].__exit__(None, None, None)
+        for index, ws in enumerate(entered[1:], start=1):
+            ws.send_text(json.dumps({"vpl_count": 2 + index}))
+            receive_until(ws, lambda s, v=2 + index: s["settings"]["vpl_count"] == v)
+    finally:
+        for s in sockets[1:]:
+            s.__exit__(None, None, None)
+    assert client.get("/api/health").json()["streams"] == 0
+
+
+def test_worker_latest_wins_round_robin_and_error_isolation():
+    worker = RenderWorker(timing="finish", rest_limit=1)
+    worker.start()
+    try:
+        gate, started = threading.Event(), threading.Event()
+
+        def blocking_encode(result):
+            started.set()
+            gate.wait(30)
+            return "first"
+
+        small = parse_request(SMALL)
+        blocker = worker.submit("a", small, blocking_encode)
+        assert started.wait(30)  # the worker is busy now: everything below waits in line
+        replaced = worker.submit("b", small, lambda r: "old")
+        newest = worker.submit("b", small.with_overrides(vpl_count=4), lambda r: r.info["interleave"])
+        other = worker.submit("c", small, lambda r: "c")
+        failing = worker.submit("d", small.with_overrides(view="ism.raw", visibility="none"), lambda r: "never")
+        rest = worker.submit("rest:1", small, lambda r: "rest", rest=True)
+        with pytest.raises(QueueFull):
+            worker.submit("rest:2", small, lambda r: "rest", rest=True)
+        assert worker.waiting() == 4
+        gate.set()
+        assert blocker.result(30) == "first"
+        assert replaced.cancelled()
+        assert newest.result(30) == 2  # 4 VPLs -> interleave 2
+        assert other.result(30) == "c" and rest.result(30) == "rest"
+        with pytest.raises(Exception, match="visibility"):
+            failing.result(30)
+        assert worker.submit("e", small, lambda r: "still serving").result(30) == "still serving"
+    finally:
+        worker.stop()

@@ -1,0 +1,236 @@
+// The demo page: draws the frames of /api/stream on a canvas and sends camera, light and settings
+// controls. No build step. Controls are merged client-side and sent at most once per animation frame;
+// the server merges whatever arrives while a frame renders (latest wins).
+"use strict";
+
+const HEADER_BYTES = 20;
+const PASS_COLOURS = {
+  gbuffer: "#4e79a7", shadow: "#59a14f", direct: "#edc948", rsm: "#b07aa1", vpl: "#ff9da7",
+  ism_splat: "#f28e2b", pullpush: "#e15759", indirect: "#76b7b2", blur: "#9c755f", compose: "#bab0ac",
+  vpl_overlay: "#d37295", present: "#8cd17d", readback: "#666",
+};
+
+const canvas = document.getElementById("view");
+const context2d = canvas.getContext("2d");
+const $ = (id) => document.getElementById(id);
+const state = { socket: null, pending: {}, scheduled: false, frames: 0, lastStats: null, drag: null, light: null };
+window.ism = state;  // for the browser tests and the curious
+
+function send(controls) {
+  Object.assign(state.pending, controls);
+  if (!state.scheduled) {
+    state.scheduled = true;
+    requestAnimationFrame(flush);
+  }
+}
+
+function accumulate(key, delta) {
+  const current = state.pending[key] || [0, 0];
+  state.pending[key] = [current[0] + delta[0], current[1] + delta[1]];
+  send({ interactive: true });
+}
+
+function flush() {
+  state.scheduled = false;
+  if (!state.socket || state.socket.readyState !== WebSocket.OPEN) return;
+  if (Object.keys(state.pending).length === 0) return;
+  state.socket.send(JSON.stringify(state.pending));
+  state.pending = {};
+}
+
+function showError(message) {
+  const box = $("error");
+  box.textContent = message;
+  box.hidden = false;
+  clearTimeout(showError.timer);
+  showError.timer = setTimeout(() => { box.hidden = true; }, 4000);
+}
+
+async function drawFrame(buffer) {
+  const view = new DataView(buffer);
+  const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
+  if (magic !== "ISMF") return;
+  const frameId = view.getUint32(4, true);
+  const width = view.getUint16(8, true);
+  const height = view.getUint16(10, true);
+  const blob = new Blob([new Uint8Array(buffer, HEADER_BYTES)], { type: "image/jpeg" });
+  const bitmap = await createImageBitmap(blob);
+  if (canvas.width !== width || canvas.height !== height) {
+    canvas.width = width;
+    canvas.height = height;
+  }
+  context2d.drawImage(bitmap, 0, 0);
+  bitmap.close();
+  state.frames += 1;
+  canvas.dataset.frameId = String(frameId);
+  canvas.dataset.frames = String(state.frames);
+}
+
+function showStats(stats) {
+  state.lastStats = stats;
+  const total = Object.values(stats.passes).reduce((a, b) => a + (b || 0), 0);
+  const latency = stats.latency_ms == null ? "" : ` · input→frame ${stats.latency_ms.toFixed(0)} ms`;
+  $("fps").textContent = `${stats.fps.toFixed(1)} fps · ${stats.render_ms.toFixed(0)} ms · ${stats.width}x${stats.height}` +
+    ` · ${stats.vpl_count} VPLs${stats.preview ? " · preview" : ""}${latency}`;
+  const bar = $("passbar");
+  bar.replaceChildren();
+  const legend = $("passlegend");
+  legend.replaceChildren();
+  for (const [name, ms] of Object.entries(stats.passes)) {
+    if (!ms) continue;
+    const span = document.createElement("span");
+    span.style.width = `${(100 * ms) / Math.max(total, 1e-6)}%`;
+    span.style.background = PASS_COLOURS[name] || "#999";
+    span.title = `${name}: ${ms.toFixed(1)} ms`;
+    bar.appendChild(span);
+    const item = document.createElement("span");
+    item.innerHTML = `<i style="background:${PASS_COLOURS[name] || "#999"}"></i>${name} ${ms.toFixed(1)}`;
+    legend.appendChild(item);
+  }
+  $("credits").textContent = stats.credits ? `Scene: ${stats.credits}` : "";
+  state.light = stats.settings.light;
+}
+
+function fillSelect(select, values, selected) {
+  select.replaceChildren(...values.map((value) => {
+    const option = document.createElement("option");
+    option.value = option.textContent = value;
+    option.selected = value === selected;
+    return option;
+  }));
+}
+
+function onHello(hello) {
+  fillSelect($("scene"), hello.scenes.map((s) => s.name), hello.settings.scene);
+  fillSelect($("viewmode"), hello.views, "final");
+  $("device").textContent = `Renderer: ${hello.device.renderer || "?"}`;
+  state.light = hello.settings.light;
+  syncLightSliders(hello.settings.light);
+}
+
+function syncLightSliders(light) {
+  $("intensity").value = Math.log10(Math.max(light.intensity[0], 1e-2));
+  $("cutoff").value = light.cutoff_deg;
+  $("beam").value = light.beam_deg;
+  updateOutputs();
+}
+
+function connect() {
+  const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/stream`;
+  const socket = new WebSocket(url);
+  socket.binaryType = "arraybuffer";
+  socket.onmessage = (event) => {
+    if (typeof event.data === "string") {
+      const message = JSON.parse(event.data);
+      if (message.type === "hello") onHello(message);
+      else if (message.type === "stats") showStats(message);
+      else if (message.type === "error") showError(message.message);
+    } else {
+      drawFrame(event.data);
+    }
+  };
+  socket.onopen = () => { $("fps").textContent = "connected"; sendAllSettings(); };
+  socket.onclose = () => { $("fps").textContent = "disconnected: retrying…"; setTimeout(connect, 1500); };
+  state.socket = socket;
+}
+
+// -- controls ----------------------------------------------------------------------------------------
+const vplCount = () => 2 ** Number($("vpl_count").value);
+const pointCount = () => Math.round(10 ** Number($("point_count").value) / 1000) * 1000;
+const pointsPerIsm = () => Math.min(2 ** Number($("points_per_ism").value), pointCount());
+const intensity = () => Number((10 ** Number($("intensity").value)).toPrecision(3));
+
+function updateOutputs() {
+  $("vpl_count_out").textContent = vplCount();
+  $("point_count_out").textContent = pointCount().toLocaleString();
+  $("points_per_ism_out").textContent = pointsPerIsm();
+  $("intensity_out").textContent = intensity();
+  $("cutoff_out").textContent = $("cutoff").value;
+  $("beam_out").textContent = $("beam").value;
+  $("exposure_out").textContent = $("exposure").value;
+  $("quality_out").textContent = $("quality").value;
+}
+
+function lightControls() {
+  const cutoff = Number($("cutoff").value);
+  const beam = Math.min(Number($("beam").value), cutoff);
+  const i = intensity();
+  return { light: { intensity: [i, i, i], cutoff_deg: cutoff, beam_deg: beam } };
+}
+
+function sendAllSettings() {
+  const size = Number($("resolution").value);
+  send({ vpl_count: vplCount(), point_count: pointCount(), points_per_ism: pointsPerIsm(),
+    ism_size: Number($("ism_size").value), exposure: Number($("exposure").value),
+    quality: Number($("quality").value), width: size, height: size });
+}
+
+const bindings = {
+  vpl_count: () => ({ vpl_count: vplCount() }),
+  point_count: () => ({ point_count: pointCount(), points_per_ism: pointsPerIsm() }),
+  points_per_ism: () => ({ points_per_ism: pointsPerIsm() }),
+  ism_size: () => ({ ism_size: Number($("ism_size").value) }),
+  intensity: lightControls,
+  cutoff: lightControls,
+  beam: lightControls,
+  exposure: () => ({ exposure: Number($("exposure").value) }),
+  quality: () => ({ quality: Number($("quality").value) }),
+  resolution: () => ({ width: Number($("resolution").value), height: Number($("resolution").value) }),
+  viewmode: () => ({ view: $("viewmode").value }),
+  scene: () => ({ scene: $("scene").value }),
+};
+for (const [id, controls] of Object.entries(bindings)) {
+  const element = $(id);
+  element.addEventListener(element.tagName === "SELECT" ? "change" : "input", () => {
+    updateOutputs();
+    send(controls());
+  });
+}
+
+canvas.addEventListener("contextmenu", (event) => event.preventDefault());
+canvas.addEventListener("pointerdown", (event) => {
+  canvas.setPointerCapture(event.pointerId);
+  const mode = event.shiftKey ? "light" : (event.button === 2 || event.ctrlKey) ? "pan" : "orbit";
+  state.drag = { mode, x: event.clientX, y: event.clientY };
+  canvas.style.cursor = "grabbing";
+});
+canvas.addEventListener("pointermove", (event) => {
+  if (!state.drag) return;
+  const dx = event.clientX - state.drag.x;
+  const dy = event.clientY - state.drag.y;
+  state.drag.x = event.clientX;
+  state.drag.y = event.clientY;
+  const size = canvas.clientHeight || 512;
+  if (state.drag.mode === "orbit") accumulate("orbit", [dx * 0.4, dy * 0.4]);
+  else if (state.drag.mode === "pan") accumulate("pan", [dx / size, dy / size]);
+  else accumulate("light_aim", [dx * 0.3, -dy * 0.3]);
+});
+const endDrag = () => {
+  if (!state.drag) return;
+  state.drag = null;
+  canvas.style.cursor = "grab";
+  send({ interactive: false });
+};
+canvas.addEventListener("pointerup", endDrag);
+canvas.addEventListener("pointercancel", endDrag);
+canvas.addEventListener("wheel", (event) => {
+  event.preventDefault();
+  const factor = Math.exp(Math.sign(event.deltaY) * 0.1);
+  state.pending.zoom = (state.pending.zoom || 1) * factor;
+  send({ interactive: true });
+  clearTimeout(state.wheelTimer);
+  state.wheelTimer = setTimeout(() => send({ interactive: false }), 150);
+}, { passive: false });
+
+$("screenshot").addEventListener("click", () => {
+  canvas.toBlob((blob) => {
+    const link = document.createElement("a");
+    link.href = URL.createObjectURL(blob);
+    link.download = `ism-${$("viewmode").value || "final"}-${Date.now()}.png`;
+    link.click();
+    setTimeout(() => URL.revokeObjectURL(link.href), 1000);
+  }, "image/png");
+});
+
+updateOutputs();
+connect();
