@@ -15,7 +15,7 @@ import moderngl
 log = logging.getLogger(__name__)
 
 REQUIRED_GL_VERSION = 430  # compute shaders, SSBOs, image load/store
-MESA_EGL_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libgles2"
+MESA_EGL_PACKAGES = "libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgles2"
 
 
 class GLContextError(RuntimeError):
@@ -31,7 +31,9 @@ def create_context() -> moderngl.Context:
         A core-profile context of at least OpenGL 4.3.
     """
     try:
-        ctx = moderngl.create_context(standalone=True, backend="egl", require=REQUIRED_GL_VERSION)
+        # The versioned sonames: runtime-only systems (containers, driver installs) have no libGL.so.
+        ctx = moderngl.create_context(standalone=True, backend="egl", require=REQUIRED_GL_VERSION,
+                                      libgl="libGL.so.1", libegl="libEGL.so.1")
     except Exception as exc:  # moderngl raises bare Exceptions from the loader
         raise GLContextError(
             f"could not create a headless EGL OpenGL {REQUIRED_GL_VERSION // 100}."
