@@ -24,8 +24,7 @@ class SceneCatalogue:
     def __init__(self, folders: list[Path]) -> None:
         self.entries: dict[str, SceneEntry] = {}
         for name, build in BUILTIN_SCENES.items():
-            credits = "Cornell box: measured data, Cornell University Program of Computer Graphics"
-            self.entries[name] = SceneEntry(name, name, True, credits if build else "")
+            self.entries[name] = SceneEntry(name, name, True, build().credits)  # built-ins are cheap to build
         for folder in folders:
             if not folder.is_dir():
                 continue
