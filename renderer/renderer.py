@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
-from renderer.frame import Frame, SceneGpu, build_frame
+from renderer.frame import Frame, SceneGpu, build_frame, set_uniforms
 from renderer.gl import check_gl_error, create_context, describe_context
 from renderer.passes import build_passes
 from renderer.pipeline import Gpu, Layout, PassTimer, PassTimings, RenderPass, Resources, allocate_slot, check_edges
@@ -64,7 +64,6 @@ class Renderer:
         self.gpu = Gpu(self.ctx, self.shaders)
         self.passes: list[RenderPass] = build_passes()
         check_edges(self.passes)
-        self.timing = timing
         # Bound while passes are rebuilt: moderngl rebinds the current framebuffer after creating one,
         # which must not be a framebuffer that was just released.
         self._idle_target = self.ctx.texture((1, 1), 4)
@@ -208,8 +207,6 @@ class Renderer:
         result_buffer.bind_to_storage_buffer(2)
         self.resources.texture("ism.filled").use(0)
         shader["ismFilled"].value = 0
-        from renderer.frame import set_uniforms
-
         set_uniforms(shader, uQueryCount=count, uTileSize=layout.ism_size, uTilesPerRow=layout.tiles_per_row,
                      uDepthScale=frame.depth_scale, uDepthBias=frame.ism_bias * frame.depth_scale)
         shader.run(-(-count // 64))

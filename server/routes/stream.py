@@ -215,8 +215,8 @@ class StreamSession:
             data["height"] = max(16, int(fields.get("height", 512)) // divisor)
             data["vpl_count"] = min(int(fields.get("vpl_count", 256)), self.settings.preview_vpl_count)
         data["scene"] = scene
-        data["camera"] = {k: v for k, v in camera.items()}
-        data["light"] = {k: v for k, v in light.items()}
+        data["camera"] = dict(camera)
+        data["light"] = dict(light)
         return build_request(self.app_state, data)
 
     def settings_in_force(self) -> dict[str, Any]:
