@@ -119,6 +119,10 @@ def test_stream_sends_frames_and_stats_and_applies_controls(client):
         assert preview["preview"] and preview["width"] == 20  # reduced while dragging
         _, refined = receive_until(ws, lambda s: not s["preview"])
         assert refined["width"] == 40 and refined["settings"]["camera"]["position"] != position
+        light = refined["settings"]["light"]
+        ws.send_text(json.dumps({"light_move": [0.1, 0], "light_aim": [10, 0], "interactive": False}))
+        _, moved = receive_until(ws, lambda s: s["settings"]["light"]["position"] != light["position"])
+        assert moved["settings"]["light"]["target"] != light["target"]
 
 
 def test_stream_reports_bad_messages_and_goes_on(client):

@@ -190,7 +190,8 @@ for (const [id, controls] of Object.entries(bindings)) {
 canvas.addEventListener("contextmenu", (event) => event.preventDefault());
 canvas.addEventListener("pointerdown", (event) => {
   canvas.setPointerCapture(event.pointerId);
-  const mode = event.shiftKey ? "light" : (event.button === 2 || event.ctrlKey) ? "pan" : "orbit";
+  const mode = event.altKey ? "move_light" : event.shiftKey ? "light"
+    : (event.button === 2 || event.ctrlKey) ? "pan" : "orbit";
   state.drag = { mode, x: event.clientX, y: event.clientY };
   canvas.style.cursor = "grabbing";
 });
@@ -203,6 +204,7 @@ canvas.addEventListener("pointermove", (event) => {
   const size = canvas.clientHeight || 512;
   if (state.drag.mode === "orbit") accumulate("orbit", [dx * 0.4, dy * 0.4]);
   else if (state.drag.mode === "pan") accumulate("pan", [dx / size, dy / size]);
+  else if (state.drag.mode === "move_light") accumulate("light_move", [dx / size, dy / size]);
   else accumulate("light_aim", [dx * 0.3, -dy * 0.3]);
 });
 const endDrag = () => {

@@ -44,7 +44,7 @@ FORMAT_JPEG = 1
 FLAG_PREVIEW = 1
 MAX_MESSAGE_BYTES = 16 * 1024
 STREAM_FIELDS = tuple(k for k in FIELDS if k != "scene")
-MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim")
+MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move")
 CONTROL_KEYS = ("camera", "light", "scene", "quality", "interactive", *MOTION_KEYS, *STREAM_FIELDS)
 _connection_ids = itertools.count(1)
 
@@ -112,6 +112,21 @@ def zoom(camera: dict[str, Any], factor: float) -> None:
     if np.linalg.norm(offset) < 1e-3:
         offset *= 1e-3 / max(np.linalg.norm(offset), 1e-12)
     camera["position"] = tuple((target + offset).tolist())
+
+
+def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> None:
+    """Move the spot (position and aim point together) in the camera's image plane; dx, dy in fractions
+    of the view height at the target, like pan."""
+    position, target = np.array(light["position"]), np.array(light["target"])
+    eye, look = np.array(camera["position"]), np.array(camera["target"])
+    forward = look - eye
+    distance = np.linalg.norm(forward)
+    right = np.cross(forward, np.array(camera["up"], dtype=np.float64))
+    right /= max(np.linalg.norm(right), 1e-12)
+    true_up = np.cross(right, forward / distance)
+    shift = (dx * right - dy * true_up) * 2.0 * distance * math.tan(math.radians(camera["fov_y"]) / 2)
+    light["position"] = tuple((position + shift).tolist())
+    light["target"] = tuple((target + shift).tolist())
 
 
 def aim_light(light: dict[str, Any], yaw: float, pitch: float) -> None:
@@ -196,6 +211,8 @@ class StreamSession:
             zoom(camera, _vec([message["zoom"]], "zoom", 1)[0])
         if "light_aim" in message:
             aim_light(light, *_vec(message["light_aim"], "light_aim"))
+        if "light_move" in message:
+            move_light(light, camera, *_vec(message["light_move"], "light_move"))
         candidate = self._request(scene, fields, camera, light)  # raises RequestError naming the field
         candidate.resolve_camera(Camera(**camera))  # the frame checks: target != eye, up not parallel
         candidate.resolve_light(SpotLight(**light))
