@@ -109,9 +109,6 @@ class Renderer:
             scene_gpu.points_seed = request.seed
         return scene_gpu
 
-    def scene(self, request: RenderRequest) -> Scene:
-        return self.scene_gpu(request).scene
-
     # -- resources ----------------------------------------------------------------------------------
     def _configure(self, layout: Layout) -> None:
         """(Re)allocate every slot and set up every pass for a new layout."""

@@ -89,8 +89,9 @@ def orbit(camera: dict[str, Any], yaw: float, pitch: float) -> None:
     camera["up"] = (0.0, 1.0, 0.0)
 
 
-def pan(camera: dict[str, Any], dx: float, dy: float) -> None:
-    """Move eye and target sideways; dx, dy in fractions of the view height at the target."""
+def image_plane_shift(camera: dict[str, Any], dx: float, dy: float) -> np.ndarray:
+    """World vector for a move of (dx, dy) in the camera's image plane (x right, y down), in
+    fractions of the view height at the target."""
     target, position = np.array(camera["target"]), np.array(camera["position"])
     forward = target - position
     distance = np.linalg.norm(forward)
@@ -98,9 +99,18 @@ def pan(camera: dict[str, Any], dx: float, dy: float) -> None:
     right /= max(np.linalg.norm(right), 1e-12)
     true_up = np.cross(right, forward / distance)
     height = 2.0 * distance * math.tan(math.radians(camera["fov_y"]) / 2)
-    shift = (-dx * right + dy * true_up) * height
-    camera["position"] = tuple((position + shift).tolist())
-    camera["target"] = tuple((target + shift).tolist())
+    return (dx * right - dy * true_up) * height
+
+
+def translate(item: dict[str, Any], shift: np.ndarray) -> None:
+    """Move a camera's or a light's position and target together."""
+    for key in ("position", "target"):
+        item[key] = tuple((np.array(item[key]) + shift).tolist())
+
+
+def pan(camera: dict[str, Any], dx: float, dy: float) -> None:
+    """Move eye and target sideways so the scene follows the mouse; dx, dy as in image_plane_shift."""
+    translate(camera, -image_plane_shift(camera, dx, dy))
 
 
 def zoom(camera: dict[str, Any], factor: float) -> None:
@@ -115,18 +125,8 @@ def zoom(camera: dict[str, Any], factor: float) -> None:
 
 
 def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> None:
-    """Move the spot (position and aim point together) in the camera's image plane; dx, dy in fractions
-    of the view height at the target, like pan."""
-    position, target = np.array(light["position"]), np.array(light["target"])
-    eye, look = np.array(camera["position"]), np.array(camera["target"])
-    forward = look - eye
-    distance = np.linalg.norm(forward)
-    right = np.cross(forward, np.array(camera["up"], dtype=np.float64))
-    right /= max(np.linalg.norm(right), 1e-12)
-    true_up = np.cross(right, forward / distance)
-    shift = (dx * right - dy * true_up) * 2.0 * distance * math.tan(math.radians(camera["fov_y"]) / 2)
-    light["position"] = tuple((position + shift).tolist())
-    light["target"] = tuple((target + shift).tolist())
+    """Move the spot (position and aim point together) in the camera's image plane, like pan."""
+    translate(light, image_plane_shift(camera, dx, dy))
 
 
 def aim_light(light: dict[str, Any], yaw: float, pitch: float) -> None:
