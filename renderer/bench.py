@@ -6,7 +6,10 @@
 
 Every row renders `--warmup` frames, then `--frames` timed frames; `frame_ms` is the median wall time
 of a render call (all passes and the readback of the display image), `passes` the median per-pass
-times from GL timer queries. Writes a markdown table and a PNG plot beside the thesis' numbers.
+times from GL timer queries (0 for a pass that was skipped because its inputs did not change).
+``--motion`` says what changes from frame to frame: ``light`` (the light moves: every pass reruns, the
+default), ``camera`` (an orbiting camera: the light passes are reused) or ``none`` (a still frame).
+Writes a markdown table and a PNG plot beside the thesis' numbers.
 """
 
 from __future__ import annotations
@@ -79,16 +82,20 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
     if args.points_per_ism is not None:
         fields["points_per_ism"] = min(args.points_per_ism, row.point_count)
     request = parse_request(fields)
-    for _ in range(args.warmup):
-        renderer.render(request, read_linear=False)
-    walls, per_pass = [], []
-    for _ in range(args.frames):
-        result = renderer.render(request, read_linear=False)
+    defaults = renderer.scene_defaults(request.scene)
+    for i in range(args.warmup):
+        renderer.render(moved(request, defaults, args.motion, i), read_linear=False)
+    walls, per_pass, ran = [], [], set()
+    for i in range(args.frames):
+        result = renderer.render(moved(request, defaults, args.motion, args.warmup + i), read_linear=False)
         walls.append(result.frame_ms)
         per_pass.append(result.timings.passes)
-    passes = {name: round(statistics.median(f[name] for f in per_pass), 3) for name in per_pass[0]}
+        ran.update(result.ran)
+    names = [p.name for p in renderer.pipeline.passes if p.name in ran] + ["readback"]
+    passes = {name: round(statistics.median(f.get(name, 0.0) for f in per_pass), 3) for name in names}
     return {
-        "sweep": row.sweep, "scene": row.scene, "width": request.width, "height": request.height,
+        "sweep": row.sweep, "scene": row.scene, "motion": args.motion, "width": request.width,
+        "height": request.height,
         "vpl_count": row.vpl_count, "point_count": row.point_count,
         "points_per_ism": request.resolved_points_per_ism, "ism_size": request.ism_size,
         "interleave": renderer.last_frame.interleave, "indirect_scale": request.indirect_scale,
@@ -97,18 +104,32 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
     }
 
 
+def moved(request: Any, defaults: dict[str, Any], motion: str, frame: int) -> Any:
+    """The request of frame `frame` under `motion`: the light or the camera nudged back and forth by
+    a millimetre-scale step (enough to change every pass that depends on it, not the image's look)."""
+    if motion == "none":
+        return request
+    step = 1e-3 * (1 if frame % 2 else -1)
+    key = "light" if motion == "light" else "camera"
+    position = list(defaults[key]["position"])
+    position[0] += step
+    return parse_request({**request.to_dict(), key: {**dict(getattr(request, key)), "position": position}},
+                         base_dir=request.base_dir)
+
+
 def markdown_table(rows: list[dict[str, Any]], device: str) -> str:
-    pass_names = list(rows[0]["passes"]) if rows else []
+    pass_names = list(dict.fromkeys(name for r in rows for name in r["passes"]))
     lines = [f"Device: {device}; host: {platform.machine()}, {platform.system()}", ""]
-    head = ["scene", "VPLs", "points", "per ISM", "ISM", "k", "s", "frame ms", "thesis ms", *pass_names]
+    head = ["scene", "motion", "VPLs", "points", "per ISM", "ISM", "k", "s", "frame ms", "thesis ms", *pass_names]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         thesis_table = THESIS_VPLS if r["sweep"] == "vpls" else THESIS_POINTS
         key = r["vpl_count"] if r["sweep"] == "vpls" else r["point_count"]
         thesis = thesis_table.get(r["scene"], {}).get(key) if r["sweep"] != "single" else None
-        cells = [r["scene"], r["vpl_count"], r["point_count"], r["points_per_ism"], r["ism_size"], r["interleave"],
+        cells = [r["scene"], r.get("motion", "light"), r["vpl_count"], r["point_count"], r["points_per_ism"],
+                 r["ism_size"], r["interleave"],
                  r["indirect_scale"], f"{r['frame_ms']:.1f}", f"{thesis:.1f}" if thesis else "",
-                 *(f"{r['passes'][p]:.1f}" for p in pass_names)]
+                 *(f"{r['passes'].get(p, 0.0):.1f}" for p in pass_names)]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(lines)
 
@@ -155,6 +176,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--interleave", type=int, default=4)
     parser.add_argument("--indirect-scale", type=int, default=1, choices=(1, 2),
                         help="gather indirect light at 1/s resolution (see the README's fast settings)")
+    parser.add_argument("--motion", choices=("light", "camera", "none"), default="light",
+                        help="what changes every frame: light (all passes rerun), camera, none")
     parser.add_argument("--frames", type=int, default=5, help="timed frames per row (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed frames per row")
     parser.add_argument("--json", type=Path, help="write the rows as JSON here")
@@ -184,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         if measured is not None:
             rows.append(measured)
-            progress.write(f"{row.scene:<12} {row.vpl_count:>5} VPLs {row.point_count:>7} points: "
+            progress.write(f"{row.scene:<12} {args.motion:<6} {row.vpl_count:>5} VPLs {row.point_count:>7} points: "
                            f"{measured['frame_ms']:8.1f} ms  " +
                            " ".join(f"{k} {v:.1f}" for k, v in measured["passes"].items()))
     if not rows:

@@ -1,4 +1,4 @@
-"""The one place that creates the OpenGL context.
+"""The one place that creates the OpenGL context, and the small GL helpers every pass uses.
 
 Everything GL in the project goes through :func:`create_context`. It asks for a headless EGL
 context (Mesa's llvmpipe on a machine without a GPU, the vendor's EGL on an NVIDIA machine),
@@ -9,8 +9,12 @@ system packages to install.
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 import moderngl
+import numpy as np
+
+from renderer.maths import gl_matrix
 
 log = logging.getLogger(__name__)
 
@@ -59,3 +63,27 @@ def check_gl_error(ctx: moderngl.Context, where: str) -> None:
     error = ctx.error
     if error != "GL_NO_ERROR":
         raise RuntimeError(f"OpenGL error after {where}: {error}")
+
+
+def set_uniforms(program: Any, **values: Any) -> None:
+    """Set the uniforms a program has; names the compiler optimised away are skipped.
+
+    A (4, 4) array is a row-major matrix (written column-major for GLSL), another array a vector.
+    """
+    for name, value in values.items():
+        if name not in program:
+            continue
+        if isinstance(value, np.ndarray) and value.shape == (4, 4):
+            program[name].write(gl_matrix(value))
+        elif isinstance(value, np.ndarray):
+            program[name].value = tuple(float(v) for v in value)
+        else:
+            program[name].value = value
+
+
+def bind_textures(program: Any, textures: dict[str, moderngl.Texture], first_unit: int = 0) -> None:
+    """Bind sampler uniforms by name to consecutive texture units."""
+    for unit, (name, texture) in enumerate(textures.items(), start=first_unit):
+        if name in program:
+            texture.use(unit)
+            program[name].value = unit

@@ -1,25 +1,38 @@
-"""Render passes as data: declared slots, an ordered pipeline that checks its edges, per-pass timers.
+"""The pipeline: passes as data, their edges checked, culled to what a view needs, rerun only on change.
 
-A pass declares the slots it reads (by name) and the slots it writes (:class:`Slot`: name, format,
-size class, one line of description). The pipeline allocates every written slot from that
-declaration, so a pass never allocates in ``execute``; it checks once, when built, that each slot a
-pass reads was written by an earlier pass or is a scene input, and names both ends of a bad edge.
-A debug view is "read back this slot".
+A pass declares the slots it reads (by name), the slots it writes (:class:`Slot`: name, format, size
+class, one line of description, and how the slot is shown when it is a view) and the frame aspects
+it depends on (``camera``, ``lights``, ``gather``, ...: see :class:`renderer.frame.Frame`).
+
+:class:`Pipeline` owns a method's passes, their resources, the :class:`Layout` they are allocated for
+and the timer. Per frame it
+
+1. culls, backwards from the slot the requested view shows, every pass that view does not need;
+2. skips every pass whose frame aspects and input slots are unchanged since it last ran: a camera
+   move reruns the G-buffer and the gather, not the shadow map, RSM, VPLs and ISMs;
+3. times the passes that ran.
+
+The edges (every slot read is written upstream or is a scene input, no slot written twice) are
+checked once per pass list, naming both ends of a bad edge.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import moderngl
 import numpy as np
 
+from renderer.records import VPL_STRIDE_BYTES
 from renderer.shaders import ShaderLibrary
 
-# Slots that come from the scene and the frame rather than from a pass.
+if TYPE_CHECKING:
+    from renderer.frame import Frame
+
+# Slots that come from the scene rather than from a pass.
 SCENE_INPUTS = ("scene.vertices", "scene.points")
 
 _TEXTURE_FORMATS = {  # format name -> (components, dtype)
@@ -29,23 +42,34 @@ _TEXTURE_FORMATS = {  # format name -> (components, dtype)
     "rgba8": (4, "f1"),
 }
 
-VPL_STRIDE_BYTES = 48  # struct Vpl { vec4 position; vec4 normal; vec4 flux; } in std430
+# How a slot is shown when it is a view (present.frag's uMode). "radiance" slots are named after
+# their prefix ("final.radiance" is the view "final") and get exposure and the tone map.
+VIEW_MAPPINGS = {
+    "radiance": 0, "position": 1, "normal": 2, "albedo": 3, "distance": 4, "shadow_depth": 5, "flux": 6,
+    "ism_depth": 7,
+}
 
 
 @dataclass(frozen=True)
 class Slot:
-    """A resource one pass writes and later passes read."""
+    """A resource one pass writes and later passes read; ``view`` says how it is shown (None: not a view)."""
 
     name: str
     format: str  # a key of _TEXTURE_FORMATS, "depth", or "ssbo"
-    size: str  # size class: screen, shadow, rsm, atlas, vpl, atlas_words
+    size: str  # size class: screen, indirect, indirect_interleaved, shadow, rsm, atlas, vpl, atlas_words
     doc: str
+    view: str | None = None
+
+    @property
+    def view_name(self) -> str:
+        return self.name.split(".")[0] if self.view == "radiance" else self.name
 
 
 @dataclass(frozen=True)
 class Layout:
     """Everything that sizes a resource or changes a shader: a change here means reallocation."""
 
+    method: str
     width: int
     height: int
     vpl_count: int
@@ -54,7 +78,6 @@ class Layout:
     point_count: int
     rsm_size: int
     shadow_map_size: int
-    visibility: str
     vpl_sampling: str
     indirect_scale: int = 1
 
@@ -117,11 +140,11 @@ class Resources:
         assert isinstance(item, moderngl.Buffer), f"{name} is not a buffer"
         return item
 
-    def release(self, names: Sequence[str]) -> None:
-        for name in names:
-            item = self._items.pop(name, None)
-            if item is not None and hasattr(item, "release"):
+    def release_all(self) -> None:
+        for item in self._items.values():
+            if hasattr(item, "release"):
                 item.release()
+        self._items.clear()
 
 
 @dataclass
@@ -130,28 +153,29 @@ class Gpu:
 
     ctx: moderngl.Context
     shaders: ShaderLibrary
+    # Bound while passes are rebuilt: moderngl rebinds the current framebuffer after creating one,
+    # which must not be a framebuffer that was just released.
+    idle_framebuffer: moderngl.Framebuffer | None = None
 
 
 class RenderPass:
-    """Base class of a pass. Subclasses set ``name``, ``inputs`` and ``outputs`` and implement
-    ``setup`` (programs, framebuffers) and ``execute`` (draws/dispatches, no allocation)."""
+    """Base class of a pass. Subclasses set ``name``, ``inputs``, ``outputs`` and ``depends`` (frame
+    aspects) and implement ``setup`` (programs, framebuffers) and ``execute`` (draws/dispatches, no
+    allocation). ``inputs`` may be set per instance where a method configures the pass."""
 
     name: ClassVar[str]
-    inputs: ClassVar[tuple[str, ...]] = ()
+    inputs: tuple[str, ...] = ()
     outputs: ClassVar[tuple[Slot, ...]] = ()
+    depends: ClassVar[tuple[str, ...]] = ()
 
-    def enabled(self, layout: Layout) -> bool:
-        """False for a pass the layout does not need (e.g. ISMs when visibility is off)."""
-        return True
-
-    def wanted(self, frame: Any) -> bool:
-        """False for a frame that does not need this pass (a debug view that is not shown)."""
-        return True
+    def reads(self, view: str) -> tuple[str, ...]:
+        """The slots this pass reads to show `view` (all its inputs, but for the present pass)."""
+        return self.inputs
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         raise NotImplementedError
 
-    def execute(self, frame: Any, resources: Resources) -> None:
+    def execute(self, frame: Frame, resources: Resources) -> None:
         raise NotImplementedError
 
     def release(self) -> None:
@@ -179,6 +203,26 @@ def check_edges(passes: Sequence[RenderPass]) -> None:
             written[slot.name] = render_pass.name
 
 
+def view_slots(passes: Iterable[RenderPass]) -> dict[str, Slot]:
+    """The views of a pass list: every slot with a view mapping, by view name, in pipeline order."""
+    return {slot.view_name: slot for p in passes for slot in p.outputs if slot.view is not None}
+
+
+def cull(passes: Sequence[RenderPass], view: str, outputs: Iterable[str]) -> list[RenderPass]:
+    """The passes needed to write `outputs` when showing `view`, in pipeline order."""
+    writer = {slot.name: p for p in passes for slot in p.outputs}
+    needed: set[str] = set()
+    wanted = list(outputs)
+    while wanted:
+        slot_name = wanted.pop()
+        render_pass = writer.get(slot_name)
+        if render_pass is None or render_pass.name in needed:
+            continue
+        needed.add(render_pass.name)
+        wanted.extend(render_pass.reads(view))
+    return [p for p in passes if p.name in needed]
+
+
 def allocate_slot(ctx: moderngl.Context, slot: Slot, layout: Layout) -> Any:
     """Create the GL object a slot declares."""
     if slot.format == "ssbo":
@@ -196,7 +240,8 @@ def allocate_slot(ctx: moderngl.Context, slot: Slot, layout: Layout) -> Any:
 
 @dataclass
 class PassTimings:
-    """Per-pass milliseconds of one frame, from GL timer queries (or CPU time around glFinish)."""
+    """Per-pass milliseconds of one frame (only the passes that ran), from GL timer queries or CPU
+    time around glFinish."""
 
     passes: dict[str, float] = field(default_factory=dict)
 
@@ -214,16 +259,19 @@ def _elapsed_ms(query: moderngl.Query) -> float:
 
 class PassTimer:
     """Times passes with GL_TIME_ELAPSED queries; ``mode="finish"`` times on the CPU around glFinish,
-    for drivers whose timer queries are not trustworthy."""
+    for drivers whose timer queries are not trustworthy. Queries are made once per name (moderngl
+    cannot release them)."""
 
-    def __init__(self, ctx: moderngl.Context, names: Sequence[str], mode: str = "query") -> None:
+    def __init__(self, ctx: moderngl.Context, mode: str = "query") -> None:
         self.ctx = ctx
         self.mode = mode
-        self.queries = {name: ctx.query(time=True) for name in names} if mode == "query" else {}
+        self.queries: dict[str, moderngl.Query] = {}
         self._cpu: dict[str, float] = {}
 
-    def run(self, name: str, work: Any) -> None:
+    def run(self, name: str, work: Callable[[], Any]) -> None:
         if self.mode == "query":
+            if name not in self.queries:
+                self.queries[name] = self.ctx.query(time=True)
             with self.queries[name]:
                 work()
         else:
@@ -237,3 +285,98 @@ class PassTimer:
         if self.mode == "query":
             return PassTimings({name: _elapsed_ms(self.queries[name]) for name in ran})
         return PassTimings({name: self._cpu[name] for name in ran})
+
+
+class Pipeline:
+    """One method's passes on one context: resources for a layout, culling, reuse and timing.
+
+    Not thread-safe: the thread that owns the context drives it.
+    """
+
+    def __init__(self, gpu: Gpu, passes: Sequence[RenderPass], timer: PassTimer, output_slots: Sequence[str]) -> None:
+        check_edges(passes)
+        self.gpu = gpu
+        self.passes = list(passes)
+        self.timer = timer
+        self.output_slots = tuple(output_slots)
+        self.views = view_slots(self.passes)
+        self.resources = Resources()
+        self.layout: Layout | None = None
+        # Reuse bookkeeping: what each pass last ran on, and a version per slot that changes whenever
+        # its writer runs, so downstream passes see the change.
+        self._ran_on: dict[str, tuple[Any, ...]] = {}
+        self._slot_versions: dict[str, int] = {}
+        self._version_counter = 0
+
+    @property
+    def by_name(self) -> dict[str, RenderPass]:
+        return {p.name: p for p in self.passes}
+
+    # -- resources ----------------------------------------------------------------------------------
+    def configure(self, layout: Layout) -> None:
+        """(Re)allocate every slot and set up every pass when the layout changes."""
+        if layout == self.layout:
+            return
+        self.release_resources()
+        for render_pass in self.passes:
+            for slot in render_pass.outputs:
+                self.resources[slot.name] = allocate_slot(self.gpu.ctx, slot, layout)
+        for render_pass in self.passes:
+            render_pass.setup(self.gpu, layout, self.resources)
+        self.layout = layout
+
+    def release_resources(self) -> None:
+        if self.gpu.idle_framebuffer is not None:
+            self.gpu.idle_framebuffer.use()
+        for render_pass in self.passes if self.layout is not None else ():
+            render_pass.release()
+        self.resources.release_all()
+        self.layout = None
+        self.invalidate()
+
+    def invalidate(self) -> None:
+        """Forget what ran: the next frame reruns every pass it needs."""
+        self._ran_on.clear()
+        self._slot_versions.clear()
+
+    # -- frames -------------------------------------------------------------------------------------
+    def schedule(self, view: str) -> list[RenderPass]:
+        """The passes that showing `view` needs, in order."""
+        if view not in self.views:
+            raise KeyError(view)
+        return cull(self.passes, view, self.output_slots)
+
+    def execute(self, frame: Frame) -> list[str]:
+        """Run the frame's needed passes whose inputs changed; returns the names of those that ran."""
+        assert self.layout == frame.layout, "configure the pipeline for the frame's layout first"
+        versions = dict(self._slot_versions)
+        versions.update(frame.scene_input_versions())
+        ran = []
+        for render_pass in self.schedule(frame.view):
+            signature = (
+                tuple(frame.aspect(name) for name in render_pass.depends),
+                tuple(versions.get(slot, 0) for slot in render_pass.reads(frame.view)),
+            )
+            if self._ran_on.get(render_pass.name) == signature:
+                continue
+            self.timer.run(render_pass.name, lambda p=render_pass: p.execute(frame, self.resources))
+            self._ran_on[render_pass.name] = signature
+            for slot in render_pass.outputs:
+                self._version_counter += 1
+                versions[slot.name] = self._slot_versions[slot.name] = self._version_counter
+            ran.append(render_pass.name)
+        return ran
+
+    def read_slot(self, name: str, flip: bool = True) -> np.ndarray:
+        """A texture slot as (H, W, C) (top row first unless flip=False), or a buffer as float32 values."""
+        item = self.resources[name]
+        if isinstance(item, moderngl.Buffer):
+            return np.frombuffer(item.read(), dtype=np.float32)
+        texture: moderngl.Texture = item
+        dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[texture.dtype] if not texture.depth else np.float32
+        components = 1 if texture.depth else texture.components
+        data = np.frombuffer(texture.read(), dtype=dtype).reshape(texture.height, texture.width, components)
+        return data[::-1] if flip else data
+
+    def release(self) -> None:
+        self.release_resources()

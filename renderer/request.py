@@ -17,38 +17,21 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from renderer.errors import RequestError
+from renderer.lights import LIGHT_TYPES, SpotLight, check_vectors
+from renderer.methods import DEFAULT_METHOD, METHODS, all_views, views_of
+
 Vec3 = tuple[float, float, float]
 
-BUFFER_VIEWS = (
-    "gbuffer.position",
-    "gbuffer.normal",
-    "gbuffer.albedo",
-    "gbuffer.depth",
-    "shadow.depth",
-    "rsm.position",
-    "rsm.normal",
-    "rsm.flux",
-    "vpl.positions",
-    "ism.raw",
-    "ism.filled",
-)
-RADIANCE_VIEWS = ("final", "direct", "indirect")
-VIEWS = RADIANCE_VIEWS + BUFFER_VIEWS
+# Views are the slots the methods declare (renderer/methods); every method's views, in pipeline order.
+VIEWS = all_views()
 TONE_MAPS = ("aces", "reinhard", "clamp")
+# `visibility` is the first version's spelling of the method: "none" is the method "rsm".
 VISIBILITY_MODES = ("ism", "none")
 VPL_SAMPLING_MODES = ("stratified", "importance")
 
 MAX_ATLAS_TEXELS = 1 << 28  # 4096 VPLs at 256^2: 1 GiB of 32-bit depth, the largest atlas allowed
 MAX_SPLATS = 1 << 28  # vpl_count * points_per_ism: one compute invocation each
-
-
-class RequestError(ValueError):
-    """A request field is missing its type, out of range or unknown. The message names the field."""
-
-    def __init__(self, field_name: str, message: str) -> None:
-        super().__init__(f"{field_name}: {message}")
-        self.field = field_name
-        self.reason = message
 
 
 @dataclass(frozen=True)
@@ -73,7 +56,7 @@ CAMERA_FIELDS: dict[str, Spec] = {
 }
 
 LIGHT_FIELDS: dict[str, Spec] = {
-    "type": Spec("str", "spot", "light type; the spot light of the method", choices=("spot",)),
+    "type": Spec("str", "spot", "light type; the spot light of the method", choices=tuple(LIGHT_TYPES)),
     "position": Spec("vec3", None, "light position, metres (default: the scene's light)"),
     "target": Spec("vec3", None, "point the spot axis aims at, metres"),
     "intensity": Spec("vec3", None, "radiant intensity on the axis, RGB, W/sr", 0.0, 1.0e6),
@@ -92,7 +75,10 @@ FIELDS: dict[str, Spec] = {
         nullable=True,
     ),
     "ism_size": Spec("int", 64, "ISM tile size in texels (power of two)", 16, 256, power_of_two=True),
-    "view": Spec("str", "final", "what to output: final, direct, indirect or a buffer", choices=VIEWS),
+    "method": Spec("str", DEFAULT_METHOD, "GI method: ism (ISM visibility) or rsm (no indirect visibility)",
+                   choices=tuple(METHODS)),
+    "view": Spec("str", "final", "what to output: final, direct, indirect or a buffer of the method",
+                 choices=VIEWS),
     "seed": Spec("int", 0, "seed of the point cloud and of the static VPL pattern", 0, 2**31 - 1),
     "exposure": Spec("float", 0.0, "exposure in stops (PNG only; .npy is unexposed)", -20.0, 20.0),
     "tone_map": Spec("str", "aces", "display tone map (PNG only)", choices=TONE_MAPS),
@@ -103,7 +89,7 @@ FIELDS: dict[str, Spec] = {
     "indirect_scale": Spec(
         "int", 1, "indirect light gathered at 1/s of the resolution, upsampled edge-aware (1 or 2)", 1, 2,
     ),
-    "visibility": Spec("str", "ism", "indirect visibility: ISM lookups or none", choices=VISIBILITY_MODES),
+    "visibility": Spec("str", "ism", "indirect visibility: ism, or none (= method rsm)", choices=VISIBILITY_MODES),
     "vpl_sampling": Spec(
         "str", "stratified", "VPL placement inside each RSM stratum: uniform or by flux",
         choices=VPL_SAMPLING_MODES,
@@ -131,18 +117,6 @@ class Camera:
 
 
 @dataclass(frozen=True)
-class SpotLight:
-    """A spot light: radiant intensity on the axis (W/sr), linear falloff between beam and cutoff."""
-
-    position: Vec3
-    target: Vec3
-    intensity: Vec3 = (1.0, 1.0, 1.0)
-    cutoff_deg: float = 45.0
-    beam_deg: float = 30.0
-    type: str = "spot"
-
-
-@dataclass(frozen=True)
 class RenderRequest:
     """A validated render request. ``camera``/``light`` hold only the fields the request set."""
 
@@ -155,6 +129,7 @@ class RenderRequest:
     point_count: int = 100_000
     points_per_ism: int | None = None
     ism_size: int = 64
+    method: str = DEFAULT_METHOD
     view: str = "final"
     seed: int = 0
     exposure: float = 0.0
@@ -177,21 +152,27 @@ class RenderRequest:
     def resolve_camera(self, default: Camera) -> Camera:
         """The scene's default camera with this request's camera fields applied."""
         camera = replace(default, **dict(self.camera))
+        check_vectors("camera", {"position": camera.position, "target": camera.target, "up": camera.up})
         _check_frame("camera", camera.position, camera.target, camera.up)
         return camera
 
     def resolve_light(self, default: SpotLight) -> SpotLight:
         """The scene's default light with this request's light fields applied."""
-        light = replace(default, **dict(self.light))
-        _check_frame("light", light.position, light.target, None)
-        if light.beam_deg > light.cutoff_deg:
-            raise RequestError("light.beam_deg", f"must be <= light.cutoff_deg ({light.cutoff_deg})")
+        light_type = LIGHT_TYPES[dict(self.light).get("type", default.type)]
+        light = light_type(**{**vars(default), **dict(self.light)})
+        light.check("light")
         return light
 
     def with_overrides(self, **changes: Any) -> RenderRequest:
         """A copy with top-level fields replaced, validated like a parsed request."""
         data = self.to_dict()
-        data.update({k: v for k, v in changes.items() if v is not None})
+        changes = {k: v for k, v in changes.items() if v is not None}
+        # method and visibility are two spellings of one choice: the one that changes wins.
+        if "visibility" in changes and "method" not in changes:
+            data.pop("method")
+        if "method" in changes and "visibility" not in changes:
+            data.pop("visibility")
+        data.update(changes)
         return parse_request(data, base_dir=self.base_dir)
 
     def to_dict(self) -> dict[str, Any]:
@@ -225,9 +206,22 @@ def parse_request(data: Mapping[str, Any], base_dir: str | Path | None = None) -
             values[key] = _check(key, value, FIELDS[key])
         else:
             raise RequestError(key, f"unknown field (known: {', '.join(sorted([*FIELDS, 'camera', 'light']))})")
+    _resolve_method(values)
     request = RenderRequest(**values, base_dir=str(base_dir) if base_dir is not None else None)
     _check_combinations(request)
     return request
+
+
+def _resolve_method(values: dict[str, Any]) -> None:
+    """Make `method` and its old spelling `visibility` agree (visibility "none" is method "rsm")."""
+    method, visibility = values.get("method"), values.get("visibility")
+    if method is None:
+        method = "rsm" if visibility == "none" else DEFAULT_METHOD
+    elif visibility is not None and (visibility == "none") != (method == "rsm"):
+        raise RequestError("visibility", f"{visibility!r} contradicts method {method!r} (visibility 'none' is "
+                                         "method 'rsm'; give one of the two)")
+    values["method"] = method
+    values["visibility"] = "none" if method == "rsm" else "ism"
 
 
 def load_request(path: str | Path) -> RenderRequest:
@@ -309,6 +303,9 @@ def _check_combinations(request: RenderRequest) -> None:
         raise RequestError("ism_size", f"vpl_count * ism_size^2 must be <= {MAX_ATLAS_TEXELS}")
     if request.vpl_count > request.rsm_size**2:
         raise RequestError("vpl_count", f"must be <= rsm_size^2 ({request.rsm_size**2})")
+    if request.view not in views_of(request.method):
+        raise RequestError("view", f"{request.view} is not a view of method {request.method!r} "
+                                   f"(its views: {', '.join(views_of(request.method))})")
 
 
 def _check_frame(name: str, position: Vec3, target: Vec3, up: Vec3 | None) -> None:

@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from renderer.request import Camera, RequestError, SpotLight
+from renderer.errors import RequestError
+from renderer.lights import SpotLight
+from renderer.request import Camera
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SHARED_SCENES_DIR = Path(os.environ.get("ISM_SCENES_DIR", REPO_ROOT.parent / "shared" / "scenes"))

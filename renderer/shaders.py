@@ -3,7 +3,8 @@
 Sources live in the top-level ``shaders/`` folder, one file per stage named after its pass. A program
 is identified by its stage files and a set of defines; compiled programs are cached on that key so
 a settings change that only alters a uniform never recompiles. Every file gets its own source-string
-number through ``#line``, so a compile error can name the file and the line it is on.
+number through ``#line``, so a compile error can name the file and the line it is on. Generated
+includes (``records.glsl``, from :mod:`renderer.records`) resolve like files.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from pathlib import Path
 
 import moderngl
 
+from renderer import records
+
 SHADER_DIR = Path(os.environ.get("ISM_SHADER_DIR", Path(__file__).resolve().parent.parent / "shaders"))
 GLSL_VERSION = "#version 430 core"
 
@@ -22,6 +25,9 @@ _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')
 _ERROR_LOCATION = re.compile(r"(\d+)[:(](\d+)\)?")
 
 Defines = tuple[tuple[str, str], ...]
+
+# Include files made from Python, so layouts and sizes are stated once (renderer/records.py).
+GENERATED_INCLUDES = {"records.glsl": records.glsl_header}
 
 
 class ShaderError(RuntimeError):
@@ -57,14 +63,18 @@ class ShaderLibrary:
     def _expand(self, name: str, files: list[str], stack: tuple[str, ...]) -> str:
         if name in stack:
             raise ShaderError(f"include cycle: {' -> '.join(stack + (name,))}")
-        path = self.directory / name
-        if not path.is_file():
-            where = f" (included from {stack[-1]})" if stack else ""
-            raise ShaderError(f"shader file not found: {path}{where}")
+        if name in GENERATED_INCLUDES:
+            text = GENERATED_INCLUDES[name]()
+        else:
+            path = self.directory / name
+            if not path.is_file():
+                where = f" (included from {stack[-1]})" if stack else ""
+                raise ShaderError(f"shader file not found: {path}{where}")
+            text = path.read_text()
         files.append(name)
         number = len(files) - 1
         out = [f"#line 1 {number}"]
-        for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+        for line_no, line in enumerate(text.splitlines(), start=1):
             match = _INCLUDE.match(line)
             if match:
                 out.append(self._expand(match.group(1), files, stack + (name,)))

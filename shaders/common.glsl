@@ -2,13 +2,7 @@
 const float PI = 3.14159265358979323846;
 const float INV_PI = 0.31830988618379067154;
 
-// One virtual point light, as written by vpl_sample.comp (std430, 48 bytes).
-// position.w = 1 for a VPL that landed on geometry, 0 for an empty stratum.
-struct Vpl {
-    vec4 position;
-    vec4 normal;
-    vec4 flux;   // rgb: reflected flux Phi_i in W
-};
+#include "records.glsl"
 
 float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
 

@@ -3,7 +3,7 @@
 #include "common.glsl"
 #include "ism.glsl"
 
-layout(local_size_x = 64) in;
+layout(local_size_x = ISM_QUERY_LOCAL_SIZE) in;
 // Per query: xyz point, w VPL id (int bits); then xyz the receiver's normal.
 layout(std430, binding = 0) readonly buffer Queries { vec4 queries[]; };
 layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };

@@ -10,7 +10,7 @@
 #define MAX_SPLAT_RADIUS 2
 #endif
 
-layout(local_size_x = 256) in;
+layout(local_size_x = ISM_SPLAT_LOCAL_SIZE) in;
 
 layout(std430, binding = 0) readonly buffer ScenePoints { vec4 scenePoints[]; };
 layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };

@@ -1,7 +1,7 @@
 // The last pass: the selected slot as linear values (the .npy output) and as display sRGB.
 // Radiance views get exposure and the tone map; buffer views get a fixed mapping to [0, 1].
 uniform sampler2D sourceSlot;
-uniform int uMode;          // see renderer/passes/present.py: PRESENT_MODES
+uniform int uMode;          // renderer/pipeline.py: VIEW_MAPPINGS
 uniform float uExposure;    // linear factor 2^EV
 uniform int uToneMap;       // 0 clamp, 1 reinhard, 2 aces
 uniform vec3 uBoundsMin;

@@ -7,7 +7,9 @@
 //                on the way, and reset to "empty" for the next frame.
 //   STAGE_PUSH:  holes of fine level k take the bilinear value of the filled coarse level k+1
 //                (weights 9/16, 3/16, 3/16, 1/16 of the four nearest coarse texels of the tile).
-layout(local_size_x = 8, local_size_y = 8) in;
+#include "records.glsl"
+
+layout(local_size_x = PULLPUSH_LOCAL_SIZE, local_size_y = PULLPUSH_LOCAL_SIZE) in;
 
 #define EMPTY_WORD 0xffffffffu
 

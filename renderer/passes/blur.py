@@ -7,12 +7,16 @@ indirect resolution (screen / indirect_scale). With k = 1 it passes the gathered
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import moderngl
 
-from renderer.frame import Frame, bind_textures, set_uniforms
-from renderer.passes._fullscreen import draw_fullscreen, fullscreen_vao, output_framebuffer
+from renderer.gl import bind_textures, set_uniforms
 from renderer.passes.indirect import sub_image_size
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+
+if TYPE_CHECKING:
+    from renderer.frame import Frame
 
 DEPTH_TOLERANCE = 0.05  # relative depth difference of neighbours that are averaged
 NORMAL_TOLERANCE = 0.9  # minimum cosine between their normals
@@ -20,16 +24,17 @@ NORMAL_TOLERANCE = 0.9  # minimum cosine between their normals
 
 class BlurPass(RenderPass):
     name = "blur"
+    depends = ("gather",)
     inputs = ("indirect.interleaved", "gbuffer.normal")
     outputs = (Slot("indirect.irradiance", "rgba32f", "indirect", "one-bounce irradiance E1, W/m^2"),)
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
         self.programs = [gpu.shaders.program("fullscreen.vert", "blur.frag", {"BLUR_VERTICAL": v}) for v in (0, 1)]
-        self.vaos = [fullscreen_vao(gpu.ctx, program) for program in self.programs]
+        self.vaos = [gpu.ctx.vertex_array(program, []) for program in self.programs]
         self.horizontal = gpu.ctx.texture(layout.size_of("indirect"), 4, dtype="f4")  # between the two passes
         self.framebuffers = [gpu.ctx.framebuffer([self.horizontal]),
-                             output_framebuffer(gpu.ctx, resources, self.outputs)]
+                             gpu.ctx.framebuffer([resources.texture("indirect.irradiance")])]
         self.layout = layout
 
     def execute(self, frame: Frame, resources: Resources) -> None:
@@ -46,7 +51,7 @@ class BlurPass(RenderPass):
                 uSize=self.layout.size_of("indirect"), uDepthTolerance=DEPTH_TOLERANCE,
                 uNormalTolerance=NORMAL_TOLERANCE,
             )
-            draw_fullscreen(vao)
+            vao.render(moderngl.TRIANGLES, vertices=3)
 
     def release(self) -> None:
         for framebuffer, vao in zip(self.framebuffers, self.vaos, strict=True):

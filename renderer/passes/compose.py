@@ -7,42 +7,27 @@ was gathered at a lower resolution), ``gbuffer.albedo`` and ``gbuffer.normal``; 
 
 from __future__ import annotations
 
-import moderngl
+from typing import TYPE_CHECKING, Any
 
-from renderer.frame import Frame, bind_textures, set_uniforms
-from renderer.passes._fullscreen import draw_fullscreen, fullscreen_vao, output_framebuffer
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.passes.base import FullscreenPass
+from renderer.pipeline import Layout, Slot
+
+if TYPE_CHECKING:
+    from renderer.frame import Frame
 
 
-class ComposePass(RenderPass):
+class ComposePass(FullscreenPass):
     name = "compose"
+    fragment = "compose.frag"
     inputs = ("direct.radiance", "indirect.irradiance", "gbuffer.albedo", "gbuffer.normal")
     outputs = (
-        Slot("final.radiance", "rgba32f", "screen", "direct + one-bounce radiance"),
-        Slot("indirect.radiance", "rgba32f", "screen", "one-bounce radiance L1"),
+        Slot("final.radiance", "rgba32f", "screen", "direct + one-bounce radiance", "radiance"),
+        Slot("indirect.radiance", "rgba32f", "screen", "one-bounce radiance L1", "radiance"),
     )
 
-    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
-        self.ctx = gpu.ctx
+    def defines(self, layout: Layout) -> dict[str, object]:
         # A define, not a uniform branch: llvmpipe ran the full-resolution case 2.5x slower with the branch.
-        upsample = layout.indirect_scale > 1
-        self.program = gpu.shaders.program("fullscreen.vert", "compose.frag", {"UPSAMPLE": upsample})
-        self.vao = fullscreen_vao(gpu.ctx, self.program)
-        self.framebuffer = output_framebuffer(gpu.ctx, resources, self.outputs)
-        self.scale = layout.indirect_scale
+        return {"UPSAMPLE": layout.indirect_scale > 1}
 
-    def execute(self, frame: Frame, resources: Resources) -> None:
-        self.framebuffer.use()
-        self.ctx.disable(moderngl.DEPTH_TEST)
-        bind_textures(self.program, {
-            "directRadiance": resources.texture("direct.radiance"),
-            "indirectIrradiance": resources.texture("indirect.irradiance"),
-            "gbufferAlbedo": resources.texture("gbuffer.albedo"),
-            "gbufferNormal": resources.texture("gbuffer.normal"),
-        })
-        set_uniforms(self.program, uScale=self.scale)
-        draw_fullscreen(self.vao)
-
-    def release(self) -> None:
-        self.framebuffer.release()
-        self.vao.release()
+    def uniforms(self, frame: Frame) -> dict[str, Any]:
+        return {"uScale": self.layout.indirect_scale}

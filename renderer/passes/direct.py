@@ -5,46 +5,31 @@ Reads the G-buffer and ``shadow.depth``; writes ``direct.radiance`` (W / (sr m^2
 
 from __future__ import annotations
 
-import math
+from typing import TYPE_CHECKING, Any
 
 import moderngl
 
-from renderer.frame import Frame, bind_textures, set_uniforms
-from renderer.passes._fullscreen import draw_fullscreen, fullscreen_vao, output_framebuffer
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.passes.base import FullscreenPass
+from renderer.pipeline import Resources, Slot
+
+if TYPE_CHECKING:
+    from renderer.frame import Frame
 
 
-class DirectPass(RenderPass):
+class DirectPass(FullscreenPass):
     name = "direct"
+    depends = ("lights",)
+    fragment = "direct.frag"
     inputs = ("gbuffer.position", "gbuffer.normal", "gbuffer.albedo", "shadow.depth")
-    outputs = (Slot("direct.radiance", "rgba32f", "screen", "outgoing radiance of direct light, L0"),)
+    outputs = (Slot("direct.radiance", "rgba32f", "screen", "outgoing radiance of direct light, L0", "radiance"),)
 
-    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
-        self.ctx = gpu.ctx
-        self.program = gpu.shaders.program("fullscreen.vert", "direct.frag")
-        self.vao = fullscreen_vao(gpu.ctx, self.program)
-        self.framebuffer = output_framebuffer(gpu.ctx, resources, self.outputs)
-        self.shadow_size = layout.shadow_map_size
-
-    def execute(self, frame: Frame, resources: Resources) -> None:
+    def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
         shadow = resources.texture("shadow.depth")
-        shadow.compare_func = "<="
+        shadow.compare_func = "<="  # the present pass turns comparison off to show the depths
         shadow.filter = (moderngl.LINEAR, moderngl.LINEAR)
-        self.framebuffer.use()
-        self.ctx.disable(moderngl.DEPTH_TEST)
-        bind_textures(self.program, {
-            "gbufferPosition": resources.texture("gbuffer.position"),
-            "gbufferNormal": resources.texture("gbuffer.normal"),
-            "gbufferAlbedo": resources.texture("gbuffer.albedo"),
-            "shadowDepth": shadow,
-        })
-        set_uniforms(
-            self.program, **frame.light_uniforms(),
-            uLightViewProjection=frame.light_view_projection,
-            uShadowTexelAngle=2.0 * math.tan(math.radians(frame.light.cutoff_deg)) / self.shadow_size,
-        )
-        draw_fullscreen(self.vao)
+        return super().textures(frame, resources)
 
-    def release(self) -> None:
-        self.framebuffer.release()
-        self.vao.release()
+    def uniforms(self, frame: Frame) -> dict[str, Any]:
+        view = frame.light_view
+        return {**view.uniforms, "uLightViewProjection": view.view_projection,
+                "uShadowTexelAngle": 2.0 * view.tan_half_fov / self.layout.shadow_map_size}

@@ -6,37 +6,27 @@ and distance to the eye per pixel. Every later screen-space pass shades from the
 
 from __future__ import annotations
 
-import moderngl
+from typing import TYPE_CHECKING, Any
 
-from renderer.frame import Frame, set_uniforms
-from renderer.passes._fullscreen import output_framebuffer
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.passes.base import SceneRasterPass
+from renderer.pipeline import Slot
+
+if TYPE_CHECKING:
+    from renderer.frame import Frame
 
 
-class GBufferPass(RenderPass):
+class GBufferPass(SceneRasterPass):
     name = "gbuffer"
-    inputs = ("scene.vertices",)
+    depends = ("camera",)
+    fragment = "gbuffer.frag"
+    size_class = "screen"
     outputs = (
-        Slot("gbuffer.position", "rgba32f", "screen", "world position (m), w = 1 where geometry is"),
-        Slot("gbuffer.normal", "rgba32f", "screen", "unit normal toward the camera, w distance from the eye (m)"),
-        Slot("gbuffer.albedo", "rgba32f", "screen", "linear Lambertian albedo"),
-        Slot("gbuffer.depth", "r32f", "screen", "distance from the eye (m)"),
+        Slot("gbuffer.position", "rgba32f", "screen", "world position (m), w = 1 where geometry is", "position"),
+        Slot("gbuffer.normal", "rgba32f", "screen", "unit normal toward the camera, w distance from the eye (m)",
+             "normal"),
+        Slot("gbuffer.albedo", "rgba32f", "screen", "linear Lambertian albedo", "albedo"),
+        Slot("gbuffer.depth", "r32f", "screen", "distance from the eye (m)", "distance"),
     )
 
-    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
-        self.ctx = gpu.ctx
-        self.program = gpu.shaders.program("scene.vert", "gbuffer.frag")
-        self.depth = gpu.ctx.depth_renderbuffer(layout.size_of("screen"))
-        self.framebuffer = output_framebuffer(gpu.ctx, resources, self.outputs, self.depth)
-
-    def execute(self, frame: Frame, resources: Resources) -> None:
-        self.framebuffer.use()
-        self.framebuffer.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.disable(moderngl.CULL_FACE)
-        set_uniforms(self.program, uViewProjection=frame.view_projection, uEyePosition=tuple(frame.eye))
-        frame.scene_gpu.draw(self.program)
-
-    def release(self) -> None:
-        self.framebuffer.release()
-        self.depth.release()
+    def uniforms(self, frame: Frame) -> dict[str, Any]:
+        return {"uViewProjection": frame.view_projection, "uEyePosition": tuple(frame.eye)}

@@ -1,18 +1,21 @@
-"""Indirect light (method step "deferred indirect shading"): every pixel gathers its VPL group with
-ISM visibility.
+"""Indirect light (method step "deferred indirect shading"): every pixel gathers its VPL group, with
+ISM visibility (method ``ism``) or without (method ``rsm``).
 
-Reads the G-buffer, ``vpl.lights`` and ``ism.filled``; writes ``indirect.interleaved``: one-bounce
-irradiance E1 (W/m^2) estimated from the pixel's interleaved group, scaled to all VPLs. The blur
-pass turns it into a full estimate.
+Reads the G-buffer, ``vpl.lights`` and, with visibility, ``ism.filled``; writes
+``indirect.interleaved``: one-bounce irradiance E1 (W/m^2) estimated from the pixel's interleaved
+group, scaled to all VPLs. The blur pass turns it into a full estimate.
 """
 
 from __future__ import annotations
 
-import moderngl
+from typing import TYPE_CHECKING, Any
 
-from renderer.frame import Frame, bind_textures, set_uniforms
-from renderer.passes._fullscreen import draw_fullscreen, fullscreen_vao, output_framebuffer
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.gl import set_uniforms
+from renderer.passes.base import FullscreenPass
+from renderer.pipeline import Layout, Resources, Slot
+
+if TYPE_CHECKING:
+    from renderer.frame import Frame
 
 
 def sub_image_size(layout: Layout, interleave: int) -> tuple[int, int]:
@@ -21,50 +24,39 @@ def sub_image_size(layout: Layout, interleave: int) -> tuple[int, int]:
     return -(-width // interleave), -(-height // interleave)
 
 
-class IndirectPass(RenderPass):
+class IndirectPass(FullscreenPass):
     name = "indirect"
-    inputs = ("gbuffer.position", "gbuffer.normal", "vpl.lights", "ism.filled")
+    depends = ("gather",)
+    fragment = "indirect.frag"
     outputs = (
         Slot("indirect.interleaved", "rgba32f", "indirect_interleaved",
              "irradiance from each pixel's VPL group (W/m^2), deinterleaved into k x k sub-images"),
     )
 
-    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
-        self.ctx = gpu.ctx
-        self.visibility = layout.visibility == "ism"
-        self.program = gpu.shaders.program("fullscreen.vert", "indirect.frag", {"VISIBILITY": self.visibility})
-        self.vao = fullscreen_vao(gpu.ctx, self.program)
-        self.framebuffer = output_framebuffer(gpu.ctx, resources, self.outputs)
-        self.layout = layout
+    def __init__(self, visibility: bool) -> None:
+        self.visibility = visibility
+        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.lights") + (("ism.filled",) if visibility else ())
 
-    def execute(self, frame: Frame, resources: Resources) -> None:
-        self.framebuffer.use()
-        self.ctx.disable(moderngl.DEPTH_TEST)
-        textures = {
-            "gbufferPosition": resources.texture("gbuffer.position"),
-            "gbufferNormal": resources.texture("gbuffer.normal"),
-        }
-        if self.visibility:
-            textures["ismFilled"] = resources.texture("ism.filled")
-        bind_textures(self.program, textures)
-        resources.buffer("vpl.lights").bind_to_storage_buffer(0)
+    def defines(self, layout: Layout) -> dict[str, object]:
+        return {"VISIBILITY": self.visibility}
+
+    def uniforms(self, frame: Frame) -> dict[str, Any]:
         layout = self.layout
+        return {
+            **frame.ism_uniforms(), "uVplCount": layout.vpl_count, "uInterleave": frame.interleave,
+            "uRMin2": frame.r_min**2, "uJitter": frame.visibility_jitter,
+            "uSubSize": sub_image_size(layout, frame.interleave), "uScale": layout.indirect_scale,
+            "uSize": layout.indirect_size,
+        }
+
+    def draw(self, frame: Frame, resources: Resources) -> None:
+        resources.buffer("vpl.lights").bind_to_storage_buffer(0)
         k = frame.interleave
-        sub_size = sub_image_size(layout, k)
-        set_uniforms(
-            self.program, uVplCount=layout.vpl_count, uInterleave=k, uRMin2=frame.r_min**2,
-            uTileSize=layout.ism_size, uTilesPerRow=layout.tiles_per_row, uDepthScale=frame.depth_scale,
-            uDepthBias=frame.ism_bias * frame.depth_scale, uJitter=frame.request.visibility_jitter,
-            uSubSize=sub_size, uScale=layout.indirect_scale, uSize=layout.indirect_size,
-        )
+        sub_size = sub_image_size(self.layout, k)
         # One draw per VPL group, each into its own sub-image.
         for gy in range(k):
             for gx in range(k):
                 self.framebuffer.viewport = (gx * sub_size[0], gy * sub_size[1], *sub_size)
                 set_uniforms(self.program, uGroup=(gx, gy))
-                draw_fullscreen(self.vao)
+                super().draw(frame, resources)
         self.framebuffer.viewport = (0, 0, *self.framebuffer.size)
-
-    def release(self) -> None:
-        self.framebuffer.release()
-        self.vao.release()

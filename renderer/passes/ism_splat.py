@@ -9,13 +9,17 @@ of depth / scene diagonal, 0xffffffff = empty) filled with atomicMin. Tile i of 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from renderer.frame import Frame, set_uniforms
+from renderer.gl import set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.records import ISM_SPLAT_LOCAL_SIZE
 
-LOCAL_SIZE = 256
+if TYPE_CHECKING:
+    from renderer.frame import Frame
+
 MAX_GROUPS_X = 65535
 MAX_SPLAT_RADIUS = 2  # a splat covers at most 5 x 5 texels; pull-push fills what is left
 
@@ -29,11 +33,11 @@ def dispatch_grid(invocations: int, local_size: int) -> tuple[int, int]:
 
 class IsmSplatPass(RenderPass):
     name = "ism_splat"
+    depends = ("seed",)
     inputs = ("scene.points", "vpl.lights")
+    # The words are consumed: the pull-push pass resets each word it resolves, so it must run after
+    # every splat (it does: it reads no other input, so it reruns exactly when this pass ran).
     outputs = (Slot("ism.words", "ssbo", "atlas_words", "ISM atlas depth bits, atomicMin target"),)
-
-    def enabled(self, layout: Layout) -> bool:
-        return layout.visibility == "ism"
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
@@ -53,10 +57,8 @@ class IsmSplatPass(RenderPass):
         # Each ISM sees points_per_ism of the points, so each stands for total area / points_per_ism.
         area = points.area_per_point * points.count / layout.points_per_ism
         set_uniforms(
-            self.shader, uVplCount=layout.vpl_count, uPointCount=points.count,
-            uPointsPerIsm=layout.points_per_ism, uTileSize=layout.ism_size, uTilesPerRow=layout.tiles_per_row,
-            uAtlasWidth=layout.atlas_size[0], uDepthScale=frame.depth_scale,
-            uSplatRadius=math.sqrt(area / math.pi), uSeed=frame.request.seed,
+            self.shader, **frame.ism_uniforms(), uVplCount=layout.vpl_count, uPointCount=points.count,
+            uPointsPerIsm=layout.points_per_ism, uSplatRadius=math.sqrt(area / math.pi), uSeed=frame.seed,
         )
-        self.shader.run(*dispatch_grid(layout.vpl_count * layout.points_per_ism, LOCAL_SIZE))
+        self.shader.run(*dispatch_grid(layout.vpl_count * layout.points_per_ism, ISM_SPLAT_LOCAL_SIZE))
         self.ctx.memory_barrier()

@@ -1,76 +1,61 @@
 """Presentation: the selected view as linear values (the .npy output) and as display sRGB (PNG).
 
-Reads the slot the view names; writes ``present.linear`` (radiance views: unexposed radiance; buffer
-views: their fixed [0, 1] mapping) and ``present.display`` (exposure, tone map and sRGB encoding for
-radiance views).
+Reads the slot the view names (the views are the slots of the method's passes that declare a view
+mapping); writes ``present.linear`` (radiance views: unexposed radiance; buffer views: their fixed
+[0, 1] mapping) and ``present.display`` (exposure, tone map and sRGB encoding for radiance views).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import moderngl
 
-from renderer.frame import Frame, bind_textures, set_uniforms
-from renderer.passes._fullscreen import draw_fullscreen, fullscreen_vao, output_framebuffer
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.passes.base import FullscreenPass
+from renderer.pipeline import VIEW_MAPPINGS, RenderPass, Resources, Slot, view_slots
 
-# view name -> (slot it reads, present.frag uMode)
-PRESENT_MODES = {
-    "final": ("final.radiance", 0),
-    "direct": ("direct.radiance", 0),
-    "indirect": ("indirect.radiance", 0),
-    "gbuffer.position": ("gbuffer.position", 1),
-    "gbuffer.normal": ("gbuffer.normal", 2),
-    "gbuffer.albedo": ("gbuffer.albedo", 3),
-    "gbuffer.depth": ("gbuffer.depth", 4),
-    "shadow.depth": ("shadow.depth", 5),
-    "rsm.position": ("rsm.position", 1),
-    "rsm.normal": ("rsm.normal", 2),
-    "rsm.flux": ("rsm.flux", 6),
-    "vpl.positions": ("vpl.positions", 3),
-    "ism.raw": ("ism.raw", 7),
-    "ism.filled": ("ism.filled", 7),
-}
+if TYPE_CHECKING:
+    from renderer.frame import Frame
+
 TONE_MAP_CODES = {"clamp": 0, "reinhard": 1, "aces": 2}
+OUTPUT_SLOTS = ("present.linear", "present.display")
 
 
-class PresentPass(RenderPass):
+class PresentPass(FullscreenPass):
     name = "present"
-    inputs = tuple(dict.fromkeys(slot for slot, _ in PRESENT_MODES.values()))
+    depends = ("view", "display", "camera", "lights")
+    fragment = "present.frag"
     outputs = (
         Slot("present.linear", "rgba32f", "screen", "the view's linear values"),
         Slot("present.display", "rgba8", "screen", "the view for display, sRGB"),
     )
 
-    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
-        self.ctx = gpu.ctx
-        self.program = gpu.shaders.program("fullscreen.vert", "present.frag")
-        self.vao = fullscreen_vao(gpu.ctx, self.program)
-        self.framebuffer = output_framebuffer(gpu.ctx, resources, self.outputs)
+    def __init__(self, upstream: Sequence[RenderPass]) -> None:
+        self.views = view_slots(upstream)
+        self.inputs = tuple(slot.name for slot in self.views.values())
 
-    def execute(self, frame: Frame, resources: Resources) -> None:
-        request = frame.request
-        slot, mode = PRESENT_MODES[request.view]
-        source = resources.texture(slot)
-        if slot == "shadow.depth":
+    def reads(self, view: str) -> tuple[str, ...]:
+        return (self.views[view].name,)
+
+    def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
+        source = resources.texture(self.views[frame.view].name)
+        if source.depth:
             source.compare_func = ""  # read depth values, not comparisons
-        self.framebuffer.use()
-        self.ctx.disable(moderngl.DEPTH_TEST)
-        bind_textures(self.program, {"sourceSlot": source})
-        scene = frame.scene
-        light = frame.light
-        # RSM flux shown relative to a texel on the axis seen head-on: rho f cos^3 in [0, 1].
-        texel_angle = 2.0 * frame.light_tan_half_fov / request.rsm_size
-        axis_flux = max(max(light.intensity), 1e-30) * texel_angle**2
-        eye_range = scene.diagonal + math.dist(frame.eye, scene.bounds.mean(0))
-        set_uniforms(
-            self.program, uMode=mode, uExposure=2.0**request.exposure, uToneMap=TONE_MAP_CODES[request.tone_map],
-            uBoundsMin=scene.bounds[0], uBoundsSize=scene.bounds[1] - scene.bounds[0],
-            uScale=1.0 / axis_flux if mode == 6 else 1.0 / eye_range,
-        )
-        draw_fullscreen(self.vao)
+        return {"sourceSlot": source}
 
-    def release(self) -> None:
-        self.framebuffer.release()
-        self.vao.release()
+    def uniforms(self, frame: Frame) -> dict[str, Any]:
+        mapping = self.views[frame.view].view
+        assert mapping is not None
+        scene, light_view = frame.scene, frame.light_view
+        # RSM flux shown relative to a texel on the axis seen head-on: rho f cos^3 in [0, 1].
+        texel_angle = 2.0 * light_view.tan_half_fov / self.layout.rsm_size
+        axis_flux = max(max(frame.light.intensity), 1e-30) * texel_angle**2
+        eye_range = scene.diagonal + math.dist(frame.eye, scene.bounds.mean(0))
+        return {
+            "uMode": VIEW_MAPPINGS[mapping], "uExposure": 2.0**frame.exposure,
+            "uToneMap": TONE_MAP_CODES[frame.tone_map], "uBoundsMin": scene.bounds[0],
+            "uBoundsSize": scene.bounds[1] - scene.bounds[0],
+            "uScale": 1.0 / axis_flux if mapping == "flux" else 1.0 / eye_range,
+        }

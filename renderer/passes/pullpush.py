@@ -9,28 +9,29 @@ tile grid, so no depth crosses from one VPL's ISM into another's.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import moderngl
 
-from renderer.frame import Frame, set_uniforms
+from renderer.gl import set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.records import PULLPUSH_LOCAL_SIZE
 
-LOCAL_SIZE = 8
+if TYPE_CHECKING:
+    from renderer.frame import Frame
 
 
 def _groups(size: tuple[int, int]) -> tuple[int, int]:
-    return -(-size[0] // LOCAL_SIZE), -(-size[1] // LOCAL_SIZE)
+    return -(-size[0] // PULLPUSH_LOCAL_SIZE), -(-size[1] // PULLPUSH_LOCAL_SIZE)
 
 
 class PullPushPass(RenderPass):
     name = "pullpush"
     inputs = ("ism.words",)
     outputs = (
-        Slot("ism.raw", "r32f", "atlas", "ISM depths as splatted (depth / scene diagonal, holes -1)"),
-        Slot("ism.filled", "r32f", "atlas", "ISM depths after pull-push"),
+        Slot("ism.raw", "r32f", "atlas", "ISM depths as splatted (depth / scene diagonal, holes -1)", "ism_depth"),
+        Slot("ism.filled", "r32f", "atlas", "ISM depths after pull-push", "ism_depth"),
     )
-
-    def enabled(self, layout: Layout) -> bool:
-        return layout.visibility == "ism"
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx

@@ -7,40 +7,27 @@ sums to the light's flux into its cone times the albedo. Writes ``rsm.position``
 
 from __future__ import annotations
 
-import moderngl
+from typing import TYPE_CHECKING, Any
 
-from renderer.frame import Frame, set_uniforms
-from renderer.passes._fullscreen import output_framebuffer
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.passes.base import SceneRasterPass
+from renderer.pipeline import Slot
+
+if TYPE_CHECKING:
+    from renderer.frame import Frame
 
 
-class RsmPass(RenderPass):
+class RsmPass(SceneRasterPass):
     name = "rsm"
-    inputs = ("scene.vertices",)
+    depends = ("lights",)
+    fragment = "rsm.frag"
+    size_class = "rsm"
     outputs = (
-        Slot("rsm.position", "rgba32f", "rsm", "world position (m), w = 1 where geometry is"),
-        Slot("rsm.normal", "rgba32f", "rsm", "unit normal turned toward the light"),
-        Slot("rsm.flux", "rgba32f", "rsm", "reflected flux Phi_p (W, RGB)"),
+        Slot("rsm.position", "rgba32f", "rsm", "world position (m), w = 1 where geometry is", "position"),
+        Slot("rsm.normal", "rgba32f", "rsm", "unit normal turned toward the light", "normal"),
+        Slot("rsm.flux", "rgba32f", "rsm", "reflected flux Phi_p (W, RGB)", "flux"),
     )
 
-    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
-        self.ctx = gpu.ctx
-        self.program = gpu.shaders.program("scene.vert", "rsm.frag")
-        self.depth = gpu.ctx.depth_renderbuffer(layout.size_of("rsm"))
-        self.framebuffer = output_framebuffer(gpu.ctx, resources, self.outputs, self.depth)
-        self.size = layout.rsm_size
-
-    def execute(self, frame: Frame, resources: Resources) -> None:
-        self.framebuffer.use()
-        self.framebuffer.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.disable(moderngl.CULL_FACE)
-        set_uniforms(
-            self.program, **frame.light_uniforms(), uViewProjection=frame.light_view_projection,
-            uTanHalfFov=frame.light_tan_half_fov, uRsmSize=float(self.size),
-        )
-        frame.scene_gpu.draw(self.program)
-
-    def release(self) -> None:
-        self.framebuffer.release()
-        self.depth.release()
+    def uniforms(self, frame: Frame) -> dict[str, Any]:
+        view = frame.light_view
+        return {**view.uniforms, "uViewProjection": view.view_projection, "uTanHalfFov": view.tan_half_fov,
+                "uRsmSize": float(self.layout.rsm_size)}

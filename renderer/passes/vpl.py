@@ -8,8 +8,13 @@ random number: uniformly (``stratified``) or in proportion to flux (``importance
 
 from __future__ import annotations
 
-from renderer.frame import Frame, bind_textures, set_uniforms
+from typing import TYPE_CHECKING
+
+from renderer.gl import bind_textures, set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+
+if TYPE_CHECKING:
+    from renderer.frame import Frame
 
 
 def threads_per_vpl(texels_per_stratum: int) -> int:
@@ -20,6 +25,7 @@ def threads_per_vpl(texels_per_stratum: int) -> int:
 
 class VplPass(RenderPass):
     name = "vpl"
+    depends = ("seed",)
     inputs = ("rsm.position", "rsm.normal", "rsm.flux")
     outputs = (Slot("vpl.lights", "ssbo", "vpl", "VPL records: position, normal, flux (W)"),)
 
@@ -40,7 +46,7 @@ class VplPass(RenderPass):
         resources.buffer("vpl.lights").bind_to_storage_buffer(0)
         set_uniforms(
             self.shader, uVplCount=self.layout.vpl_count, uRsmSize=self.layout.rsm_size,
-            uSeed=frame.request.seed,
+            uSeed=frame.seed,
         )
         self.shader.run(self.layout.vpl_count)  # one work group per VPL
         self.ctx.memory_barrier()

@@ -1,0 +1,37 @@
+"""GI methods, one module each: a method is its ordered pass list; its views are the slots it declares.
+
+``METHODS`` maps a request's ``method`` to its module. Adding a method is adding a module here that
+defines ``build_passes()`` and a one-line ``DESCRIPTION``.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from types import ModuleType
+
+from renderer.methods import ism, rsm
+from renderer.pipeline import RenderPass
+
+METHODS: dict[str, ModuleType] = {"ism": ism, "rsm": rsm}
+DEFAULT_METHOD = "ism"
+
+
+def build_passes(method: str) -> list[RenderPass]:
+    """A fresh pass list of `method`, in execution order."""
+    return METHODS[method].build_passes()
+
+
+@cache
+def views_of(method: str) -> tuple[str, ...]:
+    """The views of a method: its radiance slots from the last pass back (so ``final`` leads), then
+    its buffers in pipeline order."""
+    passes = build_passes(method)
+    radiance = [s.view_name for p in reversed(passes) for s in p.outputs if s.view == "radiance"]
+    buffers = [s.view_name for p in passes for s in p.outputs if s.view not in (None, "radiance")]
+    return (*radiance, *buffers)
+
+
+@cache
+def all_views() -> tuple[str, ...]:
+    """Every method's views, without repeats (the request's ``view`` choices)."""
+    return tuple(dict.fromkeys(view for method in METHODS for view in views_of(method)))

@@ -1,0 +1,104 @@
+"""A scene's GPU state: its vertex buffer, material textures and point cloud, uploaded once.
+
+Versions say when what a pass reads from the scene changed (``scene.vertices``, ``scene.points``),
+so the pipeline reruns only the passes that see the change.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import moderngl
+import numpy as np
+
+from renderer.gl import set_uniforms
+from renderer.points import PointCloud
+from renderer.scene import Scene
+
+SRGB8_ALPHA8 = 0x8C43
+ALBEDO_TEXTURE_UNIT = 15  # left to the material texture by every pass that draws the scene
+_uids = itertools.count(1)
+
+
+class SceneGpu:
+    """A scene's vertex buffer (position, normal, uv per vertex; triangles sorted by material),
+    its material textures and its point cloud buffer (vec4 per point)."""
+
+    def __init__(self, ctx: moderngl.Context, scene: Scene) -> None:
+        self.ctx = ctx
+        self.scene = scene
+        self.uid = next(_uids)  # never reused, unlike id(): a new scene is never taken for an old one
+        vertices = np.concatenate([scene.positions, scene.normals, scene.uvs], axis=2).reshape(-1, 8)
+        self.vertex_buffer = ctx.buffer(np.ascontiguousarray(vertices, dtype=np.float32).tobytes())
+        self.vertices_version = 1
+        self.ranges = scene.material_ranges()
+        # Anisotropic filtering is nearly free on a GPU but doubled the G-buffer and shadow passes of
+        # the Sibenik cathedral on llvmpipe (138 -> 62 ms at 800x800).
+        self.anisotropy = 1.0 if "llvmpipe" in str(ctx.info["GL_RENDERER"]) else 8.0
+        self.textures = [self._upload_texture(m.texture) for m in scene.materials]
+        self.cutout = [m.texture is not None and int(m.texture[..., 3].min()) < 128 for m in scene.materials]
+        self._vaos: dict[int, moderngl.VertexArray] = {}
+        self.points: PointCloud | None = None
+        self.points_seed: int | None = None
+        self.points_version = 0
+        self.point_buffer: moderngl.Buffer | None = None
+
+    def _upload_texture(self, image: np.ndarray | None) -> moderngl.Texture:
+        if image is None:
+            image = np.full((1, 1, 4), 255, dtype=np.uint8)
+        # Image rows come top first; OBJ/glTF (as trimesh gives them) put v = 0 at the bottom.
+        data = np.ascontiguousarray(image[::-1])
+        texture = self.ctx.texture((image.shape[1], image.shape[0]), 4, data.tobytes(), internal_format=SRGB8_ALPHA8)
+        texture.build_mipmaps()
+        texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        texture.anisotropy = self.anisotropy
+        return texture
+
+    def input_versions(self) -> dict[str, tuple[int, int]]:
+        """Versions of the scene slots the passes read."""
+        return {"scene.vertices": (self.uid, self.vertices_version), "scene.points": (self.uid, self.points_version)}
+
+    def vertex_array(self, program: moderngl.Program) -> moderngl.VertexArray:
+        key = program.glo
+        if key not in self._vaos:
+            self._vaos[key] = self.ctx.vertex_array(
+                program, [(self.vertex_buffer, "3f 3f 2f", "inPosition", "inNormal", "inUV")], skip_errors=True
+            )
+        return self._vaos[key]
+
+    def draw(self, program: moderngl.Program) -> None:
+        """Draw every material range with its albedo and texture."""
+        vao = self.vertex_array(program)
+        for material_index, first, count in self.ranges:
+            material = self.scene.materials[material_index]
+            set_uniforms(program, uAlbedo=tuple(material.albedo), uCutout=self.cutout[material_index])
+            if "uAlbedoTexture" in program:
+                self.textures[material_index].use(ALBEDO_TEXTURE_UNIT)
+                program["uAlbedoTexture"].value = ALBEDO_TEXTURE_UNIT
+            vao.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
+
+    def set_points(self, points: PointCloud, seed: int) -> None:
+        """Upload the point cloud as vec4s for the ISM splat."""
+        if self.point_buffer is not None:
+            self.point_buffer.release()
+        padded = np.concatenate([points.positions, np.ones((points.count, 1), np.float32)], axis=1)
+        self.point_buffer = self.ctx.buffer(np.ascontiguousarray(padded).tobytes())
+        self.points = points
+        self.points_seed = seed
+        self.points_version += 1
+
+    def write_points(self, positions: np.ndarray) -> None:
+        """Overwrite the uploaded positions ((M, 3), same count) without resampling (tests, diagnostics)."""
+        assert self.point_buffer is not None and len(positions) == self.points.count  # type: ignore[union-attr]
+        padded = np.concatenate([positions, np.ones((len(positions), 1))], axis=1).astype(np.float32)
+        self.point_buffer.write(padded.tobytes())
+        self.points_version += 1
+
+    def release(self) -> None:
+        for vao in self._vaos.values():
+            vao.release()
+        for texture in self.textures:
+            texture.release()
+        self.vertex_buffer.release()
+        if self.point_buffer is not None:
+            self.point_buffer.release()
