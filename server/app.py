@@ -1,4 +1,5 @@
-"""``create_app(settings)``: the FastAPI application, its lifespan (one render worker thread) and routes."""
+"""``create_app(settings)``: the FastAPI application, its typed state, its lifespan (one render worker
+thread) and routes."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from server.routes import render as render_routes
 from server.routes import stream as stream_routes
 from server.scenes import SceneCatalogue
 from server.settings import Settings
+from server.state import AppState
 from server.worker import RenderWorker
 
 log = logging.getLogger(__name__)
@@ -32,7 +34,7 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         render_worker = worker or RenderWorker(timing=settings.timing, rest_limit=settings.rest_queue)
         render_worker.start()
-        app.state.worker = render_worker
+        state.worker = render_worker
         log.info("render worker on %s", render_worker.device.get("renderer"))
         try:
             yield
@@ -42,9 +44,8 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
     app = FastAPI(title="ISM global illumination", version="0.1.0", lifespan=lifespan,
                   description="Real-time one-bounce GI with imperfect shadow maps: REST renders and a "
                               "WebSocket stream.")
-    app.state.settings = settings
-    app.state.scenes = SceneCatalogue(settings.scene_dirs)
-    app.state.stream_count = 0
+    state = AppState(settings=settings, scenes=SceneCatalogue(settings.scene_dirs))
+    app.state.ism = state
 
     @app.exception_handler(RequestError)
     async def request_error(_: Request, exc: RequestError) -> JSONResponse:

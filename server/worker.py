@@ -30,11 +30,10 @@ class QueueFull(RuntimeError):
 @dataclass
 class RenderJob:
     key: str
-    request: RenderRequest
-    encode: Callable[[Any], Any]  # RenderResult -> payload, run on the worker thread
-    read_linear: bool
+    work: Callable[[Any], Any]  # Renderer -> payload, run on the worker thread
     future: Future = field(default_factory=Future)
     submitted: float = field(default_factory=time.perf_counter)
+    renders: bool = True  # counted in frames_rendered
 
 
 class RenderWorker:
@@ -78,7 +77,16 @@ class RenderWorker:
     # -- submission (any thread) --------------------------------------------------------------------
     def submit(self, key: str, request: RenderRequest, encode: Callable[[Any], Any], read_linear: bool = False,
                rest: bool = False) -> Future:
-        job = RenderJob(key, request, encode, read_linear)
+        """Render `request` for source `key` and return a future of ``encode(result)`` (run on the
+        worker thread, so encoding stays off the event loop)."""
+        return self._enqueue(RenderJob(key, lambda r: encode(r.render(request, read_linear=read_linear))), rest)
+
+    def call(self, key: str, work: Callable[[Any], Any]) -> Future:
+        """Run ``work(renderer)`` on the render thread (scene defaults from the renderer's scene cache)."""
+        return self._enqueue(RenderJob(key, work, renders=False), rest=False)
+
+    def _enqueue(self, job: RenderJob, rest: bool) -> Future:
+        key = job.key
         with self._condition:
             if self._stopping:
                 raise RuntimeError("the render worker is stopping")
@@ -128,9 +136,9 @@ class RenderWorker:
                 if not job.future.set_running_or_notify_cancel():
                     continue
                 try:
-                    result = renderer.render(job.request, read_linear=job.read_linear)
-                    self.frames_rendered += 1
-                    job.future.set_result(job.encode(result))
+                    payload = job.work(renderer)
+                    self.frames_rendered += job.renders
+                    job.future.set_result(payload)
                 except Exception as exc:  # one bad request must not stop the worker
                     log.info("render failed for %s: %s", job.key, exc)
                     job.future.set_exception(exc)

@@ -12,7 +12,7 @@ import pytest
 from conftest import requires_shared_scene
 from PIL import Image
 
-from renderer.passes import build_passes
+from renderer.methods import build_passes
 from renderer.pipeline import PipelineError, RenderPass, Slot, check_edges
 from renderer.points import sample_point_cloud
 from renderer.request import parse_request
@@ -108,7 +108,7 @@ def test_exact_kd_is_read_from_the_mtl():
 
 
 def test_pipeline_edges_are_checked_and_both_ends_named():
-    passes = build_passes()
+    passes = build_passes("ism")
     check_edges(passes)
 
     class Early(RenderPass):

@@ -10,6 +10,7 @@ import pytest
 import trimesh
 from conftest import save_diff
 
+from renderer.diagnostics import query_ism_visibility
 from renderer.request import parse_request
 
 REFERENCE = Path(__file__).parent / "references" / "cornell_final_96.npy"
@@ -51,7 +52,7 @@ def test_ism_visibility_agrees_with_exact_ray_casts(renderer, capsys, points_per
     # Only pairs that exchange light matter: both cosines positive.
     facing = (np.einsum("ij,ij->i", w, ni) > 0.05) & (np.einsum("ij,ij->i", -w, n) > 0.05)
     x, n, xi, chosen_vpls = x[facing], n[facing], xi[facing], chosen_vpls[facing]
-    ism = renderer.query_ism_visibility(chosen_vpls, x.astype(np.float32), n.astype(np.float32))
+    ism = query_ism_visibility(renderer, chosen_vpls, x.astype(np.float32), n.astype(np.float32))
     exact = exact_visibility(renderer.last_frame.scene, xi, x, epsilon=1e-4)
     agreement = float(np.mean(ism == exact))
     with capsys.disabled():

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from conftest import plane_scene
 
+from renderer.records import pack_vpls
 from renderer.request import parse_request
 
 
@@ -66,20 +67,18 @@ def _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index):
     """Render once, then re-run splat + pull-push with one VPL record and every cloud point at `point`."""
     renderer.add_scene("plane_small", plane_scene(half_size=0.5))
     render_plane(renderer, "plane_small", vpl_count=4, points_per_ism=1000, ism_size=32)
-    frame, resources = renderer.last_frame, renderer.resources
-    records = np.zeros((4, 12), dtype=np.float32)
-    records[vpl_index, 0:3], records[vpl_index, 3] = vpl_position, 1.0
-    records[vpl_index, 4:7] = vpl_normal
-    records[vpl_index, 8:11] = 1.0
-    resources.buffer("vpl.lights").write(records.tobytes())
-    points = np.tile(np.array([*point, 1.0], dtype=np.float32), (1000, 1))
-    frame.scene_gpu.point_buffer.write(points.tobytes())
-    passes = {p.name: p for p in renderer.active}
+    frame, resources = renderer.last_frame, renderer.pipeline.resources
+    position, normal, flux = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3))
+    position[vpl_index], normal[vpl_index], flux[vpl_index] = vpl_position, vpl_normal, 1.0
+    resources.buffer("vpl.lights").write(pack_vpls(position, normal, flux, np.arange(4) == vpl_index))
+    frame.scene_gpu.write_points(np.tile(np.asarray(point, dtype=np.float32), (1000, 1)))
+    passes = renderer.pipeline.by_name
     passes["ism_splat"].execute(frame, resources)
     passes["pullpush"].execute(frame, resources)
     raw = renderer.read_slot("ism.raw", flip=False)[..., 0]
     filled = renderer.read_slot("ism.filled", flip=False)[..., 0]
     renderer.add_scene("plane_small", plane_scene(half_size=0.5))  # drop the edited point buffer
+    renderer.invalidate()  # the slots were written by hand: the next frame must not reuse them
     return raw, filled, frame
 
 
@@ -114,7 +113,7 @@ def test_points_behind_the_vpl_hemisphere_are_not_splatted(renderer):
 def test_pull_push_fills_holes_from_their_neighbours_inside_each_tile(renderer):
     renderer.add_scene("plane_small", plane_scene(half_size=0.5))
     render_plane(renderer, "plane_small", vpl_count=4, ism_size=32)
-    frame, resources = renderer.last_frame, renderer.resources
+    frame, resources = renderer.last_frame, renderer.pipeline.resources
     tile = 32
     depth = np.full((2 * tile, 2 * tile), np.nan, dtype=np.float32)  # NaN = hole
     depth[:tile, :tile] = 0.25  # tile 0: constant with one hole
@@ -126,7 +125,7 @@ def test_pull_push_fills_holes_from_their_neighbours_inside_each_tile(renderer):
     depth[tile + 3, tile + 5] = 0.6
     words = np.where(np.isnan(depth), np.uint32(0xFFFFFFFF), depth.view(np.uint32)).astype(np.uint32)
     resources.buffer("ism.words").write(words.tobytes())
-    passes = {p.name: p for p in renderer.active}
+    passes = renderer.pipeline.by_name
     passes["pullpush"].execute(frame, resources)
     raw = renderer.read_slot("ism.raw", flip=False)[..., 0]
     filled = renderer.read_slot("ism.filled", flip=False)[..., 0]
@@ -138,6 +137,7 @@ def test_pull_push_fills_holes_from_their_neighbours_inside_each_tile(renderer):
     np.testing.assert_allclose(filled[tile:, tile:], 0.6, rtol=1e-6)
     valid = ~np.isnan(depth)
     np.testing.assert_array_equal(filled[valid], depth[valid])  # valid texels are kept as they were
+    renderer.invalidate()
 
 
 def test_zero_intensity_gives_zero_light(renderer):

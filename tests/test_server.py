@@ -13,7 +13,7 @@ from PIL import Image
 
 from renderer.request import parse_request
 from server import Settings, create_app
-from server.routes.stream import FRAME_HEADER, FRAME_MAGIC
+from server.protocol import FRAME_HEADER, FRAME_MAGIC
 from server.worker import QueueFull, RenderWorker
 
 SMALL = {"width": 48, "height": 48, "vpl_count": 16, "point_count": 5000}
@@ -182,7 +182,7 @@ def test_worker_latest_wins_round_robin_and_error_isolation():
         replaced = worker.submit("b", small, lambda r: "old")
         newest = worker.submit("b", small.with_overrides(vpl_count=4), lambda r: r.info["interleave"])
         other = worker.submit("c", small, lambda r: "c")
-        failing = worker.submit("d", small.with_overrides(view="ism.raw", visibility="none"), lambda r: "never")
+        failing = worker.submit("d", small.with_overrides(scene="no_such_scene.obj"), lambda r: "never")
         rest = worker.submit("rest:1", small, lambda r: "rest", rest=True)
         with pytest.raises(QueueFull):
             worker.submit("rest:2", small, lambda r: "rest", rest=True)
@@ -192,7 +192,7 @@ def test_worker_latest_wins_round_robin_and_error_isolation():
         assert replaced.cancelled()
         assert newest.result(30) == 2  # 4 VPLs -> interleave 2
         assert other.result(30) == "c" and rest.result(30) == "rest"
-        with pytest.raises(Exception, match="visibility"):
+        with pytest.raises(Exception, match="no_such_scene"):
             failing.result(30)
         assert worker.submit("e", small, lambda r: "still serving").result(30) == "still serving"
     finally:

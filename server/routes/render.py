@@ -9,18 +9,16 @@ from typing import Any
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response
 
-from renderer.request import RequestError, parse_request
+from renderer.request import RequestError
 from server.encode import MEDIA_TYPES, encode
 from server.models import RenderRequestModel, request_fields
+from server.requests import build_request
+from server.state import AppState, get_state, get_worker
 from server.worker import QueueFull, RenderWorker
 
 router = APIRouter(prefix="/api")
 ACCEPT_FORMATS = {"image/png": "png", "image/jpeg": "jpeg", "application/x-npy": "npy",
                   "application/octet-stream": "npy"}
-
-
-def get_worker(request: Request) -> RenderWorker:
-    return request.app.state.worker
 
 
 def choose_format(explicit: str | None, accept: str | None) -> str:
@@ -33,22 +31,12 @@ def choose_format(explicit: str | None, accept: str | None) -> str:
     return "png"
 
 
-def build_request(app_state: Any, fields: dict[str, Any]):  # type: ignore[no-untyped-def]
-    """Validated renderer request: the scene name resolved through the catalogue, size bounded."""
-    settings = app_state.settings
-    fields = dict(fields)
-    fields["scene"] = app_state.scenes.resolve(fields.get("scene", settings.default_scene))
-    request = parse_request(fields)
-    if request.width * request.height > settings.max_pixels:
-        raise RequestError("width", f"width * height must be <= {settings.max_pixels}")
-    return request
-
-
 @router.post("/render", responses={200: {"content": {m: {} for m in MEDIA_TYPES.values()}}})
-async def render(body: RenderRequestModel, http: Request, worker: RenderWorker = Depends(get_worker)) -> Response:
+async def render(body: RenderRequestModel, http: Request, state: AppState = Depends(get_state),
+                 worker: RenderWorker = Depends(get_worker)) -> Response:
     """Render one image. The body is the renderer's request format plus ``format`` and ``quality``."""
     fmt = choose_format(body.format, http.headers.get("accept"))
-    request = build_request(http.app.state, request_fields(body))
+    request = build_request(state, request_fields(body))
     try:
         future = worker.submit(f"rest:{uuid.uuid4().hex}", request, lambda r: encode(r, fmt, body.quality),
                                read_linear=fmt == "npy", rest=True)
@@ -64,12 +52,12 @@ async def render(body: RenderRequestModel, http: Request, worker: RenderWorker =
 
 
 @router.get("/scenes")
-async def scenes(http: Request) -> dict[str, Any]:
+async def scenes(state: AppState = Depends(get_state)) -> dict[str, Any]:
     """Built-in scenes and scene files of the configured folders; send ``name`` as a request's scene."""
-    return {"default": http.app.state.settings.default_scene, "scenes": http.app.state.scenes.listing()}
+    return {"default": state.settings.default_scene, "scenes": state.scenes.listing()}
 
 
 @router.get("/health")
-async def health(http: Request, worker: RenderWorker = Depends(get_worker)) -> dict[str, Any]:
+async def health(state: AppState = Depends(get_state), worker: RenderWorker = Depends(get_worker)) -> dict[str, Any]:
     return {"status": "ok" if worker.alive else "down", "device": worker.device, "waiting": worker.waiting(),
-            "frames_rendered": worker.frames_rendered, "streams": http.app.state.stream_count}
+            "frames_rendered": worker.frames_rendered, "streams": state.stream_count}

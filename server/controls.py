@@ -1,0 +1,105 @@
+"""Camera and light controls of the stream as pure functions: a camera or light dict in, a new one out.
+
+Cameras and lights are the request's dicts (``position``, ``target``, ``up``, ``fov_y`` for a camera;
+``position``, ``target`` for a light); angles are degrees, image-plane moves are fractions of the
+view height at the target. Nothing here touches GL or the network, so each is unit-tested alone.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from renderer.errors import RequestError
+
+WORLD_UP = np.array([0.0, 1.0, 0.0])
+POLE_LIMIT = 0.995  # |cos| of the view direction to world up beyond which orbiting stops
+MIN_ZOOM_DISTANCE = 1e-3  # metres from the target
+
+
+def parse_vector(value: Any, name: str, length: int = 2) -> list[float]:
+    """A control's list of finite numbers, or an error naming the control."""
+    if (not isinstance(value, list | tuple) or len(value) != length
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+        raise RequestError(name, f"must be a list of {length} finite numbers")
+    return [float(v) for v in value]
+
+
+def rotate(vector: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
+    """Rodrigues' rotation of `vector` about unit `axis`."""
+    angle = math.radians(degrees)
+    return (vector * math.cos(angle) + np.cross(axis, vector) * math.sin(angle)
+            + axis * np.dot(axis, vector) * (1 - math.cos(angle)))
+
+
+def _point(item: dict[str, Any], key: str) -> np.ndarray:
+    return np.array(item[key], dtype=np.float64)
+
+
+def _tuple(vector: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(v) for v in vector)
+
+
+def orbit(camera: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
+    """The eye turned around the target: yaw about world up, pitch about the camera's right axis,
+    stopping short of the poles where the view would flip."""
+    target = _point(camera, "target")
+    offset = rotate(_point(camera, "position") - target, WORLD_UP, -yaw)
+    right = np.cross(offset, WORLD_UP)
+    if np.linalg.norm(right) > 1e-9:
+        rotated = rotate(offset, right / np.linalg.norm(right), pitch)
+        if abs(np.dot(rotated / np.linalg.norm(rotated), WORLD_UP)) < POLE_LIMIT:
+            offset = rotated
+    return {**camera, "position": _tuple(target + offset), "up": (0.0, 1.0, 0.0)}
+
+
+def image_plane_shift(camera: dict[str, Any], dx: float, dy: float) -> np.ndarray:
+    """World vector for a move of (dx, dy) in the camera's image plane (x right, y down), in
+    fractions of the view height at the target."""
+    forward = _point(camera, "target") - _point(camera, "position")
+    distance = np.linalg.norm(forward)
+    right = np.cross(forward, np.array(camera.get("up", (0.0, 1.0, 0.0)), dtype=np.float64))
+    right /= max(np.linalg.norm(right), 1e-12)
+    true_up = np.cross(right, forward / distance)
+    height = 2.0 * distance * math.tan(math.radians(camera["fov_y"]) / 2)
+    return (dx * right - dy * true_up) * height
+
+
+def translate(item: dict[str, Any], shift: np.ndarray) -> dict[str, Any]:
+    """A camera or light with its position and target moved together by `shift`."""
+    return {**item, "position": _tuple(_point(item, "position") + shift),
+            "target": _tuple(_point(item, "target") + shift)}
+
+
+def pan(camera: dict[str, Any], dx: float, dy: float) -> dict[str, Any]:
+    """Eye and target moved sideways so the scene follows the mouse; dx, dy as in image_plane_shift."""
+    return translate(camera, -image_plane_shift(camera, dx, dy))
+
+
+def zoom(camera: dict[str, Any], factor: float) -> dict[str, Any]:
+    """The eye's distance to the target scaled by `factor` (< 1 moves closer), never to zero."""
+    if not 0.01 <= factor <= 100:
+        raise RequestError("zoom", "must be between 0.01 and 100")
+    target = _point(camera, "target")
+    offset = (_point(camera, "position") - target) * factor
+    length = np.linalg.norm(offset)
+    if length < MIN_ZOOM_DISTANCE:
+        offset *= MIN_ZOOM_DISTANCE / max(length, 1e-12)
+    return {**camera, "position": _tuple(target + offset)}
+
+
+def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> dict[str, Any]:
+    """The light (position and aim point together) moved in the camera's image plane, like pan."""
+    return translate(light, image_plane_shift(camera, dx, dy))
+
+
+def aim_light(light: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
+    """The spot's axis turned: yaw about world up, pitch about the light's right axis."""
+    position = _point(light, "position")
+    direction = rotate(_point(light, "target") - position, WORLD_UP, -yaw)
+    right = np.cross(direction, WORLD_UP)
+    if np.linalg.norm(right) > 1e-9:
+        direction = rotate(direction, right / np.linalg.norm(right), pitch)
+    return {**light, "target": _tuple(position + direction)}

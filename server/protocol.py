@@ -1,0 +1,60 @@
+"""The stream's wire format: the binary frame header and the JSON messages, in one place.
+
+- server -> client, binary: a 20-byte header ``<4sIHHBBHf`` (magic ``ISMF``, frame id, width, height,
+  format 1 = JPEG, flags bit 0 = preview, reserved, render ms) followed by the JPEG bytes.
+- server -> client, text: ``hello`` once, ``stats`` after each frame, ``error`` for a bad message.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from collections import deque
+from typing import Any
+
+FRAME_HEADER = struct.Struct("<4sIHHBBHf")
+FRAME_MAGIC = b"ISMF"
+FORMAT_JPEG = 1
+FLAG_PREVIEW = 1
+
+
+def pack_frame(frame_id: int, width: int, height: int, preview: bool, render_ms: float, jpeg: bytes) -> bytes:
+    header = FRAME_HEADER.pack(FRAME_MAGIC, frame_id, width, height, FORMAT_JPEG, FLAG_PREVIEW if preview else 0, 0,
+                               float(render_ms))
+    return header + jpeg
+
+
+def unpack_frame(data: bytes) -> tuple[dict[str, Any], bytes]:
+    """The header's fields and the image bytes of a binary frame message (clients, tests)."""
+    magic, frame_id, width, height, fmt, flags, _, render_ms = FRAME_HEADER.unpack_from(data)
+    if magic != FRAME_MAGIC:
+        raise ValueError(f"not a frame: magic {magic!r}")
+    header = {"frame_id": frame_id, "width": width, "height": height, "format": fmt,
+              "preview": bool(flags & FLAG_PREVIEW), "render_ms": render_ms}
+    return header, data[FRAME_HEADER.size:]
+
+
+def encode_message(kind: str, **fields: Any) -> str:
+    return json.dumps({"type": kind, **fields})
+
+
+def error_message(field: str | None, message: str) -> str:
+    return encode_message("error", field=field, message=message)
+
+
+def round_passes(passes: dict[str, float]) -> dict[str, float | None]:
+    """Per-pass milliseconds for JSON: NaN (an unreliable timer query) becomes null."""
+    return {k: (round(v, 3) if v == v else None) for k, v in passes.items()}
+
+
+class FrameRate:
+    """Frames per second over the last `window` deliveries."""
+
+    def __init__(self, window: int = 30) -> None:
+        self.times: deque[float] = deque(maxlen=window)
+
+    def tick(self, now: float | None = None) -> float:
+        self.times.append(time.perf_counter() if now is None else now)
+        span = self.times[-1] - self.times[0]
+        return (len(self.times) - 1) / span if span > 0 else 0.0
