@@ -223,6 +223,17 @@ def cull(passes: Sequence[RenderPass], view: str, outputs: Iterable[str]) -> lis
     return [p for p in passes if p.name in needed]
 
 
+def slot_bytes(slot: Slot, layout: Layout) -> int:
+    """GPU memory a slot takes at a layout (what allocate_slot will allocate)."""
+    if slot.format == "ssbo":
+        return max(layout.buffer_bytes(slot.size), 16)
+    width, height = layout.size_of(slot.size)
+    if slot.format == "depth":
+        return width * height * 4
+    components, dtype = _TEXTURE_FORMATS[slot.format]
+    return width * height * components * {"f1": 1, "f2": 2, "f4": 4}[dtype]
+
+
 def allocate_slot(ctx: moderngl.Context, slot: Slot, layout: Layout) -> Any:
     """Create the GL object a slot declares."""
     if slot.format == "ssbo":
@@ -307,6 +318,10 @@ class Pipeline:
         self._ran_on: dict[str, tuple[Any, ...]] = {}
         self._slot_versions: dict[str, int] = {}
         self._version_counter = 0
+
+    def slot_bytes(self, layout: Layout) -> int:
+        """GPU memory of this pipeline's slots at `layout` (pass-private scratch not counted)."""
+        return sum(slot_bytes(slot, layout) for p in self.passes for slot in p.outputs)
 
     @property
     def by_name(self) -> dict[str, RenderPass]:

@@ -22,7 +22,7 @@ from renderer.frame import Frame, build_frame
 from renderer.gl import check_gl_error, create_context, describe_context
 from renderer.methods import build_passes
 from renderer.passes.present import OUTPUT_SLOTS
-from renderer.pipeline import Gpu, PassTimer, PassTimings, Pipeline
+from renderer.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
 from renderer.points import sample_point_cloud
 from renderer.records import unpack_vpls
 from renderer.request import RenderRequest, RequestError
@@ -32,6 +32,10 @@ from renderer.shaders import ShaderLibrary
 
 log = logging.getLogger(__name__)
 SCENE_CACHE_SIZE = 3
+# Configured pipelines kept, by (method, layout): the stream alternates preview and full-quality
+# layouts, and each keeps its reusable passes (shadow map, RSM, VPLs, ISMs) instead of reallocating.
+PIPELINE_CACHE_SIZE = 4
+PIPELINE_CACHE_BYTES = 1 << 30  # older pipelines are dropped while the kept ones take more than this
 
 
 @dataclass
@@ -61,7 +65,7 @@ class Renderer:
         idle_target = self.ctx.texture((1, 1), 4)
         self.gpu = Gpu(self.ctx, self.shaders, self.ctx.framebuffer([idle_target]))
         self.timer = PassTimer(self.ctx, timing)
-        self.pipelines: dict[str, Pipeline] = {}
+        self.pipelines: OrderedDict[tuple[str, Layout], Pipeline] = OrderedDict()
         self.pipeline: Pipeline | None = None  # the last frame's
         self._scenes: OrderedDict[tuple[str, str | None], SceneGpu] = OrderedDict()
         self._custom_scenes: dict[str, Scene] = {}
@@ -108,10 +112,23 @@ class Renderer:
         return scene_gpu
 
     # -- rendering ----------------------------------------------------------------------------------
-    def pipeline_for(self, method: str) -> Pipeline:
-        if method not in self.pipelines:
-            self.pipelines[method] = Pipeline(self.gpu, build_passes(method), self.timer, OUTPUT_SLOTS)
-        return self.pipelines[method]
+    def pipeline_for(self, layout: Layout) -> Pipeline:
+        """The configured pipeline of a layout (its method's passes), from a small LRU cache."""
+        key = (layout.method, layout)
+        pipeline = self.pipelines.get(key)
+        if pipeline is None:
+            pipeline = Pipeline(self.gpu, build_passes(layout.method), self.timer, OUTPUT_SLOTS)
+            while self.pipelines and (len(self.pipelines) >= PIPELINE_CACHE_SIZE or self._kept_bytes()
+                                      + pipeline.slot_bytes(layout) > PIPELINE_CACHE_BYTES):
+                _, evicted = self.pipelines.popitem(last=False)
+                evicted.release()
+            self.pipelines[key] = pipeline
+            pipeline.configure(layout)
+        self.pipelines.move_to_end(key)
+        return pipeline
+
+    def _kept_bytes(self) -> int:
+        return sum(p.slot_bytes(p.layout) for p in self.pipelines.values() if p.layout is not None)
 
     def render(self, request: RenderRequest, read_linear: bool = True) -> RenderResult:
         """Render the request's view; see :class:`RenderResult` for what comes back."""
@@ -123,8 +140,7 @@ class Renderer:
             max_size = self.ctx.info["GL_MAX_TEXTURE_SIZE"]
             if max(width, height) > max_size:
                 raise RequestError("ism_size", f"the ISM atlas would be {width}x{height}, over this GPU's {max_size}")
-        pipeline = self.pipeline_for(layout.method)
-        pipeline.configure(layout)
+        pipeline = self.pipeline_for(layout)
         check_gl_error(self.ctx, "allocating the pipeline")
         self.pipeline, self.last_frame = pipeline, frame
         ran = pipeline.execute(frame)

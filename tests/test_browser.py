@@ -100,8 +100,8 @@ def test_moving_the_vpl_slider_changes_the_image_and_the_stats(page):
     wait_for_stats(page, "s => !s.preview")
     before = canvas_pixels(page)
     page.eval_on_selector("#vpl_count", "e => { e.value = 2; e.dispatchEvent(new Event('input')); }")
-    stats = wait_for_stats(page, "s => s.vpl_count === 4 && !s.preview")
-    assert stats["settings"]["vpl_count"] == 4
+    stats = wait_for_stats(page, "s => s.settings.vpl_count === 4 && !s.preview")
+    assert stats["vpl_count"] == 4, "the frame was rendered with the slider's VPL count"
     page.wait_for_timeout(200)
     after = canvas_pixels(page)
     assert sum(abs(a - b) for a, b in zip(before, after, strict=True)) > 0.002 * 255 * len(before)
@@ -110,7 +110,7 @@ def test_moving_the_vpl_slider_changes_the_image_and_the_stats(page):
 def test_a_debug_view_shows(page):
     page.select_option("#viewmode", "gbuffer.normal")
     stats = wait_for_stats(page, "s => s.settings.view === 'gbuffer.normal' && !s.preview")
-    assert stats["settings"]["view"] == "gbuffer.normal"
+    assert not {"rsm", "vpl", "ism_splat", "indirect"} & set(stats["ran"]), "a G-buffer view runs no GI pass"
     page.wait_for_timeout(200)
     pixels = canvas_pixels(page)
     # Normals map to bright pastel colours: most of the frame is far from black.
@@ -123,19 +123,33 @@ def test_a_debug_view_shows(page):
 def test_dragging_orbits_the_camera_with_preview_frames_then_refines(page):
     wait_for_stats(page, "s => !s.preview")
     start = page.evaluate("window.ism.lastStats.settings.camera.position")
+    first_new = page.evaluate("window.ism.lastStats.frame_id") + 1
     box = page.locator("#view").bounding_box()
     page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     page.mouse.down()
-    for step in range(8):
-        page.mouse.move(box["x"] + box["width"] / 2 + 12 * (step + 1), box["y"] + box["height"] / 2)
-        page.wait_for_timeout(40)
+    for step in range(12):
+        page.mouse.move(box["x"] + box["width"] / 2 + 8 * (step + 1), box["y"] + box["height"] / 2)
+        page.wait_for_timeout(50)
+    # Preview frames (reduced size, moved camera) arrive while the button is still down.
+    page.wait_for_function(f"window.ism.recentStats.filter(s => s.frame_id >= {first_new} && s.preview).length >= 2",
+                           timeout=30000)
+    previews = page.evaluate(f"window.ism.recentStats.filter(s => s.frame_id >= {first_new} && s.preview)")
     page.mouse.up()
-    stats = wait_for_stats(page, f"s => !s.preview && s.settings.camera.position[0] !== {start[0]}")
+    preview = previews[-1]
+    assert preview["width"] < preview["settings"]["width"] and preview["settings"]["camera"]["position"] != start
+    # Orbiting reuses the light passes: after the first preview, previews rerun the G-buffer and the
+    # gather, not the shadow map, the RSM or the ISMs.
+    for later in previews[1:]:
+        assert "gbuffer" in later["ran"] and not {"shadow", "rsm", "ism_splat"} & set(later["ran"]), later["ran"]
+    stats = wait_for_stats(page, f"s => !s.preview && s.frame_id > {preview['frame_id']}")
     assert stats["settings"]["camera"]["position"] != start
+    assert stats["width"] == stats["settings"]["width"]
 
 
+@pytest.mark.skipif(not os.environ.get("ISM_WRITE_SCREENSHOT"),
+                    reason="writes docs/screenshot.png only when asked: ISM_WRITE_SCREENSHOT=1")
 def test_readme_screenshot(page):
-    """The README's screenshot of the page, taken here (from the scene's own camera again)."""
+    """The README's screenshot of the page (ISM_WRITE_SCREENSHOT=1, or scripts/screenshot.sh)."""
     page.evaluate("window.ism.socket.send(JSON.stringify({scene: 'cornell_box'}))")
     page.eval_on_selector("#vpl_count", "e => { e.value = 8; e.dispatchEvent(new Event('input')); }")
     wait_for_stats(page, "s => s.vpl_count === 256 && !s.preview")

@@ -109,7 +109,14 @@ def test_stream_sends_frames_and_stats_and_applies_controls(client):
         hello = ws.receive_json()
         assert hello["type"] == "hello" and "final" in hello["views"]
         image, stats = receive_frame(ws)
-        assert stats["passes"] and stats["settings"]["vpl_count"] == 16 and stats["fps"] >= 0
+        assert stats["passes"] and stats["settings"]["vpl_count"] == 16
+        # Back-to-back frames of a 64x64 stream: an exposure change reruns only the present pass, so
+        # the rate over them is far above 1 fps on any machine; a broken rate (0, idle-averaged) is not.
+        for step in range(1, 7):
+            ws.send_text(json.dumps({"exposure": 0.1 * step}))
+            _, stats = receive_until(ws, lambda s, e=0.1 * step: abs(s["settings"]["exposure"] - e) < 1e-9)
+        assert stats["ran"] == ["present"]
+        assert stats["fps"] > 1.0, stats
         ws.send_text(json.dumps({"vpl_count": 8, "view": "direct", "width": 40, "height": 32}))
         image, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 8 and not s["preview"])
         assert image.size == (40, 32) and stats["settings"]["view"] == "direct"

@@ -13,7 +13,9 @@ const PASS_COLOURS = {
 const canvas = document.getElementById("view");
 const context2d = canvas.getContext("2d");
 const $ = (id) => document.getElementById(id);
-const state = { socket: null, pending: {}, scheduled: false, frames: 0, lastStats: null, drag: null, light: null };
+const STATS_KEPT = 100;  // recent stats messages, newest last (the tests read them)
+const state = { socket: null, pending: {}, scheduled: false, frames: 0, lastStats: null, recentStats: [], drag: null,
+  light: null };
 window.ism = state;  // for the browser tests and the curious
 
 function send(controls) {
@@ -68,6 +70,8 @@ async function drawFrame(buffer) {
 
 function showStats(stats) {
   state.lastStats = stats;
+  state.recentStats.push(stats);
+  if (state.recentStats.length > STATS_KEPT) state.recentStats.shift();
   const total = Object.values(stats.passes).reduce((a, b) => a + (b || 0), 0);
   const latency = stats.latency_ms == null ? "" : ` · input→frame ${stats.latency_ms.toFixed(0)} ms`;
   $("fps").textContent = `${stats.fps.toFixed(1)} fps · ${stats.render_ms.toFixed(0)} ms · ${stats.width}x${stats.height}` +

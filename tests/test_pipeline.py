@@ -1,0 +1,138 @@
+"""The pipeline's structure and reuse: declared graphs per method, culling per view, views equal the
+slots, and frames that rerun only what changed giving the image of a full rerender."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from renderer.methods import METHODS, build_passes, views_of
+from renderer.pipeline import SCENE_INPUTS, PipelineError, cull, view_slots
+from renderer.records import VPL_STRIDE_BYTES, glsl_header, pack_vpls, unpack_vpls
+from renderer.request import VIEWS, parse_request
+
+LIGHT_PASSES = {"shadow", "rsm", "vpl", "ism_splat", "pullpush"}
+SMALL = {"width": 48, "height": 40, "vpl_count": 64, "point_count": 5000, "ism_size": 32}
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_view_of_every_method_has_its_inputs_written_upstream(method):
+    passes = build_passes(method)
+    for view in views_of(method):
+        needed = cull(passes, view, ("present.linear", "present.display"))
+        written = set(SCENE_INPUTS)
+        for render_pass in needed:
+            missing = set(render_pass.reads(view)) - written
+            assert not missing, f"{method}/{view}: {render_pass.name} reads {missing} that no earlier pass wrote"
+            written.update(slot.name for slot in render_pass.outputs)
+        assert needed[-1].name == "present"
+
+
+def test_the_rsm_method_declares_no_ism_slot():
+    passes = build_passes("rsm")
+    declared = {s for p in passes for s in p.inputs} | {slot.name for p in passes for slot in p.outputs}
+    assert not [s for s in declared if s.startswith("ism.")]
+    assert not [v for v in views_of("rsm") if v.startswith("ism.")]
+    assert {"ism.raw", "ism.filled"} <= set(views_of("ism"))
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_views_are_the_slots_that_declare_a_view(method):
+    passes = build_passes(method)
+    slots = {slot.view_name: slot for p in passes for slot in p.outputs if slot.view is not None}
+    assert set(views_of(method)) == set(slots) == set(view_slots(passes))
+    assert views_of(method)[0] == "final"
+    present = passes[-1]
+    assert set(present.inputs) == {slot.name for slot in slots.values()}
+    assert set(VIEWS) >= set(views_of(method))
+
+
+def test_a_buffer_view_culls_the_gi_chain():
+    passes = build_passes("ism")
+    needed = [p.name for p in cull(passes, "gbuffer.albedo", ("present.display",))]
+    assert needed == ["gbuffer", "present"]
+    assert [p.name for p in cull(passes, "shadow.depth", ("present.display",))] == ["shadow", "present"]
+    assert "vpl_overlay" not in [p.name for p in cull(passes, "final", ("present.display",))]
+
+
+def test_a_view_of_another_method_is_refused_naming_the_field():
+    with pytest.raises(ValueError, match="view: ism.filled is not a view of method 'rsm'"):
+        parse_request({"method": "rsm", "view": "ism.filled"})
+    assert parse_request({"visibility": "none"}).method == "rsm"
+    with pytest.raises(ValueError, match="visibility"):
+        parse_request({"visibility": "none", "method": "ism"})
+    assert parse_request({"method": "rsm"}).with_overrides(visibility="ism").method == "ism"
+
+
+def test_a_cycle_free_graph_is_still_checked_when_built():
+    from renderer.pipeline import Pipeline, RenderPass, Slot
+
+    class Reader(RenderPass):
+        name = "reader"
+        inputs = ("nowhere.slot",)
+        outputs = (Slot("reader.out", "rgba8", "screen", ""),)
+
+    with pytest.raises(PipelineError, match="'reader' reads slot 'nowhere.slot' \\(no pass writes it\\)"):
+        Pipeline(None, [Reader()], None, ())  # type: ignore[arg-type]
+
+
+def test_vpl_records_round_trip_and_match_the_glsl_header():
+    rng = np.random.default_rng(1)
+    position, normal, flux = rng.random((5, 3)), rng.random((5, 3)), rng.random((5, 3))
+    data = pack_vpls(position, normal, flux, np.array([1, 0, 1, 1, 0]))
+    assert len(data) == 5 * VPL_STRIDE_BYTES
+    back = unpack_vpls(data)
+    np.testing.assert_allclose(back["flux"], flux.astype(np.float32))
+    assert back["valid"].tolist() == [True, False, True, True, False]
+    assert f"#define VPL_STRIDE_BYTES {VPL_STRIDE_BYTES}" in glsl_header()
+    assert glsl_header().count("vec4 ") * 16 == VPL_STRIDE_BYTES
+
+
+# -- reuse -------------------------------------------------------------------------------------------
+def render_fresh(renderer, request):
+    renderer.invalidate()
+    return renderer.render(request)
+
+
+def test_a_camera_only_frame_skips_the_light_passes_and_equals_a_full_rerender(renderer):
+    base = parse_request(SMALL)
+    first = renderer.render(base)
+    assert set(first.ran) >= LIGHT_PASSES or set(first.ran) == {"present"}  # first frame, or a cached one
+    moved = base.with_overrides(camera={"position": [0.35, 0.30, -0.75]})
+    incremental = renderer.render(moved)
+    assert not LIGHT_PASSES & set(incremental.ran), incremental.ran
+    assert {"gbuffer", "indirect", "compose", "present"} <= set(incremental.ran)
+    assert not LIGHT_PASSES & set(incremental.timings.passes), "skipped passes have no timing"
+    full = render_fresh(renderer, moved)
+    assert set(full.ran) >= LIGHT_PASSES
+    np.testing.assert_allclose(incremental.linear, full.linear, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(incremental.display, full.display)
+
+
+@pytest.mark.parametrize(("change", "must_run", "must_skip"), [
+    ({"light": {"position": [0.27, 0.52, 0.29]}}, {"shadow", "rsm", "vpl", "ism_splat", "indirect"}, {"gbuffer"}),
+    ({"exposure": 1.5}, {"present"}, {"gbuffer", "direct", "indirect", "shadow"}),
+    ({"r_min": 0.05}, {"indirect", "blur", "compose"}, {"gbuffer", "vpl", "ism_splat"}),
+    ({"seed": 3}, {"vpl", "ism_splat", "pullpush", "indirect"}, {"gbuffer", "shadow", "rsm"}),
+    ({"view": "indirect"}, {"present"}, {"gbuffer", "indirect", "compose"}),
+    ({"method": "rsm"}, {"gbuffer", "indirect"}, {"ism_splat", "pullpush"}),
+])
+def test_each_change_reruns_what_depends_on_it_and_equals_a_full_rerender(renderer, change, must_run, must_skip):
+    base = parse_request(SMALL)
+    render_fresh(renderer, base)
+    changed = base.with_overrides(**change)
+    incremental = renderer.render(changed)
+    assert must_run <= set(incremental.ran), incremental.ran
+    assert not must_skip & set(incremental.ran), incremental.ran
+    full = render_fresh(renderer, changed)
+    np.testing.assert_allclose(incremental.linear, full.linear, rtol=0, atol=1e-6)
+
+
+def test_a_still_frame_runs_no_pass_and_a_buffer_view_no_gi_pass(renderer):
+    request = parse_request(SMALL)
+    renderer.render(request)
+    again = renderer.render(request)
+    assert again.ran == []
+    albedo = parse_request({**SMALL, "view": "gbuffer.albedo", "camera": {"position": [0.2, 0.3, -0.7]}})
+    result = renderer.render(albedo)
+    assert result.ran == ["gbuffer", "present"]
