@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from renderer.request import VIEWS, RequestError, describe_fields, load_request, parse_request
+from renderer.request import FIELDS, VIEWS, RequestError, describe_fields, load_request, parse_request
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,7 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--view", choices=VIEWS)
     render.add_argument("--exposure", type=float)
     render.add_argument("--seed", type=int)
-    render.add_argument("--visibility", choices=("ism", "none"))
+    render.add_argument("--method", choices=tuple(FIELDS["method"].choices or ()))
+    render.add_argument("--visibility", choices=("ism", "none"), help="old spelling: none is --method rsm")
     render.add_argument("--timing", choices=("query", "finish"), default="query",
                         help="per-pass times from GL timer queries or from glFinish around each pass")
     commands.add_parser("fields", help="print the request fields, defaults and ranges (markdown)")
@@ -54,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         request = load_request(args.request) if args.request else parse_request({})
         overrides = {k: getattr(args, k) for k in (
             "scene", "width", "height", "vpl_count", "point_count", "points_per_ism", "ism_size", "interleave",
-            "view", "exposure", "seed", "visibility")}
+            "view", "exposure", "seed", "method", "visibility")}
         if args.size is not None:
             overrides["width"] = overrides["height"] = args.size
         request = request.with_overrides(**overrides)

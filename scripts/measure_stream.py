@@ -49,7 +49,7 @@ def main() -> None:
             count += 1
             previews += stats["preview"]
         dragging_fps = count / (time.perf_counter() - start)
-        # Full quality only: one control, wait for its frame; repeat.
+        # Full quality only: one control (an exposure change), wait for its frame; repeat.
         latencies, full_ms = [], []
         for i in range(args.latency_samples):
             sent = time.perf_counter()
@@ -60,6 +60,20 @@ def main() -> None:
                     break
             latencies.append((arrived - sent) * 1e3)
             full_ms.append(stats["render_ms"])
+        # Full quality while orbiting: explicit camera poses (not a motion control, so no preview).
+        orbit_latencies, orbit_ms = [], []
+        camera = dict(stats["settings"]["camera"])
+        for i in range(args.latency_samples):
+            position = list(camera["position"])
+            position[0] += 0.01 * (1 if i % 2 else -1)
+            sent = time.perf_counter()
+            ws.send(json.dumps({"camera": {**camera, "position": position}}))
+            while True:
+                stats, arrived = next_frame(ws)
+                if stats["settings"]["camera"]["position"][0] == position[0] and not stats["preview"]:
+                    break
+            orbit_latencies.append((arrived - sent) * 1e3)
+            orbit_ms.append(stats["render_ms"])
         print(json.dumps({
             "size": args.size, "vpl_count": args.vpls,
             "fps_while_dragging": round(dragging_fps, 2), "preview_share": round(previews / max(count, 1), 2),
@@ -67,6 +81,10 @@ def main() -> None:
             "control_to_frame_ms_median": round(statistics.median(latencies), 1),
             "control_to_frame_ms_max": round(max(latencies), 1),
             "full_render_ms_median": round(statistics.median(full_ms), 1),
+            "fps_full_quality_orbit": round(1e3 / statistics.median(orbit_latencies), 2),
+            "orbit_control_to_frame_ms_median": round(statistics.median(orbit_latencies), 1),
+            "orbit_render_ms_median": round(statistics.median(orbit_ms), 1),
+            "orbit_passes_run": stats.get("ran"),
         }, indent=1))
 
 
