@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+MAX_QUOTED = 60  # characters of a bad value or name that an error message repeats
+
+
+def quote(value: object, limit: int = MAX_QUOTED) -> str:
+    """A value's repr for an error message, cut to `limit` characters (a 10 MB name stays short)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
 
 class RequestError(ValueError):
     """A request field is missing its type, out of range or unknown. The message names the field."""
 
     def __init__(self, field_name: str, message: str) -> None:
+        field_name = field_name if len(field_name) <= MAX_QUOTED else field_name[: MAX_QUOTED - 3] + "..."
         super().__init__(f"{field_name}: {message}")
         self.field = field_name
         self.reason = message
+
+
+class RenderCancelled(RuntimeError):
+    """A render was stopped between passes because its result is no longer wanted."""

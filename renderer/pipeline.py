@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import moderngl
 import numpy as np
 
+from renderer.errors import RenderCancelled
 from renderer.records import VPL_STRIDE_BYTES
 from renderer.shaders import ShaderLibrary
 
@@ -361,8 +362,12 @@ class Pipeline:
             raise KeyError(view)
         return cull(self.passes, view, self.output_slots)
 
-    def execute(self, frame: Frame) -> list[str]:
-        """Run the frame's needed passes whose inputs changed; returns the names of those that ran."""
+    def execute(self, frame: Frame, should_stop: Callable[[], bool] | None = None) -> list[str]:
+        """Run the frame's needed passes whose inputs changed; returns the names of those that ran.
+
+        `should_stop` is asked before each pass; when it says so the frame stops with
+        :class:`~renderer.errors.RenderCancelled` (passes that did not run will rerun next time).
+        """
         assert self.layout == frame.layout, "configure the pipeline for the frame's layout first"
         versions = dict(self._slot_versions)
         versions.update(frame.scene_input_versions())
@@ -374,6 +379,10 @@ class Pipeline:
             )
             if self._ran_on.get(render_pass.name) == signature:
                 continue
+            if should_stop is not None and should_stop():
+                # Safe to stop here: passes that did not run keep their old signature, and what ran
+                # bumped its slot versions, so everything downstream reruns next time.
+                raise RenderCancelled(f"stopped before the {render_pass.name} pass")
             self.timer.run(render_pass.name, lambda p=render_pass: p.execute(frame, self.resources))
             self._ran_on[render_pass.name] = signature
             for slot in render_pass.outputs:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -130,8 +131,10 @@ class Renderer:
     def _kept_bytes(self) -> int:
         return sum(p.slot_bytes(p.layout) for p in self.pipelines.values() if p.layout is not None)
 
-    def render(self, request: RenderRequest, read_linear: bool = True) -> RenderResult:
-        """Render the request's view; see :class:`RenderResult` for what comes back."""
+    def render(self, request: RenderRequest, read_linear: bool = True,
+               should_stop: Callable[[], bool] | None = None) -> RenderResult:
+        """Render the request's view; see :class:`RenderResult` for what comes back. `should_stop` is
+        asked between passes; a True stops the frame with :class:`RenderCancelled`."""
         start = time.perf_counter()
         frame = build_frame(request, self.scene_gpu(request))
         layout = frame.layout
@@ -143,7 +146,7 @@ class Renderer:
         pipeline = self.pipeline_for(layout)
         check_gl_error(self.ctx, "allocating the pipeline")
         self.pipeline, self.last_frame = pipeline, frame
-        ran = pipeline.execute(frame)
+        ran = pipeline.execute(frame, should_stop)
         images: dict[str, np.ndarray] = {}
         self.timer.run("readback", lambda: images.update(self._read_outputs(read_linear)))
         check_gl_error(self.ctx, f"rendering {request.view}")

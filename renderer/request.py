@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from renderer.errors import RequestError
+from renderer.errors import RequestError, quote
 from renderer.lights import LIGHT_TYPES, SpotLight, check_vectors
 from renderer.methods import DEFAULT_METHOD, METHODS, all_views, views_of
 
@@ -264,7 +264,7 @@ def _check(name: str, value: Any, spec: Spec) -> Any:
         if not isinstance(value, str):
             raise RequestError(name, "must be a string")
         if spec.choices is not None and value not in spec.choices:
-            raise RequestError(name, f"must be one of {', '.join(spec.choices)}, not {value!r}")
+            raise RequestError(name, f"must be one of {', '.join(spec.choices)}, not {quote(value)}")
         return value
     if spec.kind == "int":
         if isinstance(value, bool) or not isinstance(value, int | float) or int(value) != value:

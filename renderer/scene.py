@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from renderer.errors import RequestError
+from renderer.errors import RequestError, quote
 from renderer.lights import SpotLight
 from renderer.request import Camera
 
@@ -245,7 +245,9 @@ def load_scene_file(path: Path) -> Scene:
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
     except Exception as exc:
-        raise RequestError("scene", f"could not load {path}: {exc}") from None
+        # Only the file's name: the message may reach a web client, the folder must not.
+        reason = str(exc).replace(str(path.resolve()), path.name).replace(str(path), path.name)
+        raise RequestError("scene", f"could not load {path.name}: {quote(reason, 200)}") from None
     exact_kd = _read_mtl_albedos(path) if path.suffix.lower() == ".obj" else {}
     materials: list[Material] = []
     index_of: dict[tuple[str, int], int] = {}
@@ -268,11 +270,11 @@ def load_scene_file(path: Path) -> Scene:
         faces = mesh.faces
         parts.append((index_of[key], vertices[faces], normals[faces], np.asarray(uv)[faces]))
     if not parts:
-        raise RequestError("scene", f"{path} holds no triangles")
+        raise RequestError("scene", f"{path.name} holds no triangles")
     parts.sort(key=lambda p: p[0])
     tris = np.concatenate([p[1] for p in parts])
     if len(tris) > MAX_TRIANGLES:
-        raise RequestError("scene", f"{path} has {len(tris)} triangles; at most {MAX_TRIANGLES} are supported")
+        raise RequestError("scene", f"{path.name} has {len(tris)} triangles; at most {MAX_TRIANGLES} are supported")
     ids = np.concatenate([np.full(len(p[1]), p[0]) for p in parts])
     preset = SCENE_PRESETS.get(path.stem.lower())
     camera, light = (preset.camera, preset.light) if preset else _auto_camera_light(tris)
@@ -333,7 +335,7 @@ def resolve_scene_path(name: str, base_dir: str | None = None) -> Path:
     for candidate in candidates:
         if candidate.is_file():
             return candidate
-    raise RequestError("scene", f"{name!r} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}) nor a file")
+    raise RequestError("scene", f"{quote(name)} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}) nor a file")
 
 
 def load_scene(name: str, base_dir: str | None = None) -> Scene:

@@ -21,6 +21,10 @@ fi
 if [ "${1:-}" = "--dev" ] && ! command -v chromium >/dev/null 2>&1; then
     missing+=(chromium)
 fi
+# The README's curl examples run as tests.
+if [ "${1:-}" = "--dev" ] && ! command -v curl >/dev/null 2>&1; then
+    missing+=(curl)
+fi
 if [ ${#missing[@]} -gt 0 ]; then
     echo "installing system packages: ${missing[*]}"
     SUDO=""

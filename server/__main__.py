@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 import logging
+from types import FrameType
 
 import uvicorn
 
 from server.app import create_app
 from server.settings import Settings
+from server.state import AppState
+
+SHUTDOWN_GRACE_S = 3  # in-flight requests get this long after SIGTERM; renders are stopped at once
 
 
 def main() -> None:
@@ -22,7 +26,23 @@ def main() -> None:
     app = create_app(settings)
     shown_host = "localhost" if settings.host in ("127.0.0.1", "0.0.0.0") else settings.host
     print(f"ISM demo: open http://{shown_host}:{settings.port}/ (Cornell box by default; Ctrl-C stops)", flush=True)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info", ws_max_size=64 * 1024)
+    config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="info", ws_max_size=64 * 1024,
+                            timeout_graceful_shutdown=SHUTDOWN_GRACE_S)
+    StoppingServer(config, app.state.ism).run()
+
+
+class StoppingServer(uvicorn.Server):
+    """On SIGTERM or Ctrl-C, stop the renders first: waiting and running REST renders answer 503 at
+    once, so the graceful shutdown does not wait for a long render; streams close with 1012."""
+
+    def __init__(self, config: uvicorn.Config, state: AppState) -> None:
+        super().__init__(config)
+        self.ism_state = state
+
+    def handle_exit(self, sig: int, frame: FrameType | None) -> None:
+        if self.ism_state.worker is not None:
+            self.ism_state.worker.abort()
+        super().handle_exit(sig, frame)
 
 
 if __name__ == "__main__":

@@ -1,19 +1,44 @@
 """Turning client input into the renderer's request: the scene name through the catalogue, the
-server's own bounds on top of the renderer's. Every route builds its requests here."""
+server's own bounds on top of the renderer's (size, cost), and the camera and light resolved
+against the scene's defaults so that a degenerate or overflowing one is refused before rendering.
+Every route builds its requests here."""
 
 from __future__ import annotations
 
+import asyncio
 from typing import Any
 
-from renderer.request import RenderRequest, RequestError, parse_request
+from renderer.lights import LIGHT_TYPES
+from renderer.request import Camera, RenderRequest, RequestError, parse_request
+from server.cost import check_cost
 from server.state import AppState
 
 
 def build_request(state: AppState, fields: dict[str, Any]) -> RenderRequest:
-    """A validated renderer request; raises :class:`RequestError` naming the field."""
+    """A validated renderer request within the server's bounds; raises :class:`RequestError` naming
+    the field."""
     fields = dict(fields)
     fields["scene"] = state.scenes.resolve(fields.get("scene", state.settings.default_scene))
     request = parse_request(fields)
     if request.width * request.height > state.settings.max_pixels:
         raise RequestError("width", f"width * height must be <= {state.settings.max_pixels}")
+    check_cost(request, state.settings)
     return request
+
+
+async def scene_defaults(state: AppState, source: str, key: str) -> dict[str, Any]:
+    """A scene's default camera and light, from the render process's scene cache (loaded there once,
+    remembered here)."""
+    if source not in state.scene_defaults:
+        assert state.worker is not None
+        future = state.worker.call(f"defaults:{key}", "scene_defaults", source)
+        state.scene_defaults[source] = await asyncio.wrap_future(future)
+    return state.scene_defaults[source]
+
+
+async def check_geometry(state: AppState, request: RenderRequest, key: str) -> None:
+    """The request's camera and light resolved against the scene's: finite, not degenerate."""
+    defaults = await scene_defaults(state, request.scene, key)
+    request.resolve_camera(Camera(**defaults["camera"]))
+    light = defaults["light"]
+    request.resolve_light(LIGHT_TYPES[light.get("type", "spot")](**light))

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from renderer.request import RequestError
+from renderer.errors import RequestError, quote
 from renderer.scene import BUILTIN_SCENES, SCENE_PRESETS, SCENE_SUFFIXES
 
 MAX_SCENE_FILES = 500
@@ -38,8 +38,15 @@ class SceneCatalogue:
     def resolve(self, name: str) -> str:
         entry = self.entries.get(name)
         if entry is None:
-            raise RequestError("scene", f"unknown scene {name!r}; GET /api/scenes lists them")
+            raise RequestError("scene", f"unknown scene {quote(name)}; GET /api/scenes lists them")
         return entry.source
+
+    def redact(self, text: str) -> str:
+        """`text` with every scene file's path replaced by its catalogue name (errors reach clients)."""
+        for entry in self.entries.values():
+            if not entry.builtin:
+                text = text.replace(entry.source, entry.name)
+        return text
 
     def listing(self) -> list[dict[str, object]]:
         return [{"name": e.name, "builtin": e.builtin, "credits": e.credits} for e in self.entries.values()]

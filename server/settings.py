@@ -32,3 +32,13 @@ class Settings(BaseSettings):
     preview_vpl_count: int = Field(64, ge=1, le=4096, description="VPL cap while the user drags")
     idle_refine_ms: float = Field(120.0, ge=0, description="quiet time before the full-quality frame")
     timing: str = Field("query", pattern="^(query|finish)$")
+    # Bounds on what one request may cost, so no request can hold the renderer for long.
+    render_deadline_s: float = Field(60.0, gt=0, description="a render still running after this is stopped")
+    stale_after_ms: float = Field(250.0, ge=0, description="a stream frame running this long is cancelled by "
+                                                           "newer controls")
+    max_gather: float = Field(2.0e9, gt=0, description="pixel-VPL evaluations per frame (pixels x VPLs / k^2)")
+    max_splats: float = Field(2.0e8, gt=0, description="ISM splats per frame (vpl_count x points_per_ism)")
+    max_gpu_bytes: int = Field(2 << 30, gt=0, description="GPU memory one request's slots may take")
+    max_body_bytes: int = Field(1 << 20, ge=1024, description="largest request body; more gets 413")
+    allowed_origins: list[str] = Field(default_factory=list, description="Origins allowed to open the stream "
+                                       "besides the server's own (e.g. [\"https://demo.example\"]; [\"*\"] for any)")

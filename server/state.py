@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -19,6 +20,7 @@ class AppState:
     scenes: SceneCatalogue
     worker: RenderWorker | None = None  # set by the lifespan
     stream_count: int = 0
+    shutdown: asyncio.Event | None = None  # set when the server stops: streams close with 1012
     # Scene defaults (camera, light, credits) by catalogue source, as the renderer gave them.
     scene_defaults: dict[str, dict] = field(default_factory=dict)
 

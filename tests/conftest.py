@@ -68,3 +68,54 @@ def save_diff(name: str, actual: np.ndarray, expected: np.ndarray) -> Path:
     path = FAILURE_DIR / f"{name}.png"
     Image.fromarray(strip).save(path)
     return path
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class LiveServer:
+    """`python -m server` in its own process on a free port (settings as ISM_* variables)."""
+
+    def __init__(self, **settings: str) -> None:
+        import os
+        import subprocess
+        import sys
+
+        self.port = free_port()
+        env = {**os.environ, "ISM_PORT": str(self.port), **{f"ISM_{k.upper()}": v for k, v in settings.items()}}
+        self.process = subprocess.Popen([sys.executable, "-m", "server"], env=env, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True)
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.ws_url = f"ws://127.0.0.1:{self.port}/api/stream"
+        self._wait_until_healthy()
+
+    def _wait_until_healthy(self, timeout: float = 90.0) -> None:
+        import time
+        import urllib.request
+
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                break
+            try:
+                with urllib.request.urlopen(f"{self.url}/api/health", timeout=1) as response:
+                    if response.status == 200:
+                        return
+            except OSError:
+                time.sleep(0.2)
+        self.process.kill()
+        output = self.process.stdout.read() if self.process.stdout else ""
+        pytest.fail(f"server did not start: {output[-3000:]}")
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=20)
+            except Exception:
+                self.process.kill()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 import json
-import threading
+import time
 
 import numpy as np
 import pytest
@@ -14,6 +14,7 @@ from PIL import Image
 from renderer.request import parse_request
 from server import Settings, create_app
 from server.protocol import FRAME_HEADER, FRAME_MAGIC
+from server.render_process import Output
 from server.worker import QueueFull, RenderWorker
 
 SMALL = {"width": 48, "height": 48, "vpl_count": 16, "point_count": 5000}
@@ -176,31 +177,24 @@ def test_worker_latest_wins_round_robin_and_error_isolation():
     worker = RenderWorker(timing="finish", rest_limit=1)
     worker.start()
     try:
-        gate, started = threading.Event(), threading.Event()
-
-        def blocking_encode(result):
-            started.set()
-            gate.wait(30)
-            return "first"
-
         small = parse_request(SMALL)
-        blocker = worker.submit("a", small, blocking_encode)
-        assert started.wait(30)  # the worker is busy now: everything below waits in line
-        replaced = worker.submit("b", small, lambda r: "old")
-        newest = worker.submit("b", small.with_overrides(vpl_count=4), lambda r: r.info["interleave"])
-        other = worker.submit("c", small, lambda r: "c")
-        failing = worker.submit("d", small.with_overrides(scene="no_such_scene.obj"), lambda r: "never")
-        rest = worker.submit("rest:1", small, lambda r: "rest", rest=True)
+        png = Output("png")
+        blocker = worker.call("a", "sleep", 1.0, False)  # the process is busy: everything below waits in line
+        time.sleep(0.2)
+        replaced = worker.submit("b", small, png)
+        newest = worker.submit("b", small.with_overrides(vpl_count=4), png)
+        other = worker.submit("c", small, png)
+        failing = worker.submit("d", small.with_overrides(scene="no_such_scene.obj"), png)
+        rest = worker.submit("rest:1", small, png, rest=True)
         with pytest.raises(QueueFull):
-            worker.submit("rest:2", small, lambda r: "rest", rest=True)
+            worker.submit("rest:2", small, png, rest=True)
         assert worker.waiting() == 4
-        gate.set()
-        assert blocker.result(30) == "first"
+        assert blocker.result(30) == 1.0
         assert replaced.cancelled()
-        assert newest.result(30) == 2  # 4 VPLs -> interleave 2
-        assert other.result(30) == "c" and rest.result(30) == "rest"
+        assert newest.result(30).info["interleave"] == 2  # 4 VPLs -> interleave 2
+        assert other.result(30).data.startswith(b"\x89PNG") and rest.result(30).width == 48
         with pytest.raises(Exception, match="no_such_scene"):
             failing.result(30)
-        assert worker.submit("e", small, lambda r: "still serving").result(30) == "still serving"
+        assert worker.submit("e", small, png).result(30).data.startswith(b"\x89PNG")  # still serving
     finally:
         worker.stop()

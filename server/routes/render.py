@@ -8,13 +8,15 @@ from typing import Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response
+from pydantic import BaseModel
 
 from renderer.request import RequestError
-from server.encode import MEDIA_TYPES, encode
+from server.encode import MEDIA_TYPES
 from server.models import RenderRequestModel, request_fields
-from server.requests import build_request
+from server.render_process import Output, RenderProcessError, RenderStopped
+from server.requests import build_request, check_geometry
 from server.state import AppState, get_state, get_worker
-from server.worker import QueueFull, RenderWorker
+from server.worker import QueueFull, RenderWorker, WorkerStopping
 
 router = APIRouter(prefix="/api")
 ACCEPT_FORMATS = {"image/png": "png", "image/jpeg": "jpeg", "application/x-npy": "npy",
@@ -31,24 +33,53 @@ def choose_format(explicit: str | None, accept: str | None) -> str:
     return "png"
 
 
-@router.post("/render", responses={200: {"content": {m: {} for m in MEDIA_TYPES.values()}}})
+class Message(BaseModel):
+    detail: str
+
+
+ERROR_REPLIES: dict[int | str, dict[str, Any]] = {
+    400: {"model": Message, "description": "the body could not be parsed (not UTF-8 JSON)"},
+    413: {"model": Message, "description": "the request body is over the server's limit (ISM_MAX_BODY_BYTES)"},
+    503: {"model": Message, "description": "too many renders waiting, the server is stopping, or the render "
+                                          "was stopped (deadline, render process restarted)"},
+}
+DISCONNECT_POLL_S = 0.2
+
+
+async def wait_for_disconnect(http: Request) -> None:
+    while not await http.is_disconnected():
+        await asyncio.sleep(DISCONNECT_POLL_S)
+
+
+@router.post("/render", responses={200: {"content": {m: {} for m in MEDIA_TYPES.values()},
+                                         "description": "the image"}, **ERROR_REPLIES})
 async def render(body: RenderRequestModel, http: Request, state: AppState = Depends(get_state),
                  worker: RenderWorker = Depends(get_worker)) -> Response:
-    """Render one image. The body is the renderer's request format plus ``format`` and ``quality``."""
+    """Render one image. The body is the renderer's request format plus ``format`` and ``quality``.
+    A client that disconnects stops its render."""
     fmt = choose_format(body.format, http.headers.get("accept"))
     request = build_request(state, request_fields(body))
+    key = f"rest:{uuid.uuid4().hex}"
+    await check_geometry(state, request, key)
     try:
-        future = worker.submit(f"rest:{uuid.uuid4().hex}", request, lambda r: encode(r, fmt, body.quality),
-                               read_linear=fmt == "npy", rest=True)
-    except QueueFull as exc:
+        future = asyncio.wrap_future(worker.submit(key, request, Output(fmt, body.quality), rest=True))
+    except (QueueFull, WorkerStopping) as exc:
         raise HTTPException(status_code=503, detail=str(exc)) from None
+    watcher = asyncio.create_task(wait_for_disconnect(http))
     try:
-        payload = await asyncio.wrap_future(future)
+        await asyncio.wait({future, watcher}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        watcher.cancel()
+    if not future.done():
+        worker.cancel(key)  # the client went away: stop its render between passes
+        return Response(status_code=499)
+    try:
+        rendered = future.result()
     except RequestError:
         raise
-    except Exception as exc:
-        raise HTTPException(status_code=500, detail=f"render failed: {exc}") from None
-    return Response(payload, media_type=MEDIA_TYPES[fmt])
+    except (RenderStopped, RenderProcessError) as exc:
+        raise HTTPException(status_code=503, detail=f"render stopped: {state.scenes.redact(str(exc))}") from None
+    return Response(rendered.data, media_type=MEDIA_TYPES[fmt])
 
 
 @router.get("/scenes")
@@ -59,5 +90,5 @@ async def scenes(state: AppState = Depends(get_state)) -> dict[str, Any]:
 
 @router.get("/health")
 async def health(state: AppState = Depends(get_state), worker: RenderWorker = Depends(get_worker)) -> dict[str, Any]:
-    return {"status": "ok" if worker.alive else "down", "device": worker.device, "waiting": worker.waiting(),
-            "frames_rendered": worker.frames_rendered, "streams": state.stream_count}
+    """The server's state, answered from the web process alone (never waits on a render)."""
+    return {**worker.status(), "streams": state.stream_count}

@@ -21,6 +21,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass
 from typing import Any
+from urllib.parse import urlsplit
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
@@ -28,10 +29,11 @@ from renderer.lights import SpotLight
 from renderer.methods import views_of
 from renderer.request import FIELDS, Camera, RenderRequest, RequestError
 from server import controls
-from server.encode import encode_jpeg
 from server.protocol import FrameRate, encode_message, error_message, pack_frame, round_passes
-from server.requests import build_request
+from server.render_process import Output, RenderStopped
+from server.requests import build_request, scene_defaults
 from server.state import AppState, get_state, get_worker
+from server.worker import WorkerStopping
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/api")
@@ -104,11 +106,7 @@ class StreamSession:
     # -- controls -----------------------------------------------------------------------------------
     async def scene_defaults(self, scene: str) -> dict[str, Any]:
         """The scene's default camera and light, from the renderer's scene cache (loaded there once)."""
-        source = self.state.scenes.resolve(scene)
-        if source not in self.state.scene_defaults:
-            future = self.worker.call(f"defaults:{self.key}", lambda r: r.scene_defaults(source))
-            self.state.scene_defaults[source] = await asyncio.wrap_future(future)
-        return self.state.scene_defaults[source]
+        return await scene_defaults(self.state, self.state.scenes.resolve(scene), self.key)
 
     async def apply(self, text: str) -> None:
         """Merge one control message into the state, all or nothing."""
@@ -124,6 +122,8 @@ class StreamSession:
         for key in STREAM_FIELDS:
             if key in message:
                 fields[key] = message[key]
+        if "interactive" in message and not isinstance(message["interactive"], bool):
+            raise RequestError("interactive", "must be true or false")
         if "quality" in message:
             quality = message["quality"]
             if not isinstance(quality, int) or isinstance(quality, bool) or not 1 <= quality <= 100:
@@ -196,33 +196,35 @@ class StreamSession:
         self.dirty = False
         self.last_was_preview = preview
 
-        def encode(result: Any) -> dict[str, Any]:
-            return {"jpeg": encode_jpeg(result.display, quality), "passes": result.timings.passes,
-                    "ran": result.ran, "render_ms": result.frame_ms, "info": result.info}
-
-        future = asyncio.wrap_future(self.worker.submit(self.key, request, encode))
+        future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("jpeg", quality)))
+        # A frame whose client left is never delivered: mark its outcome as seen, so asyncio does not log it.
+        future.add_done_callback(lambda f: f.cancelled() or f.exception())
         return PendingFrame(future, self.frame_id, preview, control_time, request)
 
     async def deliver(self, frame: PendingFrame) -> None:
         try:
-            payload = frame.future.result()
+            rendered = frame.future.result()
         except asyncio.CancelledError:
             return
+        except WorkerStopping:
+            raise
+        except RenderStopped:
+            return  # replaced by newer controls: their frame follows
         except Exception as exc:
             field = exc.field if isinstance(exc, RequestError) else None
-            await self.ws.send_text(error_message(field, f"render failed: {exc}"))
+            await self.ws.send_text(error_message(field, self.state.scenes.redact(f"render failed: {exc}")))
             return
         request = frame.request
         await self.ws.send_bytes(pack_frame(frame.frame_id, request.width, request.height, frame.preview,
-                                            payload["render_ms"], payload["jpeg"]))
+                                            rendered.render_ms, rendered.data))
         now = time.perf_counter()
         fps = self.frame_rate.tick(now)
         latency = round((now - frame.control_time) * 1e3, 2) if frame.control_time is not None else None
         await self.ws.send_text(encode_message(
-            "stats", frame_id=frame.frame_id, preview=frame.preview, render_ms=round(payload["render_ms"], 2),
-            passes=round_passes(payload["passes"]), ran=payload["ran"], fps=round(fps, 2), latency_ms=latency,
+            "stats", frame_id=frame.frame_id, preview=frame.preview, render_ms=round(rendered.render_ms, 2),
+            passes=round_passes(rendered.passes), ran=rendered.ran, fps=round(fps, 2), latency_ms=latency,
             width=request.width, height=request.height, vpl_count=request.vpl_count,
-            credits=payload["info"].get("credits", ""), settings=self.settings_in_force(),
+            credits=rendered.info.get("credits", ""), settings=self.settings_in_force(),
         ))
 
     # -- the loop -----------------------------------------------------------------------------------
@@ -235,6 +237,8 @@ class StreamSession:
             method_views={method: list(views_of(method)) for method in FIELDS["method"].choices or ()},
         ))
         receive: asyncio.Task = asyncio.create_task(receive_text(self.ws))
+        assert self.state.shutdown is not None
+        shutdown = asyncio.create_task(self.state.shutdown.wait())
         in_flight: PendingFrame | None = None
         try:
             while True:
@@ -242,11 +246,15 @@ class StreamSession:
                 refine = self.last_was_preview and idle_ms >= self.settings.idle_refine_ms
                 if in_flight is None and (self.dirty or refine):
                     in_flight = self.submit()
-                waiting: set[asyncio.Future] = {receive} | ({in_flight.future} if in_flight is not None else set())
+                waiting: set[asyncio.Future] = {receive, shutdown}
+                if in_flight is not None:
+                    waiting.add(in_flight.future)
                 timeout = None
                 if in_flight is None and self.last_was_preview:
                     timeout = max(self.settings.idle_refine_ms - idle_ms, 0) / 1e3 + 1e-3
                 done, _ = await asyncio.wait(waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+                if shutdown in done:
+                    raise WorkerStopping("the server is stopping")
                 if in_flight is not None and in_flight.future in done:
                     await self.deliver(in_flight)
                     in_flight = None
@@ -260,15 +268,36 @@ class StreamSession:
                         await self.ws.send_text(error_message(exc.field, str(exc)))
                     except RecursionError:
                         await self.ws.send_text(error_message("message", "message: nested too deeply"))
+                    except WorkerStopping:
+                        raise
+                    except Exception as exc:  # whatever a message does, the stream goes on
+                        log.warning("control message failed: %s", exc, exc_info=True)
+                        await self.ws.send_text(error_message(None, f"message: could not apply it "
+                                                                    f"({type(exc).__name__})"))
                     receive = asyncio.create_task(receive_text(self.ws))
         finally:
             receive.cancel()
+            shutdown.cancel()
             self.worker.cancel(self.key)
+
+
+def origin_allowed(websocket: WebSocket, allowed: list[str]) -> bool:
+    """A browser's WebSocket must come from the server's own origin or an allowed one. Clients
+    that send no Origin (scripts, curl) are not browsers a page could misuse, and pass."""
+    origin = websocket.headers.get("origin")
+    if origin is None or "*" in allowed or origin in allowed:
+        return True
+    host = websocket.headers.get("host", "")
+    return urlsplit(origin).netloc == host
 
 
 @router.websocket("/stream")
 async def stream(websocket: WebSocket) -> None:
     state = get_state(websocket)
+    if not origin_allowed(websocket, state.settings.allowed_origins):
+        # Before accept: the handshake is refused (HTTP 403), a cross-site page gets nothing.
+        await websocket.close(code=1008, reason="origin not allowed")
+        return
     await websocket.accept()
     if state.stream_count >= state.settings.max_clients:
         await websocket.close(code=1013, reason="too many clients")
@@ -278,6 +307,8 @@ async def stream(websocket: WebSocket) -> None:
         await StreamSession(websocket, state).run()
     except WebSocketDisconnect:
         pass
+    except WorkerStopping:
+        await websocket.close(code=1012, reason="server restarting")
     except RuntimeError as exc:  # sending on a socket that closed meanwhile
         log.info("stream ended: %s", exc)
     finally:

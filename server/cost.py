@@ -1,0 +1,72 @@
+"""What a request costs, estimated before it is rendered, and the server's bounds on it.
+
+The gather dominates a frame: every pixel of the indirect resolution evaluates vpl_count / k^2 VPLs
+(interleaved sampling in k x k groups). The splat is vpl_count x points_per_ism invocations. Memory is
+the sum of the method's slots at the request's layout (renderer.pipeline.slot_bytes) plus the point
+cloud. A request over a bound is refused with 422 naming the field that weighs most in it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from renderer.errors import RequestError
+from renderer.frame import layout_of
+from renderer.methods import build_passes
+from renderer.pipeline import slot_bytes
+from renderer.request import RenderRequest
+
+if TYPE_CHECKING:
+    from server.settings import Settings
+
+POINT_BYTES = 16  # one vec4 per cloud point
+# Which request field sizes each slot size class (the field named when memory is over its bound).
+SIZE_CLASS_FIELDS = {"screen": "width", "indirect": "width", "indirect_interleaved": "width", "shadow":
+                     "shadow_map_size", "rsm": "rsm_size", "atlas": "ism_size", "atlas_words": "ism_size",
+                     "vpl": "vpl_count"}
+
+
+@dataclass(frozen=True)
+class Cost:
+    gather: float  # pixel-VPL evaluations
+    splats: float
+    memory_bytes: int
+    memory_by_field: dict[str, int]
+
+
+def estimate(request: RenderRequest) -> Cost:
+    layout = layout_of(request)
+    k = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
+    width, height = layout.indirect_size
+    gather = width * height * request.vpl_count / (k * k)
+    passes = build_passes(request.method)
+    splats = float(layout.vpl_count * layout.points_per_ism) if request.method == "ism" else 0.0
+    by_field: dict[str, int] = defaultdict(int)
+    for render_pass in passes:
+        for slot in render_pass.outputs:
+            by_field[SIZE_CLASS_FIELDS[slot.size]] += slot_bytes(slot, layout)
+    by_field["point_count"] += request.point_count * POINT_BYTES
+    return Cost(gather, splats, sum(by_field.values()), dict(by_field))
+
+
+def check_cost(request: RenderRequest, settings: Settings) -> Cost:
+    """Raise :class:`RequestError` naming the field when the request is over one of the bounds."""
+    cost = estimate(request)
+    if cost.gather > settings.max_gather:
+        raise RequestError("vpl_count", f"the gather would be {cost.gather:.3g} pixel-VPL evaluations "
+                                        f"(pixels x vpl_count / interleave^2), over this server's "
+                                        f"{settings.max_gather:.3g} (ISM_MAX_GATHER): use fewer VPLs or "
+                                        "pixels, or a larger interleave")
+    if cost.splats > settings.max_splats:
+        raise RequestError("points_per_ism", f"the ISM splat would be {cost.splats:.3g} points "
+                                             f"(vpl_count x points_per_ism), over this server's "
+                                             f"{settings.max_splats:.3g} (ISM_MAX_SPLATS)")
+    if cost.memory_bytes > settings.max_gpu_bytes:
+        heaviest = max(cost.memory_by_field, key=lambda name: cost.memory_by_field[name])
+        raise RequestError(heaviest, f"the frame would take {cost.memory_bytes / 2**20:.0f} MiB of GPU memory "
+                                     f"({cost.memory_by_field[heaviest] / 2**20:.0f} MiB for {heaviest}), over "
+                                     f"this server's {settings.max_gpu_bytes / 2**20:.0f} MiB (ISM_MAX_GPU_BYTES)")
+    return cost

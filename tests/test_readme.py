@@ -1,0 +1,61 @@
+"""Every curl example of the README, exactly as written (only the port changed), against a live server."""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import LiveServer
+from PIL import Image
+
+from renderer.scene import SHARED_SCENES_DIR
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def curl_examples() -> list[str]:
+    """The README's curl commands, continuation lines joined, comments dropped."""
+    commands = []
+    for block in re.findall(r"```bash\n(.*?)```", README.read_text(), flags=re.S):
+        for command in block.replace("\\\n", " ").splitlines():
+            command = re.sub(r"\s+#.*$", "", command).strip()
+            if command.startswith("curl "):
+                commands.append(command)
+    return commands
+
+
+@pytest.fixture(scope="module")
+def server():
+    live = LiveServer()
+    yield live
+    live.stop()
+
+
+def test_the_readme_has_curl_examples():
+    assert len(curl_examples()) >= 3
+
+
+@pytest.mark.skipif(shutil.which("curl") is None, reason="curl is not installed")
+@pytest.mark.parametrize("command", curl_examples())
+def test_readme_curl_example_runs(server, command, tmp_path):
+    if "sibenik" in command and not (SHARED_SCENES_DIR / "sibenik" / "sibenik.obj").is_file():
+        pytest.skip("the Sibenik scene is not in ../shared/scenes")
+    done = subprocess.run(command.replace("localhost:8000", f"127.0.0.1:{server.port}"), shell=True, cwd=tmp_path,
+                          capture_output=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    output = re.search(r"-o (\S+)", command)
+    if output is None:
+        json.loads(done.stdout)  # a JSON reply, not an error page
+        return
+    data = (tmp_path / output.group(1)).read_bytes()
+    if output.group(1).endswith(".png"):
+        assert Image.open(io.BytesIO(data)).format == "PNG", data[:200]
+    else:
+        image = np.load(io.BytesIO(data))
+        assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.float32
