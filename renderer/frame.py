@@ -20,6 +20,7 @@ from renderer.lights import Light, LightView
 from renderer.maths import look_at, near_far, perspective
 from renderer.pipeline import Layout
 from renderer.request import Camera, RenderRequest
+from renderer.sampling import pixel_jitter
 from renderer.scene import Scene
 from renderer.scene_gpu import SceneGpu
 
@@ -30,7 +31,7 @@ ISM_BIAS_FRACTION = 0.01  # default ISM depth bias: this fraction of the scene d
 ASPECTS = {
     "camera": "the resolved camera (position, target, up, field of view)",
     "lights": "every light's parameters",
-    "seed": "the seed of the VPL pattern and of each ISM's point subset",
+    "seed": "the seed of the VPL pattern and of each ISM's point subset, and the accumulated sample",
     "gather": "r_min, ism_bias, visibility_jitter and the interleave factor",
     "display": "exposure and tone map",
     "view": "the requested view",
@@ -66,6 +67,8 @@ class Frame:
     visibility_jitter: float
     exposure: float
     tone_map: str
+    sample: int = 0  # the accumulated sample this frame is (renderer/sampling.py)
+    jitter: tuple[float, float] = (0.0, 0.0)
 
     @property
     def scene(self) -> Scene:
@@ -88,11 +91,11 @@ class Frame:
     def aspect(self, name: str) -> Any:
         """The comparable value of one aspect (see ASPECTS)."""
         if name == "camera":
-            return self.camera
+            return (self.camera, self.jitter)
         if name == "lights":
             return self.lights
         if name == "seed":
-            return self.seed
+            return (self.seed, self.sample)
         if name == "gather":
             return (self.r_min, self.ism_bias, self.visibility_jitter, self.interleave)
         if name == "display":
@@ -113,16 +116,18 @@ class Frame:
         }
 
 
-def build_frame(request: RenderRequest, scene_gpu: SceneGpu) -> Frame:
-    """Resolve the request against its scene and compute the frame's matrices."""
+def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) -> Frame:
+    """Resolve the request against its scene and compute the frame's matrices; `sample` > 0 is an
+    accumulated sample with its pixel jitter and VPL rotation."""
     scene = scene_gpu.scene
     camera = request.resolve_camera(scene.default_camera)
     light = request.resolve_light(scene.default_light)
     eye = np.array(camera.position, dtype=np.float64)
     near, far = near_far(eye, scene.bounds)
-    view_projection = perspective(camera.fov_y, request.width / request.height, near, far) @ look_at(
-        eye, np.array(camera.target), np.array(camera.up)
-    )
+    jitter = pixel_jitter(sample)
+    view_projection = jittered(perspective(camera.fov_y, request.width / request.height, near, far), jitter,
+                               request.width, request.height) @ look_at(eye, np.array(camera.target),
+                                                                        np.array(camera.up))
     diagonal = scene.diagonal
     # k x k groups need at least k^2 VPLs; k stays a power of two (shifts, not divisions, in the shaders).
     interleave = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
@@ -133,5 +138,15 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu) -> Frame:
         r_min=request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal,
         ism_bias=request.ism_bias if request.ism_bias is not None else ISM_BIAS_FRACTION * diagonal,
         interleave=interleave, visibility_jitter=request.visibility_jitter, exposure=request.exposure,
-        tone_map=request.tone_map,
+        tone_map=request.tone_map, sample=sample, jitter=jitter,
     )
+
+
+def jittered(projection: np.ndarray, jitter: tuple[float, float], width: int, height: int) -> np.ndarray:
+    """The projection shifted by `jitter` pixels in the image plane (a shift of NDC by 2 jitter / size,
+    applied in clip space so it scales with w)."""
+    if jitter == (0.0, 0.0):
+        return projection
+    shift = np.eye(4)
+    shift[0, 3], shift[1, 3] = 2.0 * jitter[0] / width, 2.0 * jitter[1] / height
+    return shift @ projection

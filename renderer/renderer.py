@@ -13,12 +13,13 @@ import logging
 import time
 from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import moderngl
 import numpy as np
 
+from renderer.display import to_display
 from renderer.frame import Frame, build_frame
 from renderer.gl import check_gl_error, create_context, describe_context
 from renderer.methods import build_passes
@@ -37,6 +38,7 @@ SCENE_CACHE_SIZE = 3
 # layouts, and each keeps its reusable passes (shadow map, RSM, VPLs, ISMs) instead of reallocating.
 PIPELINE_CACHE_SIZE = 4
 PIPELINE_CACHE_BYTES = 1 << 30  # older pipelines are dropped while the kept ones take more than this
+ACCUMULATION_CACHE_SIZE = 8  # running means kept, one per stream
 
 
 @dataclass
@@ -57,6 +59,34 @@ class RenderResult:
     info: dict[str, object] = field(default_factory=dict)
 
 
+@dataclass
+class _FrameRun:
+    frame: Frame
+    ran: list[str]
+
+
+@dataclass
+class Accumulation:
+    """A running sum of linear samples of one request (``samples`` aside), float32 like the mean."""
+
+    request: RenderRequest
+    total: np.ndarray | None = None
+    count: int = 0
+    first_display: np.ndarray | None = None  # sample 0's GPU display image, for a 1-sample result
+
+    def add(self, linear: np.ndarray, display: np.ndarray) -> None:
+        if self.total is None:
+            self.total = linear.astype(np.float32).copy()
+            self.first_display = display
+        else:
+            self.total += linear
+        self.count += 1
+
+    def mean(self) -> np.ndarray:
+        assert self.total is not None
+        return self.total / np.float32(self.count)
+
+
 class Renderer:
     """Headless GI renderer on one EGL context. Not thread-safe: one thread owns it."""
 
@@ -70,6 +100,7 @@ class Renderer:
         self.pipeline: Pipeline | None = None  # the last frame's
         self._scenes: OrderedDict[tuple[str, str | None], SceneGpu] = OrderedDict()
         self._custom_scenes: dict[str, Scene] = {}
+        self._accumulations: OrderedDict[str, Accumulation] = OrderedDict()
         self.last_frame: Frame | None = None
 
     @property
@@ -132,13 +163,46 @@ class Renderer:
         return sum(p.slot_bytes(p.layout) for p in self.pipelines.values() if p.layout is not None)
 
     def render(self, request: RenderRequest, read_linear: bool = True,
-               should_stop: Callable[[], bool] | None = None) -> RenderResult:
-        """Render the request's view; see :class:`RenderResult` for what comes back. `should_stop` is
-        asked between passes; a True stops the frame with :class:`RenderCancelled`."""
+               should_stop: Callable[[], bool] | None = None, accumulation: str | None = None) -> RenderResult:
+        """Render the request's view; see :class:`RenderResult` for what comes back.
+
+        ``request.samples`` frames are averaged in linear float32, each with its pixel jitter and VPL
+        rotation (renderer/sampling.py). With an `accumulation` key, the running mean of that key is
+        continued when the request is the same but for ``samples`` (a still view in the stream gets
+        1, 2, 4, ... samples without redoing the earlier ones). `should_stop` is asked between passes;
+        a True stops the frame with :class:`RenderCancelled` (the samples done so far are kept).
+        """
         start = time.perf_counter()
-        frame = build_frame(request, self.scene_gpu(request))
+        scene_gpu = self.scene_gpu(request)
+        if request.samples == 1 and accumulation is None:
+            frame = self._run_frame(build_frame(request, scene_gpu), should_stop)
+            images = self._timed_readback(read_linear)
+            timings = self.timer.collect([*frame.ran, "readback"])
+            return self._result(frame.frame, images["display"], images.get("linear"), timings, frame.ran, 1, start)
+        state = self._accumulation(accumulation, request)
+        passes: dict[str, float] = {}
+        ran: list[str] = []
+        last: Frame | None = None
+        while state.count < request.samples:
+            step = self._run_frame(build_frame(request, scene_gpu, state.count), should_stop)
+            last = step.frame
+            images = self._timed_readback(True)
+            for name, ms in self.timer.collect([*step.ran, "readback"]).passes.items():
+                passes[name] = passes.get(name, 0.0) + ms
+            ran += [name for name in step.ran if name not in ran]
+            state.add(images["linear"], images["display"])
+        mean = state.mean()
+        if last is None:  # nothing new: the kept mean of this key already has the samples asked for
+            last = build_frame(request, scene_gpu, state.count - 1)
+        radiance = self.pipeline_for(last.layout).views[request.view].view == "radiance"
+        display = state.first_display if state.count == 1 else to_display(mean, radiance, request.exposure,
+                                                                               request.tone_map)
+        return self._result(last, display, mean if read_linear else None, PassTimings(passes), ran, state.count,
+                            start)
+
+    def _run_frame(self, frame: Frame, should_stop: Callable[[], bool] | None) -> _FrameRun:
         layout = frame.layout
-        if layout.method == "ism":
+        if layout.method in ("ism", "ir"):
             width, height = layout.atlas_size
             max_size = self.ctx.info["GL_MAX_TEXTURE_SIZE"]
             if max(width, height) > max_size:
@@ -147,19 +211,39 @@ class Renderer:
         check_gl_error(self.ctx, "allocating the pipeline")
         self.pipeline, self.last_frame = pipeline, frame
         ran = pipeline.execute(frame, should_stop)
-        images: dict[str, np.ndarray] = {}
-        self.timer.run("readback", lambda: images.update(self._read_outputs(read_linear)))
-        check_gl_error(self.ctx, f"rendering {request.view}")
-        timings = self.timer.collect([*ran, "readback"])
+        check_gl_error(self.ctx, f"rendering {frame.view}")
+        return _FrameRun(frame, ran)
+
+    def _result(self, frame: Frame, display: np.ndarray, linear: np.ndarray | None, timings: PassTimings,
+                ran: list[str], samples: int, start: float) -> RenderResult:
         info = {"scene": frame.scene.name, "credits": frame.scene.credits, "interleave": frame.interleave,
-                "r_min": frame.r_min, "ism_bias": frame.ism_bias, "method": layout.method}
-        return RenderResult(images["display"], images.get("linear"), timings, (time.perf_counter() - start) * 1e3,
-                            ran, info)
+                "r_min": frame.r_min, "ism_bias": frame.ism_bias, "method": frame.layout.method,
+                "samples": samples}
+        return RenderResult(display, linear, timings, (time.perf_counter() - start) * 1e3, ran, info)
+
+    def _accumulation(self, key: str | None, request: RenderRequest) -> Accumulation:
+        """The running mean of `key` if it is of this request (samples aside) and not past it."""
+        base = replace(request, samples=1)
+        state = self._accumulations.get(key) if key is not None else None
+        if state is None or state.request != base or state.count > request.samples:
+            state = Accumulation(base)
+            if key is not None:
+                self._accumulations[key] = state
+                while len(self._accumulations) > ACCUMULATION_CACHE_SIZE:
+                    self._accumulations.popitem(last=False)
+        if key is not None:
+            self._accumulations.move_to_end(key)
+        return state
 
     def invalidate(self) -> None:
         """Make the next frame rerun every pass it needs (a full rerender, for comparisons)."""
         for pipeline in self.pipelines.values():
             pipeline.invalidate()
+
+    def _timed_readback(self, read_linear: bool) -> dict[str, np.ndarray]:
+        images: dict[str, np.ndarray] = {}
+        self.timer.run("readback", lambda: images.update(self._read_outputs(read_linear)))
+        return images
 
     def _read_outputs(self, read_linear: bool) -> dict[str, np.ndarray]:
         out = {"display": self.read_slot("present.display")[..., :3]}

@@ -80,6 +80,9 @@ FIELDS: dict[str, Spec] = {
     "view": Spec("str", "final", "what to output: final, direct, indirect or a buffer of the method",
                  choices=VIEWS),
     "seed": Spec("int", 0, "seed of the point cloud and of the static VPL pattern", 0, 2**31 - 1),
+    "samples": Spec("int", 1, "frames averaged: each jitters the pixel and draws a fresh stratified VPL set",
+                    1, 1024),
+    "reference_spp": Spec("int", 256, "samples per pixel of the reference method's path tracer", 1, 65536),
     "exposure": Spec("float", 0.0, "exposure in stops (PNG only; .npy is unexposed)", -20.0, 20.0),
     "tone_map": Spec("str", "aces", "display tone map (PNG only)", choices=TONE_MAPS),
     "interleave": Spec(
@@ -132,6 +135,8 @@ class RenderRequest:
     method: str = DEFAULT_METHOD
     view: str = "final"
     seed: int = 0
+    samples: int = 1
+    reference_spp: int = 256
     exposure: float = 0.0
     tone_map: str = "aces"
     interleave: int = 4

@@ -1,7 +1,8 @@
 """What a request costs, estimated before it is rendered, and the server's bounds on it.
 
 The gather dominates a frame: every pixel of the indirect resolution evaluates vpl_count / k^2 VPLs
-(interleaved sampling in k x k groups). The splat is vpl_count x points_per_ism invocations. Memory is
+(interleaved sampling in k x k groups), once per accumulated sample. The splat is vpl_count x
+points_per_ism invocations per sample. Memory is
 the sum of the method's slots at the request's layout (renderer.pipeline.slot_bytes) plus the point
 cloud. A request over a bound is refused with 422 naming the field that weighs most in it.
 """
@@ -41,9 +42,9 @@ def estimate(request: RenderRequest) -> Cost:
     layout = layout_of(request)
     k = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     width, height = layout.indirect_size
-    gather = width * height * request.vpl_count / (k * k)
+    gather = width * height * request.vpl_count / (k * k) * request.samples
     passes = build_passes(request.method)
-    splats = float(layout.vpl_count * layout.points_per_ism) if request.method == "ism" else 0.0
+    splats = float(layout.vpl_count * layout.points_per_ism) * request.samples if request.method == "ism" else 0.0
     by_field: dict[str, int] = defaultdict(int)
     for render_pass in passes:
         for slot in render_pass.outputs:
@@ -57,7 +58,7 @@ def check_cost(request: RenderRequest, settings: Settings) -> Cost:
     cost = estimate(request)
     if cost.gather > settings.max_gather:
         raise RequestError("vpl_count", f"the gather would be {cost.gather:.3g} pixel-VPL evaluations "
-                                        f"(pixels x vpl_count / interleave^2), over this server's "
+                                        f"(pixels x vpl_count / interleave^2 x samples), over this server's "
                                         f"{settings.max_gather:.3g} (ISM_MAX_GATHER): use fewer VPLs or "
                                         "pixels, or a larger interleave")
     if cost.splats > settings.max_splats:

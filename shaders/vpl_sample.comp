@@ -1,7 +1,8 @@
 // VPLs from the RSM. The RSM's texels, in Morton (Z-curve) order, are cut into vpl_count runs of
 // equal length: compact strata that partition the RSM exactly. VPL i carries the total flux of its
 // stratum, so the VPL flux sums to the RSM flux exactly. It sits on one texel of its stratum, chosen
-// by a fixed per-VPL random number u (a static pattern: stable while the light moves):
+// by a fixed per-VPL random number u (a static pattern: stable while the light moves; accumulated
+// samples rotate it, see uRotation):
 //   VPL_IMPORTANCE 0: the first lit texel at or after offset u * run length (cyclically);
 //   VPL_IMPORTANCE 1: the texel where the run's cumulative flux luminance passes u * total.
 // One work group of 64 threads per VPL, each thread a contiguous chunk of the run. (Loops stay far
@@ -21,6 +22,8 @@ uniform sampler2D rsmFlux;
 uniform int uRsmSize;
 uniform int uVplCount;
 uniform uint uSeed;
+uniform float uRotation;  // accumulation: sample s shifts every u by s * golden ratio (mod 1), so the
+                          // union of the samples' VPLs stays stratified inside every stratum
 
 shared vec4 chunkSums[THREADS];  // rgb flux, a luminance
 shared uint firstLitOffset;
@@ -49,7 +52,7 @@ void main() {
     uint chunk = (count + THREADS - 1u) / THREADS;
     uint chunkStart = min(thread * chunk, count);
     uint chunkEnd = min(chunkStart + chunk, count);
-    float u = hashFloat(vpl ^ hashUint(uSeed));
+    float u = fract(hashFloat(vpl ^ hashUint(uSeed)) + uRotation);
     uint first = min(uint(u * float(count)), count - 1u);
 
     if (thread == 0u) firstLitOffset = 0xffffffffu;

@@ -16,6 +16,7 @@ import numpy as np
 from renderer.gl import set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 from renderer.records import ISM_SPLAT_LOCAL_SIZE
+from renderer.sampling import splat_seed
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -58,7 +59,8 @@ class IsmSplatPass(RenderPass):
         area = points.area_per_point * points.count / layout.points_per_ism
         set_uniforms(
             self.shader, **frame.ism_uniforms(), uVplCount=layout.vpl_count, uPointCount=points.count,
-            uPointsPerIsm=layout.points_per_ism, uSplatRadius=math.sqrt(area / math.pi), uSeed=frame.seed,
+            uPointsPerIsm=layout.points_per_ism, uSplatRadius=math.sqrt(area / math.pi),
+            uSeed=splat_seed(frame.seed, frame.sample),
         )
         self.shader.run(*dispatch_grid(layout.vpl_count * layout.points_per_ism, ISM_SPLAT_LOCAL_SIZE))
         self.ctx.memory_barrier()

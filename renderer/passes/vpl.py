@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 from renderer.gl import bind_textures, set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.sampling import vpl_rotation
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -46,7 +47,7 @@ class VplPass(RenderPass):
         resources.buffer("vpl.lights").bind_to_storage_buffer(0)
         set_uniforms(
             self.shader, uVplCount=self.layout.vpl_count, uRsmSize=self.layout.rsm_size,
-            uSeed=frame.seed,
+            uSeed=frame.seed, uRotation=vpl_rotation(frame.sample),
         )
         self.shader.run(self.layout.vpl_count)  # one work group per VPL
         self.ctx.memory_barrier()

@@ -1,0 +1,71 @@
+"""Progressive accumulation: jittered pixels and rotated stratified VPL sets, averaged in linear float."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from renderer.metrics import relative_rmse
+from renderer.request import parse_request
+from renderer.sampling import pixel_jitter, radical_inverse, vpl_rotation
+
+BASE = {"width": 64, "height": 64, "vpl_count": 64, "point_count": 20_000, "ism_size": 32}
+
+
+def test_the_jitter_covers_the_pixel_box_uniformly():
+    points = np.array([pixel_jitter(s) for s in range(1, 65)])
+    assert np.all(points >= -0.5) and np.all(points < 0.5)
+    cells = np.floor((points + 0.5) * 4).astype(int)  # 4 x 4 sub-cells of the pixel
+    counts = np.bincount(cells[:, 0] * 4 + cells[:, 1], minlength=16)
+    assert counts.min() >= 3 and counts.max() <= 5, counts  # 64 points: 4 per cell, Halton's spread
+    np.testing.assert_allclose(points.mean(axis=0), 0.0, atol=0.02)
+    assert pixel_jitter(0) == (0.0, 0.0)
+    assert radical_inverse(6, 2) == pytest.approx(0.375)
+
+
+def test_the_vpl_rotations_stay_stratified():
+    rotations = np.sort([vpl_rotation(s) for s in range(32)])
+    gaps = np.diff(np.r_[rotations, rotations[0] + 1.0])
+    assert gaps.max() < 2.7 / 32, "the golden-ratio recurrence leaves no gap much larger than the mean"
+
+
+def test_each_sample_draws_a_fresh_vpl_set_with_the_same_total_flux(renderer):
+    renderer.render(parse_request({**BASE, "samples": 1}))
+    first = renderer.read_vpls()
+    renderer.render(parse_request({**BASE, "samples": 2}))  # the last frame is sample 1
+    second = renderer.read_vpls()
+    assert np.abs(first["position"] - second["position"]).max() > 1e-3
+    np.testing.assert_allclose(second["flux"].sum(axis=0), first["flux"].sum(axis=0), rtol=1e-4)
+
+
+def test_accumulation_converges_and_keeps_the_mean(renderer):
+    """Tolerances: the error against a 64-sample image falls from 1 to 4 to 16 samples; the running
+    mean settles: at 16 and 32 samples it is within 1% of the 64-sample mean. (A single frame's mean
+    is not: a VPL next to a receiver is a heavy-tailed sample; measured 4% off at 1 sample, 0.3% at
+    16, with 256 VPLs.)"""
+    request = parse_request({**BASE, "vpl_count": 256})
+    images = {n: renderer.render(request.with_overrides(samples=n)).linear for n in (1, 4, 16, 32, 64)}
+    reference = images[64].astype(np.float64)
+    errors = [relative_rmse(images[n], reference) for n in (1, 4, 16)]
+    assert errors[0] > errors[1] > errors[2], errors
+    for n in (16, 32):
+        assert images[n].mean() == pytest.approx(reference.mean(), rel=0.01)
+
+
+def test_a_kept_accumulation_continues_and_equals_a_fresh_one(renderer):
+    request = parse_request({**BASE, "samples": 2, "view": "indirect"})
+    renderer.render(request, accumulation="test-key")
+    continued = renderer.render(request.with_overrides(samples=5), accumulation="test-key")
+    assert continued.info["samples"] == 5
+    fresh = renderer.render(request.with_overrides(samples=5))
+    np.testing.assert_allclose(continued.linear, fresh.linear, rtol=1e-5, atol=1e-7)
+    changed = renderer.render(request.with_overrides(samples=3, exposure=1.0), accumulation="test-key")
+    assert changed.info["samples"] == 3  # another request restarts the mean
+
+
+def test_the_display_of_an_accumulated_image_is_its_tone_mapped_mean(renderer):
+    single = renderer.render(parse_request({**BASE, "samples": 1}))
+    from renderer.display import to_display
+
+    cpu = to_display(single.linear, True, 0.0, "aces")
+    assert np.abs(cpu.astype(int) - single.display.astype(int)).max() <= 1, "CPU and GPU display mappings agree"
