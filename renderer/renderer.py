@@ -180,6 +180,7 @@ class Renderer:
             timings = self.timer.collect([*frame.ran, "readback"])
             return self._result(frame.frame, images["display"], images.get("linear"), timings, frame.ran, 1, start)
         state = self._accumulation(accumulation, request)
+        fresh_first = state.count == 0
         passes: dict[str, float] = {}
         ran: list[str] = []
         last: Frame | None = None
@@ -195,8 +196,9 @@ class Renderer:
         if last is None:  # nothing new: the kept mean of this key already has the samples asked for
             last = build_frame(request, scene_gpu, state.count - 1)
         radiance = self.pipeline_for(last.layout).views[request.view].view == "radiance"
-        display = state.first_display if state.count == 1 else to_display(mean, radiance, request.exposure,
-                                                                               request.tone_map)
+        # A 1-sample mean just rendered keeps the GPU's own display image (bit-equal to a plain render).
+        display = state.first_display if state.count == 1 and fresh_first else to_display(
+            mean, radiance, request.exposure, request.tone_map)
         return self._result(last, display, mean if read_linear else None, PassTimings(passes), ran, state.count,
                             start)
 
@@ -222,8 +224,9 @@ class Renderer:
         return RenderResult(display, linear, timings, (time.perf_counter() - start) * 1e3, ran, info)
 
     def _accumulation(self, key: str | None, request: RenderRequest) -> Accumulation:
-        """The running mean of `key` if it is of this request (samples aside) and not past it."""
-        base = replace(request, samples=1)
+        """The running mean of `key` if it is of this request (samples and display settings aside: the
+        mean is linear) and not past it."""
+        base = replace(request, samples=1, exposure=0.0, tone_map="aces")
         state = self._accumulations.get(key) if key is not None else None
         if state is None or state.request != base or state.count > request.samples:
             state = Accumulation(base)

@@ -95,9 +95,9 @@ def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: A
 
     try:
         if command == "render":
-            request, output = args
+            request, output, accumulation = args
             result = renderer.render(request, read_linear=output.format == "npy",
-                                     should_stop=lambda: cancel.value == job_id)
+                                     should_stop=lambda: cancel.value == job_id, accumulation=accumulation)
             data = _encode(result, output)
             conn.send(("rendered", job_id, Rendered(b"", request.width, request.height, result.timings.passes,
                                                     result.ran, result.frame_ms, result.info)))

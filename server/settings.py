@@ -30,6 +30,7 @@ class Settings(BaseSettings):
     stream_vpl_count: int = Field(256, ge=1, le=4096)
     preview_divisor: int = Field(2, ge=1, le=8, description="resolution divisor while the user drags")
     preview_vpl_count: int = Field(64, ge=1, le=4096, description="VPL cap while the user drags")
+    max_samples: int = Field(64, ge=1, le=1024, description="samples a still stream view accumulates to")
     idle_refine_ms: float = Field(120.0, ge=0, description="quiet time before the full-quality frame")
     timing: str = Field("query", pattern="^(query|finish)$")
     # Bounds on what one request may cost, so no request can hold the renderer for long.

@@ -109,9 +109,11 @@ class RenderWorker:
         }
 
     # -- submission (any thread) --------------------------------------------------------------------
-    def submit(self, key: str, request: RenderRequest, output: Output, rest: bool = False) -> Future:
-        """Render `request` for source `key`; the future gives a :class:`~server.render_process.Rendered`."""
-        return self._enqueue(RenderJob(key, "render", (request, output)), rest)
+    def submit(self, key: str, request: RenderRequest, output: Output, rest: bool = False,
+               accumulate: bool = False) -> Future:
+        """Render `request` for source `key`; the future gives a :class:`~server.render_process.Rendered`.
+        With `accumulate`, the render process continues the key's running mean of the same view."""
+        return self._enqueue(RenderJob(key, "render", (request, output, key if accumulate else None)), rest)
 
     def call(self, key: str, command: str, *args: Any) -> Future:
         """Run a render-process command (``scene_defaults``) for source `key`."""

@@ -115,8 +115,9 @@ def test_stream_sends_frames_and_stats_and_applies_controls(client):
         # the rate over them is far above 1 fps on any machine; a broken rate (0, idle-averaged) is not.
         for step in range(1, 7):
             ws.send_text(json.dumps({"exposure": 0.1 * step}))
-            _, stats = receive_until(ws, lambda s, e=0.1 * step: abs(s["settings"]["exposure"] - e) < 1e-9)
-        assert stats["ran"] == ["present"]
+            _, stats = receive_until(ws, lambda s, e=0.1 * step: abs(s["settings"].get("exposure", 0) - e) < 1e-9)
+        # The kept running mean is shown again with the new exposure: no pass reruns.
+        assert stats["ran"] == [] and stats["samples"] >= 1
         assert stats["fps"] > 1.0, stats
         ws.send_text(json.dumps({"vpl_count": 8, "view": "direct", "width": 40, "height": 32}))
         image, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 8 and not s["preview"])
@@ -131,6 +132,20 @@ def test_stream_sends_frames_and_stats_and_applies_controls(client):
         ws.send_text(json.dumps({"light_move": [0.1, 0], "light_aim": [10, 0], "interactive": False}))
         _, moved = receive_until(ws, lambda s: s["settings"]["light"]["position"] != light["position"])
         assert moved["settings"]["light"]["target"] != light["target"]
+
+
+def test_a_still_view_accumulates_1_2_4_8_samples_and_a_control_restarts_it(client):
+    with client.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        ws.send_text(json.dumps({"max_samples": 8, "vpl_count": 4}))
+        _, stats = receive_until(ws, lambda s: s["settings"]["max_samples"] == 8 and s["samples"] == 1)
+        counts = [stats["samples"]]
+        while counts[-1] < 8:
+            counts.append(receive_frame(ws)[1]["samples"])
+        assert counts == [1, 2, 4, 8]
+        ws.send_text(json.dumps({"light": {"intensity": [2, 2, 2]}}))
+        _, restarted = receive_until(ws, lambda s: s["settings"]["light"]["intensity"] == [2, 2, 2])
+        assert restarted["samples"] == 1 and not restarted["preview"]
 
 
 def test_stream_reports_bad_messages_and_goes_on(client):

@@ -39,9 +39,11 @@ log = logging.getLogger(__name__)
 router = APIRouter(prefix="/api")
 
 MAX_MESSAGE_BYTES = 16 * 1024
-STREAM_FIELDS = tuple(k for k in FIELDS if k != "scene")
+# The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
+STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
 MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move")
-CONTROL_KEYS = ("camera", "light", "scene", "quality", "interactive", *MOTION_KEYS, *STREAM_FIELDS)
+CONTROL_KEYS = ("camera", "light", "scene", "quality", "interactive", "max_samples", *MOTION_KEYS, *STREAM_FIELDS)
+DISPLAY_CONTROLS = {"exposure", "tone_map", "quality"}
 _connection_ids = itertools.count(1)
 
 
@@ -54,6 +56,7 @@ class PendingFrame:
     preview: bool
     control_time: float | None  # when the oldest control it shows arrived
     request: RenderRequest
+    settings: dict[str, Any]  # the controls in force when it was submitted, which it shows
 
 
 def parse_message(text: str) -> dict[str, Any]:
@@ -102,6 +105,9 @@ class StreamSession:
         self.frame_id = 0
         self.frame_rate = FrameRate()
         self.last_was_preview = False
+        self.max_samples = self.settings.max_samples
+        self.samples = 0  # samples in the last full-quality frame of the current view (0: none yet)
+        self.redisplay = False  # the next frame shows the kept mean again (a display-only change)
 
     # -- controls -----------------------------------------------------------------------------------
     async def scene_defaults(self, scene: str) -> dict[str, Any]:
@@ -122,6 +128,11 @@ class StreamSession:
         for key in STREAM_FIELDS:
             if key in message:
                 fields[key] = message[key]
+        max_samples = self.max_samples
+        if "max_samples" in message:
+            max_samples = message["max_samples"]
+            if not isinstance(max_samples, int) or isinstance(max_samples, bool) or not 1 <= max_samples <= 1024:
+                raise RequestError("max_samples", "must be an integer from 1 to 1024")
         if "interactive" in message and not isinstance(message["interactive"], bool):
             raise RequestError("interactive", "must be true or false")
         if "quality" in message:
@@ -141,6 +152,12 @@ class StreamSession:
         camera = asdict(candidate.resolve_camera(Camera(**defaults["camera"])))  # target != eye, up not parallel
         light = asdict(candidate.resolve_light(SpotLight(**defaults["light"])))
         self.scene, self.camera, self.light, self.fields, self.quality = scene, camera, light, fields, quality
+        self.max_samples = max_samples
+        # Any change restarts the accumulation, but for the display's: the mean is linear, it is kept
+        # and shown again with the new exposure or tone map.
+        self.redisplay = set(message) <= DISPLAY_CONTROLS and self.samples > 0
+        if not self.redisplay:
+            self.samples = 0
         self.interactive = bool(message.get("interactive", False)) or any(k in message for k in MOTION_KEYS)
         self.last_input = time.perf_counter()
         if self.pending_input is None:
@@ -184,22 +201,34 @@ class StreamSession:
 
     def settings_in_force(self) -> dict[str, Any]:
         return {"scene": self.scene, **self.fields, "quality": self.quality, "camera": self.camera,
-                "light": self.light}
+                "light": self.light, "max_samples": self.max_samples}
+
+    @property
+    def accumulating(self) -> bool:
+        """A still view whose full-quality frame has fewer samples than it will get."""
+        return not self.dirty and not self.last_was_preview and 0 < self.samples < self.max_samples
 
     # -- frames -------------------------------------------------------------------------------------
     def submit(self) -> PendingFrame:
         preview = self.interactive and (time.perf_counter() - self.last_input) * 1e3 < self.settings.idle_refine_ms
         request = self._request(self.scene, self.fields, self.camera, self.light, preview=preview)
+        if not preview:
+            # 1, 2, 4, ... samples: the render process continues this stream's running mean.
+            samples = self.samples if self.redisplay else min(max(1, 2 * self.samples), self.max_samples)
+            self.redisplay = False
+            request = request.with_overrides(samples=samples)
+            self.samples = samples
         quality = self.quality
         self.frame_id += 1
         control_time, self.pending_input = self.pending_input, None
         self.dirty = False
         self.last_was_preview = preview
 
-        future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("jpeg", quality)))
+        future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("jpeg", quality),
+                                                        accumulate=not preview))
         # A frame whose client left is never delivered: mark its outcome as seen, so asyncio does not log it.
         future.add_done_callback(lambda f: f.cancelled() or f.exception())
-        return PendingFrame(future, self.frame_id, preview, control_time, request)
+        return PendingFrame(future, self.frame_id, preview, control_time, request, self.settings_in_force())
 
     async def deliver(self, frame: PendingFrame) -> None:
         try:
@@ -224,7 +253,8 @@ class StreamSession:
             "stats", frame_id=frame.frame_id, preview=frame.preview, render_ms=round(rendered.render_ms, 2),
             passes=round_passes(rendered.passes), ran=rendered.ran, fps=round(fps, 2), latency_ms=latency,
             width=request.width, height=request.height, vpl_count=request.vpl_count,
-            credits=rendered.info.get("credits", ""), settings=self.settings_in_force(),
+            samples=rendered.info.get("samples", 1), max_samples=self.max_samples,
+            credits=rendered.info.get("credits", ""), settings=frame.settings,
         ))
 
     # -- the loop -----------------------------------------------------------------------------------
@@ -244,7 +274,7 @@ class StreamSession:
             while True:
                 idle_ms = (time.perf_counter() - self.last_input) * 1e3
                 refine = self.last_was_preview and idle_ms >= self.settings.idle_refine_ms
-                if in_flight is None and (self.dirty or refine):
+                if in_flight is None and (self.dirty or refine or self.accumulating):
                     in_flight = self.submit()
                 waiting: set[asyncio.Future] = {receive, shutdown}
                 if in_flight is not None:
