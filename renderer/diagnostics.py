@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from renderer.gl import set_uniforms
-from renderer.records import ISM_QUERY_LOCAL_SIZE
+from renderer.records import ISM_QUERY_LOCAL_SIZE, SLOPE_TEXELS
 
 if TYPE_CHECKING:
     from renderer.renderer import Renderer
@@ -16,14 +16,15 @@ if TYPE_CHECKING:
 
 def query_ism_visibility(renderer: Renderer, vpl_ids: np.ndarray, points: np.ndarray,
                          normals: np.ndarray) -> np.ndarray:
-    """ISM visibility of receiver points (with their normals) from VPLs of the last frame, with the
-    lookup the indirect pass uses (ism.glsl, same biases). vpl_ids (K,) int, points and normals
-    (K, 3) -> (K,) bool."""
+    """Visibility of receiver points (with their normals) from VPLs of the last frame, with the lookup
+    the indirect pass uses (ism.glsl, same biases) in its depth maps: the ISMs (method ism) or the
+    exact shadow maps (method ir). vpl_ids (K,) int, points and normals (K, 3) -> (K,) bool."""
     frame, pipeline = renderer.last_frame, renderer.pipeline
-    assert frame is not None and pipeline is not None and frame.layout.method == "ism", "render an ism frame first"
+    assert frame is not None and pipeline is not None, "render a frame first"
+    slot = {"ism": "ism.filled", "ir": "ir.depth"}[frame.layout.method]
     ctx = renderer.ctx
     count = len(vpl_ids)
-    shader = renderer.shaders.compute("ism_query.comp")
+    shader = renderer.shaders.compute("ism_query.comp", {"ISM_SLOPE_TEXELS": SLOPE_TEXELS[frame.layout.method]})
     queries = np.zeros((count, 2, 4), dtype=np.float32)
     queries[:, 0, :3] = points
     queries[:, 0, 3] = np.asarray(vpl_ids, dtype=np.int32).view(np.float32)  # bit-cast, read as int
@@ -33,7 +34,7 @@ def query_ism_visibility(renderer: Renderer, vpl_ids: np.ndarray, points: np.nda
     query_buffer.bind_to_storage_buffer(0)
     pipeline.resources.buffer("vpl.lights").bind_to_storage_buffer(1)
     result_buffer.bind_to_storage_buffer(2)
-    pipeline.resources.texture("ism.filled").use(0)
+    pipeline.resources.texture(slot).use(0)
     shader["ismFilled"].value = 0
     set_uniforms(shader, **frame.ism_uniforms(), uQueryCount=count)
     shader.run(-(-count // ISM_QUERY_LOCAL_SIZE))

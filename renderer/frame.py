@@ -26,6 +26,9 @@ from renderer.scene_gpu import SceneGpu
 
 R_MIN_FRACTION = 0.02  # default r_min: this fraction of the scene diagonal
 ISM_BIAS_FRACTION = 0.01  # default ISM depth bias: this fraction of the scene diagonal
+# Exact shadow maps (method ir) hold the true nearest surface: a quarter of the ISMs' bias is enough.
+IR_BIAS_FRACTION = 0.0025
+
 
 # What each aspect is made of; passes name these in `depends`.
 ASPECTS = {
@@ -136,7 +139,8 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) ->
         view_projection=view_projection, lights=(light,), light_views=(light.view(scene.bounds),),
         seed=request.seed,
         r_min=request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal,
-        ism_bias=request.ism_bias if request.ism_bias is not None else ISM_BIAS_FRACTION * diagonal,
+        ism_bias=request.ism_bias if request.ism_bias is not None else (
+            IR_BIAS_FRACTION if request.method == "ir" else ISM_BIAS_FRACTION) * diagonal,
         interleave=interleave, visibility_jitter=request.visibility_jitter, exposure=request.exposure,
         tone_map=request.tone_map, sample=sample, jitter=jitter,
     )

@@ -22,7 +22,7 @@ import numpy as np
 from renderer.display import to_display
 from renderer.frame import Frame, build_frame
 from renderer.gl import check_gl_error, create_context, describe_context
-from renderer.methods import build_passes
+from renderer.methods import REFERENCE, build_passes
 from renderer.passes.present import OUTPUT_SLOTS
 from renderer.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
 from renderer.points import sample_point_cloud
@@ -173,6 +173,9 @@ class Renderer:
         a True stops the frame with :class:`RenderCancelled` (the samples done so far are kept).
         """
         start = time.perf_counter()
+        if request.method == REFERENCE:
+            raise RequestError("method", "the reference is path-traced by Mitsuba 3 in a process pool "
+                                         "(renderer.reference.ReferencePool), not on the GL context")
         scene_gpu = self.scene_gpu(request)
         if request.samples == 1 and accumulation is None:
             frame = self._run_frame(build_frame(request, scene_gpu), should_stop)

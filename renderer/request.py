@@ -19,7 +19,7 @@ from typing import Any
 
 from renderer.errors import RequestError, quote
 from renderer.lights import LIGHT_TYPES, SpotLight, check_vectors
-from renderer.methods import DEFAULT_METHOD, METHODS, all_views, views_of
+from renderer.methods import DEFAULT_METHOD, METHOD_NAMES, all_views, views_of
 
 Vec3 = tuple[float, float, float]
 
@@ -75,8 +75,8 @@ FIELDS: dict[str, Spec] = {
         nullable=True,
     ),
     "ism_size": Spec("int", 64, "ISM tile size in texels (power of two)", 16, 256, power_of_two=True),
-    "method": Spec("str", DEFAULT_METHOD, "GI method: ism (ISM visibility) or rsm (no indirect visibility)",
-                   choices=tuple(METHODS)),
+    "method": Spec("str", DEFAULT_METHOD, "GI method: ism (ISM visibility), rsm (no indirect visibility), ir "
+                   "(exact shadow maps per VPL) or reference (Mitsuba 3 path tracing)", choices=METHOD_NAMES),
     "view": Spec("str", "final", "what to output: final, direct, indirect or a buffer of the method",
                  choices=VIEWS),
     "seed": Spec("int", 0, "seed of the point cloud and of the static VPL pattern", 0, 2**31 - 1),

@@ -18,6 +18,27 @@ from renderer.scene import Scene
 SRGB8_ALPHA8 = 0x8C43
 ALBEDO_TEXTURE_UNIT = 15  # left to the material texture by every pass that draws the scene
 _uids = itertools.count(1)
+TESSELLATION_FRACTION = 0.1  # the exact shadow maps' longest edge, over the scene diagonal
+MAX_TESSELLATED_TRIANGLES = 4_000_000
+
+
+def tessellate(triangles: np.ndarray, max_edge: float) -> np.ndarray:
+    """Split (T, 3, 3) triangles into four (edge midpoints) until no edge is longer than `max_edge`;
+    triangles already short enough are kept as they are. Stops at MAX_TESSELLATED_TRIANGLES."""
+    done = []
+    current = triangles
+    while len(current):
+        edges = np.linalg.norm(current - np.roll(current, 1, axis=1), axis=2).max(axis=1)
+        long = edges > max_edge
+        done.append(current[~long])
+        current = current[long]
+        if sum(len(d) for d in done) + 4 * len(current) > MAX_TESSELLATED_TRIANGLES:
+            done.append(current)
+            break
+        a, b, c = current[:, 0], current[:, 1], current[:, 2]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        current = np.concatenate([np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+    return np.concatenate(done) if done else triangles[:0]
 
 
 class SceneGpu:
@@ -42,6 +63,8 @@ class SceneGpu:
         self.points_seed: int | None = None
         self.points_version = 0
         self.point_buffer: moderngl.Buffer | None = None
+        self._tessellated: moderngl.Buffer | None = None
+        self._tessellated_vaos: dict[int, moderngl.VertexArray] = {}
 
     def _upload_texture(self, image: np.ndarray | None) -> moderngl.Texture:
         if image is None:
@@ -77,6 +100,18 @@ class SceneGpu:
                 program["uAlbedoTexture"].value = ALBEDO_TEXTURE_UNIT
             vao.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
 
+    def tessellated(self, program: moderngl.Program) -> tuple[moderngl.VertexArray, int]:
+        """The scene's triangles split until every edge is under TESSELLATION_FRACTION of the diagonal
+        (positions only, for the paraboloid shadow maps), made on first use; (vertex array, vertices)."""
+        if self._tessellated is None:
+            positions = tessellate(self.scene.positions.astype(np.float64),
+                                   TESSELLATION_FRACTION * self.scene.diagonal)
+            self._tessellated = self.ctx.buffer(np.ascontiguousarray(positions, dtype=np.float32).tobytes())
+        key = program.glo
+        if key not in self._tessellated_vaos:
+            self._tessellated_vaos[key] = self.ctx.vertex_array(program, [(self._tessellated, "3f", "inPosition")])
+        return self._tessellated_vaos[key], self._tessellated.size // 12
+
     def set_points(self, points: PointCloud, seed: int) -> None:
         """Upload the point cloud as vec4s for the ISM splat."""
         if self.point_buffer is not None:
@@ -95,8 +130,10 @@ class SceneGpu:
         self.points_version += 1
 
     def release(self) -> None:
-        for vao in self._vaos.values():
+        for vao in [*self._vaos.values(), *self._tessellated_vaos.values()]:
             vao.release()
+        if self._tessellated is not None:
+            self._tessellated.release()
         for texture in self.textures:
             texture.release()
         self.vertex_buffer.release()

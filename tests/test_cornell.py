@@ -31,11 +31,13 @@ def exact_visibility(scene, origins: np.ndarray, targets: np.ndarray, epsilon: f
     return ~blocked
 
 
-@pytest.mark.parametrize(("points_per_ism", "floor"), [(2048, 0.88), (8192, 0.92)])
-def test_ism_visibility_agrees_with_exact_ray_casts(renderer, capsys, points_per_ism, floor):
-    """Measured on llvmpipe: 0.913 agreement at the default 2048 points per ISM, 0.940 at 8192."""
+@pytest.mark.parametrize(("method", "points_per_ism", "floor"), [("ism", 2048, 0.88), ("ism", 8192, 0.92),
+                                                                 ("ir", 2048, 0.98)])
+def test_paraboloid_visibility_agrees_with_exact_ray_casts(renderer, capsys, method, points_per_ism, floor):
+    """Measured on llvmpipe: ISMs 0.913 agreement at the default 2048 points per ISM, 0.940 at 8192;
+    the exact shadow maps of method ir 0.983."""
     request = parse_request({"width": 96, "height": 96, "vpl_count": 256, "point_count": 100_000,
-                             "points_per_ism": points_per_ism})
+                             "points_per_ism": points_per_ism, "method": method})
     renderer.render(request)
     vpls = renderer.read_vpls()
     position = renderer.read_slot("gbuffer.position")
@@ -56,7 +58,7 @@ def test_ism_visibility_agrees_with_exact_ray_casts(renderer, capsys, points_per
     exact = exact_visibility(renderer.last_frame.scene, xi, x, epsilon=1e-4)
     agreement = float(np.mean(ism == exact))
     with capsys.disabled():
-        print(f"\nISM vs ray casts, {points_per_ism} points per ISM: {agreement:.3f} agreement over {len(x)} pairs "
+        print(f"\n{method} vs ray casts, {points_per_ism} points per ISM: {agreement:.3f} agreement over {len(x)} pairs "
               f"({exact.mean():.3f} exactly visible, {ism.mean():.3f} ISM-visible)")
     assert len(x) > 1500
     assert 0.05 < exact.mean() < 0.95, "the sample must hold both visible and occluded pairs"

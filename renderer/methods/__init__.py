@@ -9,11 +9,15 @@ from __future__ import annotations
 from functools import cache
 from types import ModuleType
 
-from renderer.methods import ism, rsm
+from renderer.methods import ir, ism, rsm
 from renderer.pipeline import RenderPass
 
-METHODS: dict[str, ModuleType] = {"ism": ism, "rsm": rsm}
+METHODS: dict[str, ModuleType] = {"ism": ism, "rsm": rsm, "ir": ir}
 DEFAULT_METHOD = "ism"
+# The path-traced reference (renderer/reference.py): not a GL pipeline, it runs in a process pool.
+REFERENCE = "reference"
+REFERENCE_VIEWS = ("final", "indirect", "direct")
+METHOD_NAMES = (*METHODS, REFERENCE)
 
 
 def build_passes(method: str) -> list[RenderPass]:
@@ -25,6 +29,8 @@ def build_passes(method: str) -> list[RenderPass]:
 def views_of(method: str) -> tuple[str, ...]:
     """The views of a method: its radiance slots from the last pass back (so ``final`` leads), then
     its buffers in pipeline order."""
+    if method == REFERENCE:
+        return REFERENCE_VIEWS
     passes = build_passes(method)
     radiance = [s.view_name for p in reversed(passes) for s in p.outputs if s.view == "radiance"]
     buffers = [s.view_name for p in passes for s in p.outputs if s.view not in (None, "radiance")]
@@ -34,4 +40,4 @@ def views_of(method: str) -> tuple[str, ...]:
 @cache
 def all_views() -> tuple[str, ...]:
     """Every method's views, without repeats (the request's ``view`` choices)."""
-    return tuple(dict.fromkeys(view for method in METHODS for view in views_of(method)))
+    return tuple(dict.fromkeys(view for method in METHOD_NAMES for view in views_of(method)))

@@ -27,6 +27,6 @@ DESCRIPTION = "one-bounce GI, VPL visibility from imperfect shadow maps"
 def build_passes() -> list[RenderPass]:
     passes: list[RenderPass] = [
         GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), VplPass(), IsmSplatPass(), PullPushPass(),
-        IndirectPass(visibility=True), BlurPass(), ComposePass(), VplOverlayPass(),
+        IndirectPass(visibility="ism.filled"), BlurPass(), ComposePass(), VplOverlayPass(),
     ]
     return [*passes, PresentPass(passes)]

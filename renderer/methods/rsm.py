@@ -23,6 +23,6 @@ DESCRIPTION = "one-bounce GI from the RSM's VPLs, no indirect visibility"
 def build_passes() -> list[RenderPass]:
     passes: list[RenderPass] = [
         GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), VplPass(),
-        IndirectPass(visibility=False), BlurPass(), ComposePass(), VplOverlayPass(),
+        IndirectPass(visibility=None), BlurPass(), ComposePass(), VplOverlayPass(),
     ]
     return [*passes, PresentPass(passes)]

@@ -1,7 +1,7 @@
 """Indirect light (method step "deferred indirect shading"): every pixel gathers its VPL group, with
-ISM visibility (method ``ism``) or without (method ``rsm``).
+ISM visibility (method ``ism``), exact shadow-map visibility (``ir``) or none (``rsm``).
 
-Reads the G-buffer, ``vpl.lights`` and, with visibility, ``ism.filled``; writes
+Reads the G-buffer, ``vpl.lights`` and, with visibility, ``ism.filled`` or ``ir.depth``; writes
 ``indirect.interleaved``: one-bounce irradiance E1 (W/m^2) estimated from the pixel's interleaved
 group, scaled to all VPLs. The blur pass turns it into a full estimate.
 """
@@ -10,9 +10,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import moderngl
+
 from renderer.gl import set_uniforms
 from renderer.passes.base import FullscreenPass
 from renderer.pipeline import Layout, Resources, Slot
+from renderer.records import SLOPE_TEXELS
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -33,12 +36,23 @@ class IndirectPass(FullscreenPass):
              "irradiance from each pixel's VPL group (W/m^2), deinterleaved into k x k sub-images"),
     )
 
-    def __init__(self, visibility: bool) -> None:
+    def __init__(self, visibility: str | None) -> None:
+        """`visibility`: the slot of the per-VPL paraboloid depth maps (``ism.filled``, ``ir.depth``), or
+        None for no indirect visibility."""
         self.visibility = visibility
-        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.lights") + (("ism.filled",) if visibility else ())
+        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.lights") + ((visibility,) if visibility else ())
 
     def defines(self, layout: Layout) -> dict[str, object]:
-        return {"VISIBILITY": self.visibility}
+        if self.visibility is None:
+            return {"VISIBILITY": False}
+        return {"VISIBILITY": True, "ISM_SLOPE_TEXELS": SLOPE_TEXELS[layout.method]}
+
+    def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
+        textures = {"gbufferPosition": resources.texture("gbuffer.position"),
+                    "gbufferNormal": resources.texture("gbuffer.normal")}
+        if self.visibility is not None:
+            textures["ismFilled"] = resources.texture(self.visibility)  # one lookup for ISMs and exact maps
+        return textures
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         layout = self.layout

@@ -1,0 +1,245 @@
+"""The ``reference`` method: the same request path-traced by Mitsuba 3, the field's reference renderer.
+
+The conversion keeps the project's conventions (ism-method.md): the scene's triangles per material
+(Lambertian ``diffuse`` with the albedo, times the sRGB texture baked in, alpha cut-outs as ``mask``),
+the same perspective camera with a box pixel filter, and the spot light as Mitsuba's ``spot`` (radiant
+intensity in W/sr, linear falloff in the angle between ``beam_width`` and ``cutoff_angle``: the
+method's own). The ``path`` integrator with ``max_depth`` 2 gives the direct light and 3 direct plus
+one bounce; ``indirect`` is their difference. Emitters are hidden (a spot is a delta light anyway).
+
+It never runs on a GL thread: callers use :class:`ReferencePool` (a process pool), and results are
+cached on disk keyed by the request. The variant is the first of ``cuda_ad_rgb`` (a GPU), ``llvm_ad_rgb``
+and ``scalar_rgb`` that renders a test scene in a child process: on these machines ``llvm_ad_rgb``
+once aborted the whole process with "LLVM ERROR: Cannot select fminimum", so it is probed apart.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import asdict
+from functools import cache
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from renderer.errors import RequestError
+from renderer.request import RenderRequest
+from renderer.scene import Scene, load_scene
+
+log = logging.getLogger(__name__)
+
+VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
+CACHE_DIR = Path(os.environ.get("ISM_REFERENCE_CACHE", Path.home() / ".cache" / "ism-gi" / "reference"))
+CACHE_VERSION = 1  # bump when the conversion changes what a cached image means
+DEPTH_DIRECT, DEPTH_ONE_BOUNCE = 2, 3
+_PROBE = (
+    "import mitsuba as mi; mi.set_variant({variant!r}); "
+    "s = mi.load_dict(mi.cornell_box()); mi.render(s, spp=1)"
+)
+
+
+class ReferenceUnavailable(RuntimeError):
+    """Mitsuba 3 is not installed (the optional extra ``reference``) or no variant works here."""
+
+
+def mitsuba_installed() -> bool:
+    try:
+        import mitsuba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@cache
+def choose_variant() -> str:
+    """The first variant of VARIANTS that is compiled in and renders in a child process."""
+    if not mitsuba_installed():
+        raise ReferenceUnavailable("Mitsuba 3 is not installed: pip install 'ism-gi[reference]'")
+    import mitsuba as mi
+
+    available = set(mi.variants())
+    for variant in VARIANTS:
+        if variant not in available:
+            continue
+        probe = subprocess.run([sys.executable, "-c", _PROBE.format(variant=variant)], capture_output=True,
+                               timeout=300)
+        if probe.returncode == 0:
+            return variant
+        log.info("Mitsuba variant %s does not run here: %s", variant, probe.stderr[-300:].decode(errors="replace"))
+    raise ReferenceUnavailable(f"no Mitsuba variant of {VARIANTS} runs on this machine")
+
+
+# -- the scene in Mitsuba's terms ---------------------------------------------------------------------
+def _write_ply(path: Path, positions: np.ndarray, normals: np.ndarray | None, uvs: np.ndarray | None) -> None:
+    """A triangle soup (T, 3, 3) as a binary PLY, three vertices per triangle."""
+    vertices = [positions.reshape(-1, 3)]
+    names = ["x", "y", "z"]
+    if normals is not None:
+        vertices.append(normals.reshape(-1, 3))
+        names += ["nx", "ny", "nz"]
+    if uvs is not None:
+        vertices.append(uvs.reshape(-1, 2))
+        names += ["u", "v"]
+    data = np.ascontiguousarray(np.concatenate(vertices, axis=1), dtype="<f4")
+    count = len(positions)
+    faces = np.empty(count, dtype=[("n", "u1"), ("i", "<i4", 3)])
+    faces["n"] = 3
+    faces["i"] = np.arange(3 * count, dtype=np.int32).reshape(-1, 3)
+    header = ["ply", "format binary_little_endian 1.0", f"element vertex {len(data)}",
+              *[f"property float {n}" for n in names], f"element face {count}",
+              "property list uchar int vertex_indices", "end_header"]
+    with path.open("wb") as out:
+        out.write(("\n".join(header) + "\n").encode())
+        out.write(data.tobytes())
+        out.write(faces.tobytes())
+
+
+def _write_texture(path: Path, texture: np.ndarray, albedo: tuple[float, float, float]) -> None:
+    """The material's albedo times its sRGB texture, baked into one sRGB PNG (rows top first)."""
+    from PIL import Image
+
+    from renderer.display import encode_srgb
+
+    rgb = texture[..., :3].astype(np.float64) / 255.0
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4) * np.asarray(albedo)
+    Image.fromarray(np.round(encode_srgb(linear) * 255).astype(np.uint8)).save(path)
+
+
+def _bsdf(scene: Scene, index: int, folder: Path) -> dict[str, Any]:
+    material = scene.materials[index]
+    if material.texture is None:
+        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(material.albedo)}}
+    texture_path = folder / f"albedo_{index}.png"
+    _write_texture(texture_path, material.texture, material.albedo)
+    bsdf: dict[str, Any] = {"type": "diffuse", "reflectance": {"type": "bitmap", "filename": str(texture_path),
+                                                               "filter_type": "bilinear"}}
+    alpha = material.texture[..., 3]
+    if int(alpha.min()) < 128:  # a cut-out, like the rasteriser's alpha test
+        from PIL import Image
+
+        alpha_path = folder / f"alpha_{index}.png"
+        Image.fromarray(np.where(alpha >= 128, 255, 0).astype(np.uint8)).save(alpha_path)
+        bsdf = {"type": "mask", "opacity": {"type": "bitmap", "filename": str(alpha_path), "raw": True,
+                                            "filter_type": "nearest"}, "bsdf": bsdf}
+    return bsdf
+
+
+def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max_depth: int) -> dict[str, Any]:
+    """The request as a Mitsuba scene description (files of the meshes and textures in `folder`)."""
+    import mitsuba as mi
+
+    camera = request.resolve_camera(scene.default_camera)
+    light = request.resolve_light(scene.default_light)
+    smooth = not np.allclose(scene.normals, scene.normals[:, :1], atol=1e-6)
+    description: dict[str, Any] = {
+        "type": "scene",
+        "integrator": {"type": "path", "max_depth": max_depth, "hide_emitters": True},
+        "camera": {
+            "type": "perspective", "fov": camera.fov_y, "fov_axis": "y",
+            "to_world": mi.ScalarTransform4f().look_at(origin=list(camera.position), target=list(camera.target),
+                                                       up=list(camera.up)),
+            "film": {"type": "hdrfilm", "width": request.width, "height": request.height, "pixel_format": "rgb",
+                     "rfilter": {"type": "box"}},
+            "sampler": {"type": "independent", "sample_count": spp, "seed": request.seed},
+        },
+        "light": {
+            "type": "spot", "intensity": {"type": "rgb", "value": list(light.intensity)},
+            "cutoff_angle": light.cutoff_deg, "beam_width": light.beam_deg,
+            "to_world": mi.ScalarTransform4f().look_at(origin=list(light.position), target=list(light.target),
+                                                       up=_any_up(light.position, light.target)),
+        },
+    }
+    for index, first, count in scene.material_ranges():
+        path = folder / f"mesh_{index}_{first}.ply"
+        textured = scene.materials[index].texture is not None
+        triangles = slice(first, first + count)
+        uvs = scene.uvs[triangles] if textured else None
+        _write_ply(path, scene.positions[triangles], scene.normals[triangles] if smooth else None, uvs)
+        description[f"mesh_{index}_{first}"] = {"type": "ply", "filename": str(path), "face_normals": not smooth,
+                                                "bsdf": _bsdf(scene, index, folder)}
+    return description
+
+
+def _any_up(position: tuple[float, ...], target: tuple[float, ...]) -> list[float]:
+    direction = np.asarray(target, dtype=np.float64) - np.asarray(position, dtype=np.float64)
+    direction /= np.linalg.norm(direction)
+    return [0.0, 1.0, 0.0] if abs(direction[1]) < 0.99 else [1.0, 0.0, 0.0]
+
+
+def _render_depth(scene: Scene, request: RenderRequest, spp: int, max_depth: int, variant: str) -> np.ndarray:
+    import mitsuba as mi
+
+    mi.set_variant(variant)
+    with tempfile.TemporaryDirectory(prefix="ism-reference-") as folder:
+        loaded = mi.load_dict(scene_dict(scene, request, Path(folder), spp, max_depth))
+        image = np.array(mi.render(loaded, spp=spp, seed=request.seed + 7919 * max_depth), dtype=np.float32)
+    return image[..., :3]
+
+
+def render_components(request: RenderRequest, scene: Scene | None = None) -> dict[str, np.ndarray]:
+    """``direct``, ``final`` (direct + one bounce) and ``indirect`` radiance, (H, W, 3) float32, row 0
+    at the top, at ``request.reference_spp`` samples per pixel. Blocking: run it in a worker process."""
+    scene = scene if scene is not None else load_scene(request.scene, request.base_dir)
+    variant = choose_variant()
+    spp = request.reference_spp
+    direct = _render_depth(scene, request, spp, DEPTH_DIRECT, variant)
+    final = _render_depth(scene, request, spp, DEPTH_ONE_BOUNCE, variant)
+    return {"direct": direct, "final": final, "indirect": final - direct}
+
+
+# -- cache and pool -----------------------------------------------------------------------------------
+def cache_key(request: RenderRequest, scene: Scene | None = None) -> str:
+    """A hash of everything the reference image depends on (not the rasteriser's own settings)."""
+    fields = {k: v for k, v in request.to_dict().items() if k in (
+        "scene", "width", "height", "camera", "light", "seed", "reference_spp")}
+    source = scene.key if scene is not None else request.scene
+    if scene is None and Path(request.scene).is_file():
+        stat = Path(request.scene).stat()
+        source = f"{Path(request.scene).resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
+    if scene is not None:  # an in-memory scene: its geometry and materials themselves
+        digest = hashlib.sha256(scene.positions.tobytes())
+        digest.update(json.dumps([asdict(m) | {"texture": None} for m in scene.materials]).encode())
+        source += digest.hexdigest()
+    text = json.dumps({"v": CACHE_VERSION, "source": source, **fields}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def cached_components(request: RenderRequest, scene: Scene | None = None,
+                      cache_dir: Path | None = CACHE_DIR) -> dict[str, np.ndarray]:
+    """:func:`render_components` through the disk cache (``cache_dir`` None: no cache)."""
+    path = cache_dir / f"{cache_key(request, scene)}.npz" if cache_dir is not None else None
+    if path is not None and path.is_file():
+        with np.load(path) as data:
+            return {name: data[name] for name in data.files}
+    components = render_components(request, scene)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_suffix(".tmp.npz")
+        np.savez_compressed(temporary, **components)
+        temporary.replace(path)
+    return components
+
+
+class ReferencePool:
+    """Reference renders in worker processes (spawned: no GL context, no inherited locks)."""
+
+    def __init__(self, workers: int = 1, cache_dir: Path | None = CACHE_DIR) -> None:
+        self.cache_dir = cache_dir
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+
+    def submit(self, request: RenderRequest, scene: Scene | None = None) -> Future:
+        if request.width * request.height * request.reference_spp > 2**34:
+            raise RequestError("reference_spp", "width x height x reference_spp must be <= 2^34")
+        return self._pool.submit(cached_components, request, scene, self.cache_dir)
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
