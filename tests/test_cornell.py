@@ -58,8 +58,8 @@ def test_paraboloid_visibility_agrees_with_exact_ray_casts(renderer, capsys, met
     exact = exact_visibility(renderer.last_frame.scene, xi, x, epsilon=1e-4)
     agreement = float(np.mean(ism == exact))
     with capsys.disabled():
-        print(f"\n{method} vs ray casts, {points_per_ism} points per ISM: {agreement:.3f} agreement over {len(x)} pairs "
-              f"({exact.mean():.3f} exactly visible, {ism.mean():.3f} ISM-visible)")
+        print(f"\n{method} vs ray casts, {points_per_ism} points per ISM: {agreement:.3f} agreement over "
+              f"{len(x)} pairs ({exact.mean():.3f} exactly visible, {ism.mean():.3f} ISM-visible)")
     assert len(x) > 1500
     assert 0.05 < exact.mean() < 0.95, "the sample must hold both visible and occluded pairs"
     assert agreement >= floor
