@@ -34,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--view", choices=VIEWS)
     render.add_argument("--exposure", type=float)
     render.add_argument("--seed", type=int)
+    render.add_argument("--samples", type=int, help="frames averaged (jittered, fresh VPLs each)")
+    render.add_argument("--reference-spp", dest="reference_spp", type=int, help="path-traced samples per pixel")
     render.add_argument("--method", choices=tuple(FIELDS["method"].choices or ()))
     render.add_argument("--visibility", choices=("ism", "none"), help="old spelling: none is --method rsm")
     render.add_argument("--timing", choices=("query", "finish"), default="query",
@@ -55,13 +57,16 @@ def main(argv: list[str] | None = None) -> int:
         request = load_request(args.request) if args.request else parse_request({})
         overrides = {k: getattr(args, k) for k in (
             "scene", "width", "height", "vpl_count", "point_count", "points_per_ism", "ism_size", "interleave",
-            "view", "exposure", "seed", "method", "visibility")}
+            "view", "exposure", "seed", "method", "visibility", "samples", "reference_spp")}
         if args.size is not None:
             overrides["width"] = overrides["height"] = args.size
         request = request.with_overrides(**overrides)
     except (RequestError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+    if request.method == "reference":
+        return render_reference(request, output)
 
     from renderer.gl import GLContextError
     from renderer.renderer import Renderer
@@ -84,6 +89,31 @@ def main(argv: list[str] | None = None) -> int:
 
         Image.fromarray(result.display).save(output)
     print_timings(request, result, renderer.device)
+    return 0
+
+
+def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-def]
+    """The reference method: Mitsuba 3 in this process (it holds no GL context), through the disk cache."""
+    import time
+
+    from renderer.display import to_display
+    from renderer.reference import ReferenceUnavailable, cached_components
+
+    start = time.perf_counter()
+    try:
+        image = cached_components(request)[request.view]
+    except (RequestError, ReferenceUnavailable) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    output.parent.mkdir(parents=True, exist_ok=True)
+    if output.suffix.lower() == ".npy":
+        np.save(output, image.astype(np.float32))
+    else:
+        from PIL import Image
+
+        Image.fromarray(to_display(image, True, request.exposure, request.tone_map)).save(output)
+    print(f"{request.scene} {request.width}x{request.height}, reference ({request.reference_spp} spp), view "
+          f"{request.view}: {time.perf_counter() - start:.1f} s (cached on disk)", file=sys.stderr)
     return 0
 
 

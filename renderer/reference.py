@@ -229,6 +229,17 @@ def cached_components(request: RenderRequest, scene: Scene | None = None,
     return components
 
 
+def find_cached(request: RenderRequest, cache_dir: Path | None = CACHE_DIR) -> dict[str, np.ndarray] | None:
+    """The cached reference of a request (a file scene or a built-in one), or None if not rendered yet."""
+    if cache_dir is None:
+        return None
+    path = cache_dir / f"{cache_key(request)}.npz"
+    if not path.is_file():
+        return None
+    with np.load(path) as data:
+        return {name: data[name] for name in data.files}
+
+
 class ReferencePool:
     """Reference renders in worker processes (spawned: no GL context, no inherited locks)."""
 

@@ -17,6 +17,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from renderer.errors import MAX_QUOTED, RequestError
+from server.routes import compare as compare_routes
 from server.routes import render as render_routes
 from server.routes import stream as stream_routes
 from server.scenes import SceneCatalogue
@@ -48,6 +49,8 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
             yield
         finally:
             state.shutdown.set()
+            if state.reference is not None:
+                state.reference.shutdown()  # type: ignore[attr-defined]
             await asyncio.to_thread(render_worker.stop)
 
     app = FastAPI(title="ISM global illumination", version="0.2.0", lifespan=lifespan,
@@ -69,6 +72,7 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     app.include_router(render_routes.router)
+    app.include_router(compare_routes.router)
     app.include_router(stream_routes.router)
 
     @app.get("/", include_in_schema=False)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from renderer.errors import RequestError
 from renderer.frame import layout_of
-from renderer.methods import build_passes
+from renderer.methods import REFERENCE, build_passes
 from renderer.pipeline import slot_bytes
 from renderer.request import RenderRequest
 
@@ -39,6 +39,8 @@ class Cost:
 
 
 def estimate(request: RenderRequest) -> Cost:
+    if request.method == REFERENCE:  # path traced in the reference pool: no GPU memory, no gather
+        return Cost(0.0, 0.0, 0, {})
     layout = layout_of(request)
     k = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     width, height = layout.indirect_size
@@ -55,6 +57,16 @@ def estimate(request: RenderRequest) -> Cost:
 
 def check_cost(request: RenderRequest, settings: Settings) -> Cost:
     """Raise :class:`RequestError` naming the field when the request is over one of the bounds."""
+    if request.method == REFERENCE:
+        paths = request.width * request.height * request.reference_spp
+        if paths > settings.max_reference_paths:
+            raise RequestError("reference_spp", f"width x height x reference_spp = {paths:.3g} paths, over "
+                                                f"this server's {settings.max_reference_paths:.3g} "
+                                                "(ISM_MAX_REFERENCE_PATHS)")
+    sample_pixels = request.width * request.height * request.samples
+    if request.method != REFERENCE and sample_pixels > settings.max_sample_pixels:
+        raise RequestError("samples", f"width x height x samples = {sample_pixels:.3g}, over this server's "
+                                      f"{settings.max_sample_pixels:.3g} (ISM_MAX_SAMPLE_PIXELS)")
     cost = estimate(request)
     if cost.gather > settings.max_gather:
         raise RequestError("vpl_count", f"the gather would be {cost.gather:.3g} pixel-VPL evaluations "

@@ -96,8 +96,14 @@ def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: A
     try:
         if command == "render":
             request, output, accumulation = args
-            result = renderer.render(request, read_linear=output.format == "npy",
+            reference = _reference_of(request) if accumulation is not None else None
+            result = renderer.render(request, read_linear=output.format == "npy" or reference is not None,
                                      should_stop=lambda: cancel.value == job_id, accumulation=accumulation)
+            if reference is not None:
+                from renderer.metrics import compare
+
+                result.info["metrics"] = {k: round(v, 5) for k, v in compare(result.linear, reference).items()}
+                result.info["reference_spp"] = request.reference_spp
             data = _encode(result, output)
             conn.send(("rendered", job_id, Rendered(b"", request.width, request.height, result.timings.passes,
                                                     result.ran, result.frame_ms, result.info)))
@@ -125,6 +131,27 @@ def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: A
     except Exception as exc:  # one bad job must not end the process
         log.exception("render job %s failed", job_id)
         conn.send(("error", job_id, f"{type(exc).__name__}: {exc}"))
+
+
+_references: dict[str, Any] = {}
+
+
+def _reference_of(request: Any) -> Any:
+    """The cached reference image of the request's view, if one was path-traced (kept in memory)."""
+    from renderer.methods import REFERENCE_VIEWS
+    from renderer.reference import cache_key, find_cached
+
+    if request.view not in REFERENCE_VIEWS:
+        return None
+    key = cache_key(request)
+    if key not in _references:
+        found = find_cached(request)
+        if found is None:
+            return None
+        if len(_references) > 4:
+            _references.pop(next(iter(_references)))
+        _references[key] = found
+    return _references[key][request.view]
 
 
 def _encode(result: Any, output: Output) -> bytes:

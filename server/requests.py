@@ -6,6 +6,7 @@ Every route builds its requests here."""
 from __future__ import annotations
 
 import asyncio
+import uuid
 from typing import Any
 
 from renderer.lights import LIGHT_TYPES
@@ -36,8 +37,10 @@ async def scene_defaults(state: AppState, source: str, key: str) -> dict[str, An
     return state.scene_defaults[source]
 
 
-async def check_geometry(state: AppState, request: RenderRequest, key: str) -> None:
-    """The request's camera and light resolved against the scene's: finite, not degenerate."""
+async def check_geometry(state: AppState, request: RenderRequest, key: str | None = None) -> None:
+    """The request's camera and light resolved against the scene's: finite, not degenerate. `key`
+    names the caller's defaults job (one per caller: latest wins per key)."""
+    key = key or uuid.uuid4().hex
     defaults = await scene_defaults(state, request.scene, key)
     request.resolve_camera(Camera(**defaults["camera"]))
     light = defaults["light"]

@@ -38,8 +38,12 @@ class Settings(BaseSettings):
     stale_after_ms: float = Field(250.0, ge=0, description="a stream frame running this long is cancelled by "
                                                            "newer controls")
     max_gather: float = Field(2.0e9, gt=0, description="pixel-VPL evaluations per frame (pixels x VPLs / k^2)")
+    max_sample_pixels: float = Field(2.0**28, gt=0, description="pixels x samples of one request (2^28: 512x512 "
+                                     "at 1024 samples): each sample has a fixed cost beyond the gather")
     max_splats: float = Field(2.0e8, gt=0, description="ISM splats per frame (vpl_count x points_per_ism)")
     max_gpu_bytes: int = Field(2 << 30, gt=0, description="GPU memory one request's slots may take")
+    max_reference_paths: float = Field(2.0**26, gt=0, description="pixels x reference_spp of a path-traced "
+                                       "reference (2^26: 256x256 at 1024 spp)")
     max_body_bytes: int = Field(1 << 20, ge=1024, description="largest request body; more gets 413")
     allowed_origins: list[str] = Field(default_factory=list, description="Origins allowed to open the stream "
                                        "besides the server's own (e.g. [\"https://demo.example\"]; [\"*\"] for any)")

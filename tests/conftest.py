@@ -88,7 +88,11 @@ class LiveServer:
 
         self.port = free_port()
         env = {**os.environ, "ISM_PORT": str(self.port), **{f"ISM_{k.upper()}": v for k, v in settings.items()}}
-        self.process = subprocess.Popen([sys.executable, "-m", "server"], env=env, stdout=subprocess.PIPE,
+        # A file, not a pipe: nobody reads the log while tests run, and a full pipe would block the server.
+        import tempfile
+
+        self.log = tempfile.TemporaryFile(mode="w+")
+        self.process = subprocess.Popen([sys.executable, "-m", "server"], env=env, stdout=self.log,
                                         stderr=subprocess.STDOUT, text=True)
         self.url = f"http://127.0.0.1:{self.port}"
         self.ws_url = f"ws://127.0.0.1:{self.port}/api/stream"
@@ -109,8 +113,8 @@ class LiveServer:
             except OSError:
                 time.sleep(0.2)
         self.process.kill()
-        output = self.process.stdout.read() if self.process.stdout else ""
-        pytest.fail(f"server did not start: {output[-3000:]}")
+        self.log.seek(0)
+        pytest.fail(f"server did not start: {self.log.read()[-3000:]}")
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -119,3 +123,4 @@ class LiveServer:
                 self.process.wait(timeout=20)
             except Exception:
                 self.process.kill()
+        self.log.close()

@@ -20,7 +20,8 @@ SCHEMATHESIS = shutil.which("schemathesis", path=str(Path(sys.executable).parent
 @pytest.mark.skipif(SCHEMATHESIS is None, reason="schemathesis is not installed (the dev extra)")
 def test_every_response_matches_the_openapi_document(capsys):
     # Small bounds keep the renders that schema-valid bodies ask for short.
-    server = LiveServer(max_pixels="16384", max_gather="5e7", render_deadline_s="10")
+    server = LiveServer(max_pixels="16384", max_gather="5e7", render_deadline_s="10", max_reference_paths="20000",
+                        max_sample_pixels="200000")
     try:
         done = subprocess.run(
             [SCHEMATHESIS, "--config-file", str(CONFIG), "run", f"{server.url}/openapi.json", "--checks", "all",

@@ -14,6 +14,7 @@ from PIL import Image
 from renderer.request import parse_request
 from server import Settings, create_app
 from server.protocol import FRAME_HEADER, FRAME_MAGIC
+from server.reference_jobs import reference_available
 from server.render_process import Output
 from server.worker import QueueFull, RenderWorker
 
@@ -213,3 +214,47 @@ def test_worker_latest_wins_round_robin_and_error_isolation():
         assert worker.submit("e", small, png).result(30).data.startswith(b"\x89PNG")  # still serving
     finally:
         worker.stop()
+
+
+needs_mitsuba = pytest.mark.skipif(not reference_available(), reason="Mitsuba 3 is not installed (extra 'reference')")
+
+
+@needs_mitsuba
+def test_compare_gives_metrics_per_component_and_an_error_view(client):
+    body = {**SMALL, "vpl_count": 64, "samples": 2, "reference_spp": 16}
+    reply = client.post("/api/compare", json=body)
+    assert reply.status_code == 200, reply.text
+    data = reply.json()
+    assert set(data["components"]) == {"final", "direct", "indirect"}
+    for metrics in data["components"].values():
+        assert metrics["rel_rmse4"] < metrics["rel_rmse"] and 0.7 < metrics["mean_ratio"] < 1.3
+    view = client.post("/api/compare?image=indirect", json=body)
+    assert view.headers["content-type"] == "image/png"
+    assert Image.open(io.BytesIO(view.content)).size == (48, 48)
+    assert client.post("/api/compare", json={**body, "method": "reference"}).status_code == 422
+
+
+@needs_mitsuba
+def test_rest_renders_the_reference_method(client):
+    reply = client.post("/api/render", json={**SMALL, "method": "reference", "reference_spp": 8, "format": "npy"})
+    assert reply.status_code == 200
+    image = np.load(io.BytesIO(reply.content))
+    assert image.shape == (48, 48, 3) and image.max() > 0
+    assert client.post("/api/render", json={**SMALL, "method": "reference", "view": "ism.raw"}).status_code == 422
+
+
+@needs_mitsuba
+def test_the_stream_carries_metrics_once_a_reference_exists_and_streams_the_reference(client):
+    with client.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        ws.send_text(json.dumps({"max_samples": 2, "reference_spp": 16, "reference": True}))
+        while True:  # frames, then the reference's message
+            message = ws.receive()
+            if message.get("text") and json.loads(message["text"])["type"] == "reference":
+                break
+        _, stats = receive_until(ws, lambda s: s["metrics"] is not None)
+        assert set(stats["metrics"]) == {"rel_rmse", "rel_rmse4", "mean_ratio"} and stats["reference_spp"] == 16
+        ws.send_text(json.dumps({"method": "reference", "reference_spp": 32}))
+        _, first = receive_until(ws, lambda s: s["settings"].get("method") == "reference" and not s["preview"])
+        _, second = receive_until(ws, lambda s: s["samples"] == 32)
+        assert first["samples"] == 16 and second["ran"] == ["reference"]

@@ -6,14 +6,18 @@ import asyncio
 import uuid
 from typing import Any
 
+import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response
 from pydantic import BaseModel
 
-from renderer.request import RequestError
-from server.encode import MEDIA_TYPES
+from renderer.display import to_display
+from renderer.methods import REFERENCE
+from renderer.request import RenderRequest, RequestError
+from server.encode import MEDIA_TYPES, encode_jpeg, encode_npy, encode_png
 from server.models import RenderRequestModel, request_fields
-from server.render_process import Output, RenderProcessError, RenderStopped
+from server.reference_jobs import reference_components
+from server.render_process import Output, Rendered, RenderProcessError, RenderStopped
 from server.requests import build_request, check_geometry
 from server.state import AppState, get_state, get_worker
 from server.worker import QueueFull, RenderWorker, WorkerStopping
@@ -59,10 +63,22 @@ async def render(body: RenderRequestModel, http: Request, state: AppState = Depe
     A client that disconnects stops its render."""
     fmt = choose_format(body.format, http.headers.get("accept"))
     request = build_request(state, request_fields(body))
+    await check_geometry(state, request)
+    if request.method == REFERENCE:
+        image = (await reference_components(state, request))[request.view]
+        return Response(encode_linear(image, fmt, request, body.quality), media_type=MEDIA_TYPES[fmt])
+    rendered = await render_for_client(state, worker, http, request, Output(fmt, body.quality))
+    if rendered is None:
+        return Response(status_code=499)  # the client went away; nobody reads this
+    return Response(rendered.data, media_type=MEDIA_TYPES[fmt])
+
+
+async def render_for_client(state: AppState, worker: RenderWorker, http: Request, request: RenderRequest,
+                            output: Output) -> Rendered | None:
+    """One REST render through the worker; None when the client disconnected (its render is stopped)."""
     key = f"rest:{uuid.uuid4().hex}"
-    await check_geometry(state, request, key)
     try:
-        future = asyncio.wrap_future(worker.submit(key, request, Output(fmt, body.quality), rest=True))
+        future = asyncio.wrap_future(worker.submit(key, request, output, rest=True))
     except (QueueFull, WorkerStopping) as exc:
         raise HTTPException(status_code=503, detail=str(exc)) from None
     watcher = asyncio.create_task(wait_for_disconnect(http))
@@ -71,15 +87,22 @@ async def render(body: RenderRequestModel, http: Request, state: AppState = Depe
     finally:
         watcher.cancel()
     if not future.done():
-        worker.cancel(key)  # the client went away: stop its render between passes
-        return Response(status_code=499)
+        worker.cancel(key)  # stop its render between passes
+        return None
     try:
-        rendered = future.result()
+        return future.result()
     except RequestError:
         raise
     except (RenderStopped, RenderProcessError) as exc:
         raise HTTPException(status_code=503, detail=f"render stopped: {state.scenes.redact(str(exc))}") from None
-    return Response(rendered.data, media_type=MEDIA_TYPES[fmt])
+
+
+def encode_linear(image: np.ndarray, fmt: str, request: RenderRequest, quality: int) -> bytes:
+    """A linear radiance image (the reference's) in the response format."""
+    if fmt == "npy":
+        return encode_npy(image)
+    display = to_display(image, True, request.exposure, request.tone_map)
+    return encode_jpeg(display, quality) if fmt == "jpeg" else encode_png(display)
 
 
 @router.get("/scenes")

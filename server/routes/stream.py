@@ -23,14 +23,18 @@ from dataclasses import asdict, dataclass
 from typing import Any
 from urllib.parse import urlsplit
 
+import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
+from renderer.display import to_display
 from renderer.lights import SpotLight
-from renderer.methods import views_of
+from renderer.methods import REFERENCE, views_of
 from renderer.request import FIELDS, Camera, RenderRequest, RequestError
 from server import controls
+from server.encode import encode_jpeg
 from server.protocol import FrameRate, encode_message, error_message, pack_frame, round_passes
-from server.render_process import Output, RenderStopped
+from server.reference_jobs import reference_components
+from server.render_process import Output, Rendered, RenderStopped
 from server.requests import build_request, scene_defaults
 from server.state import AppState, get_state, get_worker
 from server.worker import WorkerStopping
@@ -42,8 +46,11 @@ MAX_MESSAGE_BYTES = 16 * 1024
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
 MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move")
-CONTROL_KEYS = ("camera", "light", "scene", "quality", "interactive", "max_samples", *MOTION_KEYS, *STREAM_FIELDS)
-DISPLAY_CONTROLS = {"exposure", "tone_map", "quality"}
+CONTROL_KEYS = ("camera", "light", "scene", "quality", "interactive", "max_samples", "reference", *MOTION_KEYS,
+                *STREAM_FIELDS)
+REFERENCE_PREVIEW_SPP = 4
+REFERENCE_CHUNK_SPP = 16
+DISPLAY_CONTROLS = {"exposure", "tone_map", "quality", "reference"}
 _connection_ids = itertools.count(1)
 
 
@@ -108,6 +115,10 @@ class StreamSession:
         self.max_samples = self.settings.max_samples
         self.samples = 0  # samples in the last full-quality frame of the current view (0: none yet)
         self.redisplay = False  # the next frame shows the kept mean again (a display-only change)
+        self.reference_task: asyncio.Future | None = None  # a reference of the current view being path traced
+        self.reference_request: RenderRequest | None = None
+        self.reference_sum: np.ndarray | None = None  # method reference: chunk images x their spp, summed
+        self.generation = 0  # counts view changes: a reference chunk of an older view is not summed
 
     # -- controls -----------------------------------------------------------------------------------
     async def scene_defaults(self, scene: str) -> dict[str, Any]:
@@ -133,6 +144,8 @@ class StreamSession:
             max_samples = message["max_samples"]
             if not isinstance(max_samples, int) or isinstance(max_samples, bool) or not 1 <= max_samples <= 1024:
                 raise RequestError("max_samples", "must be an integer from 1 to 1024")
+        if "reference" in message and not isinstance(message["reference"], bool):
+            raise RequestError("reference", "must be true (path-trace the current view for its metrics)")
         if "interactive" in message and not isinstance(message["interactive"], bool):
             raise RequestError("interactive", "must be true or false")
         if "quality" in message:
@@ -158,7 +171,10 @@ class StreamSession:
         self.redisplay = set(message) <= DISPLAY_CONTROLS and self.samples > 0
         if not self.redisplay:
             self.samples = 0
+            self.generation += 1
         self.interactive = bool(message.get("interactive", False)) or any(k in message for k in MOTION_KEYS)
+        if message.get("reference"):
+            self.start_reference()
         self.last_input = time.perf_counter()
         if self.pending_input is None:
             self.pending_input = self.last_input
@@ -206,29 +222,84 @@ class StreamSession:
     @property
     def accumulating(self) -> bool:
         """A still view whose full-quality frame has fewer samples than it will get."""
-        return not self.dirty and not self.last_was_preview and 0 < self.samples < self.max_samples
+        if self.dirty or self.last_was_preview or self.samples == 0:
+            return False
+        if self.fields.get("method") == REFERENCE:
+            return self.samples < int(self.fields.get("reference_spp", FIELDS["reference_spp"].default))
+        return self.samples < self.max_samples
 
     # -- frames -------------------------------------------------------------------------------------
     def submit(self) -> PendingFrame:
         preview = self.interactive and (time.perf_counter() - self.last_input) * 1e3 < self.settings.idle_refine_ms
         request = self._request(self.scene, self.fields, self.camera, self.light, preview=preview)
-        if not preview:
+        reference = request.method == REFERENCE
+        if reference:
+            # Path traced progressively, in chunks of REFERENCE_CHUNK_SPP samples per pixel with their own
+            # seeds (each a short job: a drag waits for at most one chunk), averaged here.
+            spp = REFERENCE_PREVIEW_SPP if preview else min(REFERENCE_CHUNK_SPP, request.reference_spp)
+            chunk = 0 if preview else self.samples // REFERENCE_CHUNK_SPP
+            request = request.with_overrides(reference_spp=spp, seed=(request.seed * 1009 + chunk) % 2**31)
+        elif not preview:
             # 1, 2, 4, ... samples: the render process continues this stream's running mean.
             samples = self.samples if self.redisplay else min(max(1, 2 * self.samples), self.max_samples)
-            self.redisplay = False
             request = request.with_overrides(samples=samples)
             self.samples = samples
+        self.redisplay = False
         quality = self.quality
         self.frame_id += 1
         control_time, self.pending_input = self.pending_input, None
         self.dirty = False
         self.last_was_preview = preview
 
-        future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("jpeg", quality),
-                                                        accumulate=not preview))
+        if reference:
+            future = asyncio.ensure_future(self.reference_frame(request, quality, accumulate=not preview))
+        else:
+            future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("jpeg", quality),
+                                                            accumulate=not preview))
         # A frame whose client left is never delivered: mark its outcome as seen, so asyncio does not log it.
         future.add_done_callback(lambda f: f.cancelled() or f.exception())
         return PendingFrame(future, self.frame_id, preview, control_time, request, self.settings_in_force())
+
+    async def reference_frame(self, request: RenderRequest, quality: int, accumulate: bool) -> Rendered:
+        """A stream frame of the reference method: one chunk path traced in the reference pool, averaged
+        with the earlier chunks of this view, encoded off the event loop."""
+        started, generation = time.perf_counter(), self.generation
+        image = (await reference_components(self.state, request))[request.view].astype(np.float64)
+        spp = request.reference_spp
+        if accumulate and generation == self.generation:  # not a chunk of a view changed meanwhile
+            if self.samples == 0 or self.reference_sum is None:
+                self.reference_sum = np.zeros_like(image)
+            self.reference_sum += image * spp
+            self.samples += spp
+            image = self.reference_sum / self.samples
+            spp = self.samples
+        display = to_display(image.astype(np.float32), True, request.exposure, request.tone_map)
+        jpeg = await asyncio.to_thread(encode_jpeg, display, quality)
+        return Rendered(jpeg, request.width, request.height, {}, ["reference"], (time.perf_counter() - started) * 1e3,
+                        {"samples": spp, "reference_spp": spp})
+
+    def start_reference(self) -> None:
+        """Path-trace the current view in the background; frames carry metrics once it exists."""
+        if self.reference_task is not None and not self.reference_task.done():
+            self.reference_task.cancel()
+        request = self._request(self.scene, self.fields, self.camera, self.light)
+        self.reference_task = asyncio.ensure_future(reference_components(self.state, request))
+        self.reference_task.add_done_callback(lambda f: f.cancelled() or f.exception())
+        self.reference_request = request
+
+    async def reference_done(self) -> None:
+        task, self.reference_task = self.reference_task, None
+        assert task is not None
+        try:
+            task.result()
+        except Exception as exc:
+            field = exc.field if isinstance(exc, RequestError) else "reference"
+            await self.ws.send_text(error_message(field, f"reference failed: {exc}"))
+            return
+        spp = self.reference_request.reference_spp if self.reference_request else None
+        await self.ws.send_text(encode_message("reference", status="ready", reference_spp=spp))
+        self.redisplay = self.samples > 0  # show the kept mean again, now with its metrics
+        self.dirty = True
 
     async def deliver(self, frame: PendingFrame) -> None:
         try:
@@ -254,6 +325,7 @@ class StreamSession:
             passes=round_passes(rendered.passes), ran=rendered.ran, fps=round(fps, 2), latency_ms=latency,
             width=request.width, height=request.height, vpl_count=request.vpl_count,
             samples=rendered.info.get("samples", 1), max_samples=self.max_samples,
+            metrics=rendered.info.get("metrics"), reference_spp=rendered.info.get("reference_spp"),
             credits=rendered.info.get("credits", ""), settings=frame.settings,
         ))
 
@@ -277,6 +349,8 @@ class StreamSession:
                 if in_flight is None and (self.dirty or refine or self.accumulating):
                     in_flight = self.submit()
                 waiting: set[asyncio.Future] = {receive, shutdown}
+                if self.reference_task is not None:
+                    waiting.add(self.reference_task)
                 if in_flight is not None:
                     waiting.add(in_flight.future)
                 timeout = None
@@ -285,6 +359,8 @@ class StreamSession:
                 done, _ = await asyncio.wait(waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
                 if shutdown in done:
                     raise WorkerStopping("the server is stopping")
+                if self.reference_task is not None and self.reference_task in done:
+                    await self.reference_done()
                 if in_flight is not None and in_flight.future in done:
                     await self.deliver(in_flight)
                     in_flight = None
