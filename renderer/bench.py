@@ -10,6 +10,8 @@ times from GL timer queries (0 for a pass that was skipped because its inputs di
 ``--motion`` says what changes from frame to frame: ``light`` (the light moves: every pass reruns, the
 default), ``camera`` (an orbiting camera: the light passes are reused) or ``none`` (a still frame).
 Writes a markdown table and a PNG plot beside the thesis' numbers.
+
+    python -m renderer.bench --convergence --size 256   # error against time: ism, ir, Mitsuba 3
 """
 
 from __future__ import annotations
@@ -180,6 +182,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="what changes every frame: light (all passes rerun), camera, none")
     parser.add_argument("--frames", type=int, default=5, help="timed frames per row (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed frames per row")
+    parser.add_argument("--convergence", action="store_true",
+                        help="error against wall time for ism, ir and Mitsuba 3 (see renderer/convergence.py)")
+    parser.add_argument("--size", type=int, action="append", help="--convergence image size(s) (default 256)")
+    parser.add_argument("--reference-spp", type=int, default=4096, help="--convergence reference spp")
+    parser.add_argument("--no-ir", action="store_true", help="--convergence without the ir method")
     parser.add_argument("--json", type=Path, help="write the rows as JSON here")
     parser.add_argument("--out", type=Path, default=Path("bench-out"), help="folder for the table and plot")
     return parser
@@ -195,6 +202,18 @@ def main(argv: list[str] | None = None) -> int:
     from renderer.renderer import Renderer
 
     renderer = Renderer(timing="query")
+    if args.convergence:
+        from renderer.convergence import run
+
+        for scene_name in args.scene or ["cornell_box"]:
+            scene = scene_argument(scene_name)
+            if scene is None:
+                print(f"skipping {scene_name}: not found under {SHARED_SCENES_DIR}", file=sys.stderr)
+                continue
+            for size in args.size or [256]:
+                run(renderer, scene, size, tuple(args.vpls or (256, 1024)), args.reference_spp, args.out,
+                    with_ir=not args.no_ir)
+        return 0
     device = renderer.device["renderer"]
     rows: list[dict[str, Any]] = []
     progress = tqdm(plan_rows(args), unit="row", file=sys.stderr)

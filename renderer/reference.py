@@ -185,6 +185,12 @@ def _render_depth(scene: Scene, request: RenderRequest, spp: int, max_depth: int
     return image[..., :3]
 
 
+def render_final(request: RenderRequest, scene: Scene | None = None) -> np.ndarray:
+    """Only the direct + one-bounce image (max_depth 3), for timing against the rasteriser."""
+    scene = scene if scene is not None else load_scene(request.scene, request.base_dir)
+    return _render_depth(scene, request, request.reference_spp, DEPTH_ONE_BOUNCE, choose_variant())
+
+
 def render_components(request: RenderRequest, scene: Scene | None = None) -> dict[str, np.ndarray]:
     """``direct``, ``final`` (direct + one bounce) and ``indirect`` radiance, (H, W, 3) float32, row 0
     at the top, at ``request.reference_spp`` samples per pixel. Blocking: run it in a worker process."""

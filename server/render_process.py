@@ -7,7 +7,8 @@ also the unit a multi-GPU host runs several of.
 One job at a time goes over a pipe: ``(job_id, command, args)``; the answer is a small pickled
 header and, for renders, the encoded image as one ``send_bytes`` message (JPEG, PNG or .npy bytes,
 encoded here, so the image crosses the process boundary once, compressed where it can be).
-Cancellation is a shared integer: the job id to stop, checked by the renderer between passes. A
+Cancellation is a second, one-way pipe of job ids to stop, polled by the renderer between passes
+(a pipe rather than shared memory: containers and chroots may have no writable /dev/shm). A
 job past its deadline is cancelled, and if the process does not answer within a grace period (stuck
 in one long GL call) it is killed; a killed or crashed process is started again for the next job.
 """
@@ -19,6 +20,7 @@ import logging
 import multiprocessing
 import multiprocessing.connection
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -64,7 +66,21 @@ class Rendered:
 
 
 # -- the child --------------------------------------------------------------------------------------
-def _child_main(conn: multiprocessing.connection.Connection, cancel: Any, timing: str) -> None:
+class CancelInbox:
+    """The child's end of the cancel pipe: the job ids asked to stop so far."""
+
+    def __init__(self, conn: multiprocessing.connection.Connection) -> None:
+        self.conn = conn
+        self.ids: set[int] = set()
+
+    def stopped(self, job_id: int) -> bool:
+        while self.conn.poll():
+            self.ids.add(self.conn.recv())
+        return job_id in self.ids
+
+
+def _child_main(conn: multiprocessing.connection.Connection, cancel_conn: multiprocessing.connection.Connection,
+                timing: str) -> None:
     """The render process: build the renderer, then serve jobs until the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the web process's to handle
     try:
@@ -75,6 +91,7 @@ def _child_main(conn: multiprocessing.connection.Connection, cancel: Any, timing
         conn.send(("failed", 0, f"{type(exc).__name__}: {exc}"))
         return
     conn.send(("ready", 0, renderer.device))
+    cancel = CancelInbox(cancel_conn)
     try:
         while True:
             try:
@@ -89,8 +106,8 @@ def _child_main(conn: multiprocessing.connection.Connection, cancel: Any, timing
         renderer.release()
 
 
-def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: Any, job_id: int, command: str,
-           args: Any) -> None:
+def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: CancelInbox, job_id: int,
+           command: str, args: Any) -> None:
     from renderer.errors import RenderCancelled, RequestError
 
     try:
@@ -98,7 +115,7 @@ def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: A
             request, output, accumulation = args
             reference = _reference_of(request) if accumulation is not None else None
             result = renderer.render(request, read_linear=output.format == "npy" or reference is not None,
-                                     should_stop=lambda: cancel.value == job_id, accumulation=accumulation)
+                                     should_stop=lambda: cancel.stopped(job_id), accumulation=accumulation)
             if reference is not None:
                 from renderer.metrics import compare
 
@@ -114,7 +131,7 @@ def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: A
             seconds, cancellable = args
             end = time.monotonic() + seconds
             while time.monotonic() < end:
-                if cancellable and cancel.value == job_id:
+                if cancellable and cancel.stopped(job_id):
                     raise RenderCancelled("stopped while sleeping")
                 time.sleep(0.01)
             conn.send(("value", job_id, seconds))
@@ -170,7 +187,9 @@ class RenderProcess:
     def __init__(self, timing: str = "query") -> None:
         self.timing = timing
         self._mp = multiprocessing.get_context("spawn")  # a fresh interpreter: no inherited GL or locks
-        self._cancel = self._mp.Value("q", 0, lock=False)
+        self._cancel: multiprocessing.connection.Connection | None = None  # the parent's end of the cancel pipe
+        self._cancelled: int | None = None
+        self._cancel_lock = threading.Lock()
         self._process: Any = None
         self._conn: multiprocessing.connection.Connection | None = None
         self._job_ids = 0
@@ -188,10 +207,13 @@ class RenderProcess:
 
     def start(self) -> None:
         parent, child = self._mp.Pipe()
-        process = self._mp.Process(target=_child_main, args=(child, self._cancel, self.timing), name="render",
+        cancel_reader, cancel_writer = self._mp.Pipe(duplex=False)
+        process = self._mp.Process(target=_child_main, args=(child, cancel_reader, self.timing), name="render",
                                    daemon=True)
         process.start()
         child.close()
+        cancel_reader.close()
+        self._cancel = cancel_writer
         deadline = time.monotonic() + START_TIMEOUT_S
         while not parent.poll(POLL_S):
             if not process.is_alive() or time.monotonic() > deadline:
@@ -210,8 +232,16 @@ class RenderProcess:
         self.start()
 
     def cancel(self, job_id: int) -> None:
-        """Ask the process to stop `job_id` before its next pass."""
-        self._cancel.value = job_id
+        """Ask the process to stop `job_id` before its next pass (any thread; once per job, so the pipe
+        never fills while the process is busy in a long pass)."""
+        with self._cancel_lock:
+            if self._cancelled == job_id:
+                return
+            self._cancelled = job_id
+            conn = self._cancel
+            if conn is not None:
+                with contextlib.suppress(OSError, ValueError):
+                    conn.send(job_id)
 
     def run(self, command: str, args: Any, deadline_s: float, stopping: Any = None) -> Any:
         """Run one job; returns its value (a :class:`Rendered` for renders).
@@ -249,8 +279,8 @@ class RenderProcess:
                 if stopping is not None and stopping():
                     self.kill()
                     raise RenderStopped("the server is stopping")
-                if cancelled_at is None and (now - started > deadline_s or self._cancel.value == job_id):
-                    self._cancel.value = job_id
+                if cancelled_at is None and (now - started > deadline_s or self._cancelled == job_id):
+                    self.cancel(job_id)
                     cancelled_at = now
                 if cancelled_at is not None and now - cancelled_at > CANCEL_GRACE_S:
                     self.restart()
@@ -287,6 +317,9 @@ class RenderProcess:
         if self._conn is not None:
             self._conn.close()
             self._conn = None
+        if self._cancel is not None:
+            self._cancel.close()
+            self._cancel = None
         if self._process is not None:
             if self._process.is_alive():
                 self._process.kill()

@@ -91,7 +91,7 @@ class LiveServer:
         # A file, not a pipe: nobody reads the log while tests run, and a full pipe would block the server.
         import tempfile
 
-        self.log = tempfile.TemporaryFile(mode="w+")
+        self.log = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 (closed in stop())
         self.process = subprocess.Popen([sys.executable, "-m", "server"], env=env, stdout=self.log,
                                         stderr=subprocess.STDOUT, text=True)
         self.url = f"http://127.0.0.1:{self.port}"

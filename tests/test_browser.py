@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 from pathlib import Path
@@ -19,7 +20,7 @@ pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is n
 
 @pytest.fixture(scope="module")
 def server_url():
-    server = LiveServer(stream_width="256", stream_height="256", stream_vpl_count="64")
+    server = LiveServer(stream_width="256", stream_height="256", stream_vpl_count="64", max_samples="8")
     yield server.url
     server.stop()
 
@@ -117,6 +118,46 @@ def test_dragging_orbits_the_camera_with_preview_frames_then_refines(page):
     stats = wait_for_stats(page, f"s => !s.preview && s.frame_id > {preview['frame_id']}")
     assert stats["settings"]["camera"]["position"] != start
     assert stats["width"] == stats["settings"]["width"]
+
+
+def test_a_still_view_shows_its_accumulation_progress(page):
+    page.eval_on_selector("#max_samples", "e => { e.value = 3; e.dispatchEvent(new Event('input')); }")
+    stats = wait_for_stats(page, "s => s.max_samples === 8 && s.samples === 8")
+    assert stats["max_samples"] == 8
+    assert page.is_visible("#progress") and page.inner_text("#progress_text") == "8 / 8 samples"
+
+
+def test_compare_mode_draws_a_second_method_behind_a_draggable_split(page):
+    page.select_option("#compare_mode", "rsm")
+    page.wait_for_function("window.ism.compare && window.ism.compare.lastStats && "
+                           "window.ism.compare.lastStats.settings.method === 'rsm'", timeout=30000)
+    compared = page.evaluate("window.ism.compare.lastStats")
+    assert int(page.eval_on_selector("#compare", "c => Number(c.dataset.frames)")) > 0
+    assert compared["settings"]["method"] == "rsm" and "ism_splat" not in compared["ran"]
+    assert page.is_visible("#split")
+    box = page.locator("#split").bounding_box()
+    stage = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(stage["x"] + 0.25 * stage["width"], box["y"] + box["height"] / 2, steps=4)
+    page.mouse.up()
+    clip = page.eval_on_selector("#compare", "c => c.style.clipPath")
+    assert clip.startswith("inset(0") and abs(float(clip.split()[3].rstrip("%)")) - 25) < 3, clip
+    page.select_option("#compare_mode", "")
+    assert not page.is_visible("#compare")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")
+def test_measuring_against_the_reference_shows_the_error_and_the_error_view(page):
+    page.evaluate("window.ism.socket.send(JSON.stringify({reference_spp: 16}))")  # a quick reference
+    page.click("#reference")
+    stats = wait_for_stats(page, "s => s.metrics !== null && s.metrics !== undefined", timeout_ms=120000)
+    assert 0 < stats["metrics"]["rel_rmse4"] < 1.0
+    assert page.is_visible("#metrics") and "rel RMSE" in page.inner_text("#metrics")
+    page.select_option("#compare_mode", "error")
+    page.wait_for_function("document.getElementById('compare').dataset.errorView === '1'", timeout=120000)
+    assert page.is_visible("#errorbar")
+    page.select_option("#compare_mode", "")
 
 
 @pytest.mark.skipif(not os.environ.get("ISM_WRITE_SCREENSHOT"),

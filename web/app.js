@@ -11,11 +11,11 @@ const PASS_COLOURS = {
 };
 
 const canvas = document.getElementById("view");
-const context2d = canvas.getContext("2d");
+
 const $ = (id) => document.getElementById(id);
 const STATS_KEPT = 100;  // recent stats messages, newest last (the tests read them)
 const state = { socket: null, pending: {}, scheduled: false, frames: 0, lastStats: null, recentStats: [], drag: null,
-  light: null };
+  light: null, compare: null, split: 0.5, splitting: false };
 window.ism = state;  // for the browser tests and the curious
 
 function send(controls) {
@@ -37,7 +37,84 @@ function flush() {
   if (!state.socket || state.socket.readyState !== WebSocket.OPEN) return;
   if (Object.keys(state.pending).length === 0) return;
   state.socket.send(JSON.stringify(state.pending));
+  mirrorToCompare(state.pending);
   state.pending = {};
+}
+
+// -- compare mode: a second stream with another method, drawn over the first behind a split --------
+function mirrorToCompare(controls) {
+  const other = state.compare;
+  if (!other || other.socket.readyState !== WebSocket.OPEN) return;
+  const mirrored = { ...controls };
+  delete mirrored.method;  // the compared stream keeps its own method
+  if (Object.keys(mirrored).length) other.socket.send(JSON.stringify(mirrored));
+}
+
+function openCompare(method) {
+  closeCompare();
+  const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/stream`;
+  const socket = new WebSocket(url);
+  socket.binaryType = "arraybuffer";
+  const other = { socket, method, frames: 0, lastStats: null };
+  socket.onmessage = async (event) => {
+    if (typeof event.data !== "string") {
+      await drawInto($("compare"), event.data);
+      other.frames += 1;
+      $("compare").dataset.frames = String(other.frames);
+    } else {
+      const message = JSON.parse(event.data);
+      if (message.type === "stats") other.lastStats = message;
+    }
+  };
+  socket.onopen = () => {
+    // The same view as the primary stream, with the compared method.
+    const current = state.lastStats ? state.lastStats.settings : {};
+    const { scene, camera, light, ...fields } = current;
+    delete fields.quality;
+    socket.send(JSON.stringify({ ...(scene ? { scene } : {}), ...fields, method }));
+    if (camera || light) socket.send(JSON.stringify({ camera, light }));
+  };
+  state.compare = other;
+  showCompareLayer(true);
+}
+
+function closeCompare() {
+  if (state.compare) state.compare.socket.close();
+  state.compare = null;
+}
+
+function showCompareLayer(visible) {
+  $("compare").hidden = !visible;
+  $("split").hidden = !visible;
+  setSplit(state.split);
+}
+
+function setSplit(fraction) {
+  state.split = Math.min(Math.max(fraction, 0), 1);
+  const percent = `${(100 * state.split).toFixed(1)}%`;
+  $("compare").style.clipPath = `inset(0 0 0 ${percent})`;
+  $("split").style.left = percent;
+}
+
+async function showErrorView() {
+  // The false-colour error of the current view against its reference, from POST /api/compare.
+  const settings = state.lastStats ? state.lastStats.settings : {};
+  const { quality, max_samples, ...body } = settings;
+  const view = ["final", "direct", "indirect"].includes(body.view) ? body.view : "final";
+  body.view = "final";
+  body.samples = max_samples || 1;
+  $("errorbar").hidden = false;
+  const reply = await fetch(`/api/compare?image=${view}`, {
+    method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body),
+  });
+  if (!reply.ok) { showError(`error view: ${(await reply.json()).detail?.[0]?.msg || reply.status}`); return; }
+  const bitmap = await createImageBitmap(await reply.blob());
+  const target = $("compare");
+  target.width = bitmap.width;
+  target.height = bitmap.height;
+  target.getContext("2d").drawImage(bitmap, 0, 0);
+  target.dataset.errorView = "1";
+  showCompareLayer(true);
 }
 
 function showError(message) {
@@ -49,23 +126,29 @@ function showError(message) {
 }
 
 async function drawFrame(buffer) {
+  const frameId = await drawInto(canvas, buffer);
+  if (frameId === null) return;
+  state.frames += 1;
+  canvas.dataset.frameId = String(frameId);
+  canvas.dataset.frames = String(state.frames);
+}
+
+async function drawInto(target, buffer) {
   const view = new DataView(buffer);
   const magic = String.fromCharCode(...new Uint8Array(buffer, 0, 4));
-  if (magic !== "ISMF") return;
+  if (magic !== "ISMF") return null;
   const frameId = view.getUint32(4, true);
   const width = view.getUint16(8, true);
   const height = view.getUint16(10, true);
   const blob = new Blob([new Uint8Array(buffer, HEADER_BYTES)], { type: "image/jpeg" });
   const bitmap = await createImageBitmap(blob);
-  if (canvas.width !== width || canvas.height !== height) {
-    canvas.width = width;
-    canvas.height = height;
+  if (target.width !== width || target.height !== height) {
+    target.width = width;
+    target.height = height;
   }
-  context2d.drawImage(bitmap, 0, 0);
+  target.getContext("2d").drawImage(bitmap, 0, 0);
   bitmap.close();
-  state.frames += 1;
-  canvas.dataset.frameId = String(frameId);
-  canvas.dataset.frames = String(state.frames);
+  return frameId;
 }
 
 function showStats(stats) {
@@ -92,7 +175,28 @@ function showStats(stats) {
     legend.appendChild(item);
   }
   $("credits").textContent = stats.credits ? `Scene: ${stats.credits}` : "";
+  showProgress(stats);
+  showMetrics(stats);
   state.light = stats.settings.light;
+}
+
+function showProgress(stats) {
+  const target = stats.settings.method === "reference" ? stats.settings.reference_spp : stats.max_samples;
+  const unit = stats.settings.method === "reference" ? "spp" : "samples";
+  const box = $("progress");
+  box.hidden = stats.preview || !target || target <= 1;
+  $("progress_text").textContent = `${stats.samples} / ${target} ${unit}`;
+  $("progress_bar").style.width = `${Math.min(100, (100 * stats.samples) / Math.max(target, 1))}%`;
+}
+
+function showMetrics(stats) {
+  const box = $("metrics");
+  const m = stats.metrics;
+  box.hidden = !m;
+  if (m) {
+    box.textContent = `vs Mitsuba ${stats.reference_spp} spp: rel RMSE ${m.rel_rmse.toFixed(3)} · 4x box ` +
+      `${m.rel_rmse4.toFixed(3)} · mean ratio ${m.mean_ratio.toFixed(3)}`;
+  }
 }
 
 function fillSelect(select, values, selected) {
@@ -110,6 +214,10 @@ function onHello(hello) {
   $("device").textContent = `Renderer: ${hello.device.renderer || "?"}`;
   state.light = hello.settings.light;
   syncLightSliders(hello.settings.light);
+  if (hello.settings.max_samples) {  // the server's default accumulation
+    $("max_samples").value = Math.round(Math.log2(hello.settings.max_samples));
+    updateOutputs();
+  }
 }
 
 function syncLightSliders(light) {
@@ -153,6 +261,7 @@ function updateOutputs() {
   $("beam_out").textContent = $("beam").value;
   $("exposure_out").textContent = $("exposure").value;
   $("quality_out").textContent = $("quality").value;
+  $("max_samples_out").textContent = 2 ** Number($("max_samples").value);
 }
 
 function lightControls() {
@@ -166,7 +275,7 @@ function sendAllSettings() {
   const size = Number($("resolution").value);
   send({ vpl_count: vplCount(), point_count: pointCount(), points_per_ism: pointsPerIsm(),
     ism_size: Number($("ism_size").value), exposure: Number($("exposure").value),
-    quality: Number($("quality").value), width: size, height: size });
+    quality: Number($("quality").value), width: size, height: size, method: $("method").value });
 }
 
 const bindings = {
@@ -181,6 +290,8 @@ const bindings = {
   quality: () => ({ quality: Number($("quality").value) }),
   resolution: () => ({ width: Number($("resolution").value), height: Number($("resolution").value) }),
   viewmode: () => ({ view: $("viewmode").value }),
+  method: () => ({ method: $("method").value }),
+  max_samples: () => ({ max_samples: 2 ** Number($("max_samples").value) }),
   scene: () => ({ scene: $("scene").value }),
 };
 for (const [id, controls] of Object.entries(bindings)) {
@@ -237,6 +348,27 @@ $("screenshot").addEventListener("click", () => {
     setTimeout(() => URL.revokeObjectURL(link.href), 1000);
   }, "image/png");
 });
+
+$("compare_mode").addEventListener("change", () => {
+  const mode = $("compare_mode").value;
+  $("errorbar").hidden = true;
+  $("compare").dataset.errorView = "";
+  if (!mode) { closeCompare(); showCompareLayer(false); return; }
+  if (mode === "error") { closeCompare(); showErrorView(); return; }
+  openCompare(mode);
+});
+$("reference").addEventListener("click", () => send({ reference: true }));
+$("split").addEventListener("pointerdown", (event) => {
+  $("split").setPointerCapture(event.pointerId);
+  state.splitting = true;
+});
+$("split").addEventListener("pointermove", (event) => {
+  if (!state.splitting) return;
+  const box = canvas.getBoundingClientRect();
+  setSplit((event.clientX - box.left) / box.width);
+});
+$("split").addEventListener("pointerup", () => { state.splitting = false; });
+state.split = 0.5;
 
 updateOutputs();
 connect();

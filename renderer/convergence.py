@@ -1,0 +1,162 @@
+"""The convergence benchmark (``python -m renderer.bench --convergence``): error against wall time.
+
+For one scene and size it renders ``ism`` (samples 1, 2, 4, ... at each VPL count), ``ir`` and Mitsuba 3
+(spp 4 ... 1024, the ``final`` image: direct + one bounce) and measures each image's relative RMSE
+(full resolution and after a 4x box filter) and mean ratio against a high-spp Mitsuba reference. The
+time-to-equal-error ratio says how much longer Mitsuba takes than ISM to reach an error: at ISM's
+own 1-sample error, at 0.08 and at 0.05 (log-log interpolation along each curve; None where a
+curve does not reach that error). Writes JSON rows, a markdown table and a log-log PNG plot.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from renderer.metrics import compare
+from renderer.reference import cached_components, choose_variant, render_final
+from renderer.request import parse_request
+
+ISM_SAMPLES = (1, 2, 4, 8, 16, 32, 64)
+IR_SAMPLES = (1, 2, 4, 8, 16)
+MITSUBA_SPP = (4, 16, 64, 256, 1024)
+ERROR_LEVELS = (0.08, 0.05)
+
+
+def _row(method: str, width: int, height: int, elapsed_ms: float, image: np.ndarray, reference: np.ndarray,
+         **extra: Any) -> dict[str, Any]:
+    metrics = compare(image, reference)
+    return {"method": method, "width": width, "height": height, "elapsed_ms": round(elapsed_ms, 1),
+            **extra, **{k: round(v, 5) for k, v in metrics.items()}}
+
+
+def measure_rasterised(renderer: Any, base: dict[str, Any], method: str, vpl_count: int, samples: tuple[int, ...],
+                       reference: np.ndarray) -> list[dict[str, Any]]:
+    rows = []
+    request = parse_request({**base, "method": method, "vpl_count": vpl_count})
+    renderer.render(request)  # warm: shaders, scene, point cloud, pipeline
+    for count in samples:
+        renderer.invalidate()  # every row from scratch, as a user's first frame of a view
+        start = time.perf_counter()
+        image = renderer.render(request.with_overrides(samples=count)).linear
+        elapsed = (time.perf_counter() - start) * 1e3
+        rows.append(_row(method, request.width, request.height, elapsed, image, reference, samples=count,
+                         vpl_count=vpl_count))
+        print(f"{method:<4} {vpl_count:>5} VPLs {count:>4} samples: {elapsed:9.1f} ms  rel RMSE4 "
+              f"{rows[-1]['rel_rmse4']:.4f}", flush=True)
+    return rows
+
+
+def measure_mitsuba(base: dict[str, Any], spps: tuple[int, ...], reference: np.ndarray) -> list[dict[str, Any]]:
+    rows = []
+    for spp in spps:
+        request = parse_request({**base, "reference_spp": spp, "seed": 12345})  # not the reference's seed
+        start = time.perf_counter()
+        image = render_final(request)  # the scene's load and conversion included, as a user would wait
+        elapsed = (time.perf_counter() - start) * 1e3
+        rows.append(_row("mitsuba", request.width, request.height, elapsed, image, reference, spp=spp))
+        print(f"mitsuba {spp:>5} spp: {elapsed:9.1f} ms  rel RMSE4 {rows[-1]['rel_rmse4']:.4f}", flush=True)
+    return rows
+
+
+def time_to_error(rows: list[dict[str, Any]], error: float, key: str = "rel_rmse4") -> float | None:
+    """Milliseconds at which a curve reaches `error`, interpolated log-log; None if it never does."""
+    points = sorted((r["elapsed_ms"], r[key]) for r in rows)
+    if points and points[0][1] <= error:
+        return points[0][0]
+    for (t0, e0), (t1, e1) in zip(points, points[1:], strict=False):
+        if e1 <= error < e0:
+            f = (math.log(error) - math.log(e0)) / (math.log(e1) - math.log(e0))
+            return math.exp(math.log(t0) + f * (math.log(t1) - math.log(t0)))
+    return None
+
+
+def ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Mitsuba's time over ISM's to equal errors, per ISM curve (VPL count)."""
+    mitsuba = [r for r in rows if r["method"] == "mitsuba"]
+    out = []
+    for vpl_count in sorted({r["vpl_count"] for r in rows if r["method"] == "ism"}):
+        ism = [r for r in rows if r["method"] == "ism" and r["vpl_count"] == vpl_count]
+        one_sample = next(r["rel_rmse4"] for r in ism if r["samples"] == 1)
+        for label, error in (("ism 1-sample error", one_sample), *((f"{e:g}", e) for e in ERROR_LEVELS)):
+            t_ism, t_mitsuba = time_to_error(ism, error), time_to_error(mitsuba, error)
+            out.append({"vpl_count": vpl_count, "error_level": label, "rel_rmse4": round(error, 4),
+                        "ism_ms": round(t_ism, 1) if t_ism else None,
+                        "mitsuba_ms": round(t_mitsuba, 1) if t_mitsuba else None,
+                        "mitsuba_over_ism": round(t_mitsuba / t_ism, 2) if t_ism and t_mitsuba else None})
+    return out
+
+
+def markdown(rows: list[dict[str, Any]], speedups: list[dict[str, Any]], device: str, reference_spp: int) -> str:
+    lines = [f"Device: {device}; Mitsuba variant {choose_variant()}; reference: Mitsuba {reference_spp} spp", "",
+             "| method | VPLs | samples / spp | ms | rel RMSE | rel RMSE 4x box | mean ratio |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        count = r.get("samples", r.get("spp"))
+        lines.append(f"| {r['method']} | {r.get('vpl_count', '')} | {count} | {r['elapsed_ms']:.0f} | "
+                     f"{r['rel_rmse']:.4f} | {r['rel_rmse4']:.4f} | {r['mean_ratio']:.4f} |")
+    lines += ["", "| ISM VPLs | error level | rel RMSE 4x | ISM ms | Mitsuba ms | Mitsuba / ISM |",
+              "|---|---|---|---|---|---|"]
+    for s in speedups:
+        lines.append(f"| {s['vpl_count']} | {s['error_level']} | {s['rel_rmse4']} | {s['ism_ms']} | "
+                     f"{s['mitsuba_ms']} | {s['mitsuba_over_ism']} |")
+    return "\n".join(lines)
+
+
+def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(7, 5))
+    curves: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        label = r["method"] + (f" {r['vpl_count']} VPLs" if "vpl_count" in r else "")
+        curves.setdefault(label, []).append(r)
+    for label, curve in curves.items():
+        curve = sorted(curve, key=lambda r: r["elapsed_ms"])
+        axis.plot([r["elapsed_ms"] for r in curve], [r["rel_rmse4"] for r in curve], marker="o", label=label)
+    for level in ERROR_LEVELS:
+        axis.axhline(level, color="grey", linewidth=0.6, linestyle=":")
+    axis.set_xscale("log")
+    axis.set_yscale("log")
+    axis.set_xlabel("wall time, ms")
+    axis.set_ylabel("relative RMSE after a 4x box filter")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend(fontsize=8)
+    axis.set_title(title, fontsize=9)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def run(renderer: Any, scene: str, size: int, vpl_counts: tuple[int, ...], reference_spp: int, out: Path,
+        with_ir: bool = True) -> dict[str, Any]:
+    base = {"scene": scene, "width": size, "height": size, "point_count": 100_000}
+    print(f"reference: Mitsuba {reference_spp} spp at {size}x{size} (cached on disk once rendered)", flush=True)
+    start = time.perf_counter()
+    reference = cached_components(parse_request({**base, "reference_spp": reference_spp}))["final"]
+    print(f"reference ready in {time.perf_counter() - start:.1f} s", flush=True)
+    rows: list[dict[str, Any]] = []
+    for vpl_count in vpl_counts:
+        rows += measure_rasterised(renderer, base, "ism", vpl_count, ISM_SAMPLES, reference)
+    if with_ir:
+        rows += measure_rasterised(renderer, base, "ir", min(vpl_counts), IR_SAMPLES, reference)
+    rows += measure_mitsuba(base, MITSUBA_SPP, reference)
+    speedups = ratios(rows)
+    device = renderer.device["renderer"]
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"convergence-{Path(scene).stem}-{size}"
+    (out / f"{stem}.json").write_text(json.dumps({"device": device, "reference_spp": reference_spp, "rows": rows,
+                                                  "ratios": speedups}, indent=1))
+    table = markdown(rows, speedups, device, reference_spp)
+    (out / f"{stem}.md").write_text(table + "\n")
+    plot(rows, out / f"{stem}.png", f"{Path(scene).stem} {size}x{size}, {device}")
+    print(table)
+    return {"rows": rows, "ratios": speedups}
