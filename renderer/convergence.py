@@ -53,6 +53,7 @@ def measure_rasterised(renderer: Any, base: dict[str, Any], method: str, vpl_cou
 
 
 def measure_mitsuba(base: dict[str, Any], spps: tuple[int, ...], reference: np.ndarray) -> list[dict[str, Any]]:
+    render_final(parse_request({**base, "reference_spp": 1}))  # warm: the import, the variant, the scene load
     rows = []
     for spp in spps:
         request = parse_request({**base, "reference_spp": spp, "seed": 12345})  # not the reference's seed

@@ -25,8 +25,8 @@ from server.encode import encode_png
 from server.models import RenderRequestModel, request_fields
 from server.reference_jobs import reference_components
 from server.render_process import Output
+from server.rendering import ERROR_REPLIES, render_for_client
 from server.requests import build_request, check_geometry
-from server.routes.render import ERROR_REPLIES, render_for_client
 from server.state import AppState, get_state, get_worker
 from server.worker import RenderWorker
 

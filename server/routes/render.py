@@ -2,25 +2,23 @@
 
 from __future__ import annotations
 
-import asyncio
-import uuid
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter, Depends, HTTPException, Request
+from fastapi import APIRouter, Depends, Request
 from fastapi.responses import Response
-from pydantic import BaseModel
 
 from renderer.display import to_display
 from renderer.methods import REFERENCE
-from renderer.request import RenderRequest, RequestError
+from renderer.request import RenderRequest
 from server.encode import MEDIA_TYPES, encode_jpeg, encode_npy, encode_png
 from server.models import RenderRequestModel, request_fields
 from server.reference_jobs import reference_components
-from server.render_process import Output, Rendered, RenderProcessError, RenderStopped
+from server.render_process import Output
+from server.rendering import ERROR_REPLIES, render_for_client
 from server.requests import build_request, check_geometry
 from server.state import AppState, get_state, get_worker
-from server.worker import QueueFull, RenderWorker, WorkerStopping
+from server.worker import RenderWorker
 
 router = APIRouter(prefix="/api")
 ACCEPT_FORMATS = {"image/png": "png", "image/jpeg": "jpeg", "application/x-npy": "npy",
@@ -35,24 +33,6 @@ def choose_format(explicit: str | None, accept: str | None) -> str:
         if media in ACCEPT_FORMATS:
             return ACCEPT_FORMATS[media]
     return "png"
-
-
-class Message(BaseModel):
-    detail: str
-
-
-ERROR_REPLIES: dict[int | str, dict[str, Any]] = {
-    400: {"model": Message, "description": "the body could not be parsed (not UTF-8 JSON)"},
-    413: {"model": Message, "description": "the request body is over the server's limit (ISM_MAX_BODY_BYTES)"},
-    503: {"model": Message, "description": "too many renders waiting, the server is stopping, or the render "
-                                          "was stopped (deadline, render process restarted)"},
-}
-DISCONNECT_POLL_S = 0.2
-
-
-async def wait_for_disconnect(http: Request) -> None:
-    while not await http.is_disconnected():
-        await asyncio.sleep(DISCONNECT_POLL_S)
 
 
 @router.post("/render", responses={200: {"content": {m: {} for m in MEDIA_TYPES.values()},
@@ -71,30 +51,6 @@ async def render(body: RenderRequestModel, http: Request, state: AppState = Depe
     if rendered is None:
         return Response(status_code=499)  # the client went away; nobody reads this
     return Response(rendered.data, media_type=MEDIA_TYPES[fmt])
-
-
-async def render_for_client(state: AppState, worker: RenderWorker, http: Request, request: RenderRequest,
-                            output: Output) -> Rendered | None:
-    """One REST render through the worker; None when the client disconnected (its render is stopped)."""
-    key = f"rest:{uuid.uuid4().hex}"
-    try:
-        future = asyncio.wrap_future(worker.submit(key, request, output, rest=True))
-    except (QueueFull, WorkerStopping) as exc:
-        raise HTTPException(status_code=503, detail=str(exc)) from None
-    watcher = asyncio.create_task(wait_for_disconnect(http))
-    try:
-        await asyncio.wait({future, watcher}, return_when=asyncio.FIRST_COMPLETED)
-    finally:
-        watcher.cancel()
-    if not future.done():
-        worker.cancel(key)  # stop its render between passes
-        return None
-    try:
-        return future.result()
-    except RequestError:
-        raise
-    except (RenderStopped, RenderProcessError) as exc:
-        raise HTTPException(status_code=503, detail=f"render stopped: {state.scenes.redact(str(exc))}") from None
 
 
 def encode_linear(image: np.ndarray, fmt: str, request: RenderRequest, quality: int) -> bytes:

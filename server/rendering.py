@@ -1,0 +1,58 @@
+"""What the REST routes share: one render for a client through the worker (stopped when the client
+leaves), and the error replies they document."""
+
+from __future__ import annotations
+
+import asyncio
+import uuid
+from typing import Any
+
+from fastapi import HTTPException, Request
+from pydantic import BaseModel
+
+from renderer.request import RenderRequest, RequestError
+from server.render_process import Output, Rendered, RenderProcessError, RenderStopped
+from server.state import AppState
+from server.worker import QueueFull, RenderWorker, WorkerStopping
+
+
+class Message(BaseModel):
+    detail: str
+
+
+ERROR_REPLIES: dict[int | str, dict[str, Any]] = {
+    400: {"model": Message, "description": "the body could not be parsed (not UTF-8 JSON)"},
+    413: {"model": Message, "description": "the request body is over the server's limit (ISM_MAX_BODY_BYTES)"},
+    503: {"model": Message, "description": "too many renders waiting, the server is stopping, or the render "
+                                          "was stopped (deadline, render process restarted)"},
+}
+DISCONNECT_POLL_S = 0.2
+
+
+async def wait_for_disconnect(http: Request) -> None:
+    while not await http.is_disconnected():
+        await asyncio.sleep(DISCONNECT_POLL_S)
+
+
+async def render_for_client(state: AppState, worker: RenderWorker, http: Request, request: RenderRequest,
+                            output: Output) -> Rendered | None:
+    """One REST render through the worker; None when the client disconnected (its render is stopped)."""
+    key = f"rest:{uuid.uuid4().hex}"
+    try:
+        future = asyncio.wrap_future(worker.submit(key, request, output, rest=True))
+    except (QueueFull, WorkerStopping) as exc:
+        raise HTTPException(status_code=503, detail=str(exc)) from None
+    watcher = asyncio.create_task(wait_for_disconnect(http))
+    try:
+        await asyncio.wait({future, watcher}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        watcher.cancel()
+    if not future.done():
+        worker.cancel(key)  # stop its render between passes
+        return None
+    try:
+        return future.result()
+    except RequestError:
+        raise
+    except (RenderStopped, RenderProcessError) as exc:
+        raise HTTPException(status_code=503, detail=f"render stopped: {state.scenes.redact(str(exc))}") from None
