@@ -56,7 +56,7 @@ def main() -> None:
             ws.send(json.dumps({"exposure": 0.01 * (i + 1)}))
             while True:
                 stats, arrived = next_frame(ws)
-                if abs(stats["settings"]["exposure"] - 0.01 * (i + 1)) < 1e-9 and not stats["preview"]:
+                if abs(stats["settings"].get("exposure", 0.0) - 0.01 * (i + 1)) < 1e-9 and not stats["preview"]:
                     break
             latencies.append((arrived - sent) * 1e3)
             full_ms.append(stats["render_ms"])

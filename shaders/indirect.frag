@@ -19,6 +19,7 @@ uniform ivec2 uSubSize;  // ceil(indirect resolution / k)
 uniform int uScale;      // indirect_scale s: the gather runs at screen / s ...
 uniform ivec2 uSize;     // ... and its pixel p shades full-resolution pixel p * s + s / 2
 uniform float uRMin2;  // r_min^2, m^2
+uniform int uGroupRotation;  // sample s: s mod k^2 (0 for a single frame)
 
 #if VISIBILITY
 uniform sampler2D ismFilled;
@@ -60,7 +61,9 @@ void main() {
     vec3 x = position.xyz;
     vec3 n = texelFetch(gbufferNormal, pixel, 0).xyz;
     int stride = k * k;
-    int group = uGroup.x + k * uGroup.y;
+    // Accumulated samples rotate which VPL subset a pixel group gathers, so over k^2 samples every pixel
+    // sees every subset and the interleaving's fixed k x k pattern averages away.
+    int group = (uGroup.x + k * uGroup.y + uGroupRotation) % stride;
     int groupSize = (uVplCount - group + stride - 1) / stride;
 
     vec3 irradiance = vec3(0.0);

@@ -29,7 +29,7 @@ def sub_image_size(layout: Layout, interleave: int) -> tuple[int, int]:
 
 class IndirectPass(FullscreenPass):
     name = "indirect"
-    depends = ("gather",)
+    depends = ("gather", "seed")  # seed: the accumulated sample rotates the VPL subsets
     fragment = "indirect.frag"
     outputs = (
         Slot("indirect.interleaved", "rgba32f", "indirect_interleaved",
@@ -59,6 +59,7 @@ class IndirectPass(FullscreenPass):
         return {
             **frame.ism_uniforms(), "uVplCount": layout.vpl_count, "uInterleave": frame.interleave,
             "uRMin2": frame.r_min**2, "uJitter": frame.visibility_jitter,
+            "uGroupRotation": frame.sample % (frame.interleave * frame.interleave),
             "uSubSize": sub_image_size(layout, frame.interleave), "uScale": layout.indirect_scale,
             "uSize": layout.indirect_size,
         }
