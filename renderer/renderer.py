@@ -228,10 +228,11 @@ class Renderer:
 
     def _accumulation(self, key: str | None, request: RenderRequest) -> Accumulation:
         """The running mean of `key` if it is of this request (samples and display settings aside: the
-        mean is linear) and not past it."""
+        mean is linear). A kept mean with more samples than asked is returned as it is (a stream
+        showing its mean again after a display change)."""
         base = replace(request, samples=1, exposure=0.0, tone_map="aces")
         state = self._accumulations.get(key) if key is not None else None
-        if state is None or state.request != base or state.count > request.samples:
+        if state is None or state.request != base:
             state = Accumulation(base)
             if key is not None:
                 self._accumulations[key] = state

@@ -145,6 +145,16 @@ class RenderWorker:
         if job is not None:
             job.future.cancel()
 
+    def stop_running(self, key: str, older_than_s: float = 0.0) -> bool:
+        """Stop `key`'s running job between passes if it has run longer than `older_than_s`: a frame
+        its source no longer wants (newer controls). True if a stop was asked."""
+        with self._condition:
+            running = self._running
+            if running is None or running[0] != key or time.monotonic() - running[2] < older_than_s:
+                return False
+            self._cancel_running()
+            return True
+
     def _cancel_running(self) -> None:
         job_id = self.process.current_job
         if job_id is not None:

@@ -59,7 +59,10 @@ def test_a_kept_accumulation_continues_and_equals_a_fresh_one(renderer):
     assert continued.info["samples"] == 5
     fresh = renderer.render(request.with_overrides(samples=5))
     np.testing.assert_allclose(continued.linear, fresh.linear, rtol=1e-5, atol=1e-7)
-    changed = renderer.render(request.with_overrides(samples=3, exposure=1.0), accumulation="test-key")
+    brighter = renderer.render(request.with_overrides(samples=3, exposure=1.0), accumulation="test-key")
+    assert brighter.info["samples"] == 5, "a display change keeps the linear mean (and its samples)"
+    np.testing.assert_array_equal(brighter.linear, continued.linear)
+    changed = renderer.render(request.with_overrides(samples=3, vpl_count=16), accumulation="test-key")
     assert changed.info["samples"] == 3  # another request restarts the mean
 
 

@@ -115,6 +115,7 @@ class StreamSession:
         self.max_samples = self.settings.max_samples
         self.samples = 0  # samples in the last full-quality frame of the current view (0: none yet)
         self.redisplay = False  # the next frame shows the kept mean again (a display-only change)
+        self.delivered_samples = 0  # samples of the last full-quality frame delivered
         self.reference_task: asyncio.Future | None = None  # a reference of the current view being path traced
         self.reference_request: RenderRequest | None = None
         self.reference_sum: np.ndarray | None = None  # method reference: chunk images x their spp, summed
@@ -170,7 +171,7 @@ class StreamSession:
         # and shown again with the new exposure or tone map.
         self.redisplay = set(message) <= DISPLAY_CONTROLS and self.samples > 0
         if not self.redisplay:
-            self.samples = 0
+            self.samples = self.delivered_samples = 0
             self.generation += 1
         self.interactive = bool(message.get("interactive", False)) or any(k in message for k in MOTION_KEYS)
         if message.get("reference"):
@@ -241,7 +242,9 @@ class StreamSession:
             request = request.with_overrides(reference_spp=spp, seed=(request.seed * 1009 + chunk) % 2**31)
         elif not preview:
             # 1, 2, 4, ... samples: the render process continues this stream's running mean.
-            samples = self.samples if self.redisplay else min(max(1, 2 * self.samples), self.max_samples)
+            # A display change shows the kept mean again (at least the samples last delivered).
+            samples = max(self.delivered_samples, 1) if self.redisplay else min(max(1, 2 * self.samples),
+                                                                                 self.max_samples)
             request = request.with_overrides(samples=samples)
             self.samples = samples
         self.redisplay = False
@@ -259,6 +262,14 @@ class StreamSession:
         # A frame whose client left is never delivered: mark its outcome as seen, so asyncio does not log it.
         future.add_done_callback(lambda f: f.cancelled() or f.exception())
         return PendingFrame(future, self.frame_id, preview, control_time, request, self.settings_in_force())
+
+    def stop_stale(self, frame: PendingFrame) -> None:
+        """New controls made the in-flight frame stale: an accumulation step (several samples) stops
+        at once, a single frame only past stale_after_ms (short ones finish: latest wins)."""
+        # (A display-only change stops an accumulation step too: the samples it finished are kept, and
+        # the kept mean is shown again with the new exposure at once.)
+        older_than = 0.0 if frame.request.samples > 1 else self.settings.stale_after_ms / 1e3
+        self.worker.stop_running(self.key, older_than)
 
     async def reference_frame(self, request: RenderRequest, quality: int, accumulate: bool) -> Rendered:
         """A stream frame of the reference method: one chunk path traced in the reference pool, averaged
@@ -315,6 +326,8 @@ class StreamSession:
             await self.ws.send_text(error_message(field, self.state.scenes.redact(f"render failed: {exc}")))
             return
         request = frame.request
+        if not frame.preview:
+            self.delivered_samples = int(rendered.info.get("samples", 1))
         await self.ws.send_bytes(pack_frame(frame.frame_id, request.width, request.height, frame.preview,
                                             rendered.render_ms, rendered.data))
         now = time.perf_counter()
@@ -370,6 +383,8 @@ class StreamSession:
                         if text is None:
                             raise RequestError("message", "binary messages are not controls: send JSON text")
                         await self.apply(text)
+                        if in_flight is not None and self.dirty:
+                            self.stop_stale(in_flight)
                     except RequestError as exc:
                         await self.ws.send_text(error_message(exc.field, str(exc)))
                     except RecursionError:
