@@ -150,6 +150,7 @@ def test_compare_mode_draws_a_second_method_behind_a_draggable_split(page):
 @pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")
 def test_measuring_against_the_reference_shows_the_error_and_the_error_view(page):
     page.evaluate("window.ism.socket.send(JSON.stringify({reference_spp: 16}))")  # a quick reference
+    assert not page.is_visible("#errorbar")  # (metrics may show already: references stay cached on disk)
     page.click("#reference")
     stats = wait_for_stats(page, "s => s.metrics !== null && s.metrics !== undefined", timeout_ms=120000)
     assert 0 < stats["metrics"]["rel_rmse4"] < 1.0
@@ -158,6 +159,7 @@ def test_measuring_against_the_reference_shows_the_error_and_the_error_view(page
     page.wait_for_function("document.getElementById('compare').dataset.errorView === '1'", timeout=120000)
     assert page.is_visible("#errorbar")
     page.select_option("#compare_mode", "")
+    assert not page.is_visible("#errorbar")
 
 
 @pytest.mark.skipif(not os.environ.get("ISM_WRITE_SCREENSHOT"),
@@ -166,7 +168,7 @@ def test_readme_screenshot(page):
     """The README's screenshot of the page (ISM_WRITE_SCREENSHOT=1, or scripts/screenshot.sh)."""
     page.evaluate("window.ism.socket.send(JSON.stringify({scene: 'cornell_box'}))")
     page.eval_on_selector("#vpl_count", "e => { e.value = 8; e.dispatchEvent(new Event('input')); }")
-    wait_for_stats(page, "s => s.vpl_count === 256 && !s.preview")
+    wait_for_stats(page, "s => s.vpl_count === 256 && !s.preview && s.samples === s.max_samples")
     page.wait_for_timeout(300)
     SCREENSHOT.parent.mkdir(exist_ok=True)
     page.screenshot(path=str(SCREENSHOT))
