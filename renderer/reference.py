@@ -23,7 +23,6 @@ import subprocess
 import sys
 import tempfile
 from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import asdict
 from functools import cache
 from multiprocessing import get_context
 from pathlib import Path
@@ -213,7 +212,7 @@ def cache_key(request: RenderRequest, scene: Scene | None = None) -> str:
         source = f"{Path(request.scene).resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
     if scene is not None:  # an in-memory scene: its geometry and materials themselves
         digest = hashlib.sha256(scene.positions.tobytes())
-        digest.update(json.dumps([asdict(m) | {"texture": None} for m in scene.materials]).encode())
+        digest.update(json.dumps([(m.name, m.albedo) for m in scene.materials]).encode())
         source += digest.hexdigest()
     text = json.dumps({"v": CACHE_VERSION, "source": source, **fields}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]

@@ -50,7 +50,7 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
         finally:
             state.shutdown.set()
             if state.reference is not None:
-                state.reference.shutdown()  # type: ignore[attr-defined]
+                state.reference.shutdown()
             await asyncio.to_thread(render_worker.stop)
 
     app = FastAPI(title="ISM global illumination", version="0.2.0", lifespan=lifespan,

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from renderer.errors import RequestError
 from renderer.frame import layout_of
-from renderer.methods import REFERENCE, build_passes
+from renderer.methods import REFERENCE, slots_of
 from renderer.pipeline import slot_bytes
 from renderer.request import RenderRequest
 
@@ -45,12 +45,10 @@ def estimate(request: RenderRequest) -> Cost:
     k = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     width, height = layout.indirect_size
     gather = width * height * request.vpl_count / (k * k) * request.samples
-    passes = build_passes(request.method)
     splats = float(layout.vpl_count * layout.points_per_ism) * request.samples if request.method == "ism" else 0.0
     by_field: dict[str, int] = defaultdict(int)
-    for render_pass in passes:
-        for slot in render_pass.outputs:
-            by_field[SIZE_CLASS_FIELDS[slot.size]] += slot_bytes(slot, layout)
+    for slot in slots_of(request.method):
+        by_field[SIZE_CLASS_FIELDS[slot.size]] += slot_bytes(slot, layout)
     by_field["point_count"] += request.point_count * POINT_BYTES
     return Cost(gather, splats, sum(by_field.values()), dict(by_field))
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import importlib.util
-from typing import Any
 
 import numpy as np
 
@@ -24,5 +23,4 @@ async def reference_components(state: AppState, request: RenderRequest) -> dict[
         raise RequestError("method", "the reference needs Mitsuba 3 on the server (pip install 'ism-gi[reference]')")
     if state.reference is None:
         state.reference = ReferencePool(workers=1)
-    pool: Any = state.reference
-    return await asyncio.wrap_future(pool.submit(request))
+    return await asyncio.wrap_future(state.reference.submit(request))

@@ -9,7 +9,7 @@ import asyncio
 import uuid
 from typing import Any
 
-from renderer.lights import LIGHT_TYPES
+from renderer.lights import LIGHT_TYPES, Light
 from renderer.request import Camera, RenderRequest, RequestError, parse_request
 from server.cost import check_cost
 from server.state import AppState
@@ -37,11 +37,21 @@ async def scene_defaults(state: AppState, source: str, key: str) -> dict[str, An
     return state.scene_defaults[source]
 
 
+def default_camera(defaults: dict[str, Any]) -> Camera:
+    """The scene's camera from its defaults (as :func:`scene_defaults` gives them)."""
+    return Camera(**defaults["camera"])
+
+
+def default_light(defaults: dict[str, Any]) -> Light:
+    """The scene's light from its defaults, of its own type."""
+    light = defaults["light"]
+    return LIGHT_TYPES[light.get("type", "spot")](**light)
+
+
 async def check_geometry(state: AppState, request: RenderRequest, key: str | None = None) -> None:
     """The request's camera and light resolved against the scene's: finite, not degenerate. `key`
     names the caller's defaults job (one per caller: latest wins per key)."""
     key = key or uuid.uuid4().hex
     defaults = await scene_defaults(state, request.scene, key)
-    request.resolve_camera(Camera(**defaults["camera"]))
-    light = defaults["light"]
-    request.resolve_light(LIGHT_TYPES[light.get("type", "spot")](**light))
+    request.resolve_camera(default_camera(defaults))
+    request.resolve_light(default_light(defaults))

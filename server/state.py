@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 from starlette.requests import HTTPConnection
 
 if TYPE_CHECKING:
+    from renderer.reference import ReferencePool
     from server.scenes import SceneCatalogue
     from server.settings import Settings
     from server.worker import RenderWorker
@@ -20,7 +21,7 @@ class AppState:
     scenes: SceneCatalogue
     worker: RenderWorker | None = None  # set by the lifespan
     stream_count: int = 0
-    reference: object | None = None  # the reference's process pool (server/reference_jobs.py), made on first use
+    reference: ReferencePool | None = None  # the reference's process pool (server/reference_jobs.py), made on first use
     shutdown: asyncio.Event | None = None  # set when the server stops: streams close with 1012
     # Scene defaults (camera, light, credits) by catalogue source, as the renderer gave them.
     scene_defaults: dict[str, dict] = field(default_factory=dict)

@@ -10,7 +10,7 @@ from functools import cache
 from types import ModuleType
 
 from renderer.methods import ir, ism, rsm
-from renderer.pipeline import RenderPass
+from renderer.pipeline import RenderPass, Slot
 
 METHODS: dict[str, ModuleType] = {"ism": ism, "rsm": rsm, "ir": ir}
 DEFAULT_METHOD = "ism"
@@ -23,6 +23,12 @@ METHOD_NAMES = (*METHODS, REFERENCE)
 def build_passes(method: str) -> list[RenderPass]:
     """A fresh pass list of `method`, in execution order."""
     return METHODS[method].build_passes()
+
+
+@cache
+def slots_of(method: str) -> tuple[Slot, ...]:
+    """Every slot a method's passes write (what its pipeline allocates)."""
+    return tuple(slot for p in build_passes(method) for slot in p.outputs)
 
 
 @cache

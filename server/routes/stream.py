@@ -27,15 +27,14 @@ import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from renderer.display import to_display
-from renderer.lights import SpotLight
 from renderer.methods import REFERENCE, views_of
-from renderer.request import FIELDS, Camera, RenderRequest, RequestError
+from renderer.request import FIELDS, RenderRequest, RequestError, parse_request
 from server import controls
 from server.encode import encode_jpeg
 from server.protocol import FrameRate, encode_message, error_message, pack_frame, round_passes
 from server.reference_jobs import reference_components
 from server.render_process import Output, Rendered, RenderStopped
-from server.requests import build_request, scene_defaults
+from server.requests import build_request, default_camera, default_light, scene_defaults
 from server.state import AppState, get_state, get_worker
 from server.worker import WorkerStopping
 
@@ -135,7 +134,10 @@ class StreamSession:
             if not isinstance(message["scene"], str):
                 raise RequestError("scene", "must be a string")
             scene = message["scene"]
-            defaults = await self.scene_defaults(scene)
+        # The camera and light resolve against the scene's defaults, so a null or missing field falls
+        # back to the scene's (a new scene starts from its own camera and light).
+        defaults = await self.scene_defaults(scene)
+        if "scene" in message:
             camera, light = dict(defaults["camera"]), dict(defaults["light"])
         for key in STREAM_FIELDS:
             if key in message:
@@ -158,13 +160,11 @@ class StreamSession:
                 if not isinstance(message[name], dict):
                     raise RequestError(name, "must be an object")
                 target.update(message[name])
-        # Resolved against the scene's defaults, so a null or missing field falls back to the scene's.
-        defaults = await self.scene_defaults(scene)
-        camera = self._resolved_camera(scene, fields, camera, defaults)
+        camera = self._resolved_camera(camera, defaults)
         camera, light = self.apply_motion(message, camera, light)
         candidate = self._request(scene, fields, camera, light)  # raises RequestError naming the field
-        camera = asdict(candidate.resolve_camera(Camera(**defaults["camera"])))  # target != eye, up not parallel
-        light = asdict(candidate.resolve_light(SpotLight(**defaults["light"])))
+        camera = asdict(candidate.resolve_camera(default_camera(defaults)))  # target != eye, up not parallel
+        light = asdict(candidate.resolve_light(default_light(defaults)))
         self.scene, self.camera, self.light, self.fields, self.quality = scene, camera, light, fields, quality
         self.max_samples = max_samples
         # Any change restarts the accumulation, but for the display's: the mean is linear, it is kept
@@ -181,11 +181,11 @@ class StreamSession:
             self.pending_input = self.last_input
         self.dirty = True
 
-    def _resolved_camera(self, scene: str, fields: dict[str, Any], camera: dict[str, Any],
-                         defaults: dict[str, Any]) -> dict[str, Any]:
-        """The camera with every field set (motion controls need a whole camera)."""
-        request = self._request(scene, fields, camera, {})
-        return asdict(request.resolve_camera(Camera(**defaults["camera"])))
+    @staticmethod
+    def _resolved_camera(camera: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
+        """The camera with every field set and checked (motion controls need a whole camera); the
+        full request, with its cost bounds, is built once after the motion."""
+        return asdict(parse_request({"camera": camera}).resolve_camera(default_camera(defaults)))
 
     @staticmethod
     def apply_motion(message: dict[str, Any], camera: dict[str, Any],
