@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from renderer.metrics import compare
-from renderer.reference import cached_components, choose_variant, render_final
+from renderer.reference import cached_final, choose_variant, render_final
 from renderer.request import parse_request
 
 ISM_SAMPLES = (1, 2, 4, 8, 16, 32, 64)
@@ -142,7 +142,7 @@ def run(renderer: Any, scene: str, size: int, vpl_counts: tuple[int, ...], refer
     base = {"scene": scene, "width": size, "height": size, "point_count": 100_000}
     print(f"reference: Mitsuba {reference_spp} spp at {size}x{size} (cached on disk once rendered)", flush=True)
     start = time.perf_counter()
-    reference = cached_components(parse_request({**base, "reference_spp": reference_spp}))["final"]
+    reference = cached_final(parse_request({**base, "reference_spp": reference_spp}))
     print(f"reference ready in {time.perf_counter() - start:.1f} s", flush=True)
     rows: list[dict[str, Any]] = []
     for vpl_count in vpl_counts:

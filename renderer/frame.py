@@ -138,12 +138,23 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) ->
         layout=layout_of(request), scene_gpu=scene_gpu, view=request.view, camera=camera, eye=eye,
         view_projection=view_projection, lights=(light,), light_views=(light.view(scene.bounds),),
         seed=request.seed,
-        r_min=request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal,
+        r_min=sample_r_min(request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal, sample),
         ism_bias=request.ism_bias if request.ism_bias is not None else (
             IR_BIAS_FRACTION if request.method == "ir" else ISM_BIAS_FRACTION) * diagonal,
         interleave=interleave, visibility_jitter=request.visibility_jitter, exposure=request.exposure,
         tone_map=request.tone_map, sample=sample, jitter=jitter,
     )
+
+
+def sample_r_min(r_min: float, sample: int) -> float:
+    """The distance clamp of accumulated sample s: r_min / sqrt(s + 1).
+
+    The clamp trades the 1/r^2 spikes next to each VPL for lost energy in corners (bias). One frame
+    needs it at full size; averaged samples average the spikes away, so later samples clamp less (as
+    progressive photon mapping shrinks its radius) and the mean converges towards the unclamped sum.
+    Measured at 256x256, 16 samples, 1024 VPLs against Mitsuba: 0.050 -> 0.040 rel RMSE (4x box).
+    """
+    return r_min / math.sqrt(sample + 1)
 
 
 def jittered(projection: np.ndarray, jitter: tuple[float, float], width: int, height: int) -> np.ndarray:

@@ -57,7 +57,8 @@ class Slot:
 
     name: str
     format: str  # a key of _TEXTURE_FORMATS, "depth", or "ssbo"
-    size: str  # size class: screen, indirect, indirect_interleaved, shadow, rsm, atlas, vpl, atlas_words
+    size: str  # size class: screen, indirect, indirect_interleaved, shadow, rsm, atlas, vpl, atlas_words,
+    # rsm_texels
     doc: str
     view: str | None = None
 
@@ -110,6 +111,8 @@ class Layout:
     def buffer_bytes(self, size_class: str) -> int:
         if size_class == "vpl":
             return self.vpl_count * VPL_STRIDE_BYTES
+        if size_class == "rsm_texels":  # one vec4 per RSM texel
+            return self.rsm_size * self.rsm_size * 16
         if size_class == "atlas_words":
             width, height = self.atlas_size
             return width * height * 4

@@ -234,6 +234,24 @@ def cached_components(request: RenderRequest, scene: Scene | None = None,
     return components
 
 
+def cached_final(request: RenderRequest, cache_dir: Path | None = CACHE_DIR) -> np.ndarray:
+    """:func:`render_final` through the disk cache: half the time of both components, for benchmarks
+    whose reference is only the final image (the 800x800 convergence rows)."""
+    components = find_cached(request, cache_dir)
+    if components is not None:
+        return components["final"]
+    path = cache_dir / f"{cache_key(request)}-final.npy" if cache_dir is not None else None
+    if path is not None and path.is_file():
+        return np.load(path)
+    final = render_final(request)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_suffix(".tmp.npy")
+        np.save(temporary, final)
+        temporary.replace(path)
+    return final
+
+
 def find_cached(request: RenderRequest, cache_dir: Path | None = CACHE_DIR) -> dict[str, np.ndarray] | None:
     """The cached reference of a request (a file scene or a built-in one), or None if not rendered yet."""
     if cache_dir is None:

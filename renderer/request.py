@@ -28,7 +28,7 @@ VIEWS = all_views()
 TONE_MAPS = ("aces", "reinhard", "clamp")
 # `visibility` is the first version's spelling of the method: "none" is the method "rsm".
 VISIBILITY_MODES = ("ism", "none")
-VPL_SAMPLING_MODES = ("stratified", "importance")
+VPL_SAMPLING_MODES = ("flux", "stratified", "importance")
 
 MAX_ATLAS_TEXELS = 1 << 28  # 4096 VPLs at 256^2: 1 GiB of 32-bit depth, the largest atlas allowed
 MAX_SPLATS = 1 << 28  # vpl_count * points_per_ism: one compute invocation each
@@ -94,11 +94,13 @@ FIELDS: dict[str, Spec] = {
     ),
     "visibility": Spec("str", "ism", "indirect visibility: ism, or none (= method rsm)", choices=VISIBILITY_MODES),
     "vpl_sampling": Spec(
-        "str", "stratified", "VPL placement inside each RSM stratum: uniform or by flux",
+        "str", "flux", "VPL strata of the RSM: equal flux (flux), or equal texel counts with the VPL at a "
+        "uniform texel (stratified) or one chosen by flux (importance)",
         choices=VPL_SAMPLING_MODES,
     ),
     "r_min": Spec(
-        "float", None, "clamp of the VPL distance, metres (default: 2% of the scene diagonal)", 0.0, 1.0e4,
+        "float", None, "clamp of the VPL distance, metres (default: 2% of the scene diagonal); accumulated "
+        "sample s uses r_min / sqrt(s + 1)", 0.0, 1.0e4,
         nullable=True,
     ),
     "ism_bias": Spec(
@@ -142,7 +144,7 @@ class RenderRequest:
     interleave: int = 4
     indirect_scale: int = 1
     visibility: str = "ism"
-    vpl_sampling: str = "stratified"
+    vpl_sampling: str = "flux"
     r_min: float | None = None
     ism_bias: float | None = None
     visibility_jitter: float = 0.0

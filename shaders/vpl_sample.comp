@@ -8,6 +8,7 @@
 // One work group of 64 threads per VPL, each thread a contiguous chunk of the run. (Loops stay far
 // below llvmpipe's cap of 65535 iterations per loop.)
 #include "common.glsl"
+#include "morton.glsl"
 
 #ifndef THREADS
 #define THREADS 64
@@ -28,16 +29,6 @@ uniform float uRotation;  // accumulation: sample s shifts every u by s * golden
 shared vec4 chunkSums[THREADS];  // rgb flux, a luminance
 shared uint firstLitOffset;
 
-uint compactBits(uint v) {
-    v &= 0x55555555u;
-    v = (v ^ (v >> 1)) & 0x33333333u;
-    v = (v ^ (v >> 2)) & 0x0f0f0f0fu;
-    v = (v ^ (v >> 4)) & 0x00ff00ffu;
-    v = (v ^ (v >> 8)) & 0x0000ffffu;
-    return v;
-}
-
-ivec2 mortonTexel(uint m) { return ivec2(compactBits(m), compactBits(m >> 1)); }
 
 vec3 fluxAt(uint m) { return texelFetch(rsmFlux, mortonTexel(m), 0).rgb; }
 

@@ -41,7 +41,7 @@ def test_rsm_flux_sums_to_the_cone_flux_times_albedo(renderer):
     np.testing.assert_allclose(flux, expected, rtol=2e-3)
 
 
-@pytest.mark.parametrize("sampling", ["stratified", "importance"])
+@pytest.mark.parametrize("sampling", ["flux", "stratified", "importance"])
 @pytest.mark.parametrize("vpl_count", [1, 7, 256, 1000])
 def test_vpl_flux_sums_to_the_rsm_flux(renderer, sampling, vpl_count):
     renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": vpl_count, "vpl_sampling": sampling,
@@ -53,6 +53,24 @@ def test_vpl_flux_sums_to_the_rsm_flux(renderer, sampling, vpl_count):
     carrying = vpls["flux"].sum(axis=1) > 0
     assert np.all(vpls["valid"][carrying])
     np.testing.assert_allclose(np.linalg.norm(vpls["normal"][carrying], axis=1), 1.0, atol=1e-5)
+
+
+@pytest.mark.parametrize("vpl_count", [7, 256, 4096])
+def test_equal_flux_strata_give_every_vpl_the_same_luminance_flux_on_lit_texels(renderer, vpl_count):
+    # The spot lights a disc of the Cornell box: equal-count strata leave about a fifth of the VPLs in
+    # the dark; equal-flux strata none, each with 1/N of the RSM's luminance flux.
+    renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": vpl_count, "visibility": "none"}))
+    luminance = np.array([0.2126, 0.7152, 0.0722])
+    rsm_flux = renderer.read_slot("rsm.flux")[..., :3].astype(np.float64)
+    vpls = renderer.read_vpls()
+    assert np.all(vpls["valid"])
+    # Each VPL's flux is a difference of float32 running sums near the total: relative error ~N 2^-24.
+    np.testing.assert_allclose(vpls["flux"] @ luminance, (rsm_flux @ luminance).sum() / vpl_count,
+                               rtol=max(1e-3, 16 * vpl_count * 2**-24))
+    lit = (rsm_flux @ luminance) > 0
+    rsm_positions = renderer.read_slot("rsm.position")[..., :3][lit]
+    nearest = np.min(np.linalg.norm(vpls["position"][:64, None, :] - rsm_positions[None, :, :], axis=2), axis=1)
+    assert nearest.max() < 1e-4  # each VPL is one of the lit texels' positions
 
 
 def test_vpl_pattern_is_static_from_frame_to_frame(renderer):

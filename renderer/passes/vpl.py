@@ -1,9 +1,17 @@
-"""VPL sampling (method step "virtual point lights"): one VPL per stratum of the RSM.
+"""VPL sampling (method step "virtual point lights"): VPLs from strata of the RSM.
 
-The RSM's texels in Morton order are cut into ``vpl_count`` equal runs; each VPL takes its stratum's
-total flux (so VPL flux sums to RSM flux exactly) and sits on one texel chosen by a fixed per-VPL
-random number: uniformly (``stratified``) or in proportion to flux (``importance``). Writes
-``vpl.lights``: an SSBO of ``vpl_count`` records {position, normal, flux} (48 bytes each).
+The RSM's texels in Morton order form a curve; strata are runs of it. ``vpl_sampling``:
+
+- ``flux`` (default): equal-flux strata. A running sum of the RSM's flux along the curve
+  (``vpl.cdf``, one work group) is cut into ``vpl_count`` intervals of equal luminance flux; VPL i
+  sits where the running sum passes (i + u_i) / N of the total and carries its interval's RGB flux.
+  Every VPL carries the same luminance flux and none lands on a dark texel.
+- ``stratified`` / ``importance``: ``vpl_count`` runs of equal length, each VPL with its run's total
+  flux on a uniformly chosen lit texel (``stratified``) or one chosen in proportion to flux.
+
+Either way the VPL flux sums to the RSM flux exactly, and u_i is a fixed per-VPL random number (a
+static pattern, stable while the light moves) that accumulated samples rotate. Writes ``vpl.lights``:
+an SSBO of ``vpl_count`` records {position, normal, flux} (48 bytes each).
 """
 
 from __future__ import annotations
@@ -17,9 +25,12 @@ from renderer.sampling import vpl_rotation
 if TYPE_CHECKING:
     from renderer.frame import Frame
 
+EQUAL_FLUX_GROUP = 64  # local size of vpl_equal_flux.comp
+
 
 def threads_per_vpl(texels_per_stratum: int) -> int:
-    """Work-group size: about 32 texels a thread, 4 to 64 threads (measured best on llvmpipe)."""
+    """Work-group size of the equal-count strata: about 32 texels a thread, 4 to 64 threads (measured
+    best on llvmpipe)."""
     wanted = -(-texels_per_stratum // 32)
     return min(64, max(4, 1 << (wanted - 1).bit_length()))
 
@@ -28,26 +39,44 @@ class VplPass(RenderPass):
     name = "vpl"
     depends = ("seed",)
     inputs = ("rsm.position", "rsm.normal", "rsm.flux")
-    outputs = (Slot("vpl.lights", "ssbo", "vpl", "VPL records: position, normal, flux (W)"),)
+    outputs = (
+        Slot("vpl.lights", "ssbo", "vpl", "VPL records: position, normal, flux (W)"),
+        Slot("vpl.cdf", "ssbo", "rsm_texels", "running sums of the RSM's flux (RGB, luminance) along the "
+             "Morton curve: the equal-flux strata's table"),
+    )
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
-        threads = threads_per_vpl(layout.rsm_size**2 // layout.vpl_count)
-        self.shader = gpu.shaders.compute(
-            "vpl_sample.comp", {"VPL_IMPORTANCE": layout.vpl_sampling == "importance", "THREADS": threads}
-        )
         self.layout = layout
+        self.equal_flux = layout.vpl_sampling == "flux"
+        if self.equal_flux:
+            self.cdf_shader = gpu.shaders.compute("rsm_flux_cdf.comp")
+            self.shader = gpu.shaders.compute("vpl_equal_flux.comp")
+        else:
+            threads = threads_per_vpl(layout.rsm_size**2 // layout.vpl_count)
+            self.shader = gpu.shaders.compute(
+                "vpl_sample.comp", {"VPL_IMPORTANCE": layout.vpl_sampling == "importance", "THREADS": threads}
+            )
 
     def execute(self, frame: Frame, resources: Resources) -> None:
+        resources.buffer("vpl.lights").bind_to_storage_buffer(0)
+        resources.buffer("vpl.cdf").bind_to_storage_buffer(1)
+        if self.equal_flux:
+            # The table depends only on the RSM; rebuilt with the VPLs because the pass reruns only when
+            # the RSM or the seed changed, and it costs one pass over the RSM's texels.
+            bind_textures(self.cdf_shader, {"rsmFlux": resources.texture("rsm.flux")})
+            set_uniforms(self.cdf_shader, uRsmSize=self.layout.rsm_size)
+            self.cdf_shader.run(1)
+            self.ctx.memory_barrier()
         bind_textures(self.shader, {
             "rsmPosition": resources.texture("rsm.position"),
             "rsmNormal": resources.texture("rsm.normal"),
             "rsmFlux": resources.texture("rsm.flux"),
         })
-        resources.buffer("vpl.lights").bind_to_storage_buffer(0)
         set_uniforms(
             self.shader, uVplCount=self.layout.vpl_count, uRsmSize=self.layout.rsm_size,
             uSeed=frame.seed, uRotation=vpl_rotation(frame.sample),
         )
-        self.shader.run(self.layout.vpl_count)  # one work group per VPL
+        groups = -(-self.layout.vpl_count // EQUAL_FLUX_GROUP) if self.equal_flux else self.layout.vpl_count
+        self.shader.run(groups)
         self.ctx.memory_barrier()
