@@ -38,8 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--reference-spp", dest="reference_spp", type=int, help="path-traced samples per pixel")
     render.add_argument("--method", choices=tuple(FIELDS["method"].choices or ()))
     render.add_argument("--visibility", choices=("ism", "none"), help="old spelling: none is --method rsm")
-    render.add_argument("--timing", choices=("query", "finish"), default="query",
-                        help="per-pass times from GL timer queries or from glFinish around each pass")
+    render.add_argument("--timing", choices=("auto", "query", "finish"), default="auto",
+                        help="per-pass times from GL timer queries or from glFinish around each pass (auto: "
+                             "finish on llvmpipe, whose queries misattribute compute work)")
     commands.add_parser("fields", help="print the request fields, defaults and ranges (markdown)")
     return parser
 

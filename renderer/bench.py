@@ -201,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from renderer.renderer import Renderer
 
-    renderer = Renderer(timing="query")
+    renderer = Renderer(timing="auto")
     if args.convergence:
         from renderer.convergence import run
 

@@ -149,7 +149,8 @@ def run(renderer: Any, scene: str, size: int, vpl_counts: tuple[int, ...], refer
         rows += measure_rasterised(renderer, base, "ism", vpl_count, ISM_SAMPLES, reference)
     if with_ir:
         rows += measure_rasterised(renderer, base, "ir", min(vpl_counts), IR_SAMPLES, reference)
-    rows += measure_mitsuba(base, MITSUBA_SPP, reference)
+    # A curve against its own reference's noise means little: Mitsuba's rows stop at a quarter of its spp.
+    rows += measure_mitsuba(base, tuple(spp for spp in MITSUBA_SPP if 4 * spp <= reference_spp), reference)
     speedups = ratios(rows)
     device = renderer.device["renderer"]
     out.mkdir(parents=True, exist_ok=True)

@@ -87,11 +87,26 @@ class Accumulation:
         return self.total / np.float32(self.count)
 
 
+SOFTWARE_RASTERISERS = ("llvmpipe", "softpipe", "swrast")
+
+
+def resolve_timing(timing: str, gl_renderer: str) -> str:
+    """``auto``: CPU time around glFinish on a software rasteriser, GL timer queries elsewhere.
+
+    llvmpipe runs compute dispatches outside its timer queries' bracket: a query-timed frame put the
+    ISM splat's and pull-push's time under the VPL pass (133 ms "vpl" against 2 ms when finished
+    around each pass, 256x256, 1024 VPLs). Finishing costs nothing there, where nothing overlaps."""
+    if timing != "auto":
+        return timing
+    return "finish" if any(name in gl_renderer.lower() for name in SOFTWARE_RASTERISERS) else "query"
+
+
 class Renderer:
     """Headless GI renderer on one EGL context. Not thread-safe: one thread owns it."""
 
-    def __init__(self, ctx: moderngl.Context | None = None, timing: str = "query") -> None:
+    def __init__(self, ctx: moderngl.Context | None = None, timing: str = "auto") -> None:
         self.ctx = ctx if ctx is not None else create_context()
+        timing = resolve_timing(timing, str(self.ctx.info["GL_RENDERER"]))
         self.shaders = ShaderLibrary(self.ctx)
         idle_target = self.ctx.texture((1, 1), 4)
         self.gpu = Gpu(self.ctx, self.shaders, self.ctx.framebuffer([idle_target]))

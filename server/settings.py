@@ -32,7 +32,7 @@ class Settings(BaseSettings):
     preview_vpl_count: int = Field(64, ge=1, le=4096, description="VPL cap while the user drags")
     max_samples: int = Field(64, ge=1, le=1024, description="samples a still stream view accumulates to")
     idle_refine_ms: float = Field(120.0, ge=0, description="quiet time before the full-quality frame")
-    timing: str = Field("query", pattern="^(query|finish)$")
+    timing: str = Field("auto", pattern="^(auto|query|finish)$")
     # Bounds on what one request may cost, so no request can hold the renderer for long.
     render_deadline_s: float = Field(60.0, gt=0, description="a render still running after this is stopped")
     stale_after_ms: float = Field(250.0, ge=0, description="a stream frame running this long is cancelled by "

@@ -136,3 +136,11 @@ def test_a_still_frame_runs_no_pass_and_a_buffer_view_no_gi_pass(renderer):
     albedo = parse_request({**SMALL, "view": "gbuffer.albedo", "camera": {"position": [0.2, 0.3, -0.7]}})
     result = renderer.render(albedo)
     assert result.ran == ["gbuffer", "present"]
+
+
+def test_timing_auto_finishes_on_software_rasterisers_and_queries_on_gpus():
+    from renderer.renderer import resolve_timing
+
+    assert resolve_timing("auto", "llvmpipe (LLVM 15.0.6, 256 bits)") == "finish"
+    assert resolve_timing("auto", "NVIDIA H100 80GB HBM3/PCIe/SSE2") == "query"
+    assert resolve_timing("query", "llvmpipe (LLVM 15.0.6, 256 bits)") == "query"
