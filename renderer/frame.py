@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from renderer.lights import Light, LightView
+from renderer.lights import MAX_LIGHT_VIEWS, MAX_LIGHTS, VIEWS_PER_LIGHT, Light, LightView
 from renderer.maths import look_at, near_far, perspective
 from renderer.pipeline import Layout
 from renderer.request import Camera, RenderRequest
@@ -48,7 +48,14 @@ def layout_of(request: RenderRequest) -> Layout:
         ism_size=request.ism_size, points_per_ism=request.resolved_points_per_ism,
         point_count=request.point_count, rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size,
         vpl_sampling=request.vpl_sampling, indirect_scale=request.indirect_scale,
+        light_views=light_view_count(request),
     )
+
+
+def light_view_count(request: RenderRequest) -> int:
+    """Shadow-map / RSM tiles of the request's lights (a light without a type is the scene's spot)."""
+    lights = request.lights if request.lights is not None else (request.light,)
+    return sum(VIEWS_PER_LIGHT[dict(light).get("type", "spot")] for light in lights)
 
 
 @dataclass(frozen=True)
@@ -82,14 +89,40 @@ class Frame:
         """ISM depths are stored as distance over the scene diagonal."""
         return 1.0 / self.scene.diagonal
 
-    @property
-    def light(self) -> Light:
-        """The first light (the light passes draw one light today)."""
-        return self.lights[0]
+    def light_uniforms(self) -> dict[str, Any]:
+        """The uniform arrays of lights.glsl, padded to their declared lengths."""
+        records = [light.record() for light in self.lights]
+        first_views, count = [], 0
+        for i in range(len(self.lights)):
+            first_views.append(count)
+            count += sum(1 for view in self.light_views if view.light == i)
+        pad = MAX_LIGHTS - len(records)
 
-    @property
-    def light_view(self) -> LightView:
-        return self.light_views[0]
+        def packed(key: str, dtype: str, width: int = 1) -> bytes:
+            values = np.array([r[key] for r in records], dtype=np.float64).reshape(len(records), width)
+            return np.concatenate([values, np.zeros((pad, width))]).astype(dtype).tobytes()
+
+        return {
+            "uLightCount": len(records), "uLightType": packed("type", "i4"),
+            "uLightPosition": packed("position", "f4", 3), "uLightAxis": packed("axis", "f4", 3),
+            "uLightIntensity": packed("intensity", "f4", 3), "uLightCutoff": packed("cutoff", "f4"),
+            "uLightBeam": packed("beam", "f4"),
+            "uLightFirstView": np.array(first_views + [0] * pad, dtype="i4").tobytes(),
+        }
+
+    def light_view_uniforms(self, tile: int) -> dict[str, Any]:
+        """Per-view arrays for shadow lookups into an atlas of `tile`-texel tiles (direct.frag)."""
+        pad = MAX_LIGHT_VIEWS - len(self.light_views)
+        matrices = [view.view_projection.T for view in self.light_views] + [np.zeros((4, 4))] * pad
+        texel = [max(view.extent) / tile if view.orthographic else 2.0 * view.tan_half_fov / tile
+                 for view in self.light_views]
+        return {
+            "uViewProjection": np.array(matrices, dtype="f4").tobytes(),
+            "uViewTexel": np.array(texel + [0.0] * pad, dtype="f4").tobytes(),
+            "uViewOrthographic": np.array([int(v.orthographic) for v in self.light_views] + [0] * pad,
+                                          dtype="i4").tobytes(),
+            "uShadowTile": tile, "uShadowTilesPerRow": self.layout.light_tiles_per_row,
+        }
 
     def aspect(self, name: str) -> Any:
         """The comparable value of one aspect (see ASPECTS)."""
@@ -124,7 +157,7 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) ->
     accumulated sample with its pixel jitter and VPL rotation."""
     scene = scene_gpu.scene
     camera = request.resolve_camera(scene.default_camera)
-    light = request.resolve_light(scene.default_light)
+    lights = request.resolve_lights(scene.default_light)
     eye = np.array(camera.position, dtype=np.float64)
     near, far = near_far(eye, scene.bounds)
     jitter = pixel_jitter(sample)
@@ -136,7 +169,8 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) ->
     interleave = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     return Frame(
         layout=layout_of(request), scene_gpu=scene_gpu, view=request.view, camera=camera, eye=eye,
-        view_projection=view_projection, lights=(light,), light_views=(light.view(scene.bounds),),
+        view_projection=view_projection, lights=lights,
+        light_views=tuple(view for i, light in enumerate(lights) for view in light.views(i, scene.bounds)),
         seed=request.seed,
         r_min=sample_r_min(request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal, sample),
         ism_bias=request.ism_bias if request.ism_bias is not None else (

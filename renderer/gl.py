@@ -68,12 +68,15 @@ def check_gl_error(ctx: moderngl.Context, where: str) -> None:
 def set_uniforms(program: Any, **values: Any) -> None:
     """Set the uniforms a program has; names the compiler optimised away are skipped.
 
-    A (4, 4) array is a row-major matrix (written column-major for GLSL), another array a vector.
+    A (4, 4) array is a row-major matrix (written column-major for GLSL), another array a vector;
+    bytes are written as they are (a uniform array, packed to its full declared length).
     """
     for name, value in values.items():
         if name not in program:
             continue
-        if isinstance(value, np.ndarray) and value.shape == (4, 4):
+        if isinstance(value, bytes):
+            program[name].write(value)
+        elif isinstance(value, np.ndarray) and value.shape == (4, 4):
             program[name].write(gl_matrix(value))
         elif isinstance(value, np.ndarray):
             program[name].value = tuple(float(v) for v in value)

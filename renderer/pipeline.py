@@ -18,6 +18,7 @@ checked once per pass list, naming both ends of a bad edge.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -82,6 +83,16 @@ class Layout:
     shadow_map_size: int
     vpl_sampling: str
     indirect_scale: int = 1
+    light_views: int = 1  # shadow-map / RSM tiles: 1 per spot or directional light, 6 per point light
+
+    @property
+    def light_tiles_per_row(self) -> int:
+        return math.isqrt(self.light_views - 1) + 1
+
+    def light_atlas(self, tile: int) -> tuple[int, int]:
+        """Size of an atlas of `light_views` square tiles of `tile` texels, row by row."""
+        columns = self.light_tiles_per_row
+        return columns * tile, -(-self.light_views // columns) * tile
 
     @property
     def tiles_per_row(self) -> int:
@@ -102,8 +113,8 @@ class Layout:
             # the indirect gather's resolution, and room for its k x k deinterleaved sub-images
             "indirect": self.indirect_size,
             "indirect_interleaved": (self.indirect_size[0] + 7, self.indirect_size[1] + 7),
-            "shadow": (self.shadow_map_size, self.shadow_map_size),
-            "rsm": (self.rsm_size, self.rsm_size),
+            "shadow": self.light_atlas(self.shadow_map_size),
+            "rsm": self.light_atlas(self.rsm_size),
             "atlas": self.atlas_size,
         }
         return sizes[size_class]
@@ -112,7 +123,7 @@ class Layout:
         if size_class == "vpl":
             return self.vpl_count * VPL_STRIDE_BYTES
         if size_class == "rsm_texels":  # one vec4 per RSM texel
-            return self.rsm_size * self.rsm_size * 16
+            return self.light_views * self.rsm_size * self.rsm_size * 16
         if size_class == "atlas_words":
             width, height = self.atlas_size
             return width * height * 4

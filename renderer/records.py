@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from renderer.lights import DIRECTIONAL, MAX_LIGHT_VIEWS, MAX_LIGHTS, POINT, SPOT
+
 # struct Vpl, std430: three vec4s. position.w = 1 for a VPL on geometry (0: an empty stratum),
 # normal.xyz unit, flux.rgb the reflected flux Phi_i in W.
 VPL_FIELDS = ("position", "normal", "flux")
@@ -36,6 +38,11 @@ def glsl_header() -> str:
         f"#define ISM_SPLAT_LOCAL_SIZE {ISM_SPLAT_LOCAL_SIZE}",
         f"#define PULLPUSH_LOCAL_SIZE {PULLPUSH_LOCAL_SIZE}",
         f"#define ISM_QUERY_LOCAL_SIZE {ISM_QUERY_LOCAL_SIZE}",
+        f"#define MAX_LIGHTS {MAX_LIGHTS}",
+        f"#define MAX_LIGHT_VIEWS {MAX_LIGHT_VIEWS}",
+        f"#define LIGHT_SPOT {SPOT}",
+        f"#define LIGHT_POINT {POINT}",
+        f"#define LIGHT_DIRECTIONAL {DIRECTIONAL}",
         "// One virtual point light: position.w = 1 on geometry, 0 for an empty stratum; flux.rgb in W.",
         "struct Vpl {",
         members,

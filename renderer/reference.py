@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from renderer.errors import RequestError
+from renderer.lights import Light, PointLight, SpotLight
 from renderer.request import RenderRequest
 from renderer.scene import Scene, load_scene
 
@@ -137,7 +138,7 @@ def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max
     import mitsuba as mi
 
     camera = request.resolve_camera(scene.default_camera)
-    light = request.resolve_light(scene.default_light)
+    lights = request.resolve_lights(scene.default_light)
     smooth = not np.allclose(scene.normals, scene.normals[:, :1], atol=1e-6)
     description: dict[str, Any] = {
         "type": "scene",
@@ -150,12 +151,7 @@ def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max
                      "rfilter": {"type": "box"}},
             "sampler": {"type": "independent", "sample_count": spp, "seed": request.seed},
         },
-        "light": {
-            "type": "spot", "intensity": {"type": "rgb", "value": list(light.intensity)},
-            "cutoff_angle": light.cutoff_deg, "beam_width": light.beam_deg,
-            "to_world": mi.ScalarTransform4f().look_at(origin=list(light.position), target=list(light.target),
-                                                       up=_any_up(light.position, light.target)),
-        },
+        **{f"light_{i}": _emitter(light) for i, light in enumerate(lights)},
     }
     for index, first, count in scene.material_ranges():
         path = folder / f"mesh_{index}_{first}.ply"
@@ -166,6 +162,22 @@ def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max
         description[f"mesh_{index}_{first}"] = {"type": "ply", "filename": str(path), "face_normals": not smooth,
                                                 "bsdf": _bsdf(scene, index, folder)}
     return description
+
+
+def _emitter(light: Light) -> dict[str, Any]:
+    """A light as the Mitsuba emitter of the same name and convention."""
+    import mitsuba as mi
+
+    if isinstance(light, SpotLight):
+        return {"type": "spot", "intensity": {"type": "rgb", "value": list(light.intensity)},
+                "cutoff_angle": light.cutoff_deg, "beam_width": light.beam_deg,
+                "to_world": mi.ScalarTransform4f().look_at(origin=list(light.position), target=list(light.target),
+                                                           up=_any_up(light.position, light.target))}
+    if isinstance(light, PointLight):
+        return {"type": "point", "position": list(light.position),
+                "intensity": {"type": "rgb", "value": list(light.intensity)}}
+    return {"type": "directional", "direction": list(light.unit_direction),
+            "irradiance": {"type": "rgb", "value": list(light.irradiance)}}
 
 
 def _any_up(position: tuple[float, ...], target: tuple[float, ...]) -> list[float]:
@@ -205,7 +217,7 @@ def render_components(request: RenderRequest, scene: Scene | None = None) -> dic
 def cache_key(request: RenderRequest, scene: Scene | None = None) -> str:
     """A hash of everything the reference image depends on (not the rasteriser's own settings)."""
     fields = {k: v for k, v in request.to_dict().items() if k in (
-        "scene", "width", "height", "camera", "light", "seed", "reference_spp")}
+        "scene", "width", "height", "camera", "light", "lights", "seed", "reference_spp")}
     source = scene.key if scene is not None else request.scene
     if scene is None and Path(request.scene).is_file():
         stat = Path(request.scene).stat()

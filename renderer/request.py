@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from renderer.errors import RequestError, quote
-from renderer.lights import LIGHT_TYPES, SpotLight, check_vectors
+from renderer.lights import LIGHT_TYPES, MAX_LIGHTS, Light, SpotLight, check_vectors, make_light
 from renderer.methods import DEFAULT_METHOD, METHOD_NAMES, all_views, views_of
 
 Vec3 = tuple[float, float, float]
@@ -56,12 +56,18 @@ CAMERA_FIELDS: dict[str, Spec] = {
 }
 
 LIGHT_FIELDS: dict[str, Spec] = {
-    "type": Spec("str", "spot", "light type; the spot light of the method", choices=tuple(LIGHT_TYPES)),
-    "position": Spec("vec3", None, "light position, metres (default: the scene's light)"),
-    "target": Spec("vec3", None, "point the spot axis aims at, metres"),
-    "intensity": Spec("vec3", None, "radiant intensity on the axis, RGB, W/sr", 0.0, 1.0e6),
-    "cutoff_deg": Spec("float", None, "half-angle where the falloff reaches 0, degrees", 1.0, 89.0),
-    "beam_deg": Spec("float", None, "half-angle of full intensity, degrees (<= cutoff_deg)", 0.0, 89.0),
+    "type": Spec("str", None, "spot, point or directional (default: the scene light's, spot)",
+                 choices=tuple(LIGHT_TYPES)),
+    "position": Spec("vec3", None, "spot, point: light position, metres (default: the scene's light)"),
+    "target": Spec("vec3", None, "spot: point the axis aims at, metres"),
+    "intensity": Spec("vec3", None, "spot: radiant intensity on the axis; point: in every direction; RGB, W/sr",
+                      0.0, 1.0e6),
+    "cutoff_deg": Spec("float", None, "spot: half-angle where the falloff reaches 0, degrees", 1.0, 89.0),
+    "beam_deg": Spec("float", None, "spot: half-angle of full intensity, degrees (<= cutoff_deg)", 0.0, 89.0),
+    "direction": Spec("vec3", None, "directional: the direction the light travels (default: the scene "
+                      "spot's axis)"),
+    "irradiance": Spec("vec3", None, "directional: RGB W/m^2 on a surface facing the light (default: the "
+                       "scene spot's at its target)", 0.0, 1.0e6),
 }
 
 FIELDS: dict[str, Spec] = {
@@ -130,6 +136,7 @@ class RenderRequest:
     height: int = 512
     camera: tuple[tuple[str, Any], ...] = ()
     light: tuple[tuple[str, Any], ...] = ()
+    lights: tuple[tuple[tuple[str, Any], ...], ...] | None = None
     vpl_count: int = 256
     point_count: int = 100_000
     points_per_ism: int | None = None
@@ -163,12 +170,16 @@ class RenderRequest:
         _check_frame("camera", camera.position, camera.target, camera.up)
         return camera
 
-    def resolve_light(self, default: SpotLight) -> SpotLight:
-        """The scene's default light with this request's light fields applied."""
-        light_type = LIGHT_TYPES[dict(self.light).get("type", default.type)]
-        light = light_type(**{**vars(default), **dict(self.light)})
-        light.check("light")
-        return light
+    def resolve_lights(self, default: SpotLight) -> tuple[Light, ...]:
+        """The lights: ``lights`` (each missing field from the scene's light, see
+        :func:`renderer.lights.light_defaults`), else the scene's light with ``light``'s fields applied."""
+        if self.lights is None:
+            return (make_light(dict(self.light), default, "light"),)
+        return tuple(make_light(dict(fields), default, f"lights[{i}]") for i, fields in enumerate(self.lights))
+
+    def resolve_light(self, default: SpotLight) -> Light:
+        """The first light (the one light of a request that uses the ``light`` shorthand)."""
+        return self.resolve_lights(default)[0]
 
     def with_overrides(self, **changes: Any) -> RenderRequest:
         """A copy with top-level fields replaced, validated like a parsed request."""
@@ -179,6 +190,10 @@ class RenderRequest:
             data.pop("method")
         if "method" in changes and "visibility" not in changes:
             data.pop("visibility")
+        # light and lights are two spellings of the lights: the one that changes wins.
+        for given, other in (("light", "lights"), ("lights", "light")):
+            if given in changes:
+                data.pop(other, None)
         data.update(changes)
         return parse_request(data, base_dir=self.base_dir)
 
@@ -189,9 +204,17 @@ class RenderRequest:
                 continue
             value = getattr(self, f.name)
             if f.name in ("camera", "light"):
-                value = {k: list(v) if isinstance(v, tuple) else v for k, v in value}
+                value = _object_to_dict(value)
+            if f.name == "lights":
+                if value is None:
+                    continue
+                value = [_object_to_dict(light) for light in value]
             data[f.name] = value
         return data
+
+
+def _object_to_dict(items: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in items}
 
 
 def parse_request(data: Mapping[str, Any], base_dir: str | Path | None = None) -> RenderRequest:
@@ -209,10 +232,15 @@ def parse_request(data: Mapping[str, Any], base_dir: str | Path | None = None) -
         if key in ("camera", "light"):
             specs = CAMERA_FIELDS if key == "camera" else LIGHT_FIELDS
             values[key] = _parse_object(key, value, specs)
+        elif key == "lights":
+            values[key] = _parse_lights(value)
         elif key in FIELDS:
             values[key] = _check(key, value, FIELDS[key])
         else:
-            raise RequestError(key, f"unknown field (known: {', '.join(sorted([*FIELDS, 'camera', 'light']))})")
+            known = ", ".join(sorted([*FIELDS, "camera", "light", "lights"]))
+            raise RequestError(key, f"unknown field (known: {known})")
+    if values.get("light") and values.get("lights") is not None:
+        raise RequestError("lights", "give either light (one light) or lights (a list), not both")
     _resolve_method(values)
     request = RenderRequest(**values, base_dir=str(base_dir) if base_dir is not None else None)
     _check_combinations(request)
@@ -254,6 +282,16 @@ def _parse_object(name: str, value: Any, specs: dict[str, Spec]) -> tuple[tuple[
         if checked is not None:
             parsed.append((key, checked))
     return tuple(sorted(parsed))
+
+
+def _parse_lights(value: Any) -> tuple[tuple[tuple[str, Any], ...], ...] | None:
+    if value is None:
+        return None
+    if not isinstance(value, list | tuple):
+        raise RequestError("lights", "must be a list of light objects")
+    if not 1 <= len(value) <= MAX_LIGHTS:
+        raise RequestError("lights", f"must hold 1 to {MAX_LIGHTS} lights, not {len(value)}")
+    return tuple(_parse_object(f"lights[{i}]", light, LIGHT_FIELDS) or () for i, light in enumerate(value))
 
 
 def _check(name: str, value: Any, spec: Spec) -> Any:
@@ -339,4 +377,6 @@ def describe_fields() -> str:
             )
             default = "scene's" if spec.default is None and prefix else json.dumps(spec.default)
             rows.append(f"| `{prefix}{key}` | {default} | {bounds} | {spec.doc} |")
+    rows.append(f"| `lights` | null | 1 .. {MAX_LIGHTS} lights | a list of light objects with the `light.` fields; "
+                "`light` is the shorthand for one (give one of the two) |")
     return "\n".join(rows)

@@ -11,3 +11,11 @@ uint compactBits(uint v) {
 }
 
 ivec2 mortonTexel(uint m) { return ivec2(compactBits(m), compactBits(m >> 1)); }
+
+// The RSM atlas as one curve: index m is texel m mod S^2 (Morton order) of tile m / S^2, tiles of S
+// texels row by row. Strata along it never straddle more than two neighbouring tiles' runs.
+ivec2 rsmAtlasTexel(uint m, int tileSize, int tilesPerRow) {
+    uint perTile = uint(tileSize * tileSize);
+    int tile = int(m / perTile);
+    return ivec2(tile % tilesPerRow, tile / tilesPerRow) * tileSize + mortonTexel(m % perTile);
+}

@@ -1,12 +1,18 @@
-// Reflective shadow map (Dachsbacher & Stamminger 2005): per texel p the world position, the normal
-// and the reflected flux Phi_p = rho_p I f(theta_p) dOmega_p, dOmega_p = a cos^3(alpha) for a texel of
-// area a on the image plane at distance 1. theta_p = alpha: the texel's ray is the direction to x_p.
+// Reflective shadow map (Dachsbacher & Stamminger 2005), one tile per light view: per texel p the
+// world position, the normal and the reflected flux Phi_p = rho_p times the flux the light sends
+// through the texel: I f(theta_p) dOmega_p with dOmega_p = a cos^3(alpha) for a perspective view
+// (a: the texel's area on the image plane at distance 1; the spot's axis is the view axis, so
+// theta_p = alpha), E A_p for an orthographic one (A_p: the texel's area across the light).
 #include "common.glsl"
-#include "spot.glsl"
+#include "lights.glsl"
 #include "material.glsl"
 
-uniform float uTanHalfFov;
-uniform float uRsmSize;
+uniform int uLight;             // the light of this view
+uniform ivec2 uTileOrigin;      // texels
+uniform float uTileSize;        // texels
+uniform int uOrthographic;
+uniform float uTanHalfFov;      // perspective
+uniform vec2 uExtent;           // orthographic: metres across the tile
 
 in vec3 vPosition;
 in vec3 vNormal;
@@ -19,13 +25,23 @@ layout(location = 2) out vec4 outFlux;      // rgb W
 void main() {
     vec4 albedo = surfaceAlbedo(vUV);
     if (albedo.a < 0.5) discard;
-    vec2 ndc = gl_FragCoord.xy / uRsmSize * 2.0 - 1.0;
-    vec2 imagePlane = ndc * uTanHalfFov;
-    float cosAlpha = inversesqrt(1.0 + dot(imagePlane, imagePlane));
-    float texelWidth = 2.0 * uTanHalfFov / uRsmSize;
-    float solidAngle = texelWidth * texelWidth * cosAlpha * cosAlpha * cosAlpha;
-    float falloff = spotFalloff(preciseAcos(cosAlpha));
+    vec3 flux;
+    vec3 towardLight;
+    if (uOrthographic != 0) {
+        float texelArea = uExtent.x * uExtent.y / (uTileSize * uTileSize);
+        flux = uLightIntensity[uLight] * texelArea;
+        towardLight = -uLightAxis[uLight];
+    } else {
+        vec2 ndc = (gl_FragCoord.xy - vec2(uTileOrigin)) / uTileSize * 2.0 - 1.0;
+        vec2 imagePlane = ndc * uTanHalfFov;
+        float cosAlpha = inversesqrt(1.0 + dot(imagePlane, imagePlane));
+        float texelWidth = 2.0 * uTanHalfFov / uTileSize;
+        float solidAngle = texelWidth * texelWidth * cosAlpha * cosAlpha * cosAlpha;
+        float falloff = uLightType[uLight] == LIGHT_SPOT ? spotFalloff(uLight, preciseAcos(cosAlpha)) : 1.0;
+        flux = uLightIntensity[uLight] * (falloff * solidAngle);
+        towardLight = uLightPosition[uLight] - vPosition;
+    }
     outPosition = vec4(vPosition, 1.0);
-    outNormal = vec4(faceToward(vNormal, vPosition, uLightPosition), 0.0);
-    outFlux = vec4(albedo.rgb * uLightIntensity * (falloff * solidAngle), 1.0);
+    outNormal = vec4(faceToward(vNormal, vPosition, vPosition + towardLight), 0.0);
+    outFlux = vec4(albedo.rgb * flux, 1.0);
 }

@@ -12,17 +12,19 @@ layout(std430, binding = 1) writeonly buffer FluxCdf { vec4 cdf[]; };
 
 uniform sampler2D rsmFlux;
 uniform int uRsmSize;
+uniform int uRsmTilesPerRow;
+uniform int uRsmViews;  // tiles in the atlas
 
 shared vec4 chunkOffsets[THREADS];
 
 vec4 fluxAndLuminance(uint m) {
-    vec3 flux = texelFetch(rsmFlux, mortonTexel(m), 0).rgb;
+    vec3 flux = texelFetch(rsmFlux, rsmAtlasTexel(m, uRsmSize, uRsmTilesPerRow), 0).rgb;
     return vec4(flux, luminance(flux));
 }
 
 void main() {
     uint thread = gl_LocalInvocationID.x;
-    uint texels = uint(uRsmSize * uRsmSize);
+    uint texels = uint(uRsmViews * uRsmSize * uRsmSize);
     uint chunk = (texels + THREADS - 1u) / THREADS;
     uint first = min(thread * chunk, texels);
     uint end = min(first + chunk, texels);

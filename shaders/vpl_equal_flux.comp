@@ -15,6 +15,8 @@ layout(std430, binding = 1) readonly buffer FluxCdf { vec4 cdf[]; };
 uniform sampler2D rsmPosition;
 uniform sampler2D rsmNormal;
 uniform int uRsmSize;
+uniform int uRsmTilesPerRow;
+uniform int uRsmViews;  // tiles in the atlas
 uniform int uVplCount;
 uniform uint uSeed;
 uniform float uRotation;  // accumulation: sample s shifts every u by s * golden ratio (mod 1)
@@ -45,7 +47,7 @@ vec3 fluxUpTo(float q, uint texels) {
 void main() {
     uint vpl = gl_GlobalInvocationID.x;
     if (vpl >= uint(uVplCount)) return;
-    uint texels = uint(uRsmSize * uRsmSize);
+    uint texels = uint(uRsmViews * uRsmSize * uRsmSize);
     float total = cdf[texels - 1u].a;
     Vpl light;
     light.position = vec4(0.0);
@@ -57,7 +59,7 @@ void main() {
         float low = total * (float(vpl) / count);
         float high = vpl + 1u == uint(uVplCount) ? total : total * (float(vpl + 1u) / count);
         float q = min(total * ((float(vpl) + u) / count), high);
-        ivec2 texel = mortonTexel(texelAbove(min(q, total * 0.99999994), texels));
+        ivec2 texel = rsmAtlasTexel(texelAbove(min(q, total * 0.99999994), texels), uRsmSize, uRsmTilesPerRow);
         light.position = vec4(texelFetch(rsmPosition, texel, 0).xyz, 1.0);
         light.normal = vec4(normalize(texelFetch(rsmNormal, texel, 0).xyz), 0.0);
         light.flux = vec4(fluxUpTo(high, texels) - fluxUpTo(low, texels), 0.0);

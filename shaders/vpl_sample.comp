@@ -21,6 +21,8 @@ uniform sampler2D rsmPosition;
 uniform sampler2D rsmNormal;
 uniform sampler2D rsmFlux;
 uniform int uRsmSize;
+uniform int uRsmTilesPerRow;
+uniform int uRsmViews;  // tiles in the atlas
 uniform int uVplCount;
 uniform uint uSeed;
 uniform float uRotation;  // accumulation: sample s shifts every u by s * golden ratio (mod 1), so the
@@ -30,12 +32,12 @@ shared vec4 chunkSums[THREADS];  // rgb flux, a luminance
 shared uint firstLitOffset;
 
 
-vec3 fluxAt(uint m) { return texelFetch(rsmFlux, mortonTexel(m), 0).rgb; }
+vec3 fluxAt(uint m) { return texelFetch(rsmFlux, rsmAtlasTexel(m, uRsmSize, uRsmTilesPerRow), 0).rgb; }
 
 void main() {
     uint vpl = gl_WorkGroupID.x;
     uint thread = gl_LocalInvocationID.x;
-    uint texels = uint(uRsmSize * uRsmSize);
+    uint texels = uint(uRsmViews * uRsmSize * uRsmSize);
     uint quotient = texels / uint(uVplCount);
     uint remainder = texels % uint(uVplCount);
     uint start = vpl * quotient + min(vpl, remainder);
@@ -88,7 +90,7 @@ void main() {
     light.normal = vec4(0.0, 0.0, 1.0, 0.0);
     light.flux = vec4(0.0);
     if (chosen >= 0) {
-        ivec2 texel = mortonTexel(start + uint(chosen));
+        ivec2 texel = rsmAtlasTexel(start + uint(chosen), uRsmSize, uRsmTilesPerRow);
         light.position = vec4(texelFetch(rsmPosition, texel, 0).xyz, 1.0);
         light.normal = vec4(normalize(texelFetch(rsmNormal, texel, 0).xyz), 0.0);
         light.flux = vec4(total.rgb, 0.0);

@@ -45,6 +45,24 @@ def test_mitsubas_spot_on_a_plane_matches_the_analytic_direct_light(renderer):
     assert relative_rmse(reference, expected, box=4) < 0.05
 
 
+def test_mitsubas_point_and_directional_lights_match_ours_on_a_plane(renderer):
+    """The point and directional conventions (Mitsuba's `point` intensity, `directional` irradiance)
+    against the rasteriser's direct light, itself checked against the formulas (test_lights.py). At
+    16 samples and 64 spp: mean within 2%, 4x-box relative RMSE under 0.05."""
+    scene = plane_scene(albedo=(0.6, 0.4, 0.2), half_size=1.0)
+    lights = [{"type": "point", "position": [0.2, 0.8, 0.0], "intensity": [2.0, 1.0, 1.0]},
+              {"type": "directional", "direction": [0.3, -1.0, 0.2], "irradiance": [0.5, 0.5, 1.0]}]
+    request = parse_request({"scene": "plane_reference_lights", "width": 64, "height": 64, "lights": lights,
+                             "reference_spp": 64, "samples": 16, "view": "direct", "vpl_count": 16,
+                             "point_count": 1000})
+    reference = render_components(request, scene)["direct"]
+    renderer.add_scene("plane_reference_lights", scene)
+    metrics = compare(renderer.render(request).linear, reference)
+    print(f"\npoint + directional vs Mitsuba (64x64, 16 samples, 64 spp): {metrics}")
+    assert metrics["mean_ratio"] == pytest.approx(1.0, abs=0.02)
+    assert metrics["rel_rmse4"] < 0.05
+
+
 def test_the_direct_light_at_16_samples_matches_mitsubas_direct(renderer):
     """Tolerance (the issue's): mean within 2%, relative RMSE after a 4x box filter under 0.03."""
     request = parse_request({"width": 64, "height": 64, "vpl_count": 64, "point_count": 20_000,

@@ -90,9 +90,33 @@ class SceneRasterPass(RenderPass):
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
         self.ctx.polygon_offset = self.polygon_offset
+        self.draw(frame)
+        self.ctx.polygon_offset = (0.0, 0.0)
+        self.framebuffer.viewport = (0, 0, *self.framebuffer.size)
+
+    def draw(self, frame: Frame) -> None:
+        """One draw of the scene; light passes draw once per light view into their atlas tiles."""
         set_uniforms(self.program, **self.uniforms(frame))
         frame.scene_gpu.draw(self.program)
-        self.ctx.polygon_offset = (0.0, 0.0)
+
+
+class LightAtlasPass(SceneRasterPass):
+    """A scene raster pass with one square tile per light view (renderer/lights.py), row by row."""
+
+    def tile(self) -> int:
+        raise NotImplementedError
+
+    def view_uniforms(self, frame: Frame, index: int, origin: tuple[int, int]) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def draw(self, frame: Frame) -> None:
+        tile, columns = self.tile(), self.layout.light_tiles_per_row
+        set_uniforms(self.program, **frame.light_uniforms())
+        for index in range(len(frame.light_views)):
+            origin = (index % columns * tile, index // columns * tile)
+            self.framebuffer.viewport = (*origin, tile, tile)
+            set_uniforms(self.program, **self.view_uniforms(frame, index, origin))
+            frame.scene_gpu.draw(self.program)
 
     def release(self) -> None:
         self.framebuffer.release()

@@ -1,6 +1,8 @@
-"""Direct light (method step "spot light"): E0 = I f(theta) V max(0, n.w) / r^2, L0 = rho / pi E0.
+"""Direct light (method step "spot light"), summed over the lights: E0 = I f(theta) V max(0, n.w) / r^2
+for spot and point lights, E V max(0, n.w) for directional ones; L0 = rho / pi E0.
 
-Reads the G-buffer and ``shadow.depth``; writes ``direct.radiance`` (W / (sr m^2), linear RGB).
+Reads the G-buffer and ``shadow.depth`` (each light's tiles); writes ``direct.radiance``
+(W / (sr m^2), linear RGB).
 """
 
 from __future__ import annotations
@@ -30,6 +32,4 @@ class DirectPass(FullscreenPass):
         return super().textures(frame, resources)
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
-        view = frame.light_view
-        return {**view.uniforms, "uLightViewProjection": view.view_projection,
-                "uShadowTexelAngle": 2.0 * view.tan_half_fov / self.layout.shadow_map_size}
+        return {**frame.light_uniforms(), **frame.light_view_uniforms(self.layout.shadow_map_size)}

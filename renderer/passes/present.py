@@ -23,6 +23,18 @@ TONE_MAP_CODES = {"clamp": 0, "reinhard": 1, "aces": 2}
 OUTPUT_SLOTS = ("present.linear", "present.display")
 
 
+def brightest_texel_flux(frame: Frame, rsm_size: int) -> float:
+    """The flux of the brightest RSM texel any light could give (on the axis, head-on, albedo 1): the
+    RSM flux view shows rho f cos^3 (perspective) or rho cos (orthographic) in [0, 1] against it."""
+    brightest = 1e-30
+    for view in frame.light_views:
+        light = frame.lights[view.light]
+        rgb = light.irradiance if view.orthographic else light.intensity  # type: ignore[union-attr]
+        area = (view.extent[0] * view.extent[1] if view.orthographic else (2.0 * view.tan_half_fov) ** 2)
+        brightest = max(brightest, max(rgb) * area / rsm_size**2)
+    return brightest
+
+
 class PresentPass(FullscreenPass):
     name = "present"
     depends = ("view", "display", "camera", "lights")
@@ -48,10 +60,8 @@ class PresentPass(FullscreenPass):
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         mapping = self.views[frame.view].view
         assert mapping is not None
-        scene, light_view = frame.scene, frame.light_view
-        # RSM flux shown relative to a texel on the axis seen head-on: rho f cos^3 in [0, 1].
-        texel_angle = 2.0 * light_view.tan_half_fov / self.layout.rsm_size
-        axis_flux = max(max(frame.light.intensity), 1e-30) * texel_angle**2
+        scene = frame.scene
+        axis_flux = brightest_texel_flux(frame, self.layout.rsm_size)
         eye_range = scene.diagonal + math.dist(frame.eye, scene.bounds.mean(0))
         return {
             "uMode": VIEW_MAPPINGS[mapping], "uExposure": 2.0**frame.exposure,

@@ -1,22 +1,25 @@
-"""Reflective shadow map (method step "RSM"): position, normal and reflected flux per light texel.
+"""Reflective shadow maps (method step "RSM"): position, normal and reflected flux per light texel.
 
-Phi_p = rho_p I f(theta_p) dOmega_p with dOmega_p = a cos^3(alpha), so that the flux of all texels
-sums to the light's flux into its cone times the albedo. Writes ``rsm.position``, ``rsm.normal``,
-``rsm.flux`` (W); the VPL pass samples them.
+One tile of ``rsm_size`` texels per light view. Phi_p = rho_p I f(theta_p) dOmega_p with
+dOmega_p = a cos^3(alpha) for a perspective view (spot; point-light cube faces, f = 1), and
+Phi_p = rho_p E A_p for the orthographic view of a directional light, so that the flux of all texels
+sums to the flux each light sends into the scene times the albedo. Writes ``rsm.position``,
+``rsm.normal``, ``rsm.flux`` (W); the VPL pass samples all tiles as one set of strata, so the VPL
+budget is shared among the lights in proportion to their reflected flux.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from renderer.passes.base import SceneRasterPass
+from renderer.passes.base import LightAtlasPass
 from renderer.pipeline import Slot
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
 
 
-class RsmPass(SceneRasterPass):
+class RsmPass(LightAtlasPass):
     name = "rsm"
     depends = ("lights",)
     fragment = "rsm.frag"
@@ -27,7 +30,11 @@ class RsmPass(SceneRasterPass):
         Slot("rsm.flux", "rgba32f", "rsm", "reflected flux Phi_p (W, RGB)", "flux"),
     )
 
-    def uniforms(self, frame: Frame) -> dict[str, Any]:
-        view = frame.light_view
-        return {**view.uniforms, "uViewProjection": view.view_projection, "uTanHalfFov": view.tan_half_fov,
-                "uRsmSize": float(self.layout.rsm_size)}
+    def tile(self) -> int:
+        return self.layout.rsm_size
+
+    def view_uniforms(self, frame: Frame, index: int, origin: tuple[int, int]) -> dict[str, Any]:
+        view = frame.light_views[index]
+        return {"uViewProjection": view.view_projection, "uLight": view.light, "uTileOrigin": origin,
+                "uTileSize": float(self.layout.rsm_size), "uOrthographic": int(view.orthographic),
+                "uTanHalfFov": view.tan_half_fov, "uExtent": view.extent}

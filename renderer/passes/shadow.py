@@ -1,6 +1,7 @@
-"""Spot-light shadow map (method step "direct light"): depth of the scene seen from the light.
+"""Shadow maps (method step "direct light"): depth of the scene seen from each light view.
 
-Same projection as the RSM (the light's :class:`~renderer.lights.LightView`). Writes
+One tile of ``shadow_map_size`` texels per light view (a spot or directional light one, a point light
+six cube faces), the same projections as the RSM tiles (:class:`~renderer.lights.LightView`). Writes
 ``shadow.depth``, which the direct pass reads with hardware depth comparison and PCF.
 """
 
@@ -8,22 +9,25 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from renderer.passes.base import SceneRasterPass
+from renderer.passes.base import LightAtlasPass
 from renderer.pipeline import Slot
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
 
 
-class ShadowPass(SceneRasterPass):
+class ShadowPass(LightAtlasPass):
     name = "shadow"
     depends = ("lights",)
     fragment = "shadow.frag"
     size_class = "shadow"
     # Slope-scaled offset keeps lit surfaces from shadowing themselves at grazing angles.
     polygon_offset = (1.5, 2.0)
-    outputs = (Slot("shadow.depth", "depth", "shadow", "depth from the spot light (NDC depth in [0, 1])",
-                    "shadow_depth"),)
+    outputs = (Slot("shadow.depth", "depth", "shadow", "depth from each light view, one tile per view (NDC "
+                    "depth in [0, 1])", "shadow_depth"),)
 
-    def uniforms(self, frame: Frame) -> dict[str, Any]:
-        return {"uViewProjection": frame.light_view.view_projection}
+    def tile(self) -> int:
+        return self.layout.shadow_map_size
+
+    def view_uniforms(self, frame: Frame, index: int, origin: tuple[int, int]) -> dict[str, Any]:
+        return {"uViewProjection": frame.light_views[index].view_projection}

@@ -53,10 +53,15 @@ class VplPass(RenderPass):
             self.cdf_shader = gpu.shaders.compute("rsm_flux_cdf.comp")
             self.shader = gpu.shaders.compute("vpl_equal_flux.comp")
         else:
-            threads = threads_per_vpl(layout.rsm_size**2 // layout.vpl_count)
+            threads = threads_per_vpl(layout.light_views * layout.rsm_size**2 // layout.vpl_count)
             self.shader = gpu.shaders.compute(
                 "vpl_sample.comp", {"VPL_IMPORTANCE": layout.vpl_sampling == "importance", "THREADS": threads}
             )
+
+    def atlas_uniforms(self) -> dict[str, int]:
+        layout = self.layout
+        return {"uRsmSize": layout.rsm_size, "uRsmTilesPerRow": layout.light_tiles_per_row,
+                "uRsmViews": layout.light_views}
 
     def execute(self, frame: Frame, resources: Resources) -> None:
         resources.buffer("vpl.lights").bind_to_storage_buffer(0)
@@ -65,7 +70,7 @@ class VplPass(RenderPass):
             # The table depends only on the RSM; rebuilt with the VPLs because the pass reruns only when
             # the RSM or the seed changed, and it costs one pass over the RSM's texels.
             bind_textures(self.cdf_shader, {"rsmFlux": resources.texture("rsm.flux")})
-            set_uniforms(self.cdf_shader, uRsmSize=self.layout.rsm_size)
+            set_uniforms(self.cdf_shader, **self.atlas_uniforms())
             self.cdf_shader.run(1)
             self.ctx.memory_barrier()
         bind_textures(self.shader, {
@@ -74,8 +79,8 @@ class VplPass(RenderPass):
             "rsmFlux": resources.texture("rsm.flux"),
         })
         set_uniforms(
-            self.shader, uVplCount=self.layout.vpl_count, uRsmSize=self.layout.rsm_size,
-            uSeed=frame.seed, uRotation=vpl_rotation(frame.sample),
+            self.shader, uVplCount=self.layout.vpl_count, **self.atlas_uniforms(), uSeed=frame.seed,
+            uRotation=vpl_rotation(frame.sample),
         )
         groups = -(-self.layout.vpl_count // EQUAL_FLUX_GROUP) if self.equal_flux else self.layout.vpl_count
         self.shader.run(groups)
