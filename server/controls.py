@@ -91,15 +91,32 @@ def zoom(camera: dict[str, Any], factor: float) -> dict[str, Any]:
 
 
 def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> dict[str, Any]:
-    """The light (position and aim point together) moved in the camera's image plane, like pan."""
-    return translate(light, image_plane_shift(camera, dx, dy))
+    """The light moved in the camera's image plane, like pan: a spot's position and aim point together,
+    a point light's position. A directional light has no position: moving it turns it (see aim_light)."""
+    if light.get("type") == "directional":
+        return aim_light(light, dx * 90.0, -dy * 90.0)
+    shift = image_plane_shift(camera, dx, dy)
+    moved = {**light, "position": _tuple(_point(light, "position") + shift)}
+    if "target" in light:
+        moved["target"] = _tuple(_point(light, "target") + shift)
+    return moved
 
 
-def aim_light(light: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
-    """The spot's axis turned: yaw about world up, pitch about the light's right axis."""
-    position = _point(light, "position")
-    direction = rotate(_point(light, "target") - position, WORLD_UP, -yaw)
+def turn(direction: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
+    """A direction turned by yaw about world up, then pitch about its right axis (degrees)."""
+    direction = rotate(direction, WORLD_UP, -yaw)
     right = np.cross(direction, WORLD_UP)
     if np.linalg.norm(right) > 1e-9:
         direction = rotate(direction, right / np.linalg.norm(right), pitch)
-    return {**light, "target": _tuple(position + direction)}
+    return direction
+
+
+def aim_light(light: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
+    """A spot's axis or a directional light's direction turned (yaw about world up, pitch about the
+    light's right axis); a point light shines everywhere and stays as it is."""
+    if light.get("type") == "directional":
+        return {**light, "direction": _tuple(turn(_point(light, "direction"), yaw, pitch))}
+    if "target" not in light:
+        return dict(light)
+    position = _point(light, "position")
+    return {**light, "target": _tuple(position + turn(_point(light, "target") - position, yaw, pitch))}

@@ -8,6 +8,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from renderer.lights import MAX_LIGHTS
 from renderer.request import CAMERA_FIELDS, FIELDS, LIGHT_FIELDS, Spec
 
 Vec3 = tuple[float, float, float]
@@ -47,6 +48,8 @@ RenderRequestModel = _model("RenderRequest", RenderFields, {
     "scene": (str, Field("cornell_box", description="a name from GET /api/scenes")),
     "camera": (CameraModel | None, Field(None)),
     "light": (LightModel | None, Field(None)),
+    "lights": (list[LightModel] | None, Field(None, min_length=1, max_length=MAX_LIGHTS, description=(
+        "up to 8 lights, each with the light fields; light is the shorthand for one (give one of the two)"))),
     "format": (Literal["png", "jpeg", "npy"] | None,
                Field(None, description="response format; default from the Accept header, else png")),
     "quality": (int, Field(90, ge=1, le=100, description="JPEG quality")),
@@ -59,4 +62,6 @@ def request_fields(model: BaseModel) -> dict[str, Any]:
     for key in ("camera", "light"):
         if data.get(key) is not None:
             data[key] = {k: v for k, v in data[key].items() if v is not None}
+    if data.get("lights") is not None:
+        data["lights"] = [{k: v for k, v in light.items() if v is not None} for light in data["lights"]]
     return data

@@ -54,4 +54,4 @@ async def check_geometry(state: AppState, request: RenderRequest, key: str | Non
     key = key or uuid.uuid4().hex
     defaults = await scene_defaults(state, request.scene, key)
     request.resolve_camera(default_camera(defaults))
-    request.resolve_light(default_light(defaults))
+    request.resolve_lights(default_light(defaults))

@@ -149,6 +149,45 @@ def test_a_still_view_accumulates_1_2_4_8_samples_and_a_control_restarts_it(clie
         assert restarted["samples"] == 1 and not restarted["preview"]
 
 
+def test_stream_edits_several_lights_of_any_type(client):
+    with client.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        receive_frame(ws)
+        lights = [{"type": "spot"}, {"type": "point", "position": [0.2, 0.4, 0.2], "intensity": [0.5, 0.5, 0.5]}]
+        ws.send_text(json.dumps({"lights": lights, "light_index": 1, "interactive": False}))
+        _, stats = receive_until(ws, lambda s: len(s["settings"]["lights"]) == 2)
+        assert [light["type"] for light in stats["settings"]["lights"]] == ["spot", "point"]
+        assert stats["settings"]["light"]["type"] == "point"  # the selected light
+        ws.send_text(json.dumps({"light_move": [0.1, 0.0]}))
+        _, moved = receive_until(ws, lambda s: s["settings"]["lights"][1]["position"][0] != 0.2)
+        assert moved["settings"]["lights"][0] == stats["settings"]["lights"][0]  # only the selected one moved
+        ws.send_text(json.dumps({"light": {"type": "directional"}, "interactive": False}))
+        _, turned = receive_until(ws, lambda s: s["settings"]["lights"][1]["type"] == "directional")
+        sun = turned["settings"]["lights"][1]
+        assert set(sun) == {"type", "direction", "irradiance"} and not turned["preview"]
+        ws.send_text(json.dumps({"light_aim": [30, 0]}))
+        _, aimed = receive_until(ws, lambda s: s["settings"]["lights"][1]["direction"] != sun["direction"])
+        assert aimed["settings"]["lights"][1]["type"] == "directional"
+        for bad, field in (('{"light_index": 2}', "light_index"), ('{"lights": []}', "lights"),
+                           ('{"light": {"cutoff_deg": 30}}', "lights[1].cutoff_deg")):
+            ws.send_text(bad)
+            while True:
+                message = json.loads(ws.receive_text())
+                if message["type"] == "error":
+                    assert message["field"] == field, message
+                    break
+
+
+def test_rest_renders_several_lights(client):
+    # A sun shining in through the open front of the box, along the camera.
+    lights = [{"type": "spot"}, {"type": "directional", "direction": [0.0, -0.3, 1.0], "irradiance": [1, 1, 1]}]
+    both = np.load(io.BytesIO(client.post("/api/render", json={**SMALL, "format": "npy", "lights": lights}).content))
+    one = np.load(io.BytesIO(client.post("/api/render", json={**SMALL, "format": "npy"}).content))
+    assert both.mean() > one.mean() * 1.05
+    error = client.post("/api/render", json={**SMALL, "lights": lights, "light": {"type": "spot"}})
+    assert error.status_code == 422 and "lights" in json.dumps(error.json())
+
+
 def test_stream_reports_bad_messages_and_goes_on(client):
     with client.websocket_connect("/api/stream") as ws:
         assert ws.receive_json()["type"] == "hello"

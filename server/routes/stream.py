@@ -27,6 +27,7 @@ import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from renderer.display import to_display
+from renderer.lights import LIGHT_TYPES, MAX_LIGHTS
 from renderer.methods import REFERENCE, views_of
 from renderer.request import FIELDS, RenderRequest, RequestError, parse_request
 from server import controls
@@ -45,8 +46,8 @@ MAX_MESSAGE_BYTES = 16 * 1024
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
 MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move")
-CONTROL_KEYS = ("camera", "light", "scene", "quality", "interactive", "max_samples", "reference", *MOTION_KEYS,
-                *STREAM_FIELDS)
+CONTROL_KEYS = ("camera", "light", "lights", "light_index", "scene", "quality", "interactive", "max_samples",
+                "reference", *MOTION_KEYS, *STREAM_FIELDS)
 REFERENCE_PREVIEW_SPP = 4
 REFERENCE_CHUNK_SPP = 16
 DISPLAY_CONTROLS = {"exposure", "tone_map", "quality", "reference"}
@@ -89,6 +90,36 @@ async def receive_text(websocket: WebSocket) -> str | None:
     return message.get("text")
 
 
+def edit_lights(message: dict[str, Any], lights: list[dict[str, Any]],
+                index: int) -> tuple[list[dict[str, Any]], int]:
+    """The lights after a message's ``lights`` (the whole list), ``light_index`` (which light the
+    light controls change) and ``light`` (fields of that light; a new ``type`` keeps only the fields
+    the new type has, the rest come from the scene's light)."""
+    if "lights" in message:
+        given = message["lights"]
+        if not isinstance(given, list) or not 1 <= len(given) <= MAX_LIGHTS:
+            raise RequestError("lights", f"must be a list of 1 to {MAX_LIGHTS} light objects")
+        if not all(isinstance(light, dict) for light in given):
+            raise RequestError("lights", "must be a list of light objects")
+        lights = [dict(light) for light in given]
+        index = min(index, len(lights) - 1)
+    if "light_index" in message:
+        index = message["light_index"]
+        if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < len(lights):
+            raise RequestError("light_index", f"must be an integer from 0 to {len(lights) - 1}")
+    if "light" in message:
+        patch = message["light"]
+        if not isinstance(patch, dict):
+            raise RequestError("light", "must be an object")
+        current = lights[index]
+        new_type = patch.get("type", current.get("type"))
+        if new_type != current.get("type"):
+            kind = LIGHT_TYPES.get(new_type) if isinstance(new_type, str) else None
+            current = {k: v for k, v in current.items() if kind is not None and k in kind.fields_of_type}
+        lights[index] = {**current, **patch}
+    return lights, index
+
+
 class StreamSession:
     """One WebSocket client: its controls, its in-flight frame, its statistics."""
 
@@ -102,7 +133,8 @@ class StreamSession:
         self.fields: dict[str, Any] = {"width": self.settings.stream_width, "height": self.settings.stream_height,
                                        "vpl_count": self.settings.stream_vpl_count}
         self.camera: dict[str, Any] = {}
-        self.light: dict[str, Any] = {}
+        self.lights: list[dict[str, Any]] = [{}]  # [{}]: the scene's light
+        self.light_index = 0  # the light that light, light_move and light_aim change
         self.quality = 80
         self.interactive = False
         self.last_input = 0.0
@@ -128,7 +160,8 @@ class StreamSession:
     async def apply(self, text: str) -> None:
         """Merge one control message into the state, all or nothing."""
         message = parse_message(text)
-        scene, camera, light = self.scene, dict(self.camera), dict(self.light)
+        scene, camera = self.scene, dict(self.camera)
+        lights, light_index = [dict(light) for light in self.lights], self.light_index
         fields, quality = dict(self.fields), self.quality
         if "scene" in message:
             if not isinstance(message["scene"], str):
@@ -138,7 +171,7 @@ class StreamSession:
         # back to the scene's (a new scene starts from its own camera and light).
         defaults = await self.scene_defaults(scene)
         if "scene" in message:
-            camera, light = dict(defaults["camera"]), dict(defaults["light"])
+            camera, lights, light_index = dict(defaults["camera"]), [dict(defaults["light"])], 0
         for key in STREAM_FIELDS:
             if key in message:
                 fields[key] = message[key]
@@ -155,17 +188,18 @@ class StreamSession:
             quality = message["quality"]
             if not isinstance(quality, int) or isinstance(quality, bool) or not 1 <= quality <= 100:
                 raise RequestError("quality", "must be an integer from 1 to 100")
-        for name, target in (("camera", camera), ("light", light)):
-            if name in message:
-                if not isinstance(message[name], dict):
-                    raise RequestError(name, "must be an object")
-                target.update(message[name])
+        if "camera" in message:
+            if not isinstance(message["camera"], dict):
+                raise RequestError("camera", "must be an object")
+            camera.update(message["camera"])
+        lights, light_index = edit_lights(message, lights, light_index)
         camera = self._resolved_camera(camera, defaults)
-        camera, light = self.apply_motion(message, camera, light)
-        candidate = self._request(scene, fields, camera, light)  # raises RequestError naming the field
+        camera, lights[light_index] = self.apply_motion(message, camera, lights[light_index])
+        candidate = self._request(scene, fields, camera, lights)  # raises RequestError naming the field
         camera = asdict(candidate.resolve_camera(default_camera(defaults)))  # target != eye, up not parallel
-        light = asdict(candidate.resolve_light(default_light(defaults)))
-        self.scene, self.camera, self.light, self.fields, self.quality = scene, camera, light, fields, quality
+        lights = [asdict(light) for light in candidate.resolve_lights(default_light(defaults))]
+        self.scene, self.camera, self.fields, self.quality = scene, camera, fields, quality
+        self.lights, self.light_index = lights, light_index
         self.max_samples = max_samples
         # Any change restarts the accumulation, but for the display's: the mean is linear, it is kept
         # and shown again with the new exposure or tone map.
@@ -203,7 +237,7 @@ class StreamSession:
             light = controls.move_light(light, camera, *controls.parse_vector(message["light_move"], "light_move"))
         return camera, light
 
-    def _request(self, scene: str, fields: dict[str, Any], camera: dict[str, Any], light: dict[str, Any],
+    def _request(self, scene: str, fields: dict[str, Any], camera: dict[str, Any], lights: list[dict[str, Any]],
                  preview: bool = False) -> RenderRequest:
         data = dict(fields)
         if preview:
@@ -213,12 +247,16 @@ class StreamSession:
             data["vpl_count"] = min(int(fields.get("vpl_count", 256)), self.settings.preview_vpl_count)
         data["scene"] = scene
         data["camera"] = dict(camera)
-        data["light"] = dict(light)
+        if len(lights) == 1:  # the shorthand, so errors name `light.<field>` as the client spelled it
+            data["light"] = dict(lights[0])
+        else:
+            data["lights"] = [dict(light) for light in lights]
         return build_request(self.state, data)
 
     def settings_in_force(self) -> dict[str, Any]:
         return {"scene": self.scene, **self.fields, "quality": self.quality, "camera": self.camera,
-                "light": self.light, "max_samples": self.max_samples}
+                "light": self.lights[self.light_index], "lights": self.lights, "light_index": self.light_index,
+                "max_samples": self.max_samples}
 
     @property
     def accumulating(self) -> bool:
@@ -232,7 +270,7 @@ class StreamSession:
     # -- frames -------------------------------------------------------------------------------------
     def submit(self) -> PendingFrame:
         preview = self.interactive and (time.perf_counter() - self.last_input) * 1e3 < self.settings.idle_refine_ms
-        request = self._request(self.scene, self.fields, self.camera, self.light, preview=preview)
+        request = self._request(self.scene, self.fields, self.camera, self.lights, preview=preview)
         reference = request.method == REFERENCE
         if reference:
             # Path traced progressively, in chunks of REFERENCE_CHUNK_SPP samples per pixel with their own
@@ -293,7 +331,7 @@ class StreamSession:
         """Path-trace the current view in the background; frames carry metrics once it exists."""
         if self.reference_task is not None and not self.reference_task.done():
             self.reference_task.cancel()
-        request = self._request(self.scene, self.fields, self.camera, self.light)
+        request = self._request(self.scene, self.fields, self.camera, self.lights)
         self.reference_task = asyncio.ensure_future(reference_components(self.state, request))
         self.reference_task.add_done_callback(lambda f: f.cancelled() or f.exception())
         self.reference_request = request
@@ -345,7 +383,7 @@ class StreamSession:
     # -- the loop -----------------------------------------------------------------------------------
     async def run(self) -> None:
         defaults = await self.scene_defaults(self.scene)
-        self.camera, self.light = dict(defaults["camera"]), dict(defaults["light"])
+        self.camera, self.lights, self.light_index = dict(defaults["camera"]), [dict(defaults["light"])], 0
         await self.ws.send_text(encode_message(
             "hello", scenes=self.state.scenes.listing(), device=self.worker.device,
             settings=self.settings_in_force(), views=list(FIELDS["view"].choices or ()),
