@@ -122,6 +122,8 @@ class Layout:
     def buffer_bytes(self, size_class: str) -> int:
         if size_class == "vpl":
             return self.vpl_count * VPL_STRIDE_BYTES
+        if size_class == "points":  # one vec4 per cloud point
+            return self.point_count * 16
         if size_class == "rsm_texels":  # one vec4 per RSM texel
             return self.light_views * self.rsm_size * self.rsm_size * 16
         if size_class == "atlas_words":

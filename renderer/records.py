@@ -21,6 +21,7 @@ VPL_STRIDE_BYTES = 4 * VPL_FLOATS
 ISM_SPLAT_LOCAL_SIZE = 256
 PULLPUSH_LOCAL_SIZE = 8  # 8 x 8 invocations, each a 2x2 block
 ISM_QUERY_LOCAL_SIZE = 64
+POINTS_LOCAL_SIZE = 64
 
 # The slope term of the paraboloid depth test (ism.glsl's ISM_SLOPE_TEXELS define) per method: ISMs
 # spread depths over a few texels by splatting and pull-push, exact maps only by their rasterisation.
@@ -38,6 +39,7 @@ def glsl_header() -> str:
         f"#define ISM_SPLAT_LOCAL_SIZE {ISM_SPLAT_LOCAL_SIZE}",
         f"#define PULLPUSH_LOCAL_SIZE {PULLPUSH_LOCAL_SIZE}",
         f"#define ISM_QUERY_LOCAL_SIZE {ISM_QUERY_LOCAL_SIZE}",
+        f"#define POINTS_LOCAL_SIZE {POINTS_LOCAL_SIZE}",
         f"#define MAX_LIGHTS {MAX_LIGHTS}",
         f"#define MAX_LIGHT_VIEWS {MAX_LIGHT_VIEWS}",
         f"#define LIGHT_SPOT {SPOT}",

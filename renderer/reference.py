@@ -32,6 +32,7 @@ import numpy as np
 
 from renderer.errors import RequestError
 from renderer.lights import Light, PointLight, SpotLight
+from renderer.objects import moved_geometry, object_centres, resolve_objects
 from renderer.request import RenderRequest
 from renderer.scene import Scene, load_scene
 
@@ -139,6 +140,9 @@ def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max
 
     camera = request.resolve_camera(scene.default_camera)
     lights = request.resolve_lights(scene.default_light)
+    # Moved objects: the same transforms as the rasteriser's vertex buffer (renderer/objects.py).
+    positions, normals = moved_geometry(scene, resolve_objects(scene, request.object_transforms()),
+                                        object_centres(scene))
     smooth = not np.allclose(scene.normals, scene.normals[:, :1], atol=1e-6)
     description: dict[str, Any] = {
         "type": "scene",
@@ -158,7 +162,7 @@ def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max
         textured = scene.materials[index].texture is not None
         triangles = slice(first, first + count)
         uvs = scene.uvs[triangles] if textured else None
-        _write_ply(path, scene.positions[triangles], scene.normals[triangles] if smooth else None, uvs)
+        _write_ply(path, positions[triangles], normals[triangles] if smooth else None, uvs)
         description[f"mesh_{index}_{first}"] = {"type": "ply", "filename": str(path), "face_normals": not smooth,
                                                 "bsdf": _bsdf(scene, index, folder)}
     return description
@@ -217,7 +221,8 @@ def render_components(request: RenderRequest, scene: Scene | None = None) -> dic
 def cache_key(request: RenderRequest, scene: Scene | None = None) -> str:
     """A hash of everything the reference image depends on (not the rasteriser's own settings)."""
     fields = {k: v for k, v in request.to_dict().items() if k in (
-        "scene", "width", "height", "camera", "light", "lights", "seed", "reference_spp")}
+        "scene", "width", "height", "camera", "light", "lights", "objects", "seed", "reference_spp")
+        and not (k == "objects" and not v)}  # keys of requests without moved objects stay as they were
     source = scene.key if scene is not None else request.scene
     if scene is None and Path(request.scene).is_file():
         stat = Path(request.scene).stat()

@@ -23,6 +23,7 @@ from renderer.display import to_display
 from renderer.frame import Frame, build_frame
 from renderer.gl import check_gl_error, create_context, describe_context
 from renderer.methods import REFERENCE, build_passes
+from renderer.objects import resolve_objects
 from renderer.passes.present import OUTPUT_SLOTS
 from renderer.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
 from renderer.points import sample_point_cloud
@@ -147,11 +148,13 @@ class Renderer:
         """A scene's default camera and light as plain dicts, its credits and size (from the cache)."""
         scene = self.scene(name, base_dir).scene
         return {"camera": asdict(scene.default_camera), "light": asdict(scene.default_light),
-                "credits": scene.credits, "triangles": scene.triangle_count}
+                "credits": scene.credits, "triangles": scene.triangle_count, "objects": list(scene.object_names)}
 
     def scene_gpu(self, request: RenderRequest) -> SceneGpu:
-        """The request's scene with its point cloud, sampling only when the cloud is new."""
+        """The request's scene with its objects where the request puts them and its point cloud, sampled
+        only when the cloud is new."""
         scene_gpu = self.scene(request.scene, request.base_dir)
+        scene_gpu.set_objects(resolve_objects(scene_gpu.scene, request.object_transforms()))
         points = scene_gpu.points
         if points is None or points.count != request.point_count or scene_gpu.points_seed != request.seed:
             scene_gpu.set_points(sample_point_cloud(scene_gpu.scene, request.point_count, request.seed),

@@ -70,6 +70,14 @@ LIGHT_FIELDS: dict[str, Spec] = {
                        "scene spot's at its target)", 0.0, 1.0e6),
 }
 
+OBJECT_FIELDS: dict[str, Spec] = {
+    "translate": Spec("vec3", None, "offset, metres", -1.0e4, 1.0e4),
+    "rotate_deg": Spec("vec3", None, "rotation about the object's box centre, degrees: X, then Y, then Z",
+                       -3600.0, 3600.0),
+    "scale": Spec("float", None, "uniform scale about the object's box centre", 0.01, 100.0),
+}
+MAX_OBJECTS_MOVED = 64
+
 FIELDS: dict[str, Spec] = {
     "scene": Spec("str", "cornell_box", "built-in scene name or path to an OBJ/glTF/GLB file"),
     "width": Spec("int", 512, "image width, pixels", 16, 4096),
@@ -137,6 +145,7 @@ class RenderRequest:
     camera: tuple[tuple[str, Any], ...] = ()
     light: tuple[tuple[str, Any], ...] = ()
     lights: tuple[tuple[tuple[str, Any], ...], ...] | None = None
+    objects: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     vpl_count: int = 256
     point_count: int = 100_000
     points_per_ism: int | None = None
@@ -177,6 +186,12 @@ class RenderRequest:
             return (make_light(dict(self.light), default, "light"),)
         return tuple(make_light(dict(fields), default, f"lights[{i}]") for i, fields in enumerate(self.lights))
 
+    def object_transforms(self) -> dict[str, Any]:
+        """``objects`` as :class:`renderer.objects.ObjectTransform` s by name."""
+        from renderer.objects import ObjectTransform
+
+        return {name: ObjectTransform(**dict(fields)) for name, fields in self.objects}
+
     def resolve_light(self, default: SpotLight) -> Light:
         """The first light (the one light of a request that uses the ``light`` shorthand)."""
         return self.resolve_lights(default)[0]
@@ -209,6 +224,8 @@ class RenderRequest:
                 if value is None:
                     continue
                 value = [_object_to_dict(light) for light in value]
+            if f.name == "objects":
+                value = {name: _object_to_dict(fields) for name, fields in value}
             data[f.name] = value
         return data
 
@@ -234,10 +251,12 @@ def parse_request(data: Mapping[str, Any], base_dir: str | Path | None = None) -
             values[key] = _parse_object(key, value, specs)
         elif key == "lights":
             values[key] = _parse_lights(value)
+        elif key == "objects":
+            values[key] = _parse_objects(value)
         elif key in FIELDS:
             values[key] = _check(key, value, FIELDS[key])
         else:
-            known = ", ".join(sorted([*FIELDS, "camera", "light", "lights"]))
+            known = ", ".join(sorted([*FIELDS, "camera", "light", "lights", "objects"]))
             raise RequestError(key, f"unknown field (known: {known})")
     if values.get("light") and values.get("lights") is not None:
         raise RequestError("lights", "give either light (one light) or lights (a list), not both")
@@ -281,6 +300,21 @@ def _parse_object(name: str, value: Any, specs: dict[str, Spec]) -> tuple[tuple[
         checked = _check(f"{name}.{key}", item, specs[key])
         if checked is not None:
             parsed.append((key, checked))
+    return tuple(sorted(parsed))
+
+
+def _parse_objects(value: Any) -> tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, Mapping):
+        raise RequestError("objects", "must be an object: {name: {translate, rotate_deg, scale}}")
+    if len(value) > MAX_OBJECTS_MOVED:
+        raise RequestError("objects", f"at most {MAX_OBJECTS_MOVED} objects can move, not {len(value)}")
+    parsed = []
+    for name, transform in value.items():
+        if not isinstance(name, str) or not name or len(name) > 200:
+            raise RequestError("objects", "object names must be strings of 1 to 200 characters")
+        parsed.append((name, _parse_object(f"objects.{name}", transform, OBJECT_FIELDS)))
     return tuple(sorted(parsed))
 
 
@@ -377,6 +411,9 @@ def describe_fields() -> str:
             )
             default = "scene's" if spec.default is None and prefix else json.dumps(spec.default)
             rows.append(f"| `{prefix}{key}` | {default} | {bounds} | {spec.doc} |")
+    for key, spec in OBJECT_FIELDS.items():
+        bounds = f"{spec.lo:g} .. {spec.hi:g}"
+        rows.append(f"| `objects.<name>.{key}` | {'1' if key == 'scale' else '[0, 0, 0]'} | {bounds} | {spec.doc} |")
     rows.append(f"| `lights` | null | 1 .. {MAX_LIGHTS} lights | a list of light objects with the `light.` fields; "
                 "`light` is the shorthand for one (give one of the two) |")
     return "\n".join(rows)

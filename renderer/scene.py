@@ -42,10 +42,11 @@ class Material:
 
 @dataclass
 class Scene:
-    """A static triangle scene; triangles are sorted by material so each draws as one range.
+    """A triangle scene; triangles are sorted by material so each draws as one range.
 
     Arrays: ``positions`` (T, 3, 3) float32 metres, ``normals`` (T, 3, 3) float32 unit vertex
-    normals, ``uvs`` (T, 3, 2) float32, ``material_ids`` (T,) int32, non-decreasing.
+    normals, ``uvs`` (T, 3, 2) float32, ``material_ids`` (T,) int32, non-decreasing, ``object_ids``
+    (T,) int32 into ``object_names`` (the objects a request can move: see renderer/objects.py).
     """
 
     name: str
@@ -58,6 +59,12 @@ class Scene:
     default_light: SpotLight
     credits: str = ""
     key: str = field(default="")
+    object_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    object_names: list[str] = field(default_factory=lambda: ["scene"])
+
+    def __post_init__(self) -> None:
+        if len(self.object_ids) != len(self.positions):
+            self.object_ids = np.zeros(len(self.positions), np.int32)
 
     @property
     def triangle_count(self) -> int:
@@ -96,6 +103,9 @@ _CORNELL_QUADS_MM = {
     "green": ([0, 0, 559.2], [0, 0, 0], [0, 548.8, 0], [0, 548.8, 559.2]),
     "red": ([552.8, 0, 0], [549.6, 0, 559.2], [556.0, 548.8, 559.2], [556.0, 548.8, 0]),
 }
+_CORNELL_WALL_NAMES = {"floor": "floor", "ceiling": "ceiling", "back": "back_wall", "green": "left_wall",
+                       "red": "right_wall"}
+CORNELL_OBJECTS = ("floor", "ceiling", "back_wall", "left_wall", "right_wall", "short_block", "tall_block")
 _SHORT_BLOCK_MM = [[130, 165, 65], [82, 165, 225], [240, 165, 272], [290, 165, 114]]
 _TALL_BLOCK_MM = [[423, 330, 247], [265, 330, 296], [314, 330, 456], [472, 330, 406]]
 
@@ -126,23 +136,26 @@ def build_cornell_box() -> Scene:
     """The measured Cornell box (metres), white/red/green walls, two blocks, a spot under the ceiling."""
     centre = np.array([278.0, 274.4, 279.6])
     materials = [Material("white", CORNELL_WHITE), Material("red", CORNELL_RED), Material("green", CORNELL_GREEN)]
-    groups: dict[int, list[np.ndarray]] = {0: [], 1: [], 2: []}
+    groups: dict[int, list[tuple[int, np.ndarray]]] = {0: [], 1: [], 2: []}  # material: (object, triangles)
     for name, quad in _CORNELL_QUADS_MM.items():
         material = {"red": 1, "green": 2}.get(name, 0)
-        groups[material].append(_oriented_quad_triangles(np.array(quad, dtype=np.float64), centre, False))
-    for block in (_SHORT_BLOCK_MM, _TALL_BLOCK_MM):
+        triangles = _oriented_quad_triangles(np.array(quad, dtype=np.float64), centre, False)
+        groups[material].append((CORNELL_OBJECTS.index(_CORNELL_WALL_NAMES[name]), triangles))
+    for name, block in (("short_block", _SHORT_BLOCK_MM), ("tall_block", _TALL_BLOCK_MM)):
         block_centre = np.mean(np.array(block, dtype=np.float64), axis=0) * np.array([1, 0.5, 1])
         for quad in _block_quads(block):
-            groups[0].append(_oriented_quad_triangles(quad, block_centre, True))
-    tris = np.concatenate([np.concatenate(groups[m]) for m in (0, 1, 2)]) / 1000.0
-    ids = np.concatenate([np.full(sum(len(q) for q in groups[m]), m) for m in (0, 1, 2)])
+            groups[0].append((CORNELL_OBJECTS.index(name), _oriented_quad_triangles(quad, block_centre, True)))
+    tris = np.concatenate([t for m in (0, 1, 2) for _, t in groups[m]]) / 1000.0
+    ids = np.concatenate([np.full(len(t), m) for m in (0, 1, 2) for _, t in groups[m]])
+    objects = np.concatenate([np.full(len(t), o) for m in (0, 1, 2) for o, t in groups[m]])
     camera = Camera(position=(0.278, 0.273, -0.8), target=(0.278, 0.273, 0.0), fov_y=39.3)
     light = SpotLight(
         position=(0.278, 0.53, 0.28), target=(0.25, 0.0, 0.30), intensity=(1.0, 1.0, 1.0),
         cutoff_deg=60.0, beam_deg=40.0,
     )
     return _make_scene("cornell_box", tris, None, None, ids, materials, camera, light,
-                       "Cornell box: measured data, Cornell University Program of Computer Graphics")
+                       "Cornell box: measured data, Cornell University Program of Computer Graphics",
+                       objects=(objects, list(CORNELL_OBJECTS)))
 
 
 BUILTIN_SCENES = {"cornell_box": build_cornell_box}
@@ -242,8 +255,15 @@ def load_scene_file(path: Path) -> Scene:
 
     if path.suffix.lower() not in SCENE_SUFFIXES:
         raise RequestError("scene", f"{path.name}: unsupported format (use {', '.join(SCENE_SUFFIXES)})")
+    is_obj = path.suffix.lower() == ".obj"
+    obj_groups = _obj_groups(path) if is_obj else []
+    # An OBJ with several o/g groups loads one part per group, so each group can move as an object;
+    # trimesh does not keep their names, so they are matched to the file's groups by order and
+    # triangle count (see _part_names). Otherwise parts are per material, as trimesh merges them.
+    split = len(obj_groups) > 1
     try:
-        loaded = trimesh.load(str(path), force="scene", process=False)
+        loaded = trimesh.load(str(path), force="scene", process=False,
+                              **({"group_material": False, "split_object": True} if split else {}))
     except Exception as exc:
         # Only the file's name: the message may reach a web client, the folder must not.
         reason = str(exc).replace(str(path.resolve()), path.name).replace(str(path), path.name)
@@ -251,7 +271,7 @@ def load_scene_file(path: Path) -> Scene:
     exact_kd = _read_mtl_albedos(path) if path.suffix.lower() == ".obj" else {}
     materials: list[Material] = []
     index_of: dict[tuple[str, int], int] = {}
-    parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+    parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, str]] = []
     for node in loaded.graph.nodes_geometry:
         transform, geometry_name = loaded.graph[node]
         mesh = loaded.geometry[geometry_name]
@@ -268,10 +288,14 @@ def load_scene_file(path: Path) -> Scene:
         uv = getattr(mesh.visual, "uv", None)
         uv = np.zeros((len(mesh.vertices), 2)) if uv is None or len(uv) != len(mesh.vertices) else uv
         faces = mesh.faces
-        parts.append((index_of[key], vertices[faces], normals[faces], np.asarray(uv)[faces]))
+        parts.append((index_of[key], vertices[faces], normals[faces], np.asarray(uv)[faces], str(node)))
     if not parts:
         raise RequestError("scene", f"{path.name} holds no triangles")
-    parts.sort(key=lambda p: p[0])
+    names = _part_names(parts, obj_groups, split, is_obj, path.stem, materials)
+    object_names = list(dict.fromkeys(names))
+    part_objects = [object_names.index(n) for n in names]
+    order = sorted(range(len(parts)), key=lambda i: parts[i][0])  # stable: by material, then file order
+    parts, part_objects = [parts[i] for i in order], [part_objects[i] for i in order]
     tris = np.concatenate([p[1] for p in parts])
     if len(tris) > MAX_TRIANGLES:
         raise RequestError("scene", f"{path.name} has {len(tris)} triangles; at most {MAX_TRIANGLES} are supported")
@@ -281,7 +305,40 @@ def load_scene_file(path: Path) -> Scene:
     return _make_scene(
         path.stem, tris, np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]), ids,
         materials, camera, light, preset.credits if preset else "", key=str(path.resolve()),
+        objects=(np.concatenate([np.full(len(p[1]), o) for p, o in zip(parts, part_objects, strict=True)]),
+                 object_names),
     )
+
+
+def _obj_groups(path: Path) -> list[tuple[str, int]]:
+    """The OBJ's o/g groups that hold faces, in file order: (name, triangles after fan triangulation)."""
+    groups: list[tuple[str, int]] = []
+    name, triangles = path.stem, 0
+    with path.open(errors="replace") as lines:
+        for line in lines:
+            if line.startswith(("o ", "g ")):
+                if triangles:
+                    groups.append((name, triangles))
+                name, triangles = line[2:].strip() or path.stem, 0
+            elif line.startswith("f "):
+                triangles += max(len(line.split()) - 3, 0)
+    if triangles:
+        groups.append((name, triangles))
+    return groups
+
+
+def _part_names(parts: list, obj_groups: list[tuple[str, int]], split: bool, is_obj: bool, stem: str,
+                materials: list[Material]) -> list[str]:
+    """Object names of the loaded parts: glTF node names; an OBJ's group names where the parts match
+    the file's groups one to one in order and triangle count; where they do not (a file whose groups
+    and materials interleave), its materials' names; a single-group OBJ is one object."""
+    if not is_obj:
+        return [p[4] for p in parts]
+    if not split:
+        return [stem] * len(parts)
+    if [len(p[1]) for p in parts] == [count for _, count in obj_groups]:
+        return [name for name, _ in obj_groups]
+    return [materials[p[0]].name for p in parts]
 
 
 def _auto_camera_light(tris: np.ndarray) -> tuple[Camera, SpotLight]:
@@ -303,6 +360,7 @@ def _auto_camera_light(tris: np.ndarray) -> tuple[Camera, SpotLight]:
 def _make_scene(
     name: str, tris: np.ndarray, normals: np.ndarray | None, uvs: np.ndarray | None, ids: np.ndarray,
     materials: list[Material], camera: Camera, light: SpotLight, credits: str, key: str = "",
+    objects: tuple[np.ndarray, list[str]] | None = None,
 ) -> Scene:
     """Drop degenerate triangles, fill missing normals with face normals, fix dtypes."""
     tris = np.asarray(tris, dtype=np.float64)
@@ -319,10 +377,12 @@ def _make_scene(
         bad = ~np.isfinite(length) | (length < 1e-8)
         normals = np.where(bad, face_normals[:, None, :], normals / np.maximum(length, 1e-8))
     uvs = np.zeros((len(tris), 3, 2)) if uvs is None else np.asarray(uvs)[keep]
+    object_ids, object_names = objects if objects is not None else (np.zeros(len(keep), np.int32), [name])
     return Scene(
         name=name, positions=tris.astype(np.float32), normals=normals.astype(np.float32),
         uvs=uvs.astype(np.float32), material_ids=np.asarray(ids)[keep].astype(np.int32), materials=materials,
         default_camera=camera, default_light=light, credits=credits, key=key or name,
+        object_ids=np.asarray(object_ids)[keep].astype(np.int32), object_names=list(object_names),
     )
 
 

@@ -1,7 +1,8 @@
-"""A scene's GPU state: its vertex buffer, material textures and point cloud, uploaded once.
+"""A scene's GPU state: its vertex buffer, material textures and point-cloud samples.
 
-Versions say when what a pass reads from the scene changed (``scene.vertices``, ``scene.points``),
-so the pipeline reruns only the passes that see the change.
+Versions say when what a pass reads from the scene changed (``scene.vertices``: the triangles, moved
+by a request's ``objects``; ``scene.points``: the cloud's triangle ids and barycentrics), so the
+pipeline reruns only the passes that see the change.
 """
 
 from __future__ import annotations
@@ -12,10 +13,13 @@ import moderngl
 import numpy as np
 
 from renderer.gl import set_uniforms
+from renderer.objects import ObjectTransform, moved_geometry, object_centres
 from renderer.points import PointCloud
 from renderer.scene import Scene
 
 SRGB8_ALPHA8 = 0x8C43
+# One point-cloud sample (points_update.comp's PointSample, std430): its triangle, barycentrics 1 and 2.
+POINT_SAMPLE_DTYPE = np.dtype([("triangle", "<u4"), ("b1", "<f4"), ("b2", "<f4"), ("unused", "<f4")])
 ALBEDO_TEXTURE_UNIT = 15  # left to the material texture by every pass that draws the scene
 _uids = itertools.count(1)
 TESSELLATION_FRACTION = 0.1  # the exact shadow maps' longest edge, over the scene diagonal
@@ -49,9 +53,12 @@ class SceneGpu:
         self.ctx = ctx
         self.scene = scene
         self.uid = next(_uids)  # never reused, unlike id(): a new scene is never taken for an old one
-        vertices = np.concatenate([scene.positions, scene.normals, scene.uvs], axis=2).reshape(-1, 8)
-        self.vertex_buffer = ctx.buffer(np.ascontiguousarray(vertices, dtype=np.float32).tobytes())
+        self.vertex_buffer = ctx.buffer(self._vertex_bytes(scene.positions, scene.normals))
         self.vertices_version = 1
+        self.positions = scene.positions  # as drawn: moved by the current object transforms
+        self.bounds = scene.bounds
+        self.object_transforms: dict[int, ObjectTransform] = {}
+        self._object_centres: np.ndarray | None = None
         self.ranges = scene.material_ranges()
         # Anisotropic filtering is nearly free on a GPU but doubled the G-buffer and shadow passes of
         # the Sibenik cathedral on llvmpipe (138 -> 62 ms at 800x800).
@@ -65,6 +72,31 @@ class SceneGpu:
         self.point_buffer: moderngl.Buffer | None = None
         self._tessellated: moderngl.Buffer | None = None
         self._tessellated_vaos: dict[int, moderngl.VertexArray] = {}
+
+    def _vertex_bytes(self, positions: np.ndarray, normals: np.ndarray) -> bytes:
+        vertices = np.concatenate([positions, normals, self.scene.uvs], axis=2).reshape(-1, 8)
+        return np.ascontiguousarray(vertices, dtype=np.float32).tobytes()
+
+    def set_objects(self, transforms: dict[int, ObjectTransform]) -> None:
+        """Move objects (by index) to their transforms; a no-op when nothing changed. The vertex buffer
+        is rewritten, so every pass that draws the scene reruns (its version changes)."""
+        if transforms == self.object_transforms:
+            return
+        if self._object_centres is None:
+            self._object_centres = object_centres(self.scene)
+        positions, normals = moved_geometry(self.scene, transforms, self._object_centres)
+        self.vertex_buffer.write(self._vertex_bytes(positions, normals))
+        self.positions = positions
+        flat = positions.reshape(-1, 3).astype(np.float64)
+        self.bounds = np.stack([flat.min(axis=0), flat.max(axis=0)])
+        self.object_transforms = dict(transforms)
+        self.vertices_version += 1
+        if self._tessellated is not None:  # re-made from the moved triangles on next use
+            for vao in self._tessellated_vaos.values():
+                vao.release()
+            self._tessellated_vaos.clear()
+            self._tessellated.release()
+            self._tessellated = None
 
     def _upload_texture(self, image: np.ndarray | None) -> moderngl.Texture:
         if image is None:
@@ -104,7 +136,7 @@ class SceneGpu:
         """The scene's triangles split until every edge is under TESSELLATION_FRACTION of the diagonal
         (positions only, for the paraboloid shadow maps), made on first use; (vertex array, vertices)."""
         if self._tessellated is None:
-            positions = tessellate(self.scene.positions.astype(np.float64),
+            positions = tessellate(self.positions.astype(np.float64),
                                    TESSELLATION_FRACTION * self.scene.diagonal)
             self._tessellated = self.ctx.buffer(np.ascontiguousarray(positions, dtype=np.float32).tobytes())
         key = program.glo
@@ -113,20 +145,16 @@ class SceneGpu:
         return self._tessellated_vaos[key], self._tessellated.size // 12
 
     def set_points(self, points: PointCloud, seed: int) -> None:
-        """Upload the point cloud as vec4s for the ISM splat."""
+        """Upload the point cloud's samples (triangle id and barycentrics, one 16-byte record each);
+        the points pass makes positions and normals from them and the current triangles."""
         if self.point_buffer is not None:
             self.point_buffer.release()
-        padded = np.concatenate([points.positions, np.ones((points.count, 1), np.float32)], axis=1)
-        self.point_buffer = self.ctx.buffer(np.ascontiguousarray(padded).tobytes())
+        records = np.zeros(points.count, dtype=POINT_SAMPLE_DTYPE)
+        records["triangle"] = points.triangle_ids
+        records["b1"], records["b2"] = points.barycentrics[:, 1], points.barycentrics[:, 2]
+        self.point_buffer = self.ctx.buffer(records.tobytes())
         self.points = points
         self.points_seed = seed
-        self.points_version += 1
-
-    def write_points(self, positions: np.ndarray) -> None:
-        """Overwrite the uploaded positions ((M, 3), same count) without resampling (tests, diagnostics)."""
-        assert self.point_buffer is not None and len(positions) == self.points.count  # type: ignore[union-attr]
-        padded = np.concatenate([positions, np.ones((len(positions), 1))], axis=1).astype(np.float32)
-        self.point_buffer.write(padded.tobytes())
         self.points_version += 1
 
     def release(self) -> None:

@@ -27,7 +27,7 @@ POINT_BYTES = 16  # one vec4 per cloud point
 # Which request field sizes each slot size class (the field named when memory is over its bound).
 SIZE_CLASS_FIELDS = {"screen": "width", "indirect": "width", "indirect_interleaved": "width", "shadow":
                      "shadow_map_size", "rsm": "rsm_size", "atlas": "ism_size", "atlas_words": "ism_size",
-                     "rsm_texels": "rsm_size", "vpl": "vpl_count"}
+                     "rsm_texels": "rsm_size", "points": "point_count", "vpl": "vpl_count"}
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from renderer.lights import MAX_LIGHTS
-from renderer.request import CAMERA_FIELDS, FIELDS, LIGHT_FIELDS, Spec
+from renderer.request import CAMERA_FIELDS, FIELDS, LIGHT_FIELDS, MAX_OBJECTS_MOVED, OBJECT_FIELDS, Spec
 
 Vec3 = tuple[float, float, float]
 
@@ -42,6 +42,7 @@ def _model(name: str, specs: dict[str, Spec], extra: dict[str, Any] | None = Non
 
 CameraModel = _model("Camera", CAMERA_FIELDS)
 LightModel = _model("Light", LIGHT_FIELDS)
+ObjectModel = _model("ObjectTransform", OBJECT_FIELDS)
 RenderFields = {k: v for k, v in FIELDS.items() if k != "scene"}
 
 RenderRequestModel = _model("RenderRequest", RenderFields, {
@@ -50,6 +51,8 @@ RenderRequestModel = _model("RenderRequest", RenderFields, {
     "light": (LightModel | None, Field(None)),
     "lights": (list[LightModel] | None, Field(None, min_length=1, max_length=MAX_LIGHTS, description=(
         "up to 8 lights, each with the light fields; light is the shorthand for one (give one of the two)"))),
+    "objects": (dict[str, ObjectModel] | None, Field(None, max_length=MAX_OBJECTS_MOVED, description=(
+        "moved objects by name (GET /api/scenes lists them): translate, rotate_deg, scale"))),
     "format": (Literal["png", "jpeg", "npy"] | None,
                Field(None, description="response format; default from the Accept header, else png")),
     "quality": (int, Field(90, ge=1, le=100, description="JPEG quality")),
@@ -62,6 +65,9 @@ def request_fields(model: BaseModel) -> dict[str, Any]:
     for key in ("camera", "light"):
         if data.get(key) is not None:
             data[key] = {k: v for k, v in data[key].items() if v is not None}
+    if data.get("objects") is not None:
+        data["objects"] = {name: {k: v for k, v in fields.items() if v is not None}
+                           for name, fields in data["objects"].items()}
     if data.get("lights") is not None:
         data["lights"] = [{k: v for k, v in light.items() if v is not None} for light in data["lights"]]
     return data

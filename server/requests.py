@@ -9,8 +9,9 @@ import asyncio
 import uuid
 from typing import Any
 
+from renderer.errors import RequestError, quote
 from renderer.lights import LIGHT_TYPES, Light
-from renderer.request import Camera, RenderRequest, RequestError, parse_request
+from renderer.request import Camera, RenderRequest, parse_request
 from server.cost import check_cost
 from server.state import AppState
 
@@ -55,3 +56,13 @@ async def check_geometry(state: AppState, request: RenderRequest, key: str | Non
     defaults = await scene_defaults(state, request.scene, key)
     request.resolve_camera(default_camera(defaults))
     request.resolve_lights(default_light(defaults))
+    check_objects(request, defaults)
+
+
+def check_objects(request: RenderRequest, defaults: dict[str, Any]) -> None:
+    """Every moved object is one of the scene's, else an error naming it (before any render)."""
+    known = defaults.get("objects", [])
+    for name, _ in request.objects:
+        if name not in known:
+            listing = ", ".join(known[:20]) + (" ..." if len(known) > 20 else "")
+            raise RequestError(f"objects.{name}", f"no object {quote(name)} in this scene (its objects: {listing})")

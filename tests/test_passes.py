@@ -89,7 +89,8 @@ def _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index):
     position, normal, flux = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3))
     position[vpl_index], normal[vpl_index], flux[vpl_index] = vpl_position, vpl_normal, 1.0
     resources.buffer("vpl.lights").write(pack_vpls(position, normal, flux, np.arange(4) == vpl_index))
-    frame.scene_gpu.write_points(np.tile(np.asarray(point, dtype=np.float32), (1000, 1)))
+    points = np.tile(np.asarray([*point, 1.0], dtype=np.float32), (1000, 1))
+    resources.buffer("points.position").write(points.tobytes())
     passes = renderer.pipeline.by_name
     passes["ism_splat"].execute(frame, resources)
     passes["pullpush"].execute(frame, resources)

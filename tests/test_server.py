@@ -178,6 +178,27 @@ def test_stream_edits_several_lights_of_any_type(client):
                     break
 
 
+def test_scenes_list_their_objects_and_the_stream_moves_one(client):
+    scenes = {s["name"]: s for s in client.get("/api/scenes").json()["scenes"]}
+    assert {"short_block", "tall_block", "floor"} <= set(scenes["cornell_box"]["objects"])
+    with client.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        receive_frame(ws)
+        ws.send_text(json.dumps({"objects": {"tall_block": {"translate": [0.05, 0, 0]}}, "interactive": False}))
+        _, moved = receive_until(ws, lambda s: "tall_block" in s["settings"]["objects"])
+        assert "points" in moved["ran"] and "gbuffer" in moved["ran"]
+        ws.send_text(json.dumps({"objects": {"teapot": {"scale": 2}}}))
+        while True:
+            message = json.loads(ws.receive_text())
+            if message["type"] == "error":
+                assert message["field"] == "objects.teapot", message
+                break
+    bad = client.post("/api/render", json={**SMALL, "objects": {"teapot": {"scale": 2}}})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["objects", "teapot"]
+    good = client.post("/api/render", json={**SMALL, "format": "npy", "objects": {"short_block": {"scale": 0.5}}})
+    assert good.status_code == 200
+
+
 def test_rest_renders_several_lights(client):
     # A sun shining in through the open front of the box, along the camera.
     lights = [{"type": "spot"}, {"type": "directional", "direction": [0.0, -0.3, 1.0], "irradiance": [1, 1, 1]}]

@@ -99,7 +99,8 @@ function setSplit(fraction) {
 async function showErrorView() {
   // The false-colour error of the current view against its reference, from POST /api/compare.
   const settings = state.lastStats ? state.lastStats.settings : {};
-  const { quality, max_samples, ...body } = settings;
+  const { quality, max_samples, light, light_index, lights, ...body } = settings;
+  if (lights && lights.length > 1) body.lights = lights; else if (lights) body.light = lights[0];
   const view = ["final", "direct", "indirect"].includes(body.view) ? body.view : "final";
   body.view = "final";
   body.samples = max_samples || 1;

@@ -13,6 +13,7 @@ from renderer.passes.direct import DirectPass
 from renderer.passes.gbuffer import GBufferPass
 from renderer.passes.indirect import IndirectPass
 from renderer.passes.ism_splat import IsmSplatPass
+from renderer.passes.points import PointsPass
 from renderer.passes.present import PresentPass
 from renderer.passes.pullpush import PullPushPass
 from renderer.passes.rsm import RsmPass
@@ -26,7 +27,7 @@ DESCRIPTION = "one-bounce GI, VPL visibility from imperfect shadow maps"
 
 def build_passes() -> list[RenderPass]:
     passes: list[RenderPass] = [
-        GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), VplPass(), IsmSplatPass(), PullPushPass(),
+        GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), VplPass(), PointsPass(), IsmSplatPass(), PullPushPass(),
         IndirectPass(visibility="ism.filled"), BlurPass(), ComposePass(), VplOverlayPass(),
     ]
     return [*passes, PresentPass(passes)]

@@ -1,7 +1,7 @@
 """ISM splatting (method step "imperfect shadow maps"): the point cloud into every VPL's paraboloid
 depth map, all VPLs in one compute dispatch.
 
-Reads ``scene.points`` and ``vpl.lights``; writes ``ism.words``, the atlas as 32-bit words (float bits
+Reads ``points.position`` and ``vpl.lights``; writes ``ism.words``, the atlas as 32-bit words (float bits
 of depth / scene diagonal, 0xffffffff = empty) filled with atomicMin. Tile i of the atlas, at
 (i mod tiles_per_row, i div tiles_per_row) * ism_size, is VPL i's ISM.
 """
@@ -35,7 +35,7 @@ def dispatch_grid(invocations: int, local_size: int) -> tuple[int, int]:
 class IsmSplatPass(RenderPass):
     name = "ism_splat"
     depends = ("seed",)
-    inputs = ("scene.points", "vpl.lights")
+    inputs = ("points.position", "vpl.lights")
     # The words are consumed: the pull-push pass resets each word it resolves, so it must run after
     # every splat (it does: it reads no other input, so it reruns exactly when this pass ran).
     outputs = (Slot("ism.words", "ssbo", "atlas_words", "ISM atlas depth bits, atomicMin target"),)
@@ -51,8 +51,8 @@ class IsmSplatPass(RenderPass):
     def execute(self, frame: Frame, resources: Resources) -> None:
         layout = self.layout
         points = frame.scene_gpu.points
-        assert points is not None and frame.scene_gpu.point_buffer is not None
-        frame.scene_gpu.point_buffer.bind_to_storage_buffer(0)
+        assert points is not None
+        resources.buffer("points.position").bind_to_storage_buffer(0)
         resources.buffer("vpl.lights").bind_to_storage_buffer(1)
         resources.buffer("ism.words").bind_to_storage_buffer(2)
         # Each ISM sees points_per_ism of the points, so each stands for total area / points_per_ism.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import uuid
 from typing import Any
 
 import numpy as np
@@ -10,13 +11,13 @@ from fastapi.responses import Response
 
 from renderer.display import to_display
 from renderer.methods import REFERENCE
-from renderer.request import RenderRequest
+from renderer.request import RenderRequest, RequestError
 from server.encode import MEDIA_TYPES, encode_jpeg, encode_npy, encode_png
 from server.models import RenderRequestModel, request_fields
 from server.reference_jobs import reference_components
 from server.render_process import Output
 from server.rendering import ERROR_REPLIES, render_for_client
-from server.requests import build_request, check_geometry
+from server.requests import build_request, check_geometry, scene_defaults
 from server.state import AppState, get_state, get_worker
 from server.worker import RenderWorker
 
@@ -63,8 +64,17 @@ def encode_linear(image: np.ndarray, fmt: str, request: RenderRequest, quality: 
 
 @router.get("/scenes")
 async def scenes(state: AppState = Depends(get_state)) -> dict[str, Any]:
-    """Built-in scenes and scene files of the configured folders; send ``name`` as a request's scene."""
-    return {"default": state.settings.default_scene, "scenes": state.scenes.listing()}
+    """Built-in scenes and scene files of the configured folders; send ``name`` as a request's scene.
+    Each lists its ``objects`` (the names ``objects`` of a request can move), loading the scene in the
+    render process the first time (then remembered)."""
+    listing = state.scenes.listing()
+    for entry in listing:
+        try:
+            defaults = await scene_defaults(state, state.scenes.resolve(str(entry["name"])), uuid.uuid4().hex)
+            entry["objects"] = defaults.get("objects", [])
+        except RequestError as exc:  # a file that does not load: listed, with why
+            entry["objects"], entry["error"] = [], exc.reason
+    return {"default": state.settings.default_scene, "scenes": listing}
 
 
 @router.get("/health")

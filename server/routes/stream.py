@@ -35,7 +35,7 @@ from server.encode import encode_jpeg
 from server.protocol import FrameRate, encode_message, error_message, pack_frame, round_passes
 from server.reference_jobs import reference_components
 from server.render_process import Output, Rendered, RenderStopped
-from server.requests import build_request, default_camera, default_light, scene_defaults
+from server.requests import build_request, check_objects, default_camera, default_light, scene_defaults
 from server.state import AppState, get_state, get_worker
 from server.worker import WorkerStopping
 
@@ -46,7 +46,7 @@ MAX_MESSAGE_BYTES = 16 * 1024
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
 MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move")
-CONTROL_KEYS = ("camera", "light", "lights", "light_index", "scene", "quality", "interactive", "max_samples",
+CONTROL_KEYS = ("camera", "light", "lights", "light_index", "objects", "scene", "quality", "interactive", "max_samples",
                 "reference", *MOTION_KEYS, *STREAM_FIELDS)
 REFERENCE_PREVIEW_SPP = 4
 REFERENCE_CHUNK_SPP = 16
@@ -135,6 +135,7 @@ class StreamSession:
         self.camera: dict[str, Any] = {}
         self.lights: list[dict[str, Any]] = [{}]  # [{}]: the scene's light
         self.light_index = 0  # the light that light, light_move and light_aim change
+        self.objects: dict[str, dict[str, Any]] = {}  # moved objects: name -> translate, rotate_deg, scale
         self.quality = 80
         self.interactive = False
         self.last_input = 0.0
@@ -162,6 +163,7 @@ class StreamSession:
         message = parse_message(text)
         scene, camera = self.scene, dict(self.camera)
         lights, light_index = [dict(light) for light in self.lights], self.light_index
+        objects = {name: dict(fields) for name, fields in self.objects.items()}
         fields, quality = dict(self.fields), self.quality
         if "scene" in message:
             if not isinstance(message["scene"], str):
@@ -172,6 +174,7 @@ class StreamSession:
         defaults = await self.scene_defaults(scene)
         if "scene" in message:
             camera, lights, light_index = dict(defaults["camera"]), [dict(defaults["light"])], 0
+            objects = {}
         for key in STREAM_FIELDS:
             if key in message:
                 fields[key] = message[key]
@@ -193,13 +196,18 @@ class StreamSession:
                 raise RequestError("camera", "must be an object")
             camera.update(message["camera"])
         lights, light_index = edit_lights(message, lights, light_index)
+        if "objects" in message:  # per object: its fields replace that object's transform
+            if not isinstance(message["objects"], dict):
+                raise RequestError("objects", "must be an object: {name: {translate, rotate_deg, scale}}")
+            objects.update(message["objects"])
         camera = self._resolved_camera(camera, defaults)
         camera, lights[light_index] = self.apply_motion(message, camera, lights[light_index])
-        candidate = self._request(scene, fields, camera, lights)  # raises RequestError naming the field
+        candidate = self._request(scene, fields, camera, lights, objects=objects)  # raises naming the field
         camera = asdict(candidate.resolve_camera(default_camera(defaults)))  # target != eye, up not parallel
         lights = [asdict(light) for light in candidate.resolve_lights(default_light(defaults))]
+        check_objects(candidate, defaults)
         self.scene, self.camera, self.fields, self.quality = scene, camera, fields, quality
-        self.lights, self.light_index = lights, light_index
+        self.lights, self.light_index, self.objects = lights, light_index, objects
         self.max_samples = max_samples
         # Any change restarts the accumulation, but for the display's: the mean is linear, it is kept
         # and shown again with the new exposure or tone map.
@@ -238,7 +246,7 @@ class StreamSession:
         return camera, light
 
     def _request(self, scene: str, fields: dict[str, Any], camera: dict[str, Any], lights: list[dict[str, Any]],
-                 preview: bool = False) -> RenderRequest:
+                 preview: bool = False, objects: dict[str, dict[str, Any]] | None = None) -> RenderRequest:
         data = dict(fields)
         if preview:
             divisor = self.settings.preview_divisor
@@ -247,6 +255,7 @@ class StreamSession:
             data["vpl_count"] = min(int(fields.get("vpl_count", 256)), self.settings.preview_vpl_count)
         data["scene"] = scene
         data["camera"] = dict(camera)
+        data["objects"] = dict(self.objects if objects is None else objects)
         if len(lights) == 1:  # the shorthand, so errors name `light.<field>` as the client spelled it
             data["light"] = dict(lights[0])
         else:
@@ -256,6 +265,7 @@ class StreamSession:
     def settings_in_force(self) -> dict[str, Any]:
         return {"scene": self.scene, **self.fields, "quality": self.quality, "camera": self.camera,
                 "light": self.lights[self.light_index], "lights": self.lights, "light_index": self.light_index,
+                "objects": self.objects,
                 "max_samples": self.max_samples}
 
     @property
@@ -384,6 +394,7 @@ class StreamSession:
     async def run(self) -> None:
         defaults = await self.scene_defaults(self.scene)
         self.camera, self.lights, self.light_index = dict(defaults["camera"]), [dict(defaults["light"])], 0
+        self.objects = {}
         await self.ws.send_text(encode_message(
             "hello", scenes=self.state.scenes.listing(), device=self.worker.device,
             settings=self.settings_in_force(), views=list(FIELDS["view"].choices or ()),
