@@ -239,8 +239,9 @@ class Renderer:
 
     def _result(self, frame: Frame, display: np.ndarray, linear: np.ndarray | None, timings: PassTimings,
                 ran: list[str], samples: int, start: float) -> RenderResult:
-        info = {"scene": frame.scene.name, "credits": frame.scene.credits, "interleave": frame.interleave,
-                "r_min": frame.r_min, "ism_bias": frame.ism_bias, "method": frame.layout.method,
+        info = {"scene": frame.scene.name, "credits": frame.scene.credits, "objects": list(frame.scene.object_names),
+                "interleave": frame.interleave, "r_min": frame.r_min, "ism_bias": frame.ism_bias,
+                "method": frame.layout.method,
                 "samples": samples}
         return RenderResult(display, linear, timings, (time.perf_counter() - start) * 1e3, ran, info)
 

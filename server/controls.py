@@ -120,3 +120,27 @@ def aim_light(light: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]
         return dict(light)
     position = _point(light, "position")
     return {**light, "target": _tuple(position + turn(_point(light, "target") - position, yaw, pitch))}
+
+
+def move_object(transform: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> dict[str, Any]:
+    """An object's translate moved along the floor plane (y stays) so that it follows the mouse:
+    the image-plane shift of pan, with its vertical part turned into depth along the view."""
+    shift = image_plane_shift(camera, dx, dy)
+    forward = _point(camera, "target") - _point(camera, "position")
+    forward[1] = 0.0
+    if np.linalg.norm(forward) > 1e-9:
+        forward /= np.linalg.norm(forward)
+        # Mouse up (dy < 0) pushes the object away from the viewer across the floor.
+        right = np.cross(forward, WORLD_UP)
+        height = np.linalg.norm(image_plane_shift(camera, 0.0, 1.0))
+        shift = right * float(np.dot(shift, right)) - forward * dy * height
+    shift[1] = 0.0
+    translate = np.array(transform.get("translate", (0.0, 0.0, 0.0)), dtype=np.float64) + shift
+    return {**transform, "translate": _tuple(translate)}
+
+
+def rotate_object(transform: dict[str, Any], degrees: float) -> dict[str, Any]:
+    """An object turned about the vertical axis through its centre."""
+    rotate = list(transform.get("rotate_deg", (0.0, 0.0, 0.0)))
+    rotate[1] = (rotate[1] + degrees + 180.0) % 360.0 - 180.0
+    return {**transform, "rotate_deg": tuple(rotate)}

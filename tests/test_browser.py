@@ -162,6 +162,57 @@ def test_measuring_against_the_reference_shows_the_error_and_the_error_view(page
     assert not page.is_visible("#errorbar")
 
 
+def test_lights_can_be_added_retyped_dragged_and_removed(page):
+    wait_for_stats(page, "s => !s.preview")
+    page.click("#light_add")
+    stats = wait_for_stats(page, "s => s.settings.lights.length === 2")
+    assert stats["settings"]["light_index"] == 1 and stats["settings"]["lights"][1]["type"] == "point"
+    page.wait_for_function("document.getElementById('light_select').options.length === 2")
+    assert page.eval_on_selector("#light_type", "e => e.value") == "point"
+    assert not page.is_visible("#cutoff")  # a point light has no cone
+    page.select_option("#light_type", "directional")
+    stats = wait_for_stats(page, "s => s.settings.lights[1].type === 'directional'")
+    assert page.inner_text("#intensity_label").startswith("Irradiance")
+    # The sun's slider keeps its colour and sends only its own field: the spot stays as it was.
+    page.eval_on_selector("#intensity", "e => { e.value = 0.5; e.dispatchEvent(new Event('input')); }")
+    stats = wait_for_stats(page, "s => Math.abs(s.settings.lights[1].irradiance[0] - 3.16) < 0.01")
+    assert stats["settings"]["lights"][0] == page.evaluate("window.ism.recentStats[0].settings.lights[0]")
+    # "Drag moves: the selected light" turns the sun with a plain drag.
+    page.select_option("#drag_mode", "light")
+    before = stats["settings"]["lights"][1]["direction"]
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] / 2 + 40, box["y"] + box["height"] / 2, steps=5)
+    page.mouse.up()
+    wait_for_stats(page, f"s => !s.preview && s.settings.lights[1].direction[0] !== {before[0]}")
+    page.select_option("#drag_mode", "orbit")
+    page.click("#light_remove")
+    stats = wait_for_stats(page, "s => s.settings.lights.length === 1")
+    assert stats["settings"]["lights"][0]["type"] == "spot"
+
+
+def test_an_object_is_dragged_along_the_floor_and_turned(page):
+    page.wait_for_function("document.getElementById('object_select').options.length >= 7")
+    page.select_option("#object_select", "short_block")
+    page.select_option("#drag_mode", "object")
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] * 0.7)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] / 2 + 30, box["y"] + box["height"] * 0.7, steps=5)
+    page.mouse.up()
+    stats = wait_for_stats(page, "s => s.settings.objects.short_block && !s.preview")
+    translate = stats["settings"]["objects"]["short_block"]["translate"]
+    assert translate[0] != 0 and translate[1] == 0  # along the floor: no height change
+    page.eval_on_selector("#object_turn", "e => { e.value = 45; e.dispatchEvent(new Event('input')); }")
+    stats = wait_for_stats(page, "s => s.settings.objects.short_block.rotate_deg && "
+                                 "s.settings.objects.short_block.rotate_deg[1] === 45")
+    assert stats["settings"]["objects"]["short_block"]["translate"] == translate  # the move is kept
+    page.click("#object_reset")
+    wait_for_stats(page, "s => Object.keys(s.settings.objects.short_block || {}).length === 0")
+    page.select_option("#drag_mode", "orbit")
+
+
 @pytest.mark.skipif(not os.environ.get("ISM_WRITE_SCREENSHOT"),
                     reason="writes docs/screenshot.png only when asked: ISM_WRITE_SCREENSHOT=1")
 def test_readme_screenshot(page):

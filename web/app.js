@@ -179,6 +179,8 @@ function showStats(stats) {
   showProgress(stats);
   showMetrics(stats);
   state.light = stats.settings.light;
+  syncLights(stats.settings);
+  syncObjects(stats.scene_objects, stats.settings.objects);
 }
 
 function showProgress(stats) {
@@ -214,17 +216,56 @@ function onHello(hello) {
   fillSelect($("viewmode"), hello.views, "final");
   $("device").textContent = `Renderer: ${hello.device.renderer || "?"}`;
   state.light = hello.settings.light;
-  syncLightSliders(hello.settings.light);
+  syncLights(hello.settings, true);
+  syncObjects(hello.scene_objects, hello.settings.objects);
   if (hello.settings.max_samples) {  // the server's default accumulation
     $("max_samples").value = Math.round(Math.log2(hello.settings.max_samples));
     updateOutputs();
   }
 }
 
+// The light controls show the selected light of the settings in force; they are set from them when the
+// scene, the selection, the number of lights or a light's type changed (not while the user moves one).
+function lightSignature(settings) {
+  const lights = settings.lights || [settings.light];
+  return `${settings.scene}|${settings.light_index || 0}|${lights.map((l) => l.type).join(",")}`;
+}
+
+function syncLights(settings, force = false) {
+  const signature = lightSignature(settings);
+  if (!force && signature === state.lightSignature) return;
+  state.lightSignature = signature;
+  const lights = settings.lights || [settings.light];
+  state.lights = lights;
+  const index = settings.light_index || 0;
+  fillSelect($("light_select"), lights.map((l, i) => `${i + 1}: ${l.type}`), `${index + 1}: ${lights[index].type}`);
+  syncLightSliders(lights[index]);
+}
+
 function syncLightSliders(light) {
-  $("intensity").value = Math.log10(Math.max(light.intensity[0], 1e-2));
-  $("cutoff").value = light.cutoff_deg;
-  $("beam").value = light.beam_deg;
+  const directional = light.type === "directional";
+  const power = directional ? light.irradiance : light.intensity;
+  $("light_type").value = light.type;
+  $("intensity_label").textContent = directional ? "Irradiance (W/m²)" : "Intensity (W/sr)";
+  $("intensity").value = Math.log10(Math.max(Math.max(...power), 1e-2));
+  for (const element of document.querySelectorAll(".spot-only")) element.hidden = light.type !== "spot";
+  if (light.type === "spot") {
+    $("cutoff").value = light.cutoff_deg;
+    $("beam").value = light.beam_deg;
+  }
+  $("light_remove").disabled = (state.lights || []).length <= 1;
+  updateOutputs();
+}
+
+function syncObjects(names, objects) {
+  if (!names) return;
+  const key = names.join("|");
+  if (key !== state.objectNames) {
+    state.objectNames = key;
+    fillSelect($("object_select"), names, names.includes("tall_block") ? "tall_block" : names[0]);
+  }
+  const transform = (objects || {})[$("object_select").value] || {};
+  if (!state.turning) $("object_turn").value = (transform.rotate_deg || [0, 0, 0])[1];
   updateOutputs();
 }
 
@@ -263,13 +304,24 @@ function updateOutputs() {
   $("exposure_out").textContent = $("exposure").value;
   $("quality_out").textContent = $("quality").value;
   $("max_samples_out").textContent = 2 ** Number($("max_samples").value);
+  $("object_turn_out").textContent = $("object_turn").value;
 }
 
-function lightControls() {
+// Each light slider sends only its own field (the rest of the light stays as it is), keeping the
+// light's colour: its RGB is scaled to the slider's maximum component.
+function intensityControls() {
+  const light = state.light || { type: "spot", intensity: [1, 1, 1] };
+  const key = light.type === "directional" ? "irradiance" : "intensity";
+  const current = light[key] || [1, 1, 1];
+  const peak = Math.max(...current, 1e-12);
+  const target = intensity();
+  return { light: { [key]: current.map((c) => Number((c * target / peak).toPrecision(4))) } };
+}
+
+function coneControls() {
   const cutoff = Number($("cutoff").value);
   const beam = Math.min(Number($("beam").value), cutoff);
-  const i = intensity();
-  return { light: { intensity: [i, i, i], cutoff_deg: cutoff, beam_deg: beam } };
+  return { light: { cutoff_deg: cutoff, beam_deg: beam } };
 }
 
 function sendAllSettings() {
@@ -284,9 +336,14 @@ const bindings = {
   point_count: () => ({ point_count: pointCount(), points_per_ism: pointsPerIsm() }),
   points_per_ism: () => ({ points_per_ism: pointsPerIsm() }),
   ism_size: () => ({ ism_size: Number($("ism_size").value) }),
-  intensity: lightControls,
-  cutoff: lightControls,
-  beam: lightControls,
+  intensity: intensityControls,
+  cutoff: coneControls,
+  beam: coneControls,
+  light_type: () => ({ light: { type: $("light_type").value }, interactive: false }),
+  light_select: () => ({ light_index: $("light_select").selectedIndex }),
+  object_turn: () => ({ objects: { [$("object_select").value]: {
+    ...((state.lastStats?.settings.objects || {})[$("object_select").value] || {}),
+    rotate_deg: [0, Number($("object_turn").value), 0] } } }),
   exposure: () => ({ exposure: Number($("exposure").value) }),
   quality: () => ({ quality: Number($("quality").value) }),
   resolution: () => ({ width: Number($("resolution").value), height: Number($("resolution").value) }),
@@ -306,8 +363,10 @@ for (const [id, controls] of Object.entries(bindings)) {
 canvas.addEventListener("contextmenu", (event) => event.preventDefault());
 canvas.addEventListener("pointerdown", (event) => {
   canvas.setPointerCapture(event.pointerId);
+  const picked = $("drag_mode").value;
   const mode = event.altKey ? "move_light" : event.shiftKey ? "light"
-    : (event.button === 2 || event.ctrlKey) ? "pan" : "orbit";
+    : (event.button === 2 || event.ctrlKey) ? "pan"
+    : picked === "light" ? "move_light" : picked === "object" ? "move_object" : "orbit";
   state.drag = { mode, x: event.clientX, y: event.clientY };
   canvas.style.cursor = "grabbing";
 });
@@ -321,6 +380,10 @@ canvas.addEventListener("pointermove", (event) => {
   if (state.drag.mode === "orbit") accumulate("orbit", [dx * 0.4, dy * 0.4]);
   else if (state.drag.mode === "pan") accumulate("pan", [dx / size, dy / size]);
   else if (state.drag.mode === "move_light") accumulate("light_move", [dx / size, dy / size]);
+  else if (state.drag.mode === "move_object") {
+    state.pending.object = $("object_select").value;
+    accumulate("object_move", [dx / size, dy / size]);
+  }
   else accumulate("light_aim", [dx * 0.3, -dy * 0.3]);
 });
 const endDrag = () => {
@@ -359,6 +422,27 @@ $("compare_mode").addEventListener("change", () => {
   openCompare(mode);
 });
 $("reference").addEventListener("click", () => send({ reference: true }));
+$("light_add").addEventListener("click", () => {
+  const lights = (state.lights || [state.light]).map((l) => ({ ...l }));
+  if (lights.length >= 8) { showError("at most 8 lights"); return; }
+  // A new point light where the selected light is (or above the scene's centre for a sun).
+  const base = state.light && state.light.position ? state.light.position : null;
+  lights.push(base ? { type: "point", position: base, intensity: state.light.intensity || [1, 1, 1] }
+    : { type: "point" });
+  state.lightSignature = null;
+  send({ lights, light_index: lights.length - 1, interactive: false });
+});
+$("light_remove").addEventListener("click", () => {
+  const lights = (state.lights || []).map((l) => ({ ...l }));
+  if (lights.length <= 1) return;
+  lights.splice($("light_select").selectedIndex, 1);
+  state.lightSignature = null;
+  send({ lights, light_index: 0, interactive: false });
+});
+$("object_turn").addEventListener("pointerdown", () => { state.turning = true; });
+$("object_turn").addEventListener("pointerup", () => { state.turning = false; });
+$("object_select").addEventListener("change", () => syncObjects(state.lastStats?.scene_objects, state.lastStats?.settings.objects));
+$("object_reset").addEventListener("click", () => send({ objects: { [$("object_select").value]: {} }, interactive: false }));
 $("split").addEventListener("pointerdown", (event) => {
   $("split").setPointerCapture(event.pointerId);
   state.splitting = true;

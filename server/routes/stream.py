@@ -45,8 +45,9 @@ router = APIRouter(prefix="/api")
 MAX_MESSAGE_BYTES = 16 * 1024
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
-MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move")
-CONTROL_KEYS = ("camera", "light", "lights", "light_index", "objects", "scene", "quality", "interactive", "max_samples",
+MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move", "object_move", "object_rotate")
+CONTROL_KEYS = ("camera", "light", "lights", "light_index", "objects", "object", "scene", "quality", "interactive",
+                "max_samples",
                 "reference", *MOTION_KEYS, *STREAM_FIELDS)
 REFERENCE_PREVIEW_SPP = 4
 REFERENCE_CHUNK_SPP = 16
@@ -202,6 +203,19 @@ class StreamSession:
             objects.update(message["objects"])
         camera = self._resolved_camera(camera, defaults)
         camera, lights[light_index] = self.apply_motion(message, camera, lights[light_index])
+        if "object_move" in message or "object_rotate" in message:
+            name = message.get("object")
+            if not isinstance(name, str) or name not in defaults.get("objects", []):
+                raise RequestError("object", "object_move and object_rotate need object: the name of one of the "
+                                             "scene's objects")
+            transform = dict(objects.get(name, {}))
+            if "object_move" in message:
+                transform = controls.move_object(transform, camera, *controls.parse_vector(
+                    message["object_move"], "object_move"))
+            if "object_rotate" in message:
+                transform = controls.rotate_object(transform, controls.parse_vector(
+                    [message["object_rotate"]], "object_rotate", 1)[0])
+            objects[name] = transform
         candidate = self._request(scene, fields, camera, lights, objects=objects)  # raises naming the field
         camera = asdict(candidate.resolve_camera(default_camera(defaults)))  # target != eye, up not parallel
         lights = [asdict(light) for light in candidate.resolve_lights(default_light(defaults))]
@@ -387,7 +401,8 @@ class StreamSession:
             width=request.width, height=request.height, vpl_count=request.vpl_count,
             samples=rendered.info.get("samples", 1), max_samples=self.max_samples,
             metrics=rendered.info.get("metrics"), reference_spp=rendered.info.get("reference_spp"),
-            credits=rendered.info.get("credits", ""), settings=frame.settings,
+            credits=rendered.info.get("credits", ""), scene_objects=rendered.info.get("objects", []),
+            settings=frame.settings,
         ))
 
     # -- the loop -----------------------------------------------------------------------------------
@@ -398,6 +413,7 @@ class StreamSession:
         await self.ws.send_text(encode_message(
             "hello", scenes=self.state.scenes.listing(), device=self.worker.device,
             settings=self.settings_in_force(), views=list(FIELDS["view"].choices or ()),
+            scene_objects=defaults.get("objects", []),
             method_views={method: list(views_of(method)) for method in FIELDS["method"].choices or ()},
         ))
         receive: asyncio.Task = asyncio.create_task(receive_text(self.ws))
