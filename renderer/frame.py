@@ -48,7 +48,7 @@ def layout_of(request: RenderRequest) -> Layout:
         ism_size=request.ism_size, points_per_ism=request.resolved_points_per_ism,
         point_count=request.point_count, rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size,
         vpl_sampling=request.vpl_sampling, indirect_scale=request.indirect_scale,
-        light_views=light_view_count(request),
+        light_views=light_view_count(request), bounces=request.bounces,
     )
 
 

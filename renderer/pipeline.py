@@ -84,6 +84,12 @@ class Layout:
     vpl_sampling: str
     indirect_scale: int = 1
     light_views: int = 1  # shadow-map / RSM tiles: 1 per spot or directional light, 6 per point light
+    bounces: int = 1  # VPL generations: vpl_count VPLs each (renderer/passes/bounce.py)
+
+    @property
+    def total_vpls(self) -> int:
+        """VPLs of every generation: each has its ISM tile, its record and its place in the gather."""
+        return self.vpl_count * self.bounces
 
     @property
     def light_tiles_per_row(self) -> int:
@@ -96,11 +102,11 @@ class Layout:
 
     @property
     def tiles_per_row(self) -> int:
-        return int(np.ceil(np.sqrt(self.vpl_count)))
+        return int(np.ceil(np.sqrt(self.total_vpls)))
 
     @property
     def atlas_size(self) -> tuple[int, int]:
-        rows = -(-self.vpl_count // self.tiles_per_row)
+        rows = -(-self.total_vpls // self.tiles_per_row)
         return self.tiles_per_row * self.ism_size, rows * self.ism_size
 
     @property
@@ -121,7 +127,7 @@ class Layout:
 
     def buffer_bytes(self, size_class: str) -> int:
         if size_class == "vpl":
-            return self.vpl_count * VPL_STRIDE_BYTES
+            return self.total_vpls * VPL_STRIDE_BYTES
         if size_class == "points":  # one vec4 per cloud point
             return self.point_count * 16
         if size_class == "rsm_texels":  # one vec4 per RSM texel

@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
 CACHE_DIR = Path(os.environ.get("ISM_REFERENCE_CACHE", Path.home() / ".cache" / "ism-gi" / "reference"))
 CACHE_VERSION = 1  # bump when the conversion changes what a cached image means
-DEPTH_DIRECT, DEPTH_ONE_BOUNCE = 2, 3
+DEPTH_DIRECT = 2  # max_depth of the direct light; each bounce adds one
 _PROBE = (
     "import mitsuba as mi; mi.set_variant({variant!r}); "
     "s = mi.load_dict(mi.cornell_box()); mi.render(s, spp=1)"
@@ -203,7 +203,7 @@ def _render_depth(scene: Scene, request: RenderRequest, spp: int, max_depth: int
 def render_final(request: RenderRequest, scene: Scene | None = None) -> np.ndarray:
     """Only the direct + one-bounce image (max_depth 3), for timing against the rasteriser."""
     scene = scene if scene is not None else load_scene(request.scene, request.base_dir)
-    return _render_depth(scene, request, request.reference_spp, DEPTH_ONE_BOUNCE, choose_variant())
+    return _render_depth(scene, request, request.reference_spp, DEPTH_DIRECT + request.bounces, choose_variant())
 
 
 def render_components(request: RenderRequest, scene: Scene | None = None) -> dict[str, np.ndarray]:
@@ -213,7 +213,7 @@ def render_components(request: RenderRequest, scene: Scene | None = None) -> dic
     variant = choose_variant()
     spp = request.reference_spp
     direct = _render_depth(scene, request, spp, DEPTH_DIRECT, variant)
-    final = _render_depth(scene, request, spp, DEPTH_ONE_BOUNCE, variant)
+    final = _render_depth(scene, request, spp, DEPTH_DIRECT + request.bounces, variant)
     return {"direct": direct, "final": final, "indirect": final - direct}
 
 
@@ -223,6 +223,8 @@ def cache_key(request: RenderRequest, scene: Scene | None = None) -> str:
     fields = {k: v for k, v in request.to_dict().items() if k in (
         "scene", "width", "height", "camera", "light", "lights", "objects", "seed", "reference_spp")
         and not (k == "objects" and not v)}  # keys of requests without moved objects stay as they were
+    if request.bounces > 1:  # likewise for one bounce
+        fields["bounces"] = request.bounces
     source = scene.key if scene is not None else request.scene
     if scene is None and Path(request.scene).is_file():
         stat = Path(request.scene).stat()

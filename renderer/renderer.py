@@ -284,10 +284,15 @@ class Renderer:
         assert self.pipeline is not None, "render a frame first"
         return self.pipeline.read_slot(name, flip)
 
-    def read_vpls(self) -> dict[str, np.ndarray]:
-        """The last frame's VPLs: ``position``, ``normal``, ``flux`` (N, 3) and ``valid`` (N,)."""
+    def read_vpls(self, every_generation: bool = False) -> dict[str, np.ndarray]:
+        """The last frame's VPLs: ``position``, ``normal``, ``flux`` (N, 3) and ``valid`` (N,); the first
+        generation (from the RSM), or with `every_generation` all of them with their bounce flux."""
         assert self.pipeline is not None, "render a frame first"
-        return unpack_vpls(self.pipeline.resources.buffer("vpl.lights").read())
+        vpls = unpack_vpls(self.pipeline.resources.buffer("vpl.all" if every_generation else "vpl.lights").read())
+        if not every_generation:
+            count = self.pipeline.layout.vpl_count  # type: ignore[union-attr]
+            vpls = {name: values[:count] for name, values in vpls.items()}
+        return vpls
 
     def release(self) -> None:
         for pipeline in self.pipelines.values():

@@ -94,6 +94,8 @@ FIELDS: dict[str, Spec] = {
     "view": Spec("str", "final", "what to output: final, direct, indirect or a buffer of the method",
                  choices=VIEWS),
     "seed": Spec("int", 0, "seed of the point cloud and of the static VPL pattern", 0, 2**31 - 1),
+    "bounces": Spec("int", 1, "indirect bounces: VPL generations, each lit by the one before through its ISMs "
+                    "(Ritschel et al. 2008); the indirect view is their sum", 1, 3),
     "samples": Spec("int", 1, "frames averaged: each jitters the pixel and draws a fresh stratified VPL set",
                     1, 1024),
     "reference_spp": Spec("int", 256, "samples per pixel of the reference method's path tracer", 1, 65536),
@@ -153,6 +155,7 @@ class RenderRequest:
     method: str = DEFAULT_METHOD
     view: str = "final"
     seed: int = 0
+    bounces: int = 1
     samples: int = 1
     reference_spp: int = 256
     exposure: float = 0.0
@@ -376,10 +379,14 @@ def _check_combinations(request: RenderRequest) -> None:
     per_ism = request.resolved_points_per_ism
     if per_ism > request.point_count:
         raise RequestError("points_per_ism", f"must be <= point_count ({request.point_count})")
-    if request.vpl_count * per_ism > MAX_SPLATS:
-        raise RequestError("points_per_ism", f"vpl_count * points_per_ism must be <= {MAX_SPLATS}")
-    if request.vpl_count * request.ism_size**2 > MAX_ATLAS_TEXELS:
-        raise RequestError("ism_size", f"vpl_count * ism_size^2 must be <= {MAX_ATLAS_TEXELS}")
+    total_vpls = request.vpl_count * request.bounces
+    if total_vpls * per_ism > MAX_SPLATS:
+        raise RequestError("points_per_ism", f"vpl_count * bounces * points_per_ism must be <= {MAX_SPLATS}")
+    if total_vpls * request.ism_size**2 > MAX_ATLAS_TEXELS:
+        raise RequestError("ism_size", f"vpl_count * bounces * ism_size^2 must be <= {MAX_ATLAS_TEXELS}")
+    if request.bounces > 1 and request.vpl_count > request.point_count:
+        raise RequestError("vpl_count", f"with bounces > 1 must be <= point_count ({request.point_count}): later "
+                                        "generations sit on cloud points")
     if request.vpl_count > request.rsm_size**2:
         raise RequestError("vpl_count", f"must be <= rsm_size^2 ({request.rsm_size**2})")
     if request.view not in views_of(request.method):

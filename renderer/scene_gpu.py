@@ -18,8 +18,10 @@ from renderer.points import PointCloud
 from renderer.scene import Scene
 
 SRGB8_ALPHA8 = 0x8C43
-# One point-cloud sample (points_update.comp's PointSample, std430): its triangle, barycentrics 1 and 2.
-POINT_SAMPLE_DTYPE = np.dtype([("triangle", "<u4"), ("b1", "<f4"), ("b2", "<f4"), ("unused", "<f4")])
+# One point-cloud sample (points_update.comp's PointSample, std430): its triangle, barycentrics 1 and 2,
+# and the surface's albedo there (the reflectance a later VPL generation reflects with).
+POINT_SAMPLE_DTYPE = np.dtype([("triangle", "<u4"), ("b1", "<f4"), ("b2", "<f4"), ("unused", "<f4"),
+                               ("albedo", "<f4", (4,))])
 ALBEDO_TEXTURE_UNIT = 15  # left to the material texture by every pass that draws the scene
 _uids = itertools.count(1)
 TESSELLATION_FRACTION = 0.1  # the exact shadow maps' longest edge, over the scene diagonal
@@ -43,6 +45,27 @@ def tessellate(triangles: np.ndarray, max_edge: float) -> np.ndarray:
         ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
         current = np.concatenate([np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
     return np.concatenate(done) if done else triangles[:0]
+
+
+def srgb_to_linear(value: np.ndarray) -> np.ndarray:
+    return np.where(value <= 0.04045, value / 12.92, ((value + 0.055) / 1.055) ** 2.4)
+
+
+def point_albedo(scene: Scene, points: PointCloud) -> np.ndarray:
+    """(M, 3) linear albedo at each point: the material's times its texture at the point's uv (nearest
+    texel of the full-resolution texture, sRGB decoded), as material.glsl shades it."""
+    albedo = np.array([m.albedo for m in scene.materials], dtype=np.float64)[scene.material_ids[points.triangle_ids]]
+    uv = np.einsum("mk,mkc->mc", points.barycentrics.astype(np.float64), scene.uvs[points.triangle_ids])
+    for index, material in enumerate(scene.materials):
+        if material.texture is None:
+            continue
+        mine = scene.material_ids[points.triangle_ids] == index
+        height, width = material.texture.shape[:2]
+        u, v = uv[mine, 0] % 1.0, uv[mine, 1] % 1.0  # repeat, as GL_REPEAT samples
+        x = np.minimum((u * width).astype(int), width - 1)
+        y = np.minimum(((1.0 - v) * height).astype(int), height - 1)  # rows top first, v = 0 at the bottom
+        albedo[mine] *= srgb_to_linear(material.texture[y, x, :3] / 255.0)
+    return albedo.astype(np.float32)
 
 
 class SceneGpu:
@@ -152,6 +175,7 @@ class SceneGpu:
         records = np.zeros(points.count, dtype=POINT_SAMPLE_DTYPE)
         records["triangle"] = points.triangle_ids
         records["b1"], records["b2"] = points.barycentrics[:, 1], points.barycentrics[:, 2]
+        records["albedo"][:, :3] = point_albedo(self.scene, points)
         self.point_buffer = self.ctx.buffer(records.tobytes())
         self.points = points
         self.points_seed = seed

@@ -44,8 +44,8 @@ def estimate(request: RenderRequest) -> Cost:
     layout = layout_of(request)
     k = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     width, height = layout.indirect_size
-    gather = width * height * request.vpl_count / (k * k) * request.samples
-    splats = float(layout.vpl_count * layout.points_per_ism) * request.samples if request.method == "ism" else 0.0
+    gather = width * height * request.vpl_count * request.bounces / (k * k) * request.samples
+    splats = float(layout.total_vpls * layout.points_per_ism) * request.samples if request.method == "ism" else 0.0
     by_field: dict[str, int] = defaultdict(int)
     for slot in slots_of(request.method):
         by_field[SIZE_CLASS_FIELDS[slot.size]] += slot_bytes(slot, layout)

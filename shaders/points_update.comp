@@ -10,12 +10,14 @@ struct PointSample {
     float b1;
     float b2;
     float unused;
+    vec4 albedo;  // rgb: the surface's albedo at the point
 };
 
 layout(std430, binding = 0) readonly buffer Vertices { float vertexData[]; };
 layout(std430, binding = 1) readonly buffer Samples { PointSample samples[]; };
 layout(std430, binding = 2) writeonly buffer Positions { vec4 positions[]; };
 layout(std430, binding = 3) writeonly buffer Normals { vec4 normals[]; };
+layout(std430, binding = 4) writeonly buffer Albedos { vec4 albedos[]; };
 
 uniform int uPointCount;
 
@@ -35,4 +37,5 @@ void main() {
                   b.z * vertexVector(s.triangle, 2u, 3u);
     positions[i] = vec4(position, 1.0);
     normals[i] = vec4(normal * inversesqrt(max(dot(normal, normal), 1e-30)), 0.0);
+    albedos[i] = s.albedo;
 }

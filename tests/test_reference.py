@@ -63,6 +63,19 @@ def test_mitsubas_point_and_directional_lights_match_ours_on_a_plane(renderer):
     assert metrics["rel_rmse4"] < 0.05
 
 
+def test_two_bounces_match_mitsubas_max_depth_4(renderer):
+    """The second VPL generation against the path tracer's second bounce: the indirect light (both
+    bounces) of the Cornell box at 16 samples, mean within 5% (measured at 128x128, 256 spp: 0.974 for
+    two bounces, 0.965 for three) and 4x-box relative RMSE under 0.2 (the reference is noisy here)."""
+    request = parse_request({"width": 64, "height": 64, "vpl_count": 256, "point_count": 20_000, "samples": 16,
+                             "bounces": 2, "reference_spp": 128, "view": "indirect"})
+    reference = cached_components(request, cache_dir=None)["indirect"]
+    metrics = compare(renderer.render(request).linear, reference)
+    print(f"\ntwo bounces vs Mitsuba max_depth 4 (64x64, 16 samples, 128 spp): {metrics}")
+    assert metrics["mean_ratio"] == pytest.approx(1.0, abs=0.05)
+    assert metrics["rel_rmse4"] < 0.2
+
+
 def test_the_direct_light_at_16_samples_matches_mitsubas_direct(renderer):
     """Tolerance (the issue's): mean within 2%, relative RMSE after a 4x box filter under 0.03."""
     request = parse_request({"width": 64, "height": 64, "vpl_count": 64, "point_count": 20_000,

@@ -6,11 +6,13 @@ points. The baseline ISMs approximate; the bench shows the cost of exactness nex
 from __future__ import annotations
 
 from renderer.passes.blur import BlurPass
+from renderer.passes.bounce import BouncePass
 from renderer.passes.compose import ComposePass
 from renderer.passes.direct import DirectPass
 from renderer.passes.gbuffer import GBufferPass
 from renderer.passes.indirect import IndirectPass
 from renderer.passes.ir_shadow import IrShadowPass
+from renderer.passes.points import PointsPass
 from renderer.passes.present import PresentPass
 from renderer.passes.rsm import RsmPass
 from renderer.passes.shadow import ShadowPass
@@ -23,7 +25,8 @@ DESCRIPTION = "one-bounce GI, VPL visibility from exact paraboloid shadow maps o
 
 def build_passes() -> list[RenderPass]:
     passes: list[RenderPass] = [
-        GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), VplPass(), IrShadowPass(),
+        GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), PointsPass(), VplPass(), IrShadowPass(),
+        BouncePass(visibility="ir.depth"),
         IndirectPass(visibility="ir.depth"), BlurPass(), ComposePass(), VplOverlayPass(),
     ]
     return [*passes, PresentPass(passes)]

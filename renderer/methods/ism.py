@@ -8,6 +8,7 @@ composition; the VPL overlay view; presentation.
 from __future__ import annotations
 
 from renderer.passes.blur import BlurPass
+from renderer.passes.bounce import BouncePass
 from renderer.passes.compose import ComposePass
 from renderer.passes.direct import DirectPass
 from renderer.passes.gbuffer import GBufferPass
@@ -27,7 +28,8 @@ DESCRIPTION = "one-bounce GI, VPL visibility from imperfect shadow maps"
 
 def build_passes() -> list[RenderPass]:
     passes: list[RenderPass] = [
-        GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), VplPass(), PointsPass(), IsmSplatPass(), PullPushPass(),
+        GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), PointsPass(), VplPass(), IsmSplatPass(), PullPushPass(),
+        BouncePass(visibility="ism.filled"),
         IndirectPass(visibility="ism.filled"), BlurPass(), ComposePass(), VplOverlayPass(),
     ]
     return [*passes, PresentPass(passes)]

@@ -1,7 +1,7 @@
 """Indirect light (method step "deferred indirect shading"): every pixel gathers its VPL group, with
 ISM visibility (method ``ism``), exact shadow-map visibility (``ir``) or none (``rsm``).
 
-Reads the G-buffer, ``vpl.lights`` and, with visibility, ``ism.filled`` or ``ir.depth``; writes
+Reads the G-buffer, ``vpl.all`` (every VPL generation) and, with visibility, ``ism.filled`` or ``ir.depth``; writes
 ``indirect.interleaved``: one-bounce irradiance E1 (W/m^2) estimated from the pixel's interleaved
 group, scaled to all VPLs. The blur pass turns it into a full estimate.
 """
@@ -40,7 +40,7 @@ class IndirectPass(FullscreenPass):
         """`visibility`: the slot of the per-VPL paraboloid depth maps (``ism.filled``, ``ir.depth``), or
         None for no indirect visibility."""
         self.visibility = visibility
-        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.lights") + ((visibility,) if visibility else ())
+        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.all") + ((visibility,) if visibility else ())
 
     def defines(self, layout: Layout) -> dict[str, object]:
         if self.visibility is None:
@@ -57,7 +57,7 @@ class IndirectPass(FullscreenPass):
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         layout = self.layout
         return {
-            **frame.ism_uniforms(), "uVplCount": layout.vpl_count, "uInterleave": frame.interleave,
+            **frame.ism_uniforms(), "uVplCount": layout.total_vpls, "uInterleave": frame.interleave,
             "uRMin2": frame.r_min**2, "uJitter": frame.visibility_jitter,
             "uGroupRotation": frame.sample % (frame.interleave * frame.interleave),
             "uSubSize": sub_image_size(layout, frame.interleave), "uScale": layout.indirect_scale,
@@ -65,7 +65,7 @@ class IndirectPass(FullscreenPass):
         }
 
     def draw(self, frame: Frame, resources: Resources) -> None:
-        resources.buffer("vpl.lights").bind_to_storage_buffer(0)
+        resources.buffer("vpl.all").bind_to_storage_buffer(0)
         k = frame.interleave
         sub_size = sub_image_size(self.layout, k)
         # One draw per VPL group, each into its own sub-image.

@@ -50,7 +50,7 @@ class IrShadowPass(RenderPass):
         set_uniforms(self.program, uTileSize=uniforms["uTileSize"], uTilesPerRow=uniforms["uTilesPerRow"],
                      uDepthScale=uniforms["uDepthScale"], uAtlasSize=tuple(float(s) for s in layout.atlas_size))
         vao, vertices = frame.scene_gpu.tessellated(self.program)
-        vao.render(moderngl.TRIANGLES, vertices=vertices, instances=layout.vpl_count)
+        vao.render(moderngl.TRIANGLES, vertices=vertices, instances=layout.total_vpls)
         for plane in range(CLIP_PLANES):
             self.ctx.disable_direct(0x3000 + plane)
 

@@ -58,9 +58,9 @@ class IsmSplatPass(RenderPass):
         # Each ISM sees points_per_ism of the points, so each stands for total area / points_per_ism.
         area = points.area_per_point * points.count / layout.points_per_ism
         set_uniforms(
-            self.shader, **frame.ism_uniforms(), uVplCount=layout.vpl_count, uPointCount=points.count,
+            self.shader, **frame.ism_uniforms(), uVplCount=layout.total_vpls, uPointCount=points.count,
             uPointsPerIsm=layout.points_per_ism, uSplatRadius=math.sqrt(area / math.pi),
             uSeed=splat_seed(frame.seed, frame.sample),
         )
-        self.shader.run(*dispatch_grid(layout.vpl_count * layout.points_per_ism, ISM_SPLAT_LOCAL_SIZE))
+        self.shader.run(*dispatch_grid(layout.total_vpls * layout.points_per_ism, ISM_SPLAT_LOCAL_SIZE))
         self.ctx.memory_barrier()

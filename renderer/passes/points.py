@@ -4,7 +4,7 @@ The cloud is sampled once per (scene, point_count, seed) by area on the CPU (ren
 each point keeps its triangle id and barycentrics (``scene.points``). This pass turns them into
 positions and normals from ``scene.vertices``, so when a request moves an object its points follow
 without resampling, and only this pass and the ISM passes after it rerun. Writes
-``points.position`` and ``points.normal`` (vec4 per point).
+``points.position``, ``points.normal`` and ``points.albedo`` (vec4 per point).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ class PointsPass(RenderPass):
     outputs = (
         Slot("points.position", "ssbo", "points", "point-cloud positions (m), vec4 with w = 1"),
         Slot("points.normal", "ssbo", "points", "point-cloud unit normals, vec4"),
+        Slot("points.albedo", "ssbo", "points", "surface albedo at each point, vec4 (rgb)"),
     )
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
@@ -41,6 +42,7 @@ class PointsPass(RenderPass):
         scene_gpu.point_buffer.bind_to_storage_buffer(1)
         resources.buffer("points.position").bind_to_storage_buffer(2)
         resources.buffer("points.normal").bind_to_storage_buffer(3)
+        resources.buffer("points.albedo").bind_to_storage_buffer(4)
         set_uniforms(self.shader, uPointCount=self.layout.point_count)
         self.shader.run(*dispatch_grid(self.layout.point_count, POINTS_LOCAL_SIZE))
         self.ctx.memory_barrier()

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 from renderer.gl import bind_textures, set_uniforms
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
-from renderer.sampling import vpl_rotation
+from renderer.sampling import splat_seed, vpl_rotation
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -38,7 +38,8 @@ def threads_per_vpl(texels_per_stratum: int) -> int:
 class VplPass(RenderPass):
     name = "vpl"
     depends = ("seed",)
-    inputs = ("rsm.position", "rsm.normal", "rsm.flux")
+    # The point cloud places the later generations of VPLs (bounces > 1).
+    inputs = ("rsm.position", "rsm.normal", "rsm.flux", "points.position", "points.normal")
     outputs = (
         Slot("vpl.lights", "ssbo", "vpl", "VPL records: position, normal, flux (W)"),
         Slot("vpl.cdf", "ssbo", "rsm_texels", "running sums of the RSM's flux (RGB, luminance) along the "
@@ -57,6 +58,7 @@ class VplPass(RenderPass):
             self.shader = gpu.shaders.compute(
                 "vpl_sample.comp", {"VPL_IMPORTANCE": layout.vpl_sampling == "importance", "THREADS": threads}
             )
+        self.bounce_shader = gpu.shaders.compute("vpl_bounce_positions.comp") if layout.bounces > 1 else None
 
     def atlas_uniforms(self) -> dict[str, int]:
         layout = self.layout
@@ -84,4 +86,11 @@ class VplPass(RenderPass):
         )
         groups = -(-self.layout.vpl_count // EQUAL_FLUX_GROUP) if self.equal_flux else self.layout.vpl_count
         self.shader.run(groups)
+        if self.bounce_shader is not None:
+            layout = self.layout
+            resources.buffer("points.position").bind_to_storage_buffer(2)
+            resources.buffer("points.normal").bind_to_storage_buffer(3)
+            set_uniforms(self.bounce_shader, uVplCount=layout.vpl_count, uTotalVpls=layout.total_vpls,
+                         uPointCount=layout.point_count, uSeed=splat_seed(frame.seed, frame.sample))
+            self.bounce_shader.run(-(-(layout.total_vpls - layout.vpl_count) // EQUAL_FLUX_GROUP))
         self.ctx.memory_barrier()

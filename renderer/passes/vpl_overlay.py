@@ -35,7 +35,7 @@ class VplOverlayPass(FullscreenPass):
         self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
         resources.buffer("vpl.lights").bind_to_storage_buffer(0)
         set_uniforms(self.dots, uViewProjection=frame.view_projection, uFluxScale=1.0)
-        self.dots_vao.render(moderngl.POINTS, vertices=self.layout.vpl_count)
+        self.dots_vao.render(moderngl.POINTS, vertices=self.layout.total_vpls)
         self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
 
     def release(self) -> None:

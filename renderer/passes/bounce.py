@@ -1,0 +1,60 @@
+"""More bounces (Ritschel et al. 2008): the flux of every VPL generation after the first.
+
+With ``bounces`` = B the VPL pass places B generations of ``vpl_count`` VPLs: the first from the RSM,
+the later ones on area-uniform subsets of the point cloud, and the ISM splat makes every
+generation's ISMs in its one dispatch. This pass then computes generation g's flux from generation
+g - 1 through g - 1's ISMs (bounce_flux.comp), g = 1 .. B - 1 in order, into ``vpl.all``; the gather
+sums over every generation, so the indirect view is the sum of all bounces. With B = 1 it copies.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import moderngl
+
+from renderer.gl import set_uniforms
+from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+
+if TYPE_CHECKING:
+    from renderer.frame import Frame
+
+GROUP = 64  # local size of bounce_flux.comp
+
+
+class BouncePass(RenderPass):
+    name = "bounce"
+    depends = ("gather",)  # r_min and the ISM bias
+
+    outputs = (Slot("vpl.all", "ssbo", "vpl", "VPL records of every generation with their flux (W)"),)
+
+    def __init__(self, visibility: str | None) -> None:
+        """`visibility`: the per-VPL paraboloid depth maps (``ism.filled``, ``ir.depth``), or None."""
+        self.visibility = visibility
+        self.inputs = ("vpl.lights", "points.albedo") + ((visibility,) if visibility else ())
+
+    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
+        self.ctx = gpu.ctx
+        self.layout = layout
+        self.shader = gpu.shaders.compute("bounce_flux.comp", {"VISIBILITY": self.visibility is not None})
+
+    def execute(self, frame: Frame, resources: Resources) -> None:
+        layout = self.layout
+        self.ctx.copy_buffer(resources.buffer("vpl.all"), resources.buffer("vpl.lights"))
+        if layout.bounces == 1:
+            return
+        self.ctx.memory_barrier()
+        resources.buffer("vpl.all").bind_to_storage_buffer(0)
+        resources.buffer("points.albedo").bind_to_storage_buffer(4)
+        uniforms = {"uVplCount": layout.vpl_count, "uRMin2": frame.r_min**2,
+                    "uAreaPerVpl": frame.scene_gpu.points.area_per_point * layout.point_count / layout.vpl_count}
+        if self.visibility is not None:
+            atlas = resources.texture(self.visibility)
+            atlas.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            atlas.use(0)
+            uniforms.update(frame.ism_uniforms(), visibilityAtlas=0)
+        set_uniforms(self.shader, **uniforms)
+        for generation in range(1, layout.bounces):  # each from the one before: in order
+            set_uniforms(self.shader, uFirst=generation * layout.vpl_count)
+            self.shader.run(-(-layout.vpl_count // GROUP))
+            self.ctx.memory_barrier()
