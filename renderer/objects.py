@@ -85,3 +85,35 @@ def moved_geometry(scene: Scene, transforms: dict[int, ObjectTransform],
         positions[mine] = moved.astype(np.float32)
         normals[mine] = (normals[mine].astype(np.float64) @ rotation(transform.rotate_deg).T).astype(np.float32)
     return positions, normals
+
+
+def ray_triangle_distances(origin: np.ndarray, direction: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Möller-Trumbore over (T, 3, 3) triangles: the ray parameter of each hit, inf where it misses."""
+    tri = triangles.astype(np.float64)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    p = np.cross(direction, e2)
+    det = np.einsum("tc,tc->t", e1, p)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = origin - tri[:, 0]
+    u = np.einsum("tc,tc->t", s, p) * inv
+    q = np.cross(s, e1)
+    v = (q @ direction) * inv
+    t = np.einsum("tc,tc->t", e2, q) * inv
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9)
+    return np.where(hit, t, np.inf)
+
+
+def pick_object(scene: Scene, positions: np.ndarray, view_projection: np.ndarray, x: float, y: float) -> str | None:
+    """The object seen at image point (x, y) (fractions of the width and height, from the top left) of
+    a camera, over the scene's triangles as drawn; None where the ray hits nothing."""
+    inverse = np.linalg.inv(view_projection)
+    ndc = np.array([2.0 * x - 1.0, 1.0 - 2.0 * y])
+    near = inverse @ np.array([*ndc, -1.0, 1.0])
+    far = inverse @ np.array([*ndc, 1.0, 1.0])
+    origin, end = near[:3] / near[3], far[:3] / far[3]
+    distances = ray_triangle_distances(origin, end - origin, positions)
+    nearest = int(np.argmin(distances))
+    if not np.isfinite(distances[nearest]):
+        return None
+    return scene.object_names[int(scene.object_ids[nearest])]

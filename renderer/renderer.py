@@ -23,7 +23,7 @@ from renderer.display import to_display
 from renderer.frame import Frame, build_frame
 from renderer.gl import check_gl_error, create_context, describe_context
 from renderer.methods import REFERENCE, build_passes
-from renderer.objects import resolve_objects
+from renderer.objects import pick_object, resolve_objects
 from renderer.passes.present import OUTPUT_SLOTS
 from renderer.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
 from renderer.points import sample_point_cloud
@@ -149,6 +149,13 @@ class Renderer:
         scene = self.scene(name, base_dir).scene
         return {"camera": asdict(scene.default_camera), "light": asdict(scene.default_light),
                 "credits": scene.credits, "triangles": scene.triangle_count, "objects": list(scene.object_names)}
+
+    def pick(self, request: RenderRequest, x: float, y: float) -> str | None:
+        """The object under image point (x, y) (fractions, from the top left) of the request's camera,
+        with the request's objects moved; None for the background."""
+        scene_gpu = self.scene_gpu(request)
+        frame = build_frame(request, scene_gpu)
+        return pick_object(scene_gpu.scene, scene_gpu.positions, frame.view_projection, x, y)
 
     def scene_gpu(self, request: RenderRequest) -> SceneGpu:
         """The request's scene with its objects where the request puts them and its point cloud, sampled

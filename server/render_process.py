@@ -127,6 +127,8 @@ def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: C
             conn.send_bytes(data)
         elif command == "scene_defaults":
             conn.send(("value", job_id, renderer.scene_defaults(*args)))
+        elif command == "pick":
+            conn.send(("value", job_id, renderer.pick(*args)))
         elif command == "sleep":  # tests: a job of known length, cancellable (or not, like one long GL call)
             seconds, cancellable = args
             end = time.monotonic() + seconds

@@ -116,7 +116,7 @@ class RenderWorker:
         return self._enqueue(RenderJob(key, "render", (request, output, key if accumulate else None)), rest)
 
     def call(self, key: str, command: str, *args: Any) -> Future:
-        """Run a render-process command (``scene_defaults``) for source `key`."""
+        """Run a render-process command (``scene_defaults``, ``pick``) for source `key`."""
         return self._enqueue(RenderJob(key, command, args), rest=False)
 
     def _enqueue(self, job: RenderJob, rest: bool) -> Future:

@@ -180,6 +180,7 @@ def test_lights_can_be_added_retyped_dragged_and_removed(page):
     # "Drag moves: the selected light" turns the sun with a plain drag.
     page.select_option("#drag_mode", "light")
     before = stats["settings"]["lights"][1]["direction"]
+    page.evaluate("window.scrollTo(0, 0)")
     box = page.locator("#view").bounding_box()
     page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     page.mouse.down()
@@ -196,6 +197,7 @@ def test_an_object_is_dragged_along_the_floor_and_turned(page):
     page.wait_for_function("document.getElementById('object_select').options.length >= 7")
     page.select_option("#object_select", "short_block")
     page.select_option("#drag_mode", "object")
+    page.evaluate("window.scrollTo(0, 0)")
     box = page.locator("#view").bounding_box()
     page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] * 0.7)
     page.mouse.down()
@@ -211,6 +213,16 @@ def test_an_object_is_dragged_along_the_floor_and_turned(page):
     page.click("#object_reset")
     wait_for_stats(page, "s => Object.keys(s.settings.objects.short_block || {}).length === 0")
     page.select_option("#drag_mode", "orbit")
+    # A click (no drag) picks the object under it: the tall block in the middle, the ceiling above
+    # (from the scene's own camera: choosing the scene again resets the view).
+    page.evaluate("window.ism.socket.send(JSON.stringify({scene: 'cornell_box'}))")
+    wait_for_stats(page, "s => !s.preview && s.settings.camera.position[2] === -0.8")
+    page.evaluate("window.scrollTo(0, 0)")  # the panel's selects scroll the page
+    box = page.locator("#view").bounding_box()
+    for fraction, expected in ((0.5, "tall_block"), (0.1, "ceiling")):
+        page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] * fraction)
+        page.wait_for_function(f"window.ism.picked === '{expected}'", timeout=30000)
+        assert page.eval_on_selector("#object_select", "e => e.value") == expected
 
 
 @pytest.mark.skipif(not os.environ.get("ISM_WRITE_SCREENSHOT"),

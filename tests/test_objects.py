@@ -90,3 +90,20 @@ def test_object_requests_are_validated_naming_the_field(renderer):
 def test_the_cornell_box_names_its_blocks_and_walls():
     names = load_scene("cornell_box").object_names
     assert {"short_block", "tall_block", "floor", "ceiling", "back_wall", "left_wall", "right_wall"} == set(names)
+
+
+def test_picking_finds_the_object_under_a_point_of_the_frame(renderer):
+    request = parse_request({"width": 64, "height": 64, "vpl_count": 4, "point_count": 1000, "objects": MOVE})
+    renderer.render(request)
+    frame = renderer.last_frame
+    scene_gpu = renderer.scene("cornell_box")
+    block = scene_gpu.positions[scene_gpu.scene.object_ids == scene_gpu.scene.object_names.index("tall_block")]
+    # The centre of the moved block's front-facing top, projected into the frame.
+    top = block.reshape(-1, 3).astype(np.float64)
+    point = np.r_[top.mean(axis=0) + [0.0, 0.5 * (top[:, 1].max() - top.mean(axis=0)[1]), 0.0], 1.0]
+    clip = frame.view_projection @ point
+    x, y = (clip[0] / clip[3] + 1) / 2, (1 - clip[1] / clip[3]) / 2
+    assert renderer.pick(request, x, y) == "tall_block"
+    assert renderer.pick(request, 0.5, 0.02) == "ceiling"
+    assert renderer.pick(request.with_overrides(camera={"target": [0.278, 2.0, -0.8001],
+                                                       "position": [0.278, 0.273, -0.8]}), 0.5, 0.5) is None

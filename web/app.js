@@ -269,6 +269,15 @@ function syncObjects(names, objects) {
   updateOutputs();
 }
 
+// A click on the frame selects the object under it (ray cast on the server) for the object controls.
+function onPicked(message) {
+  state.picked = message.object;
+  if (!message.object) return;
+  $("object_select").value = message.object;
+  syncObjects(state.lastStats?.scene_objects, state.lastStats?.settings.objects);
+  $("picked").textContent = `selected: ${message.object}`;
+}
+
 function connect() {
   const url = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/stream`;
   const socket = new WebSocket(url);
@@ -279,6 +288,7 @@ function connect() {
       if (message.type === "hello") onHello(message);
       else if (message.type === "stats") showStats(message);
       else if (message.type === "error") showError(message.message);
+      else if (message.type === "picked") onPicked(message);
     } else {
       drawFrame(event.data);
     }
@@ -367,7 +377,7 @@ canvas.addEventListener("pointerdown", (event) => {
   const mode = event.altKey ? "move_light" : event.shiftKey ? "light"
     : (event.button === 2 || event.ctrlKey) ? "pan"
     : picked === "light" ? "move_light" : picked === "object" ? "move_object" : "orbit";
-  state.drag = { mode, x: event.clientX, y: event.clientY };
+  state.drag = { mode, x: event.clientX, y: event.clientY, startX: event.clientX, startY: event.clientY };
   canvas.style.cursor = "grabbing";
 });
 canvas.addEventListener("pointermove", (event) => {
@@ -386,8 +396,13 @@ canvas.addEventListener("pointermove", (event) => {
   }
   else accumulate("light_aim", [dx * 0.3, -dy * 0.3]);
 });
-const endDrag = () => {
+const endDrag = (event) => {
   if (!state.drag) return;
+  const box = canvas.getBoundingClientRect();
+  if (event && event.type === "pointerup" && Math.hypot(event.clientX - state.drag.startX,
+    event.clientY - state.drag.startY) < 3) {  // a click, not a drag: pick the object there
+    send({ pick: [(event.clientX - box.left) / box.width, (event.clientY - box.top) / box.height] });
+  }
   state.drag = null;
   canvas.style.cursor = "grab";
   send({ interactive: false });

@@ -4,7 +4,8 @@ Protocol (see the README for every key; the wire format is in server/protocol.py
 - client -> server, text: a JSON object of controls, e.g. ``{"orbit": [5, 0], "interactive": true}``,
   ``{"vpl_count": 512}``, ``{"light": {"cutoff_deg": 40}}``, ``{"scene": "sibenik/sibenik.obj"}``.
 - server -> client: binary frames, and text ``hello`` once, ``stats`` after each frame,
-  ``error`` (field, message) for a bad message; the stream goes on.
+  ``picked`` (the object under a ``pick``), ``error`` (field, message) for a bad message; the stream
+  goes on.
 
 Latest wins: at most one frame in flight per connection; controls that arrive meanwhile are merged
 into the connection's state and the next frame shows all of them. While the user drags
@@ -46,7 +47,8 @@ MAX_MESSAGE_BYTES = 16 * 1024
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
 MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move", "object_move", "object_rotate")
-CONTROL_KEYS = ("camera", "light", "lights", "light_index", "objects", "object", "scene", "quality", "interactive",
+CONTROL_KEYS = ("camera", "light", "lights", "light_index", "objects", "object", "pick", "scene", "quality",
+                "interactive",
                 "max_samples",
                 "reference", *MOTION_KEYS, *STREAM_FIELDS)
 REFERENCE_PREVIEW_SPP = 4
@@ -162,6 +164,10 @@ class StreamSession:
     async def apply(self, text: str) -> None:
         """Merge one control message into the state, all or nothing."""
         message = parse_message(text)
+        if "pick" in message:
+            await self.pick(message.pop("pick"))
+            if not message:
+                return  # a pick alone changes nothing: the accumulation goes on
         scene, camera = self.scene, dict(self.camera)
         lights, light_index = [dict(light) for light in self.lights], self.light_index
         objects = {name: dict(fields) for name, fields in self.objects.items()}
@@ -236,6 +242,16 @@ class StreamSession:
         if self.pending_input is None:
             self.pending_input = self.last_input
         self.dirty = True
+
+    async def pick(self, point: Any) -> None:
+        """Answer ``{"pick": [x, y]}`` (fractions of the frame from its top left) with the object seen
+        there: ``{"type": "picked", "object": name or null}``, ray cast in the render process."""
+        x, y = controls.parse_vector(point, "pick")
+        if not (0.0 <= x <= 1.0 and 0.0 <= y <= 1.0):
+            raise RequestError("pick", "must be [x, y] with both in [0, 1] (fractions of the frame)")
+        request = self._request(self.scene, self.fields, self.camera, self.lights)
+        name = await asyncio.wrap_future(self.worker.call(f"pick:{self.key}", "pick", request, x, y))
+        await self.ws.send_text(encode_message("picked", object=name, x=x, y=y))
 
     @staticmethod
     def _resolved_camera(camera: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
