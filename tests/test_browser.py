@@ -193,6 +193,14 @@ def test_lights_can_be_added_retyped_dragged_and_removed(page):
     assert stats["settings"]["lights"][0]["type"] == "spot"
 
 
+def test_the_bounces_selector_adds_generations_of_vpls(page):
+    page.select_option("#bounces", "2")
+    stats = wait_for_stats(page, "s => s.settings.bounces === 2 && !s.preview")
+    assert "bounce" in stats["ran"]
+    page.select_option("#bounces", "1")
+    wait_for_stats(page, "s => s.settings.bounces === 1")
+
+
 def test_an_object_is_dragged_along_the_floor_and_turned(page):
     page.wait_for_function("document.getElementById('object_select').options.length >= 7")
     page.select_option("#object_select", "short_block")

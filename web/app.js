@@ -359,6 +359,7 @@ const bindings = {
   resolution: () => ({ width: Number($("resolution").value), height: Number($("resolution").value) }),
   viewmode: () => ({ view: $("viewmode").value }),
   method: () => ({ method: $("method").value }),
+  bounces: () => ({ bounces: Number($("bounces").value) }),
   max_samples: () => ({ max_samples: 2 ** Number($("max_samples").value) }),
   scene: () => ({ scene: $("scene").value }),
 };
