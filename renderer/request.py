@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from renderer.errors import RequestError, quote
-from renderer.lights import LIGHT_TYPES, MAX_LIGHTS, Light, SpotLight, check_vectors, make_light
+from renderer.lights import LIGHT_TYPES, MAX_LIGHTS, VIEWS_PER_LIGHT, Light, SpotLight, check_vectors, make_light
 from renderer.methods import DEFAULT_METHOD, METHOD_NAMES, all_views, views_of
 
 Vec3 = tuple[float, float, float]
@@ -32,6 +32,7 @@ VPL_SAMPLING_MODES = ("flux", "stratified", "importance")
 
 MAX_ATLAS_TEXELS = 1 << 28  # 4096 VPLs at 256^2: 1 GiB of 32-bit depth, the largest atlas allowed
 MAX_SPLATS = 1 << 28  # vpl_count * points_per_ism: one compute invocation each
+MAX_ATLAS_SIDE = 16384  # texels: the shadow and RSM atlases of every light view (GL's texture limit)
 
 
 @dataclass(frozen=True)
@@ -389,6 +390,13 @@ def _check_combinations(request: RenderRequest) -> None:
                                         "generations sit on cloud points")
     if request.vpl_count > request.rsm_size**2:
         raise RequestError("vpl_count", f"must be <= rsm_size^2 ({request.rsm_size**2})")
+    lights = request.lights if request.lights is not None else (request.light,)
+    views = sum(VIEWS_PER_LIGHT[dict(light).get("type", "spot")] for light in lights)
+    columns = math.isqrt(views - 1) + 1
+    for name, tile in (("shadow_map_size", request.shadow_map_size), ("rsm_size", request.rsm_size)):
+        if columns * tile > MAX_ATLAS_SIDE:
+            raise RequestError(name, f"{views} light views (a point light has 6) in tiles of {tile} make an atlas "
+                                     f"{columns * tile} texels wide, over {MAX_ATLAS_SIDE}: use a smaller {name}")
     if request.view not in views_of(request.method):
         raise RequestError("view", f"{request.view} is not a view of method {request.method!r} "
                                    f"(its views: {', '.join(views_of(request.method))})")

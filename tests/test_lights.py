@@ -110,6 +110,7 @@ def test_lights_requests_are_validated_naming_the_field():
         ({"lights": {"type": "spot"}}, "lights"),
         ({"light": {"intensity": [1, 1, 1]}, "lights": [{}]}, "lights"),
         ({"lights": [{}, {"type": "laser"}]}, "lights[1].type"),
+        ({"lights": [{"type": "point"}] * 8, "shadow_map_size": 4096}, "shadow_map_size"),
     ]
     for body, field in cases:
         with pytest.raises(RequestError) as error:
