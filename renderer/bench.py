@@ -6,12 +6,14 @@
 
 Every row renders `--warmup` frames, then `--frames` timed frames; `frame_ms` is the median wall time
 of a render call (all passes and the readback of the display image), `passes` the median per-pass
-times from GL timer queries (0 for a pass that was skipped because its inputs did not change).
+times (glFinish around each pass on llvmpipe, timer queries on a GPU; 0 for a pass that was skipped
+because its inputs did not change).
 ``--motion`` says what changes from frame to frame: ``light`` (the light moves: every pass reruns, the
 default), ``camera`` (an orbiting camera: the light passes are reused) or ``none`` (a still frame).
 Writes a markdown table and a PNG plot beside the thesis' numbers.
 
     python -m renderer.bench --convergence --size 256   # error against time: ism, ir, Mitsuba 3
+    python -m renderer.bench --passes --scene cornell_box --vpls 1024   # per-pass throughput vs ceilings
 """
 
 from __future__ import annotations
@@ -187,6 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--size", type=int, action="append", help="--convergence image size(s) (default 256)")
     parser.add_argument("--reference-spp", type=int, default=4096, help="--convergence reference spp")
     parser.add_argument("--no-ir", action="store_true", help="--convergence without the ir method")
+    parser.add_argument("--passes", action="store_true",
+                        help="per-pass throughput in its own unit beside a measured ceiling (renderer/throughput.py)")
     parser.add_argument("--json", type=Path, help="write the rows as JSON here")
     parser.add_argument("--out", type=Path, default=Path("bench-out"), help="folder for the table and plot")
     return parser
@@ -226,6 +230,13 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         if measured is not None:
             rows.append(measured)
+            if args.passes:
+                from renderer.throughput import throughput_rows, throughput_table
+
+                measured["throughput"] = throughput_rows(renderer, measured["passes"])
+                progress.write(throughput_table(measured["throughput"], device, (
+                    f"{row.scene} {args.width}x{args.height}, {row.vpl_count} VPLs, {row.point_count} points, "
+                    f"motion {args.motion}")))
             progress.write(f"{row.scene:<12} {args.motion:<6} {row.vpl_count:>5} VPLs {row.point_count:>7} points: "
                            f"{measured['frame_ms']:8.1f} ms  " +
                            " ".join(f"{k} {v:.1f}" for k, v in measured["passes"].items()))

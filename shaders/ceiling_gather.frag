@@ -1,0 +1,26 @@
+// Ceiling of the gather (renderer/throughput.py): the same loop shape as indirect.frag, LOOP VPLs per
+// pixel read from the same SSBO, with the work removed: one record load and an add per iteration
+// (FETCH 1: plus one texelFetch from an atlas, the ISM lookup's memory access without its maths).
+#include "common.glsl"
+
+layout(std430, binding = 0) readonly buffer VplLights { Vpl vplLights[]; };
+uniform int uLoop;
+uniform int uStride;
+#if FETCH
+uniform sampler2D atlas;
+#endif
+
+out vec4 outValue;
+
+void main() {
+    ivec2 pixel = ivec2(gl_FragCoord.xy);
+    vec3 sum = vec3(0.0);
+    for (int j = 0; j < uLoop; ++j) {
+        int i = (j * uStride + (pixel.x & 3)) % (uLoop * uStride);
+        sum += vplLights[i].position.xyz;
+#if FETCH
+        sum.x += texelFetch(atlas, (pixel + ivec2(j * 13, j * 7)) & ivec2(1023), 0).r;
+#endif
+    }
+    outValue = vec4(sum, 1.0);
+}
