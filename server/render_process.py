@@ -54,7 +54,9 @@ class Output:
 
 @dataclass
 class Rendered:
-    """One encoded frame and what the renderer said about it."""
+    """One encoded frame and what the renderer said about it. A JPEG frame leaves the render process as
+    raw RGB (``raw`` True: ``data`` is height x width x 3 bytes); the worker encodes it on its encoder
+    thread while the render process draws the next frame."""
 
     data: bytes
     width: int
@@ -63,6 +65,7 @@ class Rendered:
     ran: list[str]
     render_ms: float
     info: dict[str, Any] = field(default_factory=dict)
+    raw: bool = False
 
 
 # -- the child --------------------------------------------------------------------------------------
@@ -121,9 +124,10 @@ def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: C
 
                 result.info["metrics"] = {k: round(v, 5) for k, v in compare(result.linear, reference).items()}
                 result.info["reference_spp"] = request.reference_spp
-            data = _encode(result, output)
+            raw = output.format == "jpeg"  # encoded by the worker, overlapping the next frame
+            data = result.display.tobytes() if raw else _encode(result, output)
             conn.send(("rendered", job_id, Rendered(b"", request.width, request.height, result.timings.passes,
-                                                    result.ran, result.frame_ms, result.info)))
+                                                    result.ran, result.frame_ms, result.info, raw=raw)))
             conn.send_bytes(data)
         elif command == "scene_defaults":
             conn.send(("value", job_id, renderer.scene_defaults(*args)))

@@ -18,12 +18,15 @@ import logging
 import threading
 import time
 from collections import OrderedDict
-from concurrent.futures import Future
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from renderer.request import RenderRequest
-from server.render_process import Output, RenderProcess, RenderProcessError, RenderStopped
+from server.encode import encode_jpeg
+from server.render_process import Output, Rendered, RenderProcess, RenderProcessError, RenderStopped
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +63,8 @@ class RenderWorker:
         self._stopping = False
         self._running: tuple[str, str, float] | None = None  # key, command and start of the running job
         self._thread = threading.Thread(target=self._run, name="render-scheduler", daemon=True)
+        # JPEG encoding off the render path: the scheduler hands a raw frame here and starts the next job.
+        self._encoder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="frame-encoder")
         self.frames_rendered = 0
         self.failures = 0
 
@@ -84,6 +89,7 @@ class RenderWorker:
         if self._thread.is_alive():
             self._thread.join(timeout=5)
         self.process.stop()
+        self._encoder.shutdown(wait=False, cancel_futures=True)
 
     @property
     def device(self) -> dict[str, str]:
@@ -165,6 +171,17 @@ class RenderWorker:
             return len(self._pending)
 
     # -- the scheduling thread ----------------------------------------------------------------------
+    @staticmethod
+    def _encode(job: RenderJob, rendered: Rendered) -> None:
+        """JPEG-encode a raw frame (on the encoder thread) and resolve its job."""
+        try:
+            output = job.args[1]
+            pixels = np.frombuffer(rendered.data, dtype=np.uint8).reshape(rendered.height, rendered.width, 3)
+            rendered.data, rendered.raw = encode_jpeg(pixels, output.quality), False
+            job.future.set_result(rendered)
+        except Exception as exc:  # the future must resolve whatever happens
+            job.future.set_exception(exc)
+
     def _next_job(self) -> RenderJob | None:
         """The oldest waiting job that was not cancelled meanwhile; None when stopping."""
         with self._condition:
@@ -186,7 +203,10 @@ class RenderWorker:
             try:
                 value = self.process.run(job.command, job.args, self.deadline_s, stopping=lambda: self._stopping)
                 self.frames_rendered += job.command == "render"
-                job.future.set_result(value)
+                if isinstance(value, Rendered) and value.raw:
+                    self._encoder.submit(self._encode, job, value)
+                else:
+                    job.future.set_result(value)
             except RenderStopped as exc:
                 job.future.set_exception(WorkerStopping(str(exc)) if self._stopping else exc)
             except RenderProcessError as exc:

@@ -143,9 +143,9 @@ def test_bench_passes_prints_throughput_beside_ceilings(tmp_path):
     import subprocess
     import sys
 
-    result = subprocess.run([sys.executable, "-m", "renderer.bench", "--passes", "--scene", "cornell_box", "--vpls", "64",
-                             "--points", "5000", "--width", "64", "--height", "64", "--frames", "1", "--warmup", "0",
-                             "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    result = subprocess.run([sys.executable, "-m", "renderer.bench", "--passes", "--scene", "cornell_box",
+                             "--vpls", "64", "--points", "5000", "--width", "64", "--height", "64", "--frames", "1",
+                             "--warmup", "0", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     output = result.stdout + result.stderr
     for unit in ("VPL-pixel evaluations", "points", "texel visits", "pixels"):
