@@ -34,18 +34,25 @@ def main() -> None:
     parser.add_argument("--vpls", type=int, default=256)
     parser.add_argument("--seconds", type=float, default=15.0)
     parser.add_argument("--latency-samples", type=int, default=8)
+    parser.add_argument("--scene", help="a scene name as GET /api/scenes lists it (default: the server's)")
     args = parser.parse_args()
     with connect(args.url, max_size=None) as ws:
         json.loads(ws.recv())  # hello
-        ws.send(json.dumps({"width": args.size, "height": args.size, "vpl_count": args.vpls}))
+        setup = {"width": args.size, "height": args.size, "vpl_count": args.vpls, **(
+            {"scene": args.scene} if args.scene else {})}
+        ws.send(json.dumps(setup))
         stats, _ = next_frame(ws)
-        while stats["width"] != args.size or stats["vpl_count"] != args.vpls:
+        while (stats["width"] != args.size or stats["vpl_count"] != args.vpls
+               or (args.scene and stats["settings"]["scene"] != args.scene)):
             stats, _ = next_frame(ws)
-        # Continuous interaction: a small orbit per frame keeps frames coming (previews while dragging).
-        start, count, previews = time.perf_counter(), 0, 0
+        # Continuous interaction: a small orbit per frame keeps frames coming (previews while dragging);
+        # each control's time to the frame that shows it is the input-to-frame latency while dragging.
+        start, count, previews, drag_latencies = time.perf_counter(), 0, 0, []
         while time.perf_counter() - start < args.seconds:
+            sent = time.perf_counter()
             ws.send(json.dumps({"orbit": [0.5, 0], "interactive": True}))
-            stats, _ = next_frame(ws)
+            stats, arrived = next_frame(ws)
+            drag_latencies.append((arrived - sent) * 1e3)
             count += 1
             previews += stats["preview"]
         dragging_fps = count / (time.perf_counter() - start)
@@ -76,7 +83,9 @@ def main() -> None:
             orbit_ms.append(stats["render_ms"])
         print(json.dumps({
             "size": args.size, "vpl_count": args.vpls,
+            "scene": stats["settings"]["scene"],
             "fps_while_dragging": round(dragging_fps, 2), "preview_share": round(previews / max(count, 1), 2),
+            "drag_control_to_frame_ms_median": round(statistics.median(drag_latencies), 1),
             "fps_full_quality": round(1e3 / statistics.median(latencies), 2),
             "control_to_frame_ms_median": round(statistics.median(latencies), 1),
             "control_to_frame_ms_max": round(max(latencies), 1),

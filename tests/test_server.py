@@ -149,6 +149,20 @@ def test_a_still_view_accumulates_1_2_4_8_samples_and_a_control_restarts_it(clie
         assert restarted["samples"] == 1 and not restarted["preview"]
 
 
+def test_a_drag_stays_in_preview_when_frames_outlast_the_idle_window():
+    """Where a frame takes longer than idle_refine_ms (Sibenik, Sponza: 200+ ms full frames), a control
+    that arrived during the last frame still means a drag: its frame is a preview (it used to go full
+    quality, 4 fps). Here the idle window is 0 ms, so only the pending control can say so."""
+    settings = Settings(stream_width=64, stream_height=64, stream_vpl_count=16, idle_refine_ms=0)
+    with TestClient(create_app(settings)) as slow, slow.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        _, first = receive_frame(ws)
+        start = first["settings"]["camera"]["position"]
+        ws.send_text(json.dumps({"orbit": [5, 0], "interactive": True}))
+        _, stats = receive_until(ws, lambda s: s["settings"]["camera"]["position"] != start)
+        assert stats["preview"] and stats["width"] == 32
+
+
 def test_stream_edits_several_lights_of_any_type(client):
     with client.websocket_connect("/api/stream") as ws:
         assert ws.receive_json()["type"] == "hello"

@@ -309,7 +309,11 @@ class StreamSession:
 
     # -- frames -------------------------------------------------------------------------------------
     def submit(self) -> PendingFrame:
-        preview = self.interactive and (time.perf_counter() - self.last_input) * 1e3 < self.settings.idle_refine_ms
+        # A drag in progress: a control came in since the last frame was submitted (it waited for a slow
+        # frame: in Sibenik a full frame outlasts the idle window, and the drag would go on at full
+        # quality, 4 fps), or the last one is younger than the idle window.
+        recent = (time.perf_counter() - self.last_input) * 1e3 < self.settings.idle_refine_ms
+        preview = self.interactive and (recent or self.pending_input is not None)
         request = self._request(self.scene, self.fields, self.camera, self.lights, preview=preview)
         reference = request.method == REFERENCE
         if reference:
