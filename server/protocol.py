@@ -49,12 +49,23 @@ def round_passes(passes: dict[str, float]) -> dict[str, float | None]:
 
 
 class FrameRate:
-    """Frames per second over the last `window` deliveries."""
+    """Frames per second over the last `window` deliveries while frames keep coming: an interval longer
+    than `idle_gap_s` is the user resting (nothing to render), not a slow frame, and is left out; the
+    rate is the frames over the busy time. 0 until two frames came back to back."""
 
-    def __init__(self, window: int = 30) -> None:
-        self.times: deque[float] = deque(maxlen=window)
+    def __init__(self, window: int = 30, idle_gap_s: float = 1.0) -> None:
+        self.intervals: deque[float] = deque(maxlen=window)
+        self.idle_gap_s = idle_gap_s
+        self.last: float | None = None
 
-    def tick(self, now: float | None = None) -> float:
-        self.times.append(time.perf_counter() if now is None else now)
-        span = self.times[-1] - self.times[0]
-        return (len(self.times) - 1) / span if span > 0 else 0.0
+    def tick(self, now: float | None = None, busy_s: float | None = None) -> float:
+        """Count a delivered frame. `busy_s`: how long it took from its request (an interval longer
+        than that and than `idle_gap_s` was idle)."""
+        now = time.perf_counter() if now is None else now
+        if self.last is not None:
+            interval = now - self.last
+            if interval <= max(self.idle_gap_s, 1.5 * (busy_s or 0.0)):
+                self.intervals.append(interval)
+        self.last = now
+        busy = sum(self.intervals)
+        return len(self.intervals) / busy if busy > 0 else 0.0

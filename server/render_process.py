@@ -132,7 +132,8 @@ def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: C
         elif command == "scene_defaults":
             conn.send(("value", job_id, renderer.scene_defaults(*args)))
         elif command == "pick":
-            conn.send(("value", job_id, renderer.pick(*args)))
+            # A dict, never None: None is the parent's "an earlier job's answer" (see _receive).
+            conn.send(("value", job_id, {"object": renderer.pick(*args)}))
         elif command == "sleep":  # tests: a job of known length, cancellable (or not, like one long GL call)
             seconds, cancellable = args
             end = time.monotonic() + seconds

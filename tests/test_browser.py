@@ -244,3 +244,58 @@ def test_readme_screenshot(page):
     SCREENSHOT.parent.mkdir(exist_ok=True)
     page.screenshot(path=str(SCREENSHOT))
     assert SCREENSHOT.stat().st_size > 10_000
+
+
+def test_the_screenshot_is_a_lossless_png_of_the_view_from_rest(page):
+    page.evaluate("window.scrollTo(0, 0)")
+    stats = wait_for_stats(page, "s => !s.preview")
+    with page.expect_download() as download:
+        page.click("#screenshot")
+    path = download.value.path()
+    from PIL import Image
+
+    image = Image.open(path)
+    assert image.format == "PNG" and image.size == (stats["settings"]["width"], stats["settings"]["height"])
+    assert page.evaluate("window.ism.lastScreenshot.type") == "image/png"
+
+
+def test_keys_reset_the_view_toggle_the_overlay_and_the_help(page):
+    page.evaluate("window.scrollTo(0, 0)")
+    page.click("#view", position={"x": 5, "y": 5})  # focus the page (a click: picks, moves nothing)
+    start = wait_for_stats(page, "s => !s.preview")["settings"]["camera"]["position"]
+    page.keyboard.press("ArrowLeft")
+    page.keyboard.press("ArrowLeft")
+    wait_for_stats(page, f"s => s.settings.camera.position[0] !== {start[0]}")
+    page.keyboard.press("r")
+    wait_for_stats(page, f"s => Math.abs(s.settings.camera.position[0] - {start[0]}) < 1e-9 && !s.preview")
+    page.keyboard.press("o")
+    assert not page.is_visible("#overlay")
+    page.keyboard.press("o")
+    assert page.is_visible("#overlay")
+    page.keyboard.press("h")
+    assert page.is_visible("#help") and "Keys" in page.inner_text("#help")
+    page.keyboard.press("h")
+    assert not page.is_visible("#help")
+    # The GI toggle shows the direct light alone, and back.
+    page.keyboard.press("g")
+    wait_for_stats(page, "s => s.settings.view === 'direct'")
+    page.keyboard.press("g")
+    wait_for_stats(page, "s => s.settings.view === 'final'")
+    stats = page.evaluate("window.ism.lastStats")
+    assert stats["fps"] > 0 and stats["bytes"] > 0
+
+
+def test_a_phone_sized_page_fits_and_the_canvas_takes_touch(page, server_url):
+    context = page.context.browser.new_context(viewport={"width": 390, "height": 844}, has_touch=True,
+                                               is_mobile=True)
+    phone = context.new_page()
+    try:
+        phone.goto(server_url)
+        wait_for_frames(phone, 0)
+        box = phone.locator("#view").bounding_box()
+        assert box["width"] >= 350  # the frame takes the phone's width, the panel goes below it
+        panel = phone.locator(".panel").bounding_box()
+        assert panel["y"] >= box["y"] + box["height"] - 1
+        assert phone.eval_on_selector("#view", "c => getComputedStyle(c).touchAction") == "none"
+    finally:
+        context.close()

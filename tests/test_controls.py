@@ -75,3 +75,8 @@ def test_frames_round_trip_and_the_rate_counts_deliveries():
     for i in range(1, 5):
         fps = rate.tick(i * 0.1)
     assert fps == pytest.approx(10.0)
+    # A rest of 30 s between two frames is not a slow frame: the rate stays that of the busy frames.
+    assert rate.tick(30.4) == pytest.approx(10.0)
+    assert rate.tick(30.5) == pytest.approx(10.0)
+    # A slow frame (4 s of rendering) counts: its interval is busy time.
+    assert rate.tick(34.5, busy_s=4.0) < 5.0

@@ -201,9 +201,21 @@ def test_scenes_list_their_objects_and_the_stream_moves_one(client):
         ws.send_text(json.dumps({"objects": {"tall_block": {"translate": [0.05, 0, 0]}}, "interactive": False}))
         _, moved = receive_until(ws, lambda s: "tall_block" in s["settings"]["objects"])
         assert "points" in moved["ran"] and "gbuffer" in moved["ran"]
+        # The corner of the default view is the background: null (it used to wait out the 60 s deadline,
+        # None being the render pipe's "an earlier job's answer").
+        for point, expected in (([0.5, 0.1], "ceiling"), ([0.01, 0.01], None)):
+            ws.send_text(json.dumps({"pick": point}))
+            while True:
+                message = ws.receive()
+                if message.get("text") and json.loads(message["text"])["type"] == "picked":
+                    break
+            assert json.loads(message["text"])["object"] == expected
         ws.send_text(json.dumps({"objects": {"teapot": {"scale": 2}}}))
         while True:
-            message = json.loads(ws.receive_text())
+            raw = ws.receive()
+            if not raw.get("text"):
+                continue  # a frame
+            message = json.loads(raw["text"])
             if message["type"] == "error":
                 assert message["field"] == "objects.teapot", message
                 break

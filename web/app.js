@@ -99,11 +99,10 @@ function setSplit(fraction) {
 async function showErrorView() {
   // The false-colour error of the current view against its reference, from POST /api/compare.
   const settings = state.lastStats ? state.lastStats.settings : {};
-  const { quality, max_samples, light, light_index, lights, ...body } = settings;
-  if (lights && lights.length > 1) body.lights = lights; else if (lights) body.light = lights[0];
+  const body = currentRequest();
   const view = ["final", "direct", "indirect"].includes(body.view) ? body.view : "final";
   body.view = "final";
-  body.samples = max_samples || 1;
+  body.samples = settings.max_samples || 1;
   $("errorbar").hidden = false;
   const reply = await fetch(`/api/compare?image=${view}`, {
     method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body),
@@ -158,8 +157,10 @@ function showStats(stats) {
   if (state.recentStats.length > STATS_KEPT) state.recentStats.shift();
   const total = Object.values(stats.passes).reduce((a, b) => a + (b || 0), 0);
   const latency = stats.latency_ms == null ? "" : ` · input→frame ${stats.latency_ms.toFixed(0)} ms`;
+  const kb = stats.bytes ? ` · ${(stats.bytes / 1024).toFixed(0)} KB` : "";
   $("fps").textContent = `${stats.fps.toFixed(1)} fps · ${stats.render_ms.toFixed(0)} ms · ${stats.width}x${stats.height}` +
-    ` · ${stats.vpl_count} VPLs${stats.preview ? " · preview" : ""}${latency}`;
+    ` · ${stats.vpl_count} VPLs${stats.preview ? " · preview" : ""}${latency}${kb}`;
+  drawFrameTimes();
   const bar = $("passbar");
   bar.replaceChildren();
   const legend = $("passlegend");
@@ -181,6 +182,23 @@ function showStats(stats) {
   state.light = stats.settings.light;
   syncLights(stats.settings);
   syncObjects(stats.scene_objects, stats.settings.objects);
+}
+
+// A small graph of the recent frames' render times (previews lighter), scaled to the slowest shown.
+function drawFrameTimes() {
+  const graph = $("frametimes");
+  const context = graph.getContext("2d");
+  const recent = state.recentStats.slice(-graph.width / 2);
+  const slowest = Math.max(...recent.map((s) => s.render_ms), 1);
+  context.clearRect(0, 0, graph.width, graph.height);
+  recent.forEach((s, i) => {
+    const h = Math.max(1, (graph.height - 2) * s.render_ms / slowest);
+    context.fillStyle = s.preview ? "#9cf8" : "#9cf";
+    context.fillRect(i * 2, graph.height - h, 1.5, h);
+  });
+  context.fillStyle = "#aaa";
+  context.font = "9px monospace";
+  context.fillText(`${slowest.toFixed(0)} ms`, 2, 9);
 }
 
 function showProgress(stats) {
@@ -372,7 +390,19 @@ for (const [id, controls] of Object.entries(bindings)) {
 }
 
 canvas.addEventListener("contextmenu", (event) => event.preventDefault());
+// Touch: one finger drags as the mouse does; two fingers pan (their midpoint) and pinch-zoom.
+const touches = new Map();
+function pinchState() {
+  const [a, b] = [...touches.values()];
+  return { distance: Math.hypot(a.x - b.x, a.y - b.y), x: (a.x + b.x) / 2, y: (a.y + b.y) / 2 };
+}
 canvas.addEventListener("pointerdown", (event) => {
+  canvas.focus({ preventScroll: true });  // the keys act on the frame, not on the last select used
+  if (event.pointerType === "touch") {
+    touches.set(event.pointerId, { x: event.clientX, y: event.clientY });
+    if (touches.size === 2) { state.drag = null; state.pinch = pinchState(); }
+  }
+  if (touches.size >= 2) { canvas.setPointerCapture(event.pointerId); return; }
   canvas.setPointerCapture(event.pointerId);
   const picked = $("drag_mode").value;
   const mode = event.altKey ? "move_light" : event.shiftKey ? "light"
@@ -382,6 +412,17 @@ canvas.addEventListener("pointerdown", (event) => {
   canvas.style.cursor = "grabbing";
 });
 canvas.addEventListener("pointermove", (event) => {
+  if (touches.has(event.pointerId)) touches.set(event.pointerId, { x: event.clientX, y: event.clientY });
+  if (touches.size === 2 && state.pinch) {
+    const now = pinchState();
+    const size = canvas.clientHeight || 512;
+    accumulate("pan", [(now.x - state.pinch.x) / size, (now.y - state.pinch.y) / size]);
+    if (now.distance > 0 && state.pinch.distance > 0) {
+      state.pending.zoom = (state.pending.zoom || 1) * state.pinch.distance / now.distance;
+    }
+    state.pinch = now;
+    return;
+  }
   if (!state.drag) return;
   const dx = event.clientX - state.drag.x;
   const dy = event.clientY - state.drag.y;
@@ -398,6 +439,11 @@ canvas.addEventListener("pointermove", (event) => {
   else accumulate("light_aim", [dx * 0.3, -dy * 0.3]);
 });
 const endDrag = (event) => {
+  if (event && touches.delete(event.pointerId) && touches.size < 2 && state.pinch) {
+    state.pinch = null;
+    send({ interactive: false });
+    return;
+  }
   if (!state.drag) return;
   const box = canvas.getBoundingClientRect();
   if (event && event.type === "pointerup" && Math.hypot(event.clientX - state.drag.startX,
@@ -412,22 +458,77 @@ canvas.addEventListener("pointerup", endDrag);
 canvas.addEventListener("pointercancel", endDrag);
 canvas.addEventListener("wheel", (event) => {
   event.preventDefault();
-  const factor = Math.exp(Math.sign(event.deltaY) * 0.1);
+  // The wheel's delta, not its sign: a trackpad sends many small deltas, a wheel a few large ones
+  // (deltaMode 1 counts lines). 100 pixels of delta zoom by e^0.1.
+  const pixels = event.deltaY * (event.deltaMode === 1 ? 16 : event.deltaMode === 2 ? 400 : 1);
+  const factor = Math.exp(Math.max(-1, Math.min(1, pixels / 1000)));
   state.pending.zoom = (state.pending.zoom || 1) * factor;
   send({ interactive: true });
   clearTimeout(state.wheelTimer);
   state.wheelTimer = setTimeout(() => send({ interactive: false }), 150);
 }, { passive: false });
 
-$("screenshot").addEventListener("click", () => {
-  canvas.toBlob((blob) => {
+// The request of the current view, for the REST endpoints: the settings in force, every light.
+function currentRequest() {
+  const settings = state.lastStats ? state.lastStats.settings : {};
+  const { quality, max_samples, light, light_index, lights, ...body } = settings;
+  if (lights && lights.length > 1) body.lights = lights; else if (lights) body.light = lights[0];
+  return body;
+}
+
+// A lossless PNG of the current view at full resolution with the samples the view has accumulated.
+async function screenshot() {
+  const body = { ...currentRequest(), format: "png",
+    samples: Math.max(1, state.lastStats && !state.lastStats.preview ? state.lastStats.samples : 1) };
+  $("screenshot").disabled = true;
+  try {
+    const reply = await fetch("/api/render", {
+      method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body),
+    });
+    if (!reply.ok) { showError(`screenshot: ${(await reply.json()).detail?.[0]?.msg || reply.status}`); return; }
+    const blob = await reply.blob();
+    state.lastScreenshot = { size: blob.size, type: blob.type, samples: body.samples, width: body.width };
     const link = document.createElement("a");
     link.href = URL.createObjectURL(blob);
-    link.download = `ism-${$("viewmode").value || "final"}-${Date.now()}.png`;
+    link.download = `ism-${body.view || "final"}-${body.samples}spp-${Date.now()}.png`;
     link.click();
     setTimeout(() => URL.revokeObjectURL(link.href), 1000);
-  }, "image/png");
+  } finally {
+    $("screenshot").disabled = false;
+  }
+}
+$("screenshot").addEventListener("click", screenshot);
+$("reset_view").addEventListener("click", () => send({ reset_view: true, interactive: false }));
+$("gi").addEventListener("change", () => {
+  const view = $("gi").checked ? "final" : "direct";
+  $("viewmode").value = view;
+  send({ view });
 });
+function toggleOverlay() {
+  const overlay = $("overlay");
+  overlay.hidden = !overlay.hidden;
+  $("overlay_toggle").textContent = overlay.hidden ? "Show overlay" : "Hide overlay";
+}
+$("overlay_toggle").addEventListener("click", toggleOverlay);
+$("help_toggle").addEventListener("click", () => { $("help").hidden = !$("help").hidden; });
+document.addEventListener("keydown", (event) => {
+  if (event.target.closest("input, select, textarea") || event.ctrlKey || event.metaKey || event.altKey) return;
+  const orbitKeys = { ArrowLeft: [-5, 0], ArrowRight: [5, 0], ArrowUp: [0, -5], ArrowDown: [0, 5] };
+  if (orbitKeys[event.key]) { accumulate("orbit", orbitKeys[event.key]); debounceInteractive(); }
+  else if (event.key === "+" || event.key === "=") { state.pending.zoom = (state.pending.zoom || 1) * 0.9; send({ interactive: true }); debounceInteractive(); }
+  else if (event.key === "-") { state.pending.zoom = (state.pending.zoom || 1) / 0.9; send({ interactive: true }); debounceInteractive(); }
+  else if (event.key === "r" || event.key === "R") send({ reset_view: true, interactive: false });
+  else if (event.key === "o" || event.key === "O") toggleOverlay();
+  else if (event.key === "h" || event.key === "H" || event.key === "?") $("help").hidden = !$("help").hidden;
+  else if (event.key === "g" || event.key === "G") { $("gi").checked = !$("gi").checked; $("gi").dispatchEvent(new Event("change")); }
+  else if (event.key === "l" || event.key === "L") $("drag_mode").value = $("drag_mode").value === "light" ? "orbit" : "light";
+  else return;
+  event.preventDefault();
+});
+function debounceInteractive() {
+  clearTimeout(state.keyTimer);
+  state.keyTimer = setTimeout(() => send({ interactive: false }), 200);
+}
 
 $("compare_mode").addEventListener("change", () => {
   const mode = $("compare_mode").value;

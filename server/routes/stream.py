@@ -47,7 +47,8 @@ MAX_MESSAGE_BYTES = 16 * 1024
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
 MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move", "object_move", "object_rotate")
-CONTROL_KEYS = ("camera", "light", "lights", "light_index", "objects", "object", "pick", "scene", "quality",
+CONTROL_KEYS = ("camera", "reset_view", "light", "lights", "light_index", "objects", "object", "pick", "scene",
+                "quality",
                 "interactive",
                 "max_samples",
                 "reference", *MOTION_KEYS, *STREAM_FIELDS)
@@ -198,6 +199,8 @@ class StreamSession:
             quality = message["quality"]
             if not isinstance(quality, int) or isinstance(quality, bool) or not 1 <= quality <= 100:
                 raise RequestError("quality", "must be an integer from 1 to 100")
+        if message.get("reset_view"):  # the scene's own camera again
+            camera = dict(defaults["camera"])
         if "camera" in message:
             if not isinstance(message["camera"], dict):
                 raise RequestError("camera", "must be an object")
@@ -250,8 +253,8 @@ class StreamSession:
         if not (0.0 <= x <= 1.0 and 0.0 <= y <= 1.0):
             raise RequestError("pick", "must be [x, y] with both in [0, 1] (fractions of the frame)")
         request = self._request(self.scene, self.fields, self.camera, self.lights)
-        name = await asyncio.wrap_future(self.worker.call(f"pick:{self.key}", "pick", request, x, y))
-        await self.ws.send_text(encode_message("picked", object=name, x=x, y=y))
+        picked = await asyncio.wrap_future(self.worker.call(f"pick:{self.key}", "pick", request, x, y))
+        await self.ws.send_text(encode_message("picked", object=picked["object"], x=x, y=y))
 
     @staticmethod
     def _resolved_camera(camera: dict[str, Any], defaults: dict[str, Any]) -> dict[str, Any]:
@@ -413,11 +416,12 @@ class StreamSession:
         await self.ws.send_bytes(pack_frame(frame.frame_id, request.width, request.height, frame.preview,
                                             rendered.render_ms, rendered.data))
         now = time.perf_counter()
-        fps = self.frame_rate.tick(now)
+        fps = self.frame_rate.tick(now, busy_s=rendered.render_ms / 1e3)
         latency = round((now - frame.control_time) * 1e3, 2) if frame.control_time is not None else None
         await self.ws.send_text(encode_message(
             "stats", frame_id=frame.frame_id, preview=frame.preview, render_ms=round(rendered.render_ms, 2),
             passes=round_passes(rendered.passes), ran=rendered.ran, fps=round(fps, 2), latency_ms=latency,
+            bytes=len(rendered.data),
             width=request.width, height=request.height, vpl_count=request.vpl_count,
             samples=rendered.info.get("samples", 1), max_samples=self.max_samples,
             metrics=rendered.info.get("metrics"), reference_spp=rendered.info.get("reference_spp"),
