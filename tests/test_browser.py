@@ -299,3 +299,44 @@ def test_a_phone_sized_page_fits_and_the_canvas_takes_touch(page, server_url):
         assert phone.eval_on_selector("#view", "c => getComputedStyle(c).touchAction") == "none"
     finally:
         context.close()
+
+
+def test_a_shared_url_restores_the_same_view_and_frame(page, server_url):
+    page.evaluate("window.scrollTo(0, 0)")
+    page.eval_on_selector("#vpl_count", "e => { e.value = 5; e.dispatchEvent(new Event('input')); }")
+    page.evaluate("window.ism.socket.send(JSON.stringify({orbit: [12, 4], "
+                  "objects: {short_block: {rotate_deg: [0, 30, 0]}}}))")
+    stats = wait_for_stats(page, "s => s.settings.vpl_count === 32 && !s.preview && s.samples === s.max_samples "
+                                 "&& s.settings.objects.short_block", timeout_ms=60000)
+    page.wait_for_function(f"location.hash.length > 10 && Number(document.getElementById('view').dataset.frameId) "
+                           f">= {stats['frame_id']}")
+    url, pixels = page.url, canvas_pixels(page)
+    context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
+    other = context.new_page()
+    try:
+        other.goto(url)
+        restored = wait_for_stats(other, "s => !s.preview && s.samples === s.max_samples", timeout_ms=60000)
+        for key in ("camera", "lights", "objects", "vpl_count", "width", "view"):
+            assert restored["settings"][key] == stats["settings"][key], key
+        assert other.eval_on_selector("#vpl_count", "e => e.value") == "5"  # the panel shows them too
+        other.wait_for_function(f"Number(document.getElementById('view').dataset.frameId) >= {restored['frame_id']}")
+        assert canvas_pixels(other) == pixels  # the same frame, bit for bit
+    finally:
+        context.close()
+
+
+def test_a_slow_frame_shows_progress_and_cancel_returns_to_the_last_frame(page):
+    page.evaluate("window.scrollTo(0, 0)")
+    before = wait_for_stats(page, "s => !s.preview")["settings"]
+    # 4096 VPLs at 1024 x 1024 take seconds here: the overlay says so, and Cancel goes back.
+    page.evaluate("window.ism.socket.send(JSON.stringify({vpl_count: 4096, width: 1024, height: 1024}));"
+                  "window.ism.sentAt = performance.now()")
+    page.wait_for_function("!document.getElementById('busy').hidden", timeout=10000)
+    assert "rendering" in page.inner_text("#busy_text")
+    page.click("#cancel")
+    page.wait_for_function("document.getElementById('busy').hidden", timeout=30000)
+    slider = int(before["vpl_count"]).bit_length() - 1
+    page.wait_for_function(f"document.getElementById('vpl_count').value === '{slider}'", timeout=10000)
+    stats = wait_for_stats(page, f"s => s.frame_id > 0 && s.settings.vpl_count === {before['vpl_count']}",
+                           timeout_ms=30000)
+    assert stats["settings"]["width"] == before["width"]

@@ -37,6 +37,7 @@ function flush() {
   if (!state.socket || state.socket.readyState !== WebSocket.OPEN) return;
   if (Object.keys(state.pending).length === 0) return;
   state.socket.send(JSON.stringify(state.pending));
+  if (!("pick" in state.pending && Object.keys(state.pending).length === 1)) state.sentAt = performance.now();
   mirrorToCompare(state.pending);
   state.pending = {};
 }
@@ -128,6 +129,7 @@ function showError(message) {
 async function drawFrame(buffer) {
   const frameId = await drawInto(canvas, buffer);
   if (frameId === null) return;
+  state.frameAt = performance.now();
   state.frames += 1;
   canvas.dataset.frameId = String(frameId);
   canvas.dataset.frames = String(state.frames);
@@ -150,6 +152,51 @@ async function drawInto(target, buffer) {
   bitmap.close();
   return frameId;
 }
+
+// -- shareable views: the URL's fragment holds the settings in force (scene, camera, lights, objects,
+// every field); opening it sends them back, so the same frame renders again. --------------------------
+function shareable(settings) {
+  const { light, ...rest } = settings;  // lights holds every light
+  return rest;
+}
+
+function sharedSettings() {
+  if (!location.hash || location.hash.length < 3) return null;
+  try { return JSON.parse(decodeURIComponent(location.hash.slice(1))); } catch { return null; }
+}
+
+function updateUrl(stats) {
+  if (stats.preview) return;
+  const hash = "#" + encodeURIComponent(JSON.stringify(shareable(stats.settings)));
+  if (hash !== location.hash) history.replaceState(null, "", hash);
+}
+
+// The panel's controls from settings (a shared URL, a cancel's return to the last frame).
+function syncControls(settings) {
+  const set = (id, value) => { if (value !== undefined && value !== null) $(id).value = value; };
+  if (settings.vpl_count) set("vpl_count", Math.round(Math.log2(settings.vpl_count)));
+  if (settings.point_count) set("point_count", Math.log10(settings.point_count).toFixed(1));
+  if (settings.points_per_ism) set("points_per_ism", Math.round(Math.log2(settings.points_per_ism)));
+  if (settings.max_samples) set("max_samples", Math.round(Math.log2(settings.max_samples)));
+  set("ism_size", settings.ism_size);
+  set("resolution", settings.width);
+  set("method", settings.method);
+  set("exposure", settings.exposure);
+  set("quality", settings.quality);
+  set("bounces", settings.bounces);
+  if (settings.view) { set("viewmode", settings.view); $("gi").checked = settings.view !== "direct"; }
+  if (settings.scene) set("scene", settings.scene);
+  if (settings.lights) { state.lightSignature = null; syncLights(settings, true); }
+  updateOutputs();
+}
+
+// "rendering… 1.2 s" and a cancel for any frame slower than about 300 ms.
+setInterval(() => {
+  const waiting = state.sentAt != null && (state.frameAt == null || state.frameAt < state.sentAt);
+  const elapsed = waiting ? performance.now() - state.sentAt : 0;
+  $("busy").hidden = elapsed < 300;
+  if (elapsed >= 300) $("busy_text").textContent = `rendering… ${(elapsed / 1000).toFixed(1)} s`;
+}, 100);
 
 function showStats(stats) {
   state.lastStats = stats;
@@ -180,6 +227,7 @@ function showStats(stats) {
   showProgress(stats);
   showMetrics(stats);
   state.light = stats.settings.light;
+  updateUrl(stats);
   syncLights(stats.settings);
   syncObjects(stats.scene_objects, stats.settings.objects);
 }
@@ -307,11 +355,16 @@ function connect() {
       else if (message.type === "stats") showStats(message);
       else if (message.type === "error") showError(message.message);
       else if (message.type === "picked") onPicked(message);
+      else if (message.type === "cancelled") { state.sentAt = null; $("busy").hidden = true; syncControls(message.settings); }
     } else {
       drawFrame(event.data);
     }
   };
-  socket.onopen = () => { $("fps").textContent = "connected"; sendAllSettings(); };
+  socket.onopen = () => {
+    $("fps").textContent = "connected";
+    const shared = sharedSettings();
+    if (shared) { send(shared); syncControls(shared); } else sendAllSettings();
+  };
   socket.onclose = () => { $("fps").textContent = "disconnected: retrying…"; setTimeout(connect, 1500); };
   state.socket = socket;
 }
@@ -498,6 +551,7 @@ async function screenshot() {
   }
 }
 $("screenshot").addEventListener("click", screenshot);
+$("cancel").addEventListener("click", () => send({ cancel: true }));
 $("reset_view").addEventListener("click", () => send({ reset_view: true, interactive: false }));
 $("gi").addEventListener("change", () => {
   const view = $("gi").checked ? "final" : "direct";

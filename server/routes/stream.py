@@ -47,7 +47,8 @@ MAX_MESSAGE_BYTES = 16 * 1024
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
 MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move", "object_move", "object_rotate")
-CONTROL_KEYS = ("camera", "reset_view", "light", "lights", "light_index", "objects", "object", "pick", "scene",
+CONTROL_KEYS = ("cancel", "camera", "reset_view", "light", "lights", "light_index", "objects", "object", "pick",
+                "scene",
                 "quality",
                 "interactive",
                 "max_samples",
@@ -68,6 +69,7 @@ class PendingFrame:
     control_time: float | None  # when the oldest control it shows arrived
     request: RenderRequest
     settings: dict[str, Any]  # the controls in force when it was submitted, which it shows
+    controls: dict[str, Any] | None = None  # the same as StreamSession.snapshot() gives them (for cancel)
 
 
 def parse_message(text: str) -> dict[str, Any]:
@@ -156,6 +158,7 @@ class StreamSession:
         self.reference_request: RenderRequest | None = None
         self.reference_sum: np.ndarray | None = None  # method reference: chunk images x their spp, summed
         self.generation = 0  # counts view changes: a reference chunk of an older view is not summed
+        self.last_good: dict[str, Any] | None = None  # the controls of the last full-quality frame delivered
 
     # -- controls -----------------------------------------------------------------------------------
     async def scene_defaults(self, scene: str) -> dict[str, Any]:
@@ -165,6 +168,9 @@ class StreamSession:
     async def apply(self, text: str) -> None:
         """Merge one control message into the state, all or nothing."""
         message = parse_message(text)
+        if message.get("cancel"):
+            await self.cancel()
+            return
         if "pick" in message:
             await self.pick(message.pop("pick"))
             if not message:
@@ -245,6 +251,31 @@ class StreamSession:
         if self.pending_input is None:
             self.pending_input = self.last_input
         self.dirty = True
+
+    def snapshot(self) -> dict[str, Any]:
+        """The controls in force, to return to (the last delivered full-quality frame's)."""
+        return {"scene": self.scene, "camera": dict(self.camera), "lights": [dict(light) for light in self.lights],
+                "light_index": self.light_index, "objects": {k: dict(v) for k, v in self.objects.items()},
+                "fields": dict(self.fields), "quality": self.quality, "max_samples": self.max_samples,
+                "samples": self.delivered_samples}
+
+    async def cancel(self) -> None:
+        """``{"cancel": true}``: stop the frame in flight and return to the controls of the last frame
+        delivered at full quality (the page still shows it); answered with ``{"type": "cancelled"}``
+        and those settings. Its accumulation goes on from the samples it had."""
+        self.worker.stop_running(self.key)
+        good = self.last_good
+        if good is not None:
+            self.scene, self.camera, self.lights = good["scene"], dict(good["camera"]), list(good["lights"])
+            self.light_index, self.objects = good["light_index"], dict(good["objects"])
+            self.fields = dict(good["fields"])
+            self.quality, self.max_samples = good["quality"], good["max_samples"]
+            self.samples = self.delivered_samples = good["samples"]
+        self.dirty = False
+        self.interactive = False
+        self.pending_input = None
+        self.generation += 1
+        await self.ws.send_text(encode_message("cancelled", settings=self.settings_in_force()))
 
     async def pick(self, point: Any) -> None:
         """Answer ``{"pick": [x, y]}`` (fractions of the frame from its top left) with the object seen
@@ -346,7 +377,8 @@ class StreamSession:
                                                             accumulate=not preview))
         # A frame whose client left is never delivered: mark its outcome as seen, so asyncio does not log it.
         future.add_done_callback(lambda f: f.cancelled() or f.exception())
-        return PendingFrame(future, self.frame_id, preview, control_time, request, self.settings_in_force())
+        return PendingFrame(future, self.frame_id, preview, control_time, request, self.settings_in_force(),
+                            self.snapshot())
 
     def stop_stale(self, frame: PendingFrame) -> None:
         """New controls made the in-flight frame stale: an accumulation step (several samples) stops
@@ -413,6 +445,8 @@ class StreamSession:
         request = frame.request
         if not frame.preview:
             self.delivered_samples = int(rendered.info.get("samples", 1))
+            if frame.controls is not None:  # a frame to return to: the controls that made it
+                self.last_good = {**frame.controls, "samples": self.delivered_samples}
         await self.ws.send_bytes(pack_frame(frame.frame_id, request.width, request.height, frame.preview,
                                             rendered.render_ms, rendered.data))
         now = time.perf_counter()
