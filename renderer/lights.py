@@ -54,13 +54,15 @@ class LightView:
     orthographic: bool = False
     tan_half_fov: float = 1.0
     extent: tuple[float, float] = (0.0, 0.0)
+    depth_range: tuple[float, float] = (0.0, 1.0)  # near and far, metres (perspective views)
 
 
 def _perspective_view(light: int, position: np.ndarray, forward: np.ndarray, up: np.ndarray, fov_deg: float,
                       bounds: np.ndarray) -> LightView:
     near, far = near_far(position, bounds)
     view_projection = perspective(fov_deg, 1.0, near, far) @ look_at(position, position + forward, up)
-    return LightView(light, view_projection, tan_half_fov=math.tan(math.radians(fov_deg) / 2.0))
+    return LightView(light, view_projection, tan_half_fov=math.tan(math.radians(fov_deg) / 2.0),
+                     depth_range=(near, far))
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ uniform int uToneMap;       // 0 clamp, 1 reinhard, 2 aces
 uniform vec3 uBoundsMin;
 uniform vec3 uBoundsSize;
 uniform float uScale;       // depth / flux normalisation
+uniform vec2 uShadowNearFar;  // the first light view's, metres; (0, 0) for an orthographic one
 
 in vec2 vUV;
 layout(location = 0) out vec4 outLinear;
@@ -23,6 +24,17 @@ vec3 encodeSrgb(vec3 c) {
     return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(0.0031308, c));
 }
 
+// A perspective shadow map's depth is nearly 1 everywhere but next to the light: show the distance
+// along the view instead, 0 at near and 1 at far (an orthographic map's depth is linear already).
+float linearShadowDepth(float depth) {
+    if (depth >= 1.0) return 1.0;
+    float n = uShadowNearFar.x, f = uShadowNearFar.y;
+    if (f <= 0.0) return depth;
+    float z = 2.0 * depth - 1.0;
+    float eye = 2.0 * n * f / (f + n - z * (f - n));
+    return clamp((eye - n) / (f - n), 0.0, 1.0);
+}
+
 void main() {
     vec4 s = texture(sourceSlot, vUV);
     vec3 value;
@@ -31,7 +43,7 @@ void main() {
     else if (uMode == 2) value = dot(s.rgb, s.rgb) > 0.0 ? s.rgb * 0.5 + 0.5 : vec3(0.0);   // normal
     else if (uMode == 3) value = s.rgb;                                         // albedo, overlay
     else if (uMode == 4) value = vec3(s.r > 0.0 ? 1.0 - s.r * uScale : 0.0);    // distance to eye
-    else if (uMode == 5) value = vec3(1.0 - s.r);                               // shadow-map depth
+    else if (uMode == 5) value = vec3(1.0 - linearShadowDepth(s.r));            // shadow-map depth
     else if (uMode == 6) value = s.rgb * uScale;                                // RSM flux
     else value = s.r < 0.0 ? vec3(0.35, 0.0, 0.0) : vec3(1.0 - s.r);            // ISM depth, holes red
     outLinear = vec4(value, 1.0);

@@ -193,6 +193,20 @@ def test_lights_can_be_added_retyped_dragged_and_removed(page):
     assert stats["settings"]["lights"][0]["type"] == "spot"
 
 
+def test_every_buffer_view_has_a_legend_and_the_shadow_map_is_visible(page):
+    page.select_option("#viewmode", "shadow.depth")
+    wait_for_stats(page, "s => s.settings.view === 'shadow.depth' && !s.preview")
+    assert "distance from the light" in page.inner_text("#legend")
+    page.wait_for_timeout(300)
+    pixels = canvas_pixels(page)
+    assert sum(pixels[0::4]) / (len(pixels) / 4) > 40  # not the near-black NDC depth of before
+    views = page.eval_on_selector_all("#viewmode option", "options => options.map(o => o.value)")
+    legends = page.evaluate("Object.keys(LEGENDS)")
+    assert set(views) <= set(legends)
+    page.select_option("#viewmode", "final")
+    wait_for_stats(page, "s => s.settings.view === 'final'")
+
+
 def test_the_bounces_selector_adds_generations_of_vpls(page):
     page.select_option("#bounces", "2")
     stats = wait_for_stats(page, "s => s.settings.bounces === 2 && !s.preview")
@@ -340,3 +354,28 @@ def test_a_slow_frame_shows_progress_and_cancel_returns_to_the_last_frame(page):
     stats = wait_for_stats(page, f"s => s.frame_id > 0 && s.settings.vpl_count === {before['vpl_count']}",
                            timeout_ms=30000)
     assert stats["settings"]["width"] == before["width"]
+
+
+def test_switching_to_sponza_sets_the_light_controls_and_nudging_them_keeps_it_lit(page):
+    from conftest import requires_shared_scene
+
+    requires_shared_scene("sponza/sponza.glb")
+    page.evaluate("window.scrollTo(0, 0)")
+    page.select_option("#scene", "sponza/sponza.glb")
+    stats = wait_for_stats(page, "s => s.settings.scene === 'sponza/sponza.glb' && !s.preview", timeout_ms=60000)
+    light = stats["settings"]["light"]
+    page.wait_for_function(f"Math.abs(Number(document.getElementById('intensity').value) - "
+                           f"Math.log10({light['intensity'][0]})) < 0.05")
+    assert page.eval_on_selector("#cutoff", "e => Number(e.value)") == light["cutoff_deg"]
+    lit = sum(canvas_pixels(page)[0::4])
+    for slider in ("cutoff", "beam", "intensity"):
+        page.focus(f"#{slider}")
+        page.keyboard.press("ArrowLeft")
+    after = wait_for_stats(page, f"s => !s.preview && s.settings.light.beam_deg === {light['beam_deg'] - 1} && "
+                                 f"s.settings.light.intensity[0] < {light['intensity'][0]}")["settings"]["light"]
+    assert after["intensity"][0] > 0.5 * light["intensity"][0]  # one step, not back to 1 W/sr
+    assert after["cutoff_deg"] == light["cutoff_deg"] - 1
+    page.wait_for_timeout(500)
+    assert sum(canvas_pixels(page)[0::4]) > 0.5 * lit  # still lit
+    page.select_option("#scene", "cornell_box")
+    wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)

@@ -12,6 +12,25 @@ const PASS_COLOURS = {
 
 const canvas = document.getElementById("view");
 
+// What each view's colours mean (renderer/passes/present.py maps buffers to [0, 1] this way).
+const LEGENDS = {
+  final: "final: direct + indirect radiance, W/(sr m²), with the exposure and tone map",
+  direct: "direct light only (global illumination off)",
+  indirect: "indirect light only: every bounce, from the VPLs",
+  "gbuffer.position": "G-buffer position: RGB = x, y, z across the scene's box",
+  "gbuffer.normal": "G-buffer normal: RGB = n × 0.5 + 0.5",
+  "gbuffer.albedo": "G-buffer albedo, linear RGB",
+  "gbuffer.depth": "distance from the eye: white near, black far",
+  "shadow.depth": "shadow maps, one tile per light view (a point light has 6): distance from the light, white near, black far",
+  "rsm.position": "RSM position, one tile per light view: RGB = x, y, z across the scene's box",
+  "rsm.normal": "RSM normal: RGB = n × 0.5 + 0.5",
+  "rsm.flux": "RSM reflected flux per texel, 1 = the brightest texel a light can give",
+  "vpl.positions": "the VPLs as dots over the frame (later bounces too)",
+  "ism.raw": "ISM atlas as splatted, one tile per VPL: depth white near, black far; dark red = holes",
+  "ism.filled": "ISM atlas after pull-push: holes filled from coarser levels; dark red = tiles left empty",
+  "ir.depth": "exact paraboloid shadow maps of the VPLs (method ir): white near, black far",
+};
+
 const $ = (id) => document.getElementById(id);
 const STATS_KEPT = 100;  // recent stats messages, newest last (the tests read them)
 const state = { socket: null, pending: {}, scheduled: false, frames: 0, lastStats: null, recentStats: [], drag: null,
@@ -226,6 +245,7 @@ function showStats(stats) {
   $("credits").textContent = stats.credits ? `Scene: ${stats.credits}` : "";
   showProgress(stats);
   showMetrics(stats);
+  $("legend").textContent = LEGENDS[stats.settings.view] || stats.settings.view;
   state.light = stats.settings.light;
   updateUrl(stats);
   syncLights(stats.settings);

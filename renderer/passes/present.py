@@ -68,4 +68,5 @@ class PresentPass(FullscreenPass):
             "uToneMap": TONE_MAP_CODES[frame.tone_map], "uBoundsMin": scene.bounds[0],
             "uBoundsSize": scene.bounds[1] - scene.bounds[0],
             "uScale": 1.0 / axis_flux if mapping == "flux" else 1.0 / eye_range,
+            "uShadowNearFar": (0.0, 0.0) if frame.light_views[0].orthographic else frame.light_views[0].depth_range,
         }
