@@ -98,6 +98,22 @@ def receive_frame(ws):
         assert text["type"] in ("hello", "error")
 
 
+def send_and_expect(ws, text, kind):
+    """Send `text` and return the next JSON message of type `kind` (past frames and stats)."""
+    ws.send_text(text)
+    while True:
+        raw = ws.receive()
+        message = json.loads(raw["text"]) if raw.get("text") else None
+        if message is not None and message["type"] == kind:
+            return message
+
+
+def expect_error(ws, text, field):
+    """Send `text` and wait for the error message naming `field`."""
+    message = send_and_expect(ws, text, "error")
+    assert message["field"] == field, message
+
+
 def receive_until(ws, predicate, limit=20):
     for _ in range(limit):
         image, stats = receive_frame(ws)
@@ -184,12 +200,7 @@ def test_stream_edits_several_lights_of_any_type(client):
         assert aimed["settings"]["lights"][1]["type"] == "directional"
         for bad, field in (('{"light_index": 2}', "light_index"), ('{"lights": []}', "lights"),
                            ('{"light": {"cutoff_deg": 30}}', "lights[1].cutoff_deg")):
-            ws.send_text(bad)
-            while True:
-                message = json.loads(ws.receive_text())
-                if message["type"] == "error":
-                    assert message["field"] == field, message
-                    break
+            expect_error(ws, bad, field)
 
 
 def test_scenes_list_their_objects_and_the_stream_moves_one(client):
@@ -204,21 +215,8 @@ def test_scenes_list_their_objects_and_the_stream_moves_one(client):
         # The corner of the default view is the background: null (it used to wait out the 60 s deadline,
         # None being the render pipe's "an earlier job's answer").
         for point, expected in (([0.5, 0.1], "ceiling"), ([0.01, 0.01], None)):
-            ws.send_text(json.dumps({"pick": point}))
-            while True:
-                message = ws.receive()
-                if message.get("text") and json.loads(message["text"])["type"] == "picked":
-                    break
-            assert json.loads(message["text"])["object"] == expected
-        ws.send_text(json.dumps({"objects": {"teapot": {"scale": 2}}}))
-        while True:
-            raw = ws.receive()
-            if not raw.get("text"):
-                continue  # a frame
-            message = json.loads(raw["text"])
-            if message["type"] == "error":
-                assert message["field"] == "objects.teapot", message
-                break
+            assert send_and_expect(ws, json.dumps({"pick": point}), "picked")["object"] == expected
+        expect_error(ws, json.dumps({"objects": {"teapot": {"scale": 2}}}), "objects.teapot")
     bad = client.post("/api/render", json={**SMALL, "objects": {"teapot": {"scale": 2}}})
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["objects", "teapot"]
     good = client.post("/api/render", json={**SMALL, "format": "npy", "objects": {"short_block": {"scale": 0.5}}})
@@ -242,12 +240,7 @@ def test_stream_reports_bad_messages_and_goes_on(client):
         for bad, field in (("not json", "message"), ('{"vpl_count": 0}', "vpl_count"), ('{"warp": 9}', "warp"),
                            ('{"light": {"cutoff_deg": 200}}', "light.cutoff_deg"), ('{"scene": "../x.obj"}', "scene"),
                            ('{"orbit": [1]}', "orbit"), ('{"quality": 0}', "quality")):
-            ws.send_text(bad)
-            while True:
-                message = json.loads(ws.receive_text())
-                if message["type"] == "error":
-                    assert message["field"] == field, message
-                    break
+            expect_error(ws, bad, field)
         ws.send_text(json.dumps({"vpl_count": 4}))
         _, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 4)
         assert stats["settings"]["vpl_count"] == 4
