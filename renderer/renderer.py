@@ -35,6 +35,7 @@ from renderer.shaders import ShaderLibrary
 
 log = logging.getLogger(__name__)
 SCENE_CACHE_SIZE = 3
+LOADED_SCENE_CACHE_SIZE = 8  # scenes kept in memory (CPU) for their defaults and the next upload
 # Configured pipelines kept, by (method, layout): the stream alternates preview and full-quality
 # layouts, and each keeps its reusable passes (shadow map, RSM, VPLs, ISMs) instead of reallocating.
 PIPELINE_CACHE_SIZE = 4
@@ -116,6 +117,7 @@ class Renderer:
         self.pipeline: Pipeline | None = None  # the last frame's
         self._scenes: OrderedDict[tuple[str, str | None], SceneGpu] = OrderedDict()
         self._custom_scenes: dict[str, Scene] = {}
+        self._loaded: OrderedDict[tuple[str, str | None], Scene] = OrderedDict()
         self._accumulations: OrderedDict[str, Accumulation] = OrderedDict()
         self.last_frame: Frame | None = None
 
@@ -136,17 +138,34 @@ class Renderer:
         key = (name, None if name in self._custom_scenes else base_dir)
         scene_gpu = self._scenes.get(key)
         if scene_gpu is None:
-            scene = self._custom_scenes.get(name) or load_scene(name, base_dir)
-            scene_gpu = self._scenes[key] = SceneGpu(self.ctx, scene)
+            scene_gpu = self._scenes[key] = SceneGpu(self.ctx, self.scene_data(name, base_dir))
             while len(self._scenes) > SCENE_CACHE_SIZE:
                 _, evicted = self._scenes.popitem(last=False)
                 evicted.release()
         self._scenes.move_to_end(key)
         return scene_gpu
 
+    def scene_data(self, name: str, base_dir: str | None = None) -> Scene:
+        """A scene's triangles and materials (CPU), loaded once: a scene on the GPU has them, and a
+        small LRU of loaded scenes serves the rest (listing a folder's scenes uploads nothing)."""
+        if name in self._custom_scenes:
+            return self._custom_scenes[name]
+        key = (name, base_dir)
+        on_gpu = self._scenes.get(key)
+        if on_gpu is not None:
+            return on_gpu.scene
+        scene = self._loaded.get(key)
+        if scene is None:
+            scene = self._loaded[key] = load_scene(name, base_dir)
+            while len(self._loaded) > LOADED_SCENE_CACHE_SIZE:
+                self._loaded.popitem(last=False)
+        self._loaded.move_to_end(key)
+        return scene
+
     def scene_defaults(self, name: str, base_dir: str | None = None) -> dict[str, Any]:
-        """A scene's default camera and light as plain dicts, its credits and size (from the cache)."""
-        scene = self.scene(name, base_dir).scene
+        """A scene's default camera and light as plain dicts, its credits, size and objects (loaded once,
+        not uploaded: GET /api/scenes lists every scene without evicting the streamed ones)."""
+        scene = self.scene_data(name, base_dir)
         return {"camera": asdict(scene.default_camera), "light": asdict(scene.default_light),
                 "credits": scene.credits, "triangles": scene.triangle_count, "objects": list(scene.object_names)}
 

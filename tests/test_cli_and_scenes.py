@@ -151,3 +151,14 @@ def test_bench_passes_prints_throughput_beside_ceilings(tmp_path):
     for unit in ("VPL-pixel evaluations", "points", "texel visits", "pixels"):
         assert unit in output
     assert "of ceiling" in output and "%" in output
+
+
+def test_scene_defaults_load_a_scene_without_uploading_it(renderer, tmp_path):
+    obj = tmp_path / "two_groups.obj"
+    obj.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\ng first\nusemtl a\nf 1 2 3\ng second\nusemtl b\nf 1 2 4\n")
+    gpu_scenes = len(renderer._scenes)
+    defaults = renderer.scene_defaults(str(obj))
+    assert defaults["objects"] == ["first", "second"] and defaults["triangles"] == 2
+    assert len(renderer._scenes) == gpu_scenes  # listing a scene evicts nothing from the GPU cache
+    renderer.render(parse_request({"scene": str(obj), "width": 16, "height": 16, "vpl_count": 1,
+                                   "point_count": 1000, "objects": {"second": {"translate": [0.1, 0, 0]}}}))
