@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from renderer.lights import MAX_LIGHT_VIEWS, MAX_LIGHTS, VIEWS_PER_LIGHT, Light, LightView
+from renderer.lights import MAX_LIGHT_VIEWS, MAX_LIGHTS, Light, LightView
 from renderer.maths import look_at, near_far, perspective
 from renderer.pipeline import Layout
 from renderer.request import Camera, RenderRequest
@@ -48,14 +48,8 @@ def layout_of(request: RenderRequest) -> Layout:
         ism_size=request.ism_size, points_per_ism=request.resolved_points_per_ism,
         point_count=request.point_count, rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size,
         vpl_sampling=request.vpl_sampling, indirect_scale=request.indirect_scale,
-        light_views=light_view_count(request), bounces=request.bounces,
+        light_views=request.light_view_count, bounces=request.bounces,
     )
-
-
-def light_view_count(request: RenderRequest) -> int:
-    """Shadow-map / RSM tiles of the request's lights (a light without a type is the scene's spot)."""
-    lights = request.lights if request.lights is not None else (request.light,)
-    return sum(VIEWS_PER_LIGHT[dict(light).get("type", "spot")] for light in lights)
 
 
 @dataclass(frozen=True)

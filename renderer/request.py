@@ -173,6 +173,12 @@ class RenderRequest:
     base_dir: str | None = field(default=None, compare=False)
 
     @property
+    def light_view_count(self) -> int:
+        """Shadow-map / RSM tiles of the lights (a light without a type is the scene's spot)."""
+        lights = self.lights if self.lights is not None else (self.light,)
+        return sum(VIEWS_PER_LIGHT[dict(light).get("type", "spot")] for light in lights)
+
+    @property
     def resolved_points_per_ism(self) -> int:
         return self.points_per_ism if self.points_per_ism is not None else min(self.point_count, 2048)
 
@@ -390,8 +396,7 @@ def _check_combinations(request: RenderRequest) -> None:
                                         "generations sit on cloud points")
     if request.vpl_count > request.rsm_size**2:
         raise RequestError("vpl_count", f"must be <= rsm_size^2 ({request.rsm_size**2})")
-    lights = request.lights if request.lights is not None else (request.light,)
-    views = sum(VIEWS_PER_LIGHT[dict(light).get("type", "spot")] for light in lights)
+    views = request.light_view_count
     columns = math.isqrt(views - 1) + 1
     for name, tile in (("shadow_map_size", request.shadow_map_size), ("rsm_size", request.rsm_size)):
         if columns * tile > MAX_ATLAS_SIDE:
