@@ -102,7 +102,7 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
         "height": request.height,
         "vpl_count": row.vpl_count, "point_count": row.point_count,
         "points_per_ism": request.resolved_points_per_ism, "ism_size": request.ism_size,
-        "interleave": renderer.last_frame.interleave, "indirect_scale": request.indirect_scale,
+        "interleave": renderer.last_frame.interleave, "indirect_scale": request.resolved_indirect_scale,
         "frame_ms": round(statistics.median(walls), 3),
         "passes": passes,
     }
@@ -178,8 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ism-size", type=int, default=64)
     parser.add_argument("--points-per-ism", type=int, help="default: the renderer's (min(points, 2048))")
     parser.add_argument("--interleave", type=int, default=4)
-    parser.add_argument("--indirect-scale", type=int, default=1, choices=(1, 2),
-                        help="gather indirect light at 1/s resolution (see the README's fast settings)")
+    parser.add_argument("--indirect-scale", type=int, default=None, choices=(1, 2),
+                        help="gather indirect light at 1/s resolution (default: the renderer's, 2 from 512x512 up)")
     parser.add_argument("--motion", choices=("light", "camera", "none"), default="light",
                         help="what changes every frame: light (all passes rerun), camera, none")
     parser.add_argument("--frames", type=int, default=5, help="timed frames per row (median)")

@@ -47,7 +47,7 @@ def layout_of(request: RenderRequest) -> Layout:
         method=request.method, width=request.width, height=request.height, vpl_count=request.vpl_count,
         ism_size=request.ism_size, points_per_ism=request.resolved_points_per_ism,
         point_count=request.point_count, rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size,
-        vpl_sampling=request.vpl_sampling, indirect_scale=request.indirect_scale,
+        vpl_sampling=request.vpl_sampling, indirect_scale=request.resolved_indirect_scale,
         light_views=request.light_view_count, bounces=request.bounces,
     )
 

@@ -44,6 +44,17 @@ def pixel_jitter(sample: int) -> tuple[float, float]:
     return (x, y)
 
 
+# The full-resolution pixel of each s x s block that a reduced-resolution gather shades, by sample:
+# sample 0 takes the block's centre texel (s / 2, s / 2), and s^2 samples visit every pixel once, so
+# an accumulating still view converges to the full-resolution gather.
+def gather_offset(scale: int, sample: int) -> tuple[int, int]:
+    """Offset (x, y) within each scale x scale block of the pixel the gather shades for `sample`."""
+    if scale == 1:
+        return (0, 0)
+    index = (sample + scale * (scale // 2) + scale // 2) % (scale * scale)  # sample 0: the centre
+    return (index % scale, index // scale)
+
+
 def vpl_rotation(sample: int) -> float:
     return (sample * GOLDEN_FRACTION) % 1.0
 

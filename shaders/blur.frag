@@ -2,13 +2,14 @@
 // deinterleaved gather (BLUR_VERTICAL 0), then a vertical k-tap pass (BLUR_VERTICAL 1). A k-wide window
 // holds every residue once in its direction, so the two passes cover all k x k VPL groups. Neighbours
 // across a depth or normal discontinuity are left out so indirect light keeps its edges.
-// Works at the indirect resolution: pixel p stands for full-resolution pixel p * s + s / 2.
+// Works at the indirect resolution: pixel p stands for full-resolution pixel p * s + uGatherOffset.
 uniform sampler2D blurSource;     // pass 1: deinterleaved (see indirect.frag); pass 2: plain
 uniform sampler2D gbufferNormal;  // full resolution; w: distance to the eye
 uniform int uInterleave;          // k, a power of two
 uniform int uInterleaveShift;     // log2 k
 uniform ivec2 uSubSize;
 uniform int uScale;               // indirect_scale s
+uniform ivec2 uGatherOffset;      // the full-resolution pixel of each s x s block the gather shaded
 uniform ivec2 uSize;              // indirect resolution
 uniform float uDepthTolerance;    // relative depth difference accepted
 uniform float uNormalTolerance;   // minimum n . n0 accepted
@@ -25,7 +26,7 @@ vec4 source(ivec2 p) {
 }
 
 vec4 normalDepthAt(ivec2 p) {
-    ivec2 full = min(p * uScale + uScale / 2, textureSize(gbufferNormal, 0) - 1);
+    ivec2 full = min(p * uScale + uGatherOffset, textureSize(gbufferNormal, 0) - 1);
     return texelFetch(gbufferNormal, full, 0);
 }
 

@@ -16,7 +16,7 @@ void main() {
     ivec2 pixel = ivec2(gl_FragCoord.xy);
     vec3 sum = vec3(0.0);
     for (int j = 0; j < uLoop; ++j) {
-        int i = (j * uStride + (pixel.x & 3)) % (uLoop * uStride);
+        int i = min(j * uStride + (pixel.x & 3), uLoop * uStride - 1);  // no integer division, as in the gather
         sum += vplLights[i].position.xyz;
 #if FETCH
         sum.x += texelFetch(atlas, (pixel + ivec2(j * 13, j * 7)) & ivec2(1023), 0).r;

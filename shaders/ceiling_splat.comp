@@ -10,5 +10,5 @@ uniform uint uInvocations;
 void main() {
     uint g = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x;
     if (g >= uInvocations) return;
-    atomicMin(ismWords[hashUint(g) % uWords], g);
+    atomicMin(ismWords[min(uint(hashFloat(g) * float(uWords)), uWords - 1u)], g);  // no integer division
 }

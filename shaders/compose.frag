@@ -9,6 +9,7 @@ uniform sampler2D indirectIrradiance;  // at screen / s
 uniform sampler2D gbufferAlbedo;
 uniform sampler2D gbufferNormal;       // w: distance to the eye
 uniform int uScale;                    // s
+uniform ivec2 uGatherOffset;           // low-resolution sample p sits at full-resolution p * s + this
 
 layout(location = 0) out vec4 outFinal;
 layout(location = 1) out vec4 outIndirect;
@@ -20,8 +21,7 @@ vec3 upsampledIrradiance(ivec2 pixel) {
     ivec2 lowSize = textureSize(indirectIrradiance, 0);
     ivec2 fullSize = textureSize(gbufferNormal, 0);
     vec4 normalDepth = texelFetch(gbufferNormal, pixel, 0);
-    // Low-resolution sample p sits at full-resolution pixel p * s + s / 2.
-    vec2 f = (vec2(pixel) - float(uScale / 2)) / float(uScale);
+    vec2 f = (vec2(pixel) - vec2(uGatherOffset)) / float(uScale);
     ivec2 base = ivec2(floor(f));
     vec2 t = f - vec2(base);
     vec3 sum = vec3(0.0);
@@ -31,7 +31,7 @@ vec3 upsampledIrradiance(ivec2 pixel) {
     for (int i = 0; i < 4; ++i) {
         ivec2 offset = ivec2(i & 1, i >> 1);
         ivec2 q = clamp(base + offset, ivec2(0), lowSize - 1);
-        vec4 sampleNormalDepth = texelFetch(gbufferNormal, min(q * uScale + uScale / 2, fullSize - 1), 0);
+        vec4 sampleNormalDepth = texelFetch(gbufferNormal, min(q * uScale + uGatherOffset, fullSize - 1), 0);
         float depthDifference = abs(sampleNormalDepth.w - normalDepth.w) / max(normalDepth.w, 1e-6);
         float similarity = max(dot(sampleNormalDepth.xyz, normalDepth.xyz), 0.0) * exp(-depthDifference * 40.0);
         vec2 bilinear = mix(1.0 - t, t, vec2(offset));

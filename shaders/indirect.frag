@@ -17,7 +17,8 @@ uniform int uInterleave;
 uniform ivec2 uGroup;    // (gx, gy) of this draw
 uniform ivec2 uSubSize;  // ceil(indirect resolution / k)
 uniform int uScale;      // indirect_scale s: the gather runs at screen / s ...
-uniform ivec2 uSize;     // ... and its pixel p shades full-resolution pixel p * s + s / 2
+uniform ivec2 uSize;     // ... and its pixel p shades full-resolution pixel p * s + uGatherOffset
+uniform ivec2 uGatherOffset;  // in [0, s)^2, moving with the accumulated sample (renderer/sampling.py)
 uniform float uRMin2;  // r_min^2, m^2
 uniform int uGroupRotation;  // sample s: s mod k^2 (0 for a single frame)
 
@@ -29,16 +30,15 @@ uniform float uDepthScale;  // 1 / scene diagonal
 uniform float uDepthBias;   // ism_bias / scene diagonal
 uniform float uJitter;      // lookup jitter, texels
 
-float ismVisibility(int vpl, Vpl light, vec3 x, float cosReceiver, ivec2 pixel) {
-    vec2 uv;
-    float dist, cosToNormal;
-    if (!paraboloidProject(light.position.xyz, light.normal.xyz, x, uv, dist, cosToNormal)) return 0.0;
+// w: the unit direction from the VPL to x, r = |x - VPL|, cosLight = n_VPL . w > 0 (the loop has them).
+float ismVisibility(int vpl, Vpl light, vec3 w, float r, float cosLight, float cosReceiver, ivec2 pixel) {
+    vec2 uv = paraboloidUv(light.normal.xyz, w, cosLight);
     if (uJitter > 0.0) {
         uint h = hashUint(uint(pixel.x) * 73856093u ^ uint(pixel.y) * 19349663u ^ uint(vpl) * 83492791u);
-        vec2 r = vec2(hashFloat(h), hashFloat(h ^ 0x9e3779b9u)) - 0.5;
-        uv += r * (2.0 * uJitter / float(uTileSize));
+        vec2 offset = vec2(hashFloat(h), hashFloat(h ^ 0x9e3779b9u)) - 0.5;
+        uv += offset * (2.0 * uJitter / float(uTileSize));
     }
-    return ismDepthTest(ismFilled, vpl, uv, dist, cosToNormal, cosReceiver, uTileSize, uTilesPerRow, uDepthScale,
+    return ismDepthTest(ismFilled, vpl, uv, r, cosLight, cosReceiver, uTileSize, uTilesPerRow, uDepthScale,
                         uDepthBias);
 }
 #endif
@@ -52,7 +52,7 @@ void main() {
         outIrradiance = vec4(0.0);
         return;
     }
-    ivec2 pixel = min(lowPixel * uScale + uScale / 2, textureSize(gbufferPosition, 0) - 1);
+    ivec2 pixel = min(lowPixel * uScale + uGatherOffset, textureSize(gbufferPosition, 0) - 1);
     vec4 position = texelFetch(gbufferPosition, pixel, 0);
     if (position.w == 0.0) {
         outIrradiance = vec4(0.0);
@@ -71,13 +71,14 @@ void main() {
         Vpl light = vplLights[i];
         vec3 d = x - light.position.xyz;
         float r2 = dot(d, d);
-        vec3 w = d * inversesqrt(max(r2, 1e-20));
+        float invR = inversesqrt(max(r2, 1e-20));
+        vec3 w = d * invR;
         float cosLight = dot(light.normal.xyz, w);
         float cosReceiver = -dot(n, w);
         if (light.position.w == 0.0 || cosLight <= 0.0 || cosReceiver <= 0.0) continue;
         float visibility = 1.0;
 #if VISIBILITY
-        visibility = ismVisibility(i, light, x, cosReceiver, pixel);
+        visibility = ismVisibility(i, light, w, r2 * invR, cosLight, cosReceiver, pixel);
 #endif
         irradiance += light.flux.rgb * (INV_PI * cosLight * cosReceiver * visibility / max(r2, uRMin2));
     }

@@ -12,23 +12,33 @@ void vplBasis(vec3 n, out vec3 t, out vec3 b) {
     b = vec3(c, s + n.y * n.y * a, -n.y);
 }
 
+// Paraboloid coordinates of the unit direction w from a VPL with normal n, whose cosine to n is
+// cosToNormal = n . w > 0: the lookup has w and the cosine already, so it skips the normalisation.
+vec2 paraboloidUv(vec3 n, vec3 w, float cosToNormal) {
+    vec3 t, b;
+    vplBasis(n, t, b);
+    return vec2(dot(w, t), dot(w, b)) / (1.0 + cosToNormal);
+}
+
 // Map world point q into the paraboloid of a VPL at origin with normal n.
 // uv in the unit disk, dist = |q - origin|, cosToNormal = l.z. False behind the hemisphere.
 bool paraboloidProject(vec3 origin, vec3 n, vec3 q, out vec2 uv, out float dist, out float cosToNormal) {
     vec3 v = q - origin;
     dist = length(v);
     if (dist < 1e-7) return false;
-    vec3 t, b;
-    vplBasis(n, t, b);
-    vec3 l = vec3(dot(v, t), dot(v, b), dot(v, n)) / dist;
-    cosToNormal = l.z;
-    if (l.z <= 0.0) return false;
-    uv = l.xy / (1.0 + l.z);
+    vec3 w = v / dist;
+    cosToNormal = dot(w, n);
+    if (cosToNormal <= 0.0) return false;
+    uv = paraboloidUv(n, w, cosToNormal);
     return true;
 }
 
+// Float maths, not integer division: llvmpipe has no vector integer division and runs it lane by
+// lane. (vpl + 0.5) / tilesPerRow stays at least half a tile's fraction away from the next integer,
+// far more than float rounding, for any vpl below 2^20.
 ivec2 ismTileOrigin(int vpl, int tilesPerRow, int tileSize) {
-    return ivec2(vpl % tilesPerRow, vpl / tilesPerRow) * tileSize;
+    int row = int((float(vpl) + 0.5) / float(tilesPerRow));
+    return ivec2(vpl - row * tilesPerRow, row) * tileSize;
 }
 
 ivec2 ismTexelInTile(vec2 uv, int tileSize) {

@@ -1,5 +1,6 @@
-// Splat the point cloud into every VPL's paraboloid ISM in one dispatch: invocation g handles point
-// j = g % points_per_ism of VPL i = g / points_per_ism. Each VPL reads its own random subset of the
+// Splat the point cloud into every VPL's paraboloid ISM in one dispatch: invocation (j, i) handles
+// point j < points_per_ism of VPL i (a 2D grid, so no invocation divides: llvmpipe has no vector
+// integer division and runs it lane by lane). Each VPL reads its own random subset of the
 // cloud (a contiguous run from a hashed offset; the cloud is in random order). The depth, the
 // distance over the scene diagonal, goes in with atomicMin on its float bits (ordered for
 // positive floats). A splat covers (2h+1)^2 texels, h growing with the point's area over d^2.
@@ -27,13 +28,15 @@ uniform float uSplatRadius;    // sqrt(area per splatted point / pi), metres
 uniform uint uSeed;
 
 void main() {
-    uint g = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x;
-    uint vpl = g / uint(uPointsPerIsm);
-    if (vpl >= uint(uVplCount)) return;
+    uint j = gl_GlobalInvocationID.x;
+    uint vpl = gl_GlobalInvocationID.y;
+    if (j >= uint(uPointsPerIsm) || vpl >= uint(uVplCount)) return;
     Vpl light = vplLights[vpl];
     if (light.position.w == 0.0) return;
-    uint offset = hashUint(vpl * 2654435761u ^ uSeed) % uint(uPointCount);
-    uint pointIndex = (offset + g % uint(uPointsPerIsm)) % uint(uPointCount);
+    uint count = uint(uPointCount);
+    uint offset = min(uint(hashFloat(vpl * 2654435761u ^ uSeed) * float(count)), count - 1u);
+    uint pointIndex = offset + j;  // j < points_per_ism <= point count: one wrap at most
+    if (pointIndex >= count) pointIndex -= count;
     vec3 q = scenePoints[pointIndex].xyz;
 
     vec2 uv;

@@ -26,7 +26,7 @@ layout(r32f, binding = 1) uniform writeonly image2D outCoarse;
 layout(r32f, binding = 0) uniform readonly image2D inFine;    // level k before push (holes = -1)
 layout(r32f, binding = 1) uniform readonly image2D inCoarse;  // level k+1, filled
 layout(r32f, binding = 2) uniform writeonly image2D outFine;  // level k, filled
-uniform int uCoarseTile;  // tile size at level k+1
+uniform int uCoarseTile;  // tile size at level k+1, a power of two
 #endif
 
 void main() {
@@ -54,7 +54,7 @@ void main() {
     imageStore(outCoarse, c, vec4(valid > 0.0 ? sum / valid : -1.0));
 #else
     if (any(greaterThanEqual(c, imageSize(inCoarse)))) return;
-    ivec2 tileOrigin = (c / uCoarseTile) * uCoarseTile;
+    ivec2 tileOrigin = c & ~(uCoarseTile - 1);  // tile sizes are powers of two: no integer division
     ivec2 lo = tileOrigin;
     ivec2 hi = tileOrigin + uCoarseTile - 1;
     float centre = imageLoad(inCoarse, c).r;

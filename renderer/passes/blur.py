@@ -14,6 +14,7 @@ import moderngl
 from renderer.gl import bind_textures, set_uniforms
 from renderer.passes.indirect import sub_image_size
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.sampling import gather_offset
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -24,7 +25,7 @@ NORMAL_TOLERANCE = 0.9  # minimum cosine between their normals
 
 class BlurPass(RenderPass):
     name = "blur"
-    depends = ("gather",)
+    depends = ("gather", "seed")  # seed: the accumulated sample moves the gathered pixel (gather_offset)
     inputs = ("indirect.interleaved", "gbuffer.normal")
     outputs = (Slot("indirect.irradiance", "rgba32f", "indirect", "one-bounce irradiance E1, W/m^2"),)
 
@@ -48,6 +49,7 @@ class BlurPass(RenderPass):
             set_uniforms(
                 program, uInterleave=k, uInterleaveShift=k.bit_length() - 1,
                 uSubSize=sub_image_size(self.layout, k), uScale=self.layout.indirect_scale,
+                uGatherOffset=gather_offset(self.layout.indirect_scale, frame.sample),
                 uSize=self.layout.size_of("indirect"), uDepthTolerance=DEPTH_TOLERANCE,
                 uNormalTolerance=NORMAL_TOLERANCE,
             )

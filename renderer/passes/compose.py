@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 from renderer.passes.base import FullscreenPass
 from renderer.pipeline import Layout, Slot
+from renderer.sampling import gather_offset
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -18,6 +19,7 @@ if TYPE_CHECKING:
 
 class ComposePass(FullscreenPass):
     name = "compose"
+    depends = ("seed",)  # the accumulated sample moves the gathered pixel the upsampling reads (gather_offset)
     fragment = "compose.frag"
     inputs = ("direct.radiance", "indirect.irradiance", "gbuffer.albedo", "gbuffer.normal")
     outputs = (
@@ -30,4 +32,5 @@ class ComposePass(FullscreenPass):
         return {"UPSAMPLE": layout.indirect_scale > 1}
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
-        return {"uScale": self.layout.indirect_scale}
+        return {"uScale": self.layout.indirect_scale,
+                "uGatherOffset": gather_offset(self.layout.indirect_scale, frame.sample)}

@@ -62,5 +62,6 @@ class IsmSplatPass(RenderPass):
             uPointsPerIsm=layout.points_per_ism, uSplatRadius=math.sqrt(area / math.pi),
             uSeed=splat_seed(frame.seed, frame.sample),
         )
-        self.shader.run(*dispatch_grid(layout.total_vpls * layout.points_per_ism, ISM_SPLAT_LOCAL_SIZE))
+        # x: the VPL's points, y: the VPL (total_vpls <= 12288, under the 65535 groups GL guarantees).
+        self.shader.run(-(-layout.points_per_ism // ISM_SPLAT_LOCAL_SIZE), layout.total_vpls)
         self.ctx.memory_barrier()
