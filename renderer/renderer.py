@@ -163,11 +163,12 @@ class Renderer:
         return scene
 
     def scene_defaults(self, name: str, base_dir: str | None = None) -> dict[str, Any]:
-        """A scene's default camera and light as plain dicts, its credits, size and objects (loaded once,
+        """A scene's default camera and light as plain dicts, its exposure, credits, size and objects (loaded once,
         not uploaded: GET /api/scenes lists every scene without evicting the streamed ones)."""
         scene = self.scene_data(name, base_dir)
         return {"camera": asdict(scene.default_camera), "light": asdict(scene.default_light),
-                "credits": scene.credits, "triangles": scene.triangle_count, "objects": list(scene.object_names)}
+                "exposure": scene.default_exposure, "credits": scene.credits, "triangles": scene.triangle_count,
+                "objects": list(scene.object_names)}
 
     def pick(self, request: RenderRequest, x: float, y: float) -> str | None:
         """The object under image point (x, y) (fractions, from the top left) of the request's camera,

@@ -59,6 +59,7 @@ class Scene:
     default_light: SpotLight
     credits: str = ""
     key: str = field(default="")
+    default_exposure: float = 0.0  # stops: what the demo page starts the scene with
     object_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     object_names: list[str] = field(default_factory=lambda: ["scene"])
 
@@ -167,6 +168,7 @@ class ScenePreset:
     camera: Camera
     light: SpotLight
     credits: str
+    exposure: float = 0.0
 
 
 SCENE_PRESETS = {
@@ -182,9 +184,14 @@ SCENE_PRESETS = {
     ),
     "sibenik": ScenePreset(
         Camera((-17.5, -11.0, 0.0), (0.0, -9.0, 0.0), fov_y=60.0),
-        SpotLight((-4.0, 2.0, 0.0), (4.0, -14.0, 0.0), (200.0, 200.0, 200.0), 50.0, 35.0),
+        # A wide spot over the nave floor near the crossing: the apse and the vaults above are lit only by
+        # the floor's bounce. Indirect is 31% of the final image's mean in Mitsuba (32% here; the spot
+        # aimed down the nave before: 21%). Sunlight from outside through the windows would show more
+        # (76%) but leaks through the one-sided roof in the ISMs (3.4x Mitsuba's indirect), so not that.
+        SpotLight((8.0, -6.0, 0.0), (8.0, -13.5, 0.0), (200.0, 200.0, 200.0), 80.0, 60.0),
         "Sibenik cathedral by Marko Dabrovic (RNA.HR), holes corrected by Kenzie Lamar, textures by "
         "Morgan McGuire (non-commercial use)",
+        exposure=1.5,
     ),
     "sponza": ScenePreset(
         Camera((-13.0, 2.0, 0.0), (0.0, 3.5, 0.0), fov_y=60.0),
@@ -306,7 +313,7 @@ def load_scene_file(path: Path) -> Scene:
         path.stem, tris, np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]), ids,
         materials, camera, light, preset.credits if preset else "", key=str(path.resolve()),
         objects=(np.concatenate([np.full(len(p[1]), o) for p, o in zip(parts, part_objects, strict=True)]),
-                 object_names),
+                 object_names), exposure=preset.exposure if preset else 0.0,
     )
 
 
@@ -360,7 +367,7 @@ def _auto_camera_light(tris: np.ndarray) -> tuple[Camera, SpotLight]:
 def _make_scene(
     name: str, tris: np.ndarray, normals: np.ndarray | None, uvs: np.ndarray | None, ids: np.ndarray,
     materials: list[Material], camera: Camera, light: SpotLight, credits: str, key: str = "",
-    objects: tuple[np.ndarray, list[str]] | None = None,
+    objects: tuple[np.ndarray, list[str]] | None = None, exposure: float = 0.0,
 ) -> Scene:
     """Drop degenerate triangles, fill missing normals with face normals, fix dtypes."""
     tris = np.asarray(tris, dtype=np.float64)
@@ -383,6 +390,7 @@ def _make_scene(
         uvs=uvs.astype(np.float32), material_ids=np.asarray(ids)[keep].astype(np.int32), materials=materials,
         default_camera=camera, default_light=light, credits=credits, key=key or name,
         object_ids=np.asarray(object_ids)[keep].astype(np.int32), object_names=list(object_names),
+        default_exposure=exposure,
     )
 
 

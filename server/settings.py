@@ -28,6 +28,8 @@ class Settings(BaseSettings):
     stream_width: int = Field(512, ge=16, le=4096)
     stream_height: int = Field(512, ge=16, le=4096)
     stream_vpl_count: int = Field(256, ge=1, le=4096)
+    fit_max_side: int = Field(640, ge=64, le=4096, description="largest frame side the page's Fit resolution asks "
+                              "for (the canvas's width in device pixels); a GPU server can take 2048")
     preview_divisor: int = Field(2, ge=1, le=8, description="resolution divisor while the user drags")
     preview_vpl_count: int = Field(64, ge=1, le=4096, description="VPL cap while the user drags")
     max_samples: int = Field(64, ge=1, le=1024, description="samples a still stream view accumulates to")

@@ -20,7 +20,8 @@ pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is n
 
 @pytest.fixture(scope="module")
 def server_url():
-    server = LiveServer(stream_width="256", stream_height="256", stream_vpl_count="64", max_samples="8")
+    server = LiveServer(stream_width="256", stream_height="256", stream_vpl_count="64", max_samples="8",
+                        fit_max_side="256")
     yield server.url
     server.stop()
 
@@ -315,6 +316,28 @@ def test_a_phone_sized_page_fits_and_the_canvas_takes_touch(page, server_url):
         context.close()
 
 
+def test_fit_renders_at_the_canvas_device_size_up_to_the_server_cap(page, server_url):
+    # The module's page: a 720 px canvas at device scale 1 asks for more than the cap (256 here).
+    assert page.eval_on_selector("#resolution", "e => e.value") == "fit"
+    assert wait_for_stats(page, "s => !s.preview")["settings"]["width"] == 256
+    # A small HiDPI-less window: half a device pixel per CSS pixel gives a frame under the cap.
+    context = page.context.browser.new_context(viewport={"width": 400, "height": 700}, device_scale_factor=0.5)
+    small = context.new_page()
+    try:
+        small.goto(server_url)
+        css_width = small.eval_on_selector("#view", "c => c.clientWidth")
+        expected = max(64, round(css_width * 0.5 / 16) * 16)
+        assert expected < 256
+        stats = wait_for_stats(small, f"s => !s.preview && s.settings.width === {expected}")
+        assert stats["settings"]["height"] == expected
+        small.wait_for_function(f"document.getElementById('view').width === {expected}")
+        # A fixed choice overrides Fit.
+        small.select_option("#resolution", "256")
+        wait_for_stats(small, "s => !s.preview && s.settings.width === 256")
+    finally:
+        context.close()
+
+
 def test_a_shared_url_restores_the_same_view_and_frame(page, server_url):
     page.evaluate("window.scrollTo(0, 0)")
     page.eval_on_selector("#vpl_count", "e => { e.value = 5; e.dispatchEvent(new Event('input')); }")
@@ -379,3 +402,18 @@ def test_switching_to_sponza_sets_the_light_controls_and_nudging_them_keeps_it_l
     assert sum(canvas_pixels(page)[0::4]) > 0.5 * lit  # still lit
     page.select_option("#scene", "cornell_box")
     wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
+
+
+def test_switching_scenes_sets_the_scene_exposure(page):
+    from conftest import requires_shared_scene
+
+    requires_shared_scene("sibenik/sibenik.obj")
+    page.evaluate("window.scrollTo(0, 0)")
+    page.select_option("#scene", "sibenik/sibenik.obj")
+    stats = wait_for_stats(page, "s => s.settings.scene === 'sibenik/sibenik.obj' && !s.preview", timeout_ms=60000)
+    assert stats["settings"]["exposure"] == 1.5  # the scene's own (renderer/scene.py's preset)
+    page.wait_for_function("document.getElementById('exposure').value === '1.5'")
+    page.select_option("#scene", "cornell_box")
+    stats = wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
+    assert stats["settings"]["exposure"] == 0.0
+    page.wait_for_function("document.getElementById('exposure').value === '0'")

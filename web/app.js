@@ -34,7 +34,7 @@ const LEGENDS = {
 const $ = (id) => document.getElementById(id);
 const STATS_KEPT = 100;  // recent stats messages, newest last (the tests read them)
 const state = { socket: null, pending: {}, scheduled: false, frames: 0, lastStats: null, recentStats: [], drag: null,
-  light: null, compare: null, split: 0.5, splitting: false };
+  light: null, compare: null, split: 0.5, splitting: false, fitMaxSide: 512, sentSide: null };
 window.ism = state;  // for the browser tests and the curious
 
 function send(controls) {
@@ -198,7 +198,13 @@ function syncControls(settings) {
   if (settings.points_per_ism) set("points_per_ism", Math.round(Math.log2(settings.points_per_ism)));
   if (settings.max_samples) set("max_samples", Math.round(Math.log2(settings.max_samples)));
   set("ism_size", settings.ism_size);
-  set("resolution", settings.width);
+  const fits = $("resolution").value === "fit" && settings.width === frameSide();
+  if (settings.width && !fits) {
+    // A shared view keeps its size (the same frame bit for bit): a fixed choice, added if missing.
+    const value = String(settings.width);
+    if (![...$("resolution").options].some((o) => o.value === value)) $("resolution").add(new Option(`${value}²`, value));
+    set("resolution", value);
+  }
   set("method", settings.method);
   set("exposure", settings.exposure);
   set("quality", settings.quality);
@@ -247,6 +253,11 @@ function showStats(stats) {
   showMetrics(stats);
   $("legend").textContent = LEGENDS[stats.settings.view] || stats.settings.view;
   state.light = stats.settings.light;
+  if (stats.settings.scene !== state.syncedScene) {  // a new scene starts with its own exposure (server-set)
+    state.syncedScene = stats.settings.scene;
+    $("exposure").value = stats.settings.exposure;
+    updateOutputs();
+  }
   updateUrl(stats);
   syncLights(stats.settings);
   syncObjects(stats.scene_objects, stats.settings.objects);
@@ -301,6 +312,8 @@ function onHello(hello) {
   fillSelect($("scene"), hello.scenes.map((s) => s.name), hello.settings.scene);
   fillSelect($("viewmode"), hello.views, "final");
   $("device").textContent = `Renderer: ${hello.device.renderer || "?"}`;
+  if (hello.limits?.fit_max_side) state.fitMaxSide = hello.limits.fit_max_side;
+  sendFitSide();
   state.light = hello.settings.light;
   syncLights(hello.settings, true);
   syncObjects(hello.scene_objects, hello.settings.objects);
@@ -425,10 +438,32 @@ function coneControls() {
   return { light: { cutoff_deg: cutoff, beam_deg: beam } };
 }
 
+// The frame's side: the chosen one, or with "Fit" the canvas's width in device pixels (a multiple of
+// 16, at least 64) capped by the server's fit_max_side, so a phone and a HiDPI screen get sharp frames.
+function frameSide() {
+  const chosen = $("resolution").value;
+  if (chosen !== "fit") return Number(chosen);
+  const devicePixels = $("view").clientWidth * (window.devicePixelRatio || 1);
+  return Math.max(64, Math.min(state.fitMaxSide, Math.round(devicePixels / 16) * 16));
+}
+
+function sendFitSide() {
+  if ($("resolution").value !== "fit" || !state.socket) return;
+  const side = frameSide();
+  if (side === state.sentSide) return;
+  state.sentSide = side;
+  send({ width: side, height: side });
+}
+
+let resizeTimer = null;  // a window drag resizes many times: send the size it settles on
+new ResizeObserver(() => { clearTimeout(resizeTimer); resizeTimer = setTimeout(sendFitSide, 200); })
+  .observe($("view"));
+
 function sendAllSettings() {
-  const size = Number($("resolution").value);
+  const size = frameSide();
+  state.sentSide = size;
   send({ vpl_count: vplCount(), point_count: pointCount(), points_per_ism: pointsPerIsm(),
-    ism_size: Number($("ism_size").value), exposure: Number($("exposure").value),
+    ism_size: Number($("ism_size").value),  // not the exposure: the scene's own applies
     quality: Number($("quality").value), width: size, height: size, method: $("method").value });
 }
 
@@ -447,7 +482,7 @@ const bindings = {
     rotate_deg: [0, Number($("object_turn").value), 0] } } }),
   exposure: () => ({ exposure: Number($("exposure").value) }),
   quality: () => ({ quality: Number($("quality").value) }),
-  resolution: () => ({ width: Number($("resolution").value), height: Number($("resolution").value) }),
+  resolution: () => { state.sentSide = frameSide(); return { width: state.sentSide, height: state.sentSide }; },
   viewmode: () => ({ view: $("viewmode").value }),
   method: () => ({ method: $("method").value }),
   bounces: () => ({ bounces: Number($("bounces").value) }),

@@ -189,6 +189,7 @@ class StreamSession:
         if "scene" in message:
             camera, lights, light_index = dict(defaults["camera"]), [dict(defaults["light"])], 0
             objects = {}
+            fields["exposure"] = defaults.get("exposure", 0.0)  # unless the message sets it too
         for key in STREAM_FIELDS:
             if key in message:
                 fields[key] = message[key]
@@ -468,8 +469,10 @@ class StreamSession:
         defaults = await self.scene_defaults(self.scene)
         self.camera, self.lights, self.light_index = dict(defaults["camera"]), [dict(defaults["light"])], 0
         self.objects = {}
+        self.fields["exposure"] = defaults.get("exposure", 0.0)
         await self.ws.send_text(encode_message(
             "hello", scenes=self.state.scenes.listing(), device=self.worker.device,
+            limits={"fit_max_side": self.settings.fit_max_side, "max_pixels": self.settings.max_pixels},
             settings=self.settings_in_force(), views=list(FIELDS["view"].choices or ()),
             scene_objects=defaults.get("objects", []),
             method_views={method: list(views_of(method)) for method in FIELDS["method"].choices or ()},
