@@ -51,7 +51,8 @@ def round_passes(passes: dict[str, float]) -> dict[str, float | None]:
 class FrameRate:
     """Frames per second over the last `window` deliveries while frames keep coming: an interval longer
     than `idle_gap_s` is the user resting (nothing to render), not a slow frame, and is left out; the
-    rate is the frames over the busy time. 0 until two frames came back to back."""
+    rate is the frames over the busy time; before two frames came back to back, the rate of the last
+    frame's own busy time (the first frame reads 1 / its time, not 0)."""
 
     def __init__(self, window: int = 30, idle_gap_s: float = 1.0) -> None:
         self.intervals: deque[float] = deque(maxlen=window)
@@ -68,4 +69,6 @@ class FrameRate:
                 self.intervals.append(interval)
         self.last = now
         busy = sum(self.intervals)
-        return len(self.intervals) / busy if busy > 0 else 0.0
+        if busy > 0:
+            return len(self.intervals) / busy
+        return 1.0 / busy_s if busy_s else 0.0

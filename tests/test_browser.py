@@ -312,6 +312,27 @@ def test_a_phone_sized_page_fits_and_the_canvas_takes_touch(page, server_url):
         panel = phone.locator(".panel").bounding_box()
         assert panel["y"] >= box["y"] + box["height"] - 1
         assert phone.eval_on_selector("#view", "c => getComputedStyle(c).touchAction") == "none"
+        # The panel's sections start folded but the first; a tap on a title opens it and its controls.
+        assert phone.eval_on_selector_all("details.section", "ds => ds.map(d => d.open)") == [True] + [False] * 4
+        assert not phone.locator("#intensity").is_visible()
+        phone.click("#section_lights > summary")
+        phone.locator("#intensity").scroll_into_view_if_needed()
+        assert phone.locator("#intensity").is_visible()
+        phone.locator("#screenshot").scroll_into_view_if_needed()
+        assert phone.locator("#screenshot").is_enabled()
+    finally:
+        context.close()
+
+
+def test_the_actions_are_above_the_fold_at_800_pixels_height(page, server_url):
+    context = page.context.browser.new_context(viewport={"width": 1280, "height": 800})
+    desktop = context.new_page()
+    try:
+        desktop.goto(server_url)
+        for button in ("#screenshot", "#reset_view", "#overlay_toggle", "#help_toggle"):
+            box = desktop.locator(button).bounding_box()
+            assert box is not None and box["y"] + box["height"] <= 800, button
+        assert all(desktop.eval_on_selector_all("details.section", "ds => ds.map(d => d.open)"))
     finally:
         context.close()
 

@@ -72,6 +72,7 @@ def test_frames_round_trip_and_the_rate_counts_deliveries():
     assert payload == b"\xff\xd8jpeg"
     rate = FrameRate(window=5)
     assert rate.tick(0.0) == 0.0
+    assert FrameRate().tick(0.0, busy_s=0.25) == pytest.approx(4.0)  # a first frame: its own rate
     for i in range(1, 5):
         fps = rate.tick(i * 0.1)
     assert fps == pytest.approx(10.0)

@@ -455,6 +455,12 @@ function sendFitSide() {
   send({ width: side, height: side });
 }
 
+// On a phone the panel sits below the frame: its sections start folded but the first, so the frame and
+// the actions stay in reach (each opens with a tap on its title).
+if (window.matchMedia("(max-width: 760px)").matches) {
+  for (const section of document.querySelectorAll("details.section")) section.open = section.id === "section_scene";
+}
+
 let resizeTimer = null;  // a window drag resizes many times: send the size it settles on
 new ResizeObserver(() => { clearTimeout(resizeTimer); resizeTimer = setTimeout(sendFitSide, 200); })
   .observe($("view"));
