@@ -160,7 +160,7 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) ->
                                                                         np.array(camera.up))
     diagonal = scene.diagonal
     # k x k groups need at least k^2 VPLs; k stays a power of two (shifts, not divisions, in the shaders).
-    interleave = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
+    interleave = 1 << (min(request.resolved_interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     return Frame(
         layout=layout_of(request), scene_gpu=scene_gpu, view=request.view, camera=camera, eye=eye,
         view_projection=view_projection, lights=lights,

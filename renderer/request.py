@@ -33,6 +33,7 @@ VPL_SAMPLING_MODES = ("flux", "stratified", "importance")
 MAX_ATLAS_TEXELS = 1 << 28  # 4096 VPLs at 256^2: 1 GiB of 32-bit depth, the largest atlas allowed
 MAX_SPLATS = 1 << 28  # vpl_count * points_per_ism: one compute invocation each
 AUTO_HALF_GATHER_PIXELS = 512 * 512  # from here up the default gather runs at half resolution
+AUTO_WIDE_INTERLEAVE_VPLS = 1024  # from here up the default interleave is 8
 MAX_ATLAS_SIDE = 16384  # texels: the shadow and RSM atlases of every light view (GL's texture limit)
 
 
@@ -104,8 +105,8 @@ FIELDS: dict[str, Spec] = {
     "exposure": Spec("float", 0.0, "exposure in stops (PNG only; .npy is unexposed)", -20.0, 20.0),
     "tone_map": Spec("str", "aces", "display tone map (PNG only)", choices=TONE_MAPS),
     "interleave": Spec(
-        "int", 4, "interleaved sampling: k x k VPL groups (power of two), 1 = every VPL per pixel", 1, 8,
-        power_of_two=True,
+        "int", None, "interleaved sampling: k x k VPL groups (power of two), 1 = every VPL per pixel (default: 8 "
+        "from 1024 VPLs up, else 4)", 1, 8, power_of_two=True, nullable=True,
     ),
     "indirect_scale": Spec(
         "int", None, "indirect light gathered at 1/s of the resolution, upsampled edge-aware (1 or 2; default: 2 "
@@ -163,7 +164,7 @@ class RenderRequest:
     reference_spp: int = 256
     exposure: float = 0.0
     tone_map: str = "aces"
-    interleave: int = 4
+    interleave: int | None = None
     indirect_scale: int | None = None
     visibility: str = "ism"
     vpl_sampling: str = "flux"
@@ -179,6 +180,17 @@ class RenderRequest:
         """Shadow-map / RSM tiles of the lights (a light without a type is the scene's spot)."""
         lights = self.lights if self.lights is not None else (self.light,)
         return sum(VIEWS_PER_LIGHT[dict(light).get("type", "spot")] for light in lights)
+
+    @property
+    def resolved_interleave(self) -> int:
+        """k of the interleaved sampling: the request's, else 8 from AUTO_WIDE_INTERLEAVE_VPLS VPLs up
+        (16 VPLs per pixel instead of 64), else 4. Against Mitsuba at 800x800 with 1024 VPLs (half-
+        resolution gather, seeds 0-2) k = 8 has the lower error at 1 sample (0.071-0.074 rel RMSE after
+        a 4x box, k = 4: 0.073-0.077) and the same within the seeds' spread at 16 (0.049-0.050 against
+        0.047-0.049) for a quarter of the gather."""
+        if self.interleave is not None:
+            return self.interleave
+        return 8 if self.vpl_count >= AUTO_WIDE_INTERLEAVE_VPLS else 4
 
     @property
     def resolved_indirect_scale(self) -> int:

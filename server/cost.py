@@ -42,7 +42,7 @@ def estimate(request: RenderRequest) -> Cost:
     if request.method == REFERENCE:  # path traced in the reference pool: no GPU memory, no gather
         return Cost(0.0, 0.0, 0, {})
     layout = layout_of(request)
-    k = 1 << (min(request.interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
+    k = 1 << (min(request.resolved_interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     width, height = layout.indirect_size
     gather = width * height * request.vpl_count * request.bounces / (k * k) * request.samples
     splats = float(layout.total_vpls * layout.points_per_ism) * request.samples if request.method == "ism" else 0.0
