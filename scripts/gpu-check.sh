@@ -6,7 +6,7 @@
 #    the glvnd loader and no network);
 # 2. prints the GL device that EGL picked, and fails if it is Mesa's llvmpipe (the check would then
 #    measure the CPU; GPU_CHECK_ALLOW_CPU=1 goes on, to try the script itself);
-# 3. runs the tests that use GL (not the browser, container or schema-fuzz ones);
+# 3. runs the tests of the renderer on GL (not the server ones, whose deadlines assume a CPU's speed);
 # 4. runs the bench rows of the thesis' two tables at 800x800 (Cornell box and Sibenik) and Sibenik
 #    at 1920x1080 with 1024 VPLs, and writes their JSON and tables under OUT_DIR.
 # Scenes come from ISM_SCENES_DIR, else ../shared/scenes, else ./shared/scenes; Sibenik rows are
@@ -56,7 +56,7 @@ EOF
 echo "gpu-check: the tests that use GL"
 $PY -m pytest -q -x -p no:cacheprovider tests/test_passes.py tests/test_pipeline.py tests/test_cornell.py \
     tests/test_accumulation.py tests/test_lights.py tests/test_objects.py tests/test_bounces.py \
-    tests/test_robustness.py 2>&1 | tee "$OUT_DIR/tests.txt" | tail -5
+    2>&1 | tee "$OUT_DIR/tests.txt" | tail -5 || echo "gpu-check: some tests FAILED (see $OUT_DIR/tests.txt); the bench runs anyway"
 
 echo "gpu-check: the thesis' tables at 800x800"
 $PY -m renderer.bench --scene cornell_box --scene sibenik --frames $FRAMES --warmup 2 \

@@ -20,7 +20,7 @@ from websockets.sync.client import connect
 FREEZE = {"width": 2048, "height": 2048, "vpl_count": 4096, "ism_size": 128, "point_count": 1_000_000,
           "points_per_ism": 65536, "interleave": 1, "shadow_map_size": 4096, "rsm_size": 1024}
 # Accepted by the cost bounds (1e9 pixel-VPL evaluations) but far longer than the test's deadline.
-LONG = {"width": 1024, "height": 1024, "vpl_count": 1024, "interleave": 1, "point_count": 5000}
+LONG = {"width": 1024, "height": 1024, "vpl_count": 1024, "interleave": 1, "indirect_scale": 1, "point_count": 5000}
 SMALL = {"width": 32, "height": 32, "vpl_count": 16, "point_count": 5000}
 DEADLINE_S = 3.0
 
