@@ -46,7 +46,7 @@ def pixel_jitter(sample: int) -> tuple[float, float]:
 
 # The full-resolution pixel of each s x s block that a reduced-resolution gather shades, by sample:
 # sample 0 takes the block's centre texel (s / 2, s / 2), and s^2 samples visit every pixel once, so
-# an accumulating still view converges to the full-resolution gather.
+# an accumulating still view leaves no pixel out (the upsampling still blends each sample's neighbours).
 def gather_offset(scale: int, sample: int) -> tuple[int, int]:
     """Offset (x, y) within each scale x scale block of the pixel the gather shades for `sample`."""
     if scale == 1:

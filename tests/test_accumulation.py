@@ -7,7 +7,7 @@ import pytest
 
 from renderer.metrics import relative_rmse
 from renderer.request import parse_request
-from renderer.sampling import pixel_jitter, radical_inverse, vpl_rotation
+from renderer.sampling import gather_offset, pixel_jitter, radical_inverse, vpl_rotation
 
 BASE = {"width": 64, "height": 64, "vpl_count": 64, "point_count": 20_000, "ism_size": 32}
 
@@ -72,3 +72,34 @@ def test_the_display_of_an_accumulated_image_is_its_tone_mapped_mean(renderer):
 
     cpu = to_display(single.linear, True, 0.0, "aces")
     assert np.abs(cpu.astype(int) - single.display.astype(int)).max() <= 1, "CPU and GPU display mappings agree"
+
+
+def test_the_half_resolution_gather_visits_every_pixel_of_its_block():
+    assert gather_offset(2, 0) == (1, 1), "a single frame gathers the block's centre pixel, as before"
+    assert {gather_offset(2, s) for s in range(4)} == {(0, 0), (1, 0), (0, 1), (1, 1)}
+    assert {gather_offset(2, s) for s in range(4, 8)} == {(0, 0), (1, 0), (0, 1), (1, 1)}
+    assert all(gather_offset(1, s) == (0, 0) for s in range(8))
+
+
+def test_the_defaults_gather_at_half_resolution_and_widen_the_interleave_where_measured():
+    small, large = parse_request({"width": 256, "height": 256}), parse_request({"width": 512, "height": 512})
+    assert (small.resolved_indirect_scale, large.resolved_indirect_scale) == (1, 2)
+    assert parse_request({"width": 800, "height": 800, "indirect_scale": 1}).resolved_indirect_scale == 1
+    assert parse_request({"vpl_count": 512}).resolved_interleave == 4
+    assert parse_request({"vpl_count": 1024}).resolved_interleave == 8
+    assert parse_request({"vpl_count": 1024, "interleave": 4}).resolved_interleave == 4
+
+
+def test_the_half_resolution_gather_shades_its_offset_pixel_exactly(renderer):
+    """Without interleaving or visibility (k = 1, rsm), the pixel of each 2x2 block that the gather
+    shaded is not interpolated: the upsampling returns its value, equal to the full-resolution gather's
+    (same VPLs); the block's other pixels are interpolated."""
+    base = {**BASE, "width": 96, "height": 96, "view": "indirect", "method": "rsm", "interleave": 1}
+    full = renderer.render(parse_request({**base, "indirect_scale": 1})).linear
+    half = renderer.render(parse_request({**base, "indirect_scale": 2})).linear
+    x, y = gather_offset(2, 0)
+    # linear is top row first; the offset counts GL rows from the bottom (96 is even: same parity).
+    shaded = (slice(1 - y, None, 2), slice(x, None, 2))
+    np.testing.assert_allclose(half[shaded], full[shaded], rtol=1e-4, atol=1e-6)
+    others = (slice(y, None, 2), slice(1 - x, None, 2))
+    assert np.abs(half[others] - full[others]).max() > 1e-4, "the other pixels are interpolated"
