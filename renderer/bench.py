@@ -177,7 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--height", type=int, default=800)
     parser.add_argument("--ism-size", type=int, default=64)
     parser.add_argument("--points-per-ism", type=int, help="default: the renderer's (min(points, 2048))")
-    parser.add_argument("--interleave", type=int, default=None, help="k (default: the renderer's, 8 from 1024 VPLs up)")
+    parser.add_argument("--interleave", type=int, default=None,
+                        help="k (default: the renderer's, 8 from 1024 VPLs at 800x800 up)")
     parser.add_argument("--indirect-scale", type=int, default=None, choices=(1, 2),
                         help="gather indirect light at 1/s resolution (default: the renderer's, 2 from 512x512 up)")
     parser.add_argument("--motion", choices=("light", "camera", "none"), default="light",

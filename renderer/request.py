@@ -33,7 +33,8 @@ VPL_SAMPLING_MODES = ("flux", "stratified", "importance")
 MAX_ATLAS_TEXELS = 1 << 28  # 4096 VPLs at 256^2: 1 GiB of 32-bit depth, the largest atlas allowed
 MAX_SPLATS = 1 << 28  # vpl_count * points_per_ism: one compute invocation each
 AUTO_HALF_GATHER_PIXELS = 512 * 512  # from here up the default gather runs at half resolution
-AUTO_WIDE_INTERLEAVE_VPLS = 1024  # from here up the default interleave is 8
+AUTO_WIDE_INTERLEAVE_VPLS = 1024  # from here up (and from AUTO_WIDE_INTERLEAVE_SIDE up) the default k is 8
+AUTO_WIDE_INTERLEAVE_SIDE = 800
 MAX_ATLAS_SIDE = 16384  # texels: the shadow and RSM atlases of every light view (GL's texture limit)
 
 
@@ -106,7 +107,7 @@ FIELDS: dict[str, Spec] = {
     "tone_map": Spec("str", "aces", "display tone map (PNG only)", choices=TONE_MAPS),
     "interleave": Spec(
         "int", None, "interleaved sampling: k x k VPL groups (power of two), 1 = every VPL per pixel (default: 8 "
-        "from 1024 VPLs up, else 4)", 1, 8, power_of_two=True, nullable=True,
+        "from 1024 VPLs at 800x800 up, else 4)", 1, 8, power_of_two=True, nullable=True,
     ),
     "indirect_scale": Spec(
         "int", None, "indirect light gathered at 1/s of the resolution, upsampled edge-aware (1 or 2; default: 2 "
@@ -183,14 +184,16 @@ class RenderRequest:
 
     @property
     def resolved_interleave(self) -> int:
-        """k of the interleaved sampling: the request's, else 8 from AUTO_WIDE_INTERLEAVE_VPLS VPLs up
-        (16 VPLs per pixel instead of 64), else 4. Against Mitsuba at 800x800 with 1024 VPLs (half-
-        resolution gather, seeds 0-2) k = 8 has the lower error at 1 sample (0.071-0.074 rel RMSE after
-        a 4x box, k = 4: 0.073-0.077) and the same within the seeds' spread at 16 (0.049-0.050 against
-        0.047-0.049) for a quarter of the gather."""
+        """k of the interleaved sampling: the request's, else 8 from AUTO_WIDE_INTERLEAVE_VPLS VPLs and
+        AUTO_WIDE_INTERLEAVE_SIDE pixels a side up (16 VPLs per pixel instead of 64), else 4. Against
+        Mitsuba at 800x800 with 1024 VPLs (half-resolution gather, seeds 0-2) k = 8 has the lower error
+        at 1 sample (0.071-0.074 rel RMSE after a 4x box, k = 4: 0.073-0.077) and the same within the
+        seeds' spread at 16 (0.049-0.050 against 0.047-0.049), for a quarter of the gather. At 256x256
+        its blur window (8 of 256 pixels) costs accuracy: 0.050 at 16 samples against k = 4's 0.041."""
         if self.interleave is not None:
             return self.interleave
-        return 8 if self.vpl_count >= AUTO_WIDE_INTERLEAVE_VPLS else 4
+        wide = self.vpl_count >= AUTO_WIDE_INTERLEAVE_VPLS and min(self.width, self.height) >= AUTO_WIDE_INTERLEAVE_SIDE
+        return 8 if wide else 4
 
     @property
     def resolved_indirect_scale(self) -> int:

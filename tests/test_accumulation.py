@@ -85,9 +85,11 @@ def test_the_defaults_gather_at_half_resolution_and_widen_the_interleave_where_m
     small, large = parse_request({"width": 256, "height": 256}), parse_request({"width": 512, "height": 512})
     assert (small.resolved_indirect_scale, large.resolved_indirect_scale) == (1, 2)
     assert parse_request({"width": 800, "height": 800, "indirect_scale": 1}).resolved_indirect_scale == 1
-    assert parse_request({"vpl_count": 512}).resolved_interleave == 4
-    assert parse_request({"vpl_count": 1024}).resolved_interleave == 8
-    assert parse_request({"vpl_count": 1024, "interleave": 4}).resolved_interleave == 4
+    wide = {"width": 800, "height": 800}
+    assert parse_request({**wide, "vpl_count": 512}).resolved_interleave == 4
+    assert parse_request({**wide, "vpl_count": 1024}).resolved_interleave == 8
+    assert parse_request({**wide, "vpl_count": 1024, "interleave": 4}).resolved_interleave == 4
+    assert parse_request({"width": 512, "height": 512, "vpl_count": 1024}).resolved_interleave == 4
 
 
 def test_the_half_resolution_gather_shades_its_offset_pixel_exactly(renderer):
