@@ -144,16 +144,22 @@ class SceneGpu:
             )
         return self._vaos[key]
 
-    def draw(self, program: moderngl.Program) -> None:
-        """Draw every material range with its albedo and texture."""
-        vao = self.vertex_array(program)
-        for material_index, first, count in self.ranges:
-            material = self.scene.materials[material_index]
-            set_uniforms(program, uAlbedo=tuple(material.albedo), uCutout=self.cutout[material_index])
-            if "uAlbedoTexture" in program:
-                self.textures[material_index].use(ALBEDO_TEXTURE_UNIT)
-                program["uAlbedoTexture"].value = ALBEDO_TEXTURE_UNIT
-            vao.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
+    def draw(self, opaque: moderngl.Program, cutout: moderngl.Program) -> None:
+        """Draw every material range with its albedo and texture: the opaque materials first with
+        `opaque`, then those with cut-outs with `cutout` (the variant that discards). A shader that can
+        discard turns off llvmpipe's early depth test for its whole draw, so every fragment of the
+        overdraw was shaded: Sibenik's 800x800 G-buffer took 83 ms, 17 ms of it geometry."""
+        for want_cutout, program in ((False, opaque), (True, cutout)):
+            vao = self.vertex_array(program)
+            for material_index, first, count in self.ranges:
+                if self.cutout[material_index] != want_cutout:
+                    continue
+                material = self.scene.materials[material_index]
+                set_uniforms(program, uAlbedo=tuple(material.albedo))
+                if "uAlbedoTexture" in program:
+                    self.textures[material_index].use(ALBEDO_TEXTURE_UNIT)
+                    program["uAlbedoTexture"].value = ALBEDO_TEXTURE_UNIT
+                vao.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
 
     def tessellated(self, program: moderngl.Program) -> tuple[moderngl.VertexArray, int]:
         """The scene's triangles split until every edge is under TESSELLATION_FRACTION of the diagonal

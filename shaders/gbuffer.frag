@@ -14,7 +14,9 @@ layout(location = 3) out vec4 outDepth;     // r: distance to the eye, metres
 
 void main() {
     vec4 albedo = surfaceAlbedo(vUV);
-    if (albedo.a < 0.5) discard;
+#if CUTOUT
+    if (albedo.a < 0.5) discard;  // only in the cut-out variant: a discard disables early depth testing
+#endif
     outPosition = vec4(vPosition, 1.0);
     outNormal = vec4(faceToward(vNormal, vPosition, uEyePosition), distance(vPosition, uEyePosition));
     outAlbedo = vec4(albedo.rgb, 1.0);

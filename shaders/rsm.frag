@@ -24,7 +24,9 @@ layout(location = 2) out vec4 outFlux;      // rgb W
 
 void main() {
     vec4 albedo = surfaceAlbedo(vUV);
-    if (albedo.a < 0.5) discard;
+#if CUTOUT
+    if (albedo.a < 0.5) discard;  // only in the cut-out variant: a discard disables early depth testing
+#endif
     vec3 flux;
     vec3 towardLight;
     if (uOrthographic != 0) {

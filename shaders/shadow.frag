@@ -3,7 +3,9 @@
 in vec3 vPosition;
 in vec3 vNormal;
 in vec2 vUV;
-uniform bool uCutout;  // false for materials without cut-outs: no texture fetch at all
+// CUTOUT 0 (opaque materials) has no discard, so llvmpipe keeps its early depth test.
 void main() {
-    if (uCutout && surfaceAlbedo(vUV).a < 0.5) discard;
+#if CUTOUT
+    if (surfaceAlbedo(vUV).a < 0.5) discard;
+#endif
 }

@@ -77,7 +77,9 @@ class SceneRasterPass(RenderPass):
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
         self.layout = layout
-        self.program = gpu.shaders.program("scene.vert", self.fragment)
+        # CUTOUT 0 for opaque materials (no discard: early depth test), 1 for alpha-tested ones.
+        self.program = gpu.shaders.program("scene.vert", self.fragment, {"CUTOUT": 0})
+        self.cutout_program = gpu.shaders.program("scene.vert", self.fragment, {"CUTOUT": 1})
         colour = [resources.texture(s.name) for s in self.outputs if s.format != "depth"]
         depth_slots = [s.name for s in self.outputs if s.format == "depth"]
         self.own_depth = None if depth_slots else gpu.ctx.depth_renderbuffer(layout.size_of(self.size_class))
@@ -96,8 +98,9 @@ class SceneRasterPass(RenderPass):
 
     def draw(self, frame: Frame) -> None:
         """One draw of the scene; light passes draw once per light view into their atlas tiles."""
-        set_uniforms(self.program, **self.uniforms(frame))
-        frame.scene_gpu.draw(self.program)
+        for program in (self.program, self.cutout_program):
+            set_uniforms(program, **self.uniforms(frame))
+        frame.scene_gpu.draw(self.program, self.cutout_program)
 
 
 class LightAtlasPass(SceneRasterPass):
@@ -111,12 +114,15 @@ class LightAtlasPass(SceneRasterPass):
 
     def draw(self, frame: Frame) -> None:
         tile, columns = self.tile(), self.layout.light_tiles_per_row
-        set_uniforms(self.program, **frame.light_uniforms())
+        programs = (self.program, self.cutout_program)
+        for program in programs:
+            set_uniforms(program, **frame.light_uniforms())
         for index in range(len(frame.light_views)):
             origin = (index % columns * tile, index // columns * tile)
             self.framebuffer.viewport = (*origin, tile, tile)
-            set_uniforms(self.program, **self.view_uniforms(frame, index, origin))
-            frame.scene_gpu.draw(self.program)
+            for program in programs:
+                set_uniforms(program, **self.view_uniforms(frame, index, origin))
+            frame.scene_gpu.draw(*programs)
 
     def release(self) -> None:
         self.framebuffer.release()
