@@ -1,6 +1,12 @@
 // The last pass: the selected slot as linear values (the .npy output) and as display sRGB.
 // Radiance views get exposure and the tone map; buffer views get a fixed mapping to [0, 1].
+// COMPOSE 1 (the final view): the composition itself (compose.glsl) instead of reading final.radiance,
+// one full-screen pass and two float render targets fewer.
+#if COMPOSE
+#include "compose.glsl"
+#else
 uniform sampler2D sourceSlot;
+#endif
 uniform int uMode;          // renderer/pipeline.py: VIEW_MAPPINGS
 uniform float uExposure;    // linear factor 2^EV
 uniform int uToneMap;       // 0 clamp, 1 reinhard, 2 aces
@@ -36,7 +42,13 @@ float linearShadowDepth(float depth) {
 }
 
 void main() {
+#if COMPOSE
+    vec3 direct, indirect;
+    composedRadiance(ivec2(gl_FragCoord.xy), direct, indirect);
+    vec4 s = vec4(direct + indirect, 1.0);
+#else
     vec4 s = texture(sourceSlot, vUV);
+#endif
     vec3 value;
     if (uMode == 0) value = s.rgb;                                              // radiance
     else if (uMode == 1) value = s.a > 0.0 ? (s.rgb - uBoundsMin) / uBoundsSize : vec3(0.0);  // position

@@ -43,7 +43,10 @@ def test_views_are_the_slots_that_declare_a_view(method):
     assert set(views_of(method)) == set(slots) == set(view_slots(passes))
     assert views_of(method)[0] == "final"
     present = passes[-1]
-    assert set(present.inputs) == {slot.name for slot in slots.values()}
+    # Every view's slot, and what the compose pass reads: the final view composes in the present pass.
+    compose_inputs = {s for p in passes if p.name == "compose" for s in p.inputs}
+    assert set(present.inputs) == {slot.name for slot in slots.values()} | compose_inputs
+    assert set(present.reads("final")) == compose_inputs
     assert set(VIEWS) >= set(views_of(method))
 
 
@@ -101,7 +104,8 @@ def test_a_camera_only_frame_skips_the_light_passes_and_equals_a_full_rerender(r
     moved = base.with_overrides(camera={"position": [0.35, 0.30, -0.75]})
     incremental = renderer.render(moved)
     assert not LIGHT_PASSES & set(incremental.ran), incremental.ran
-    assert {"gbuffer", "indirect", "compose", "present"} <= set(incremental.ran)
+    assert {"gbuffer", "indirect", "present"} <= set(incremental.ran)
+    assert "compose" not in incremental.ran, "the final view composes in the present pass"
     assert not LIGHT_PASSES & set(incremental.timings.passes), "skipped passes have no timing"
     full = render_fresh(renderer, moved)
     assert set(full.ran) >= LIGHT_PASSES
@@ -112,9 +116,9 @@ def test_a_camera_only_frame_skips_the_light_passes_and_equals_a_full_rerender(r
 @pytest.mark.parametrize(("change", "must_run", "must_skip"), [
     ({"light": {"position": [0.27, 0.52, 0.29]}}, {"shadow", "rsm", "vpl", "ism_splat", "indirect"}, {"gbuffer"}),
     ({"exposure": 1.5}, {"present"}, {"gbuffer", "direct", "indirect", "shadow"}),
-    ({"r_min": 0.05}, {"indirect", "blur", "compose"}, {"gbuffer", "vpl", "ism_splat"}),
+    ({"r_min": 0.05}, {"indirect", "blur", "present"}, {"gbuffer", "vpl", "ism_splat"}),
     ({"seed": 3}, {"vpl", "ism_splat", "pullpush", "indirect"}, {"gbuffer", "shadow", "rsm"}),
-    ({"view": "indirect"}, {"present"}, {"gbuffer", "indirect", "compose"}),
+    ({"view": "indirect"}, {"compose", "present"}, {"gbuffer", "indirect"}),  # final fuses compose
     ({"method": "rsm"}, {"gbuffer", "indirect"}, {"ism_splat", "pullpush"}),
 ])
 def test_each_change_reruns_what_depends_on_it_and_equals_a_full_rerender(renderer, change, must_run, must_skip):
@@ -126,6 +130,17 @@ def test_each_change_reruns_what_depends_on_it_and_equals_a_full_rerender(render
     assert not must_skip & set(incremental.ran), incremental.ran
     full = render_fresh(renderer, changed)
     np.testing.assert_allclose(incremental.linear, full.linear, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [1, 2])
+def test_the_fused_final_view_equals_direct_plus_the_compose_pass_indirect(renderer, scale):
+    """The final view composes in the present pass; the indirect view comes from the compose pass:
+    the two paths of the one shared composition (compose.glsl) agree to float rounding."""
+    request = parse_request({**SMALL, "indirect_scale": scale})
+    views = {view: renderer.render(request.with_overrides(view=view)) for view in ("final", "direct", "indirect")}
+    assert "compose" not in views["final"].ran and "compose" in views["indirect"].ran
+    np.testing.assert_allclose(views["final"].linear, views["direct"].linear + views["indirect"].linear,
+                               rtol=1e-5, atol=1e-6)
 
 
 def test_a_still_frame_runs_no_pass_and_a_buffer_view_no_gi_pass(renderer):

@@ -32,5 +32,5 @@ class ComposePass(FullscreenPass):
         return {"UPSAMPLE": layout.indirect_scale > 1}
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
-        return {"uScale": self.layout.indirect_scale,
+        return {"uIndirectScale": self.layout.indirect_scale,
                 "uGatherOffset": gather_offset(self.layout.indirect_scale, frame.sample)}

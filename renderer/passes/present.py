@@ -1,8 +1,10 @@
 """Presentation: the selected view as linear values (the .npy output) and as display sRGB (PNG).
 
 Reads the slot the view names (the views are the slots of the method's passes that declare a view
-mapping); writes ``present.linear`` (radiance views: unexposed radiance; buffer views: their fixed
-[0, 1] mapping) and ``present.display`` (exposure, tone map and sRGB encoding for radiance views).
+mapping), or for the final view what the compose pass reads (it composes itself: one full-screen
+pass and two float render targets fewer per frame); writes ``present.linear`` (radiance views:
+unexposed radiance; buffer views: their fixed [0, 1] mapping) and ``present.display`` (exposure, tone
+map and sRGB encoding for radiance views).
 """
 
 from __future__ import annotations
@@ -13,14 +15,17 @@ from typing import TYPE_CHECKING, Any
 
 import moderngl
 
+from renderer.gl import bind_textures, set_uniforms
 from renderer.passes.base import FullscreenPass
-from renderer.pipeline import VIEW_MAPPINGS, RenderPass, Resources, Slot, view_slots
+from renderer.passes.compose import ComposePass
+from renderer.pipeline import VIEW_MAPPINGS, Gpu, Layout, RenderPass, Resources, Slot, view_slots
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
 
 TONE_MAP_CODES = {"clamp": 0, "reinhard": 1, "aces": 2}
 OUTPUT_SLOTS = ("present.linear", "present.display")
+FUSED_VIEW = "final"  # the view whose composition this pass does itself
 
 
 def brightest_texel_flux(frame: Frame, rsm_size: int) -> float:
@@ -46,10 +51,39 @@ class PresentPass(FullscreenPass):
 
     def __init__(self, upstream: Sequence[RenderPass]) -> None:
         self.views = view_slots(upstream)
-        self.inputs = tuple(slot.name for slot in self.views.values())
+        # The final view fuses the composition: this pass reads what the compose pass reads and
+        # composes itself, so showing `final` runs no compose pass (the indirect view still does).
+        self.compose = next((p for p in upstream if isinstance(p, ComposePass)), None)
+        fused = self.compose.inputs if self.compose is not None else ()
+        self.inputs = tuple(dict.fromkeys([*(slot.name for slot in self.views.values()), *fused]))
+
+    def fuses(self, view: str) -> bool:
+        return self.compose is not None and view == FUSED_VIEW
 
     def reads(self, view: str) -> tuple[str, ...]:
+        if self.fuses(view):
+            assert self.compose is not None
+            return self.compose.inputs
         return (self.views[view].name,)
+
+    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
+        super().setup(gpu, layout, resources)
+        self.composing_program = None
+        if self.compose is not None:
+            self.composing_program = gpu.shaders.program(
+                "fullscreen.vert", self.fragment, {"COMPOSE": 1, **self.compose.defines(layout)})
+            self.composing_vao = gpu.ctx.vertex_array(self.composing_program, [])
+
+    def execute(self, frame: Frame, resources: Resources) -> None:
+        if not self.fuses(frame.view):
+            super().execute(frame, resources)
+            return
+        assert self.compose is not None and self.composing_program is not None
+        self.framebuffer.use()
+        self.ctx.disable(moderngl.DEPTH_TEST)
+        bind_textures(self.composing_program, self.compose.textures(frame, resources))
+        set_uniforms(self.composing_program, **self.compose.uniforms(frame), **self.uniforms(frame))
+        self.composing_vao.render(moderngl.TRIANGLES, vertices=3)
 
     def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
         source = resources.texture(self.views[frame.view].name)
@@ -70,3 +104,8 @@ class PresentPass(FullscreenPass):
             "uScale": 1.0 / axis_flux if mapping == "flux" else 1.0 / eye_range,
             "uShadowNearFar": (0.0, 0.0) if frame.light_views[0].orthographic else frame.light_views[0].depth_range,
         }
+
+    def release(self) -> None:
+        super().release()
+        if self.composing_program is not None:
+            self.composing_vao.release()

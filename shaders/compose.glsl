@@ -1,0 +1,56 @@
+// Composition, shared by the compose pass and the present pass of the final view (which fuses it):
+// L = L0 + L1 with L1 = rho / pi * E1 (the first two terms of the Neumann series). When the indirect
+// light was gathered at 1/s resolution (UPSAMPLE), E1 is upsampled with joint bilateral weights: the
+// four nearest low-resolution samples, bilinear weights times a depth and normal similarity to this
+// pixel, so indirect light does not leak across edges.
+#ifndef COMPOSE_GLSL
+#define COMPOSE_GLSL
+#include "common.glsl"
+
+uniform sampler2D directRadiance;
+uniform sampler2D indirectIrradiance;  // at screen / s
+uniform sampler2D gbufferAlbedo;
+uniform sampler2D gbufferNormal;       // w: distance to the eye
+uniform int uIndirectScale;            // s
+uniform ivec2 uGatherOffset;           // low-resolution sample p sits at full-resolution p * s + this
+
+vec3 upsampledIrradiance(ivec2 pixel) {
+#if !UPSAMPLE
+    return texelFetch(indirectIrradiance, pixel, 0).rgb;
+#else
+    ivec2 lowSize = textureSize(indirectIrradiance, 0);
+    ivec2 fullSize = textureSize(gbufferNormal, 0);
+    vec4 normalDepth = texelFetch(gbufferNormal, pixel, 0);
+    vec2 f = (vec2(pixel) - vec2(uGatherOffset)) / float(uIndirectScale);
+    ivec2 base = ivec2(floor(f));
+    vec2 t = f - vec2(base);
+    vec3 sum = vec3(0.0);
+    float weight = 0.0;
+    vec3 best = vec3(0.0);
+    float bestSimilarity = -1.0;
+    for (int i = 0; i < 4; ++i) {
+        ivec2 offset = ivec2(i & 1, i >> 1);
+        ivec2 q = clamp(base + offset, ivec2(0), lowSize - 1);
+        vec4 sampleNormalDepth = texelFetch(gbufferNormal, min(q * uIndirectScale + uGatherOffset, fullSize - 1), 0);
+        float depthDifference = abs(sampleNormalDepth.w - normalDepth.w) / max(normalDepth.w, 1e-6);
+        float similarity = max(dot(sampleNormalDepth.xyz, normalDepth.xyz), 0.0) * exp(-depthDifference * 40.0);
+        vec2 bilinear = mix(1.0 - t, t, vec2(offset));
+        float w = bilinear.x * bilinear.y * similarity * similarity;
+        vec3 value = texelFetch(indirectIrradiance, q, 0).rgb;
+        sum += w * value;
+        weight += w;
+        if (similarity > bestSimilarity) {
+            bestSimilarity = similarity;
+            best = value;
+        }
+    }
+    return weight > 1e-4 ? sum / weight : best;
+#endif
+}
+
+// Direct and one-bounce radiance of a pixel, W / (sr m^2).
+void composedRadiance(ivec2 pixel, out vec3 direct, out vec3 indirect) {
+    direct = texelFetch(directRadiance, pixel, 0).rgb;
+    indirect = texelFetch(gbufferAlbedo, pixel, 0).rgb * INV_PI * upsampledIrradiance(pixel);
+}
+#endif
