@@ -20,7 +20,7 @@ from renderer.lights import MAX_LIGHT_VIEWS, MAX_LIGHTS, Light, LightView
 from renderer.maths import look_at, near_far, perspective
 from renderer.pipeline import Layout
 from renderer.request import Camera, RenderRequest
-from renderer.sampling import pixel_jitter
+from renderer.sampling import gather_offset, pixel_jitter
 from renderer.scene import Scene
 from renderer.scene_gpu import SceneGpu
 
@@ -77,6 +77,12 @@ class Frame:
     @property
     def scene(self) -> Scene:
         return self.scene_gpu.scene
+
+    @property
+    def gather_offset(self) -> tuple[int, int]:
+        """The pixel of each indirect_scale^2 block this sample's gather shades (the gather, the blur and
+        the upsampling all map low-resolution pixels to full-resolution ones with it)."""
+        return gather_offset(self.layout.indirect_scale, self.sample)
 
     @property
     def depth_scale(self) -> float:

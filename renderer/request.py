@@ -199,7 +199,7 @@ class RenderRequest:
     def resolved_indirect_scale(self) -> int:
         """The gather's resolution divisor: the request's, else 2 from AUTO_HALF_GATHER_PIXELS up. Against
         Mitsuba (800x800 and 512x512 Cornell box, 1, 4 and 16 samples) the half-resolution gather's error
-        equals the full one's within 1%: the ISMs' error dominates, and the indirect light is smooth
+        equals the full one's within 3%: the ISMs' error dominates, and the indirect light is smooth
         where the edge-aware upsampling has neighbours to blend."""
         if self.indirect_scale is not None:
             return self.indirect_scale

@@ -14,7 +14,6 @@ import moderngl
 from renderer.gl import bind_textures, set_uniforms
 from renderer.passes.indirect import sub_image_size
 from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
-from renderer.sampling import gather_offset
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -49,7 +48,7 @@ class BlurPass(RenderPass):
             set_uniforms(
                 program, uInterleave=k, uInterleaveShift=k.bit_length() - 1,
                 uSubSize=sub_image_size(self.layout, k), uScale=self.layout.indirect_scale,
-                uGatherOffset=gather_offset(self.layout.indirect_scale, frame.sample),
+                uGatherOffset=frame.gather_offset,
                 uSize=self.layout.size_of("indirect"), uDepthTolerance=DEPTH_TOLERANCE,
                 uNormalTolerance=NORMAL_TOLERANCE,
             )

@@ -11,7 +11,6 @@ from typing import TYPE_CHECKING, Any
 
 from renderer.passes.base import FullscreenPass
 from renderer.pipeline import Layout, Slot
-from renderer.sampling import gather_offset
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -33,4 +32,4 @@ class ComposePass(FullscreenPass):
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         return {"uIndirectScale": self.layout.indirect_scale,
-                "uGatherOffset": gather_offset(self.layout.indirect_scale, frame.sample)}
+                "uGatherOffset": frame.gather_offset}

@@ -16,7 +16,6 @@ from renderer.gl import set_uniforms
 from renderer.passes.base import FullscreenPass
 from renderer.pipeline import Layout, Resources, Slot
 from renderer.records import SLOPE_TEXELS
-from renderer.sampling import gather_offset
 
 if TYPE_CHECKING:
     from renderer.frame import Frame
@@ -62,7 +61,7 @@ class IndirectPass(FullscreenPass):
             "uRMin2": frame.r_min**2, "uJitter": frame.visibility_jitter,
             "uGroupRotation": frame.sample % (frame.interleave * frame.interleave),
             "uSubSize": sub_image_size(layout, frame.interleave), "uScale": layout.indirect_scale,
-            "uSize": layout.indirect_size, "uGatherOffset": gather_offset(layout.indirect_scale, frame.sample),
+            "uSize": layout.indirect_size, "uGatherOffset": frame.gather_offset,
         }
 
     def draw(self, frame: Frame, resources: Resources) -> None:
