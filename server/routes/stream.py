@@ -472,7 +472,7 @@ class StreamSession:
         self.fields["exposure"] = defaults.get("exposure", 0.0)
         await self.ws.send_text(encode_message(
             "hello", scenes=self.state.scenes.listing(), device=self.worker.device,
-            limits={"fit_max_side": self.settings.fit_max_side, "max_pixels": self.settings.max_pixels},
+            limits={"fit_max_side": self.settings.fit_max_side},
             settings=self.settings_in_force(), views=list(FIELDS["view"].choices or ()),
             scene_objects=defaults.get("objects", []),
             method_views={method: list(views_of(method)) for method in FIELDS["method"].choices or ()},
