@@ -4,6 +4,15 @@ const float INV_PI = 0.31830988618379067154;
 
 #include "records.glsl"
 
+// The texel origin of tile `tile` in an atlas of tilesPerRow tiles a row (the shadow, RSM and ISM
+// atlases). Float maths, not integer division: llvmpipe has no vector integer division and runs it
+// lane by lane. (tile + 0.5) / tilesPerRow stays at least half a tile's fraction away from the next
+// integer, far more than float rounding, for any tile below 2^20.
+ivec2 atlasTileOrigin(int tile, int tilesPerRow, int tileSize) {
+    int row = int((float(tile) + 0.5) / float(tilesPerRow));
+    return ivec2(tile - row * tilesPerRow, row) * tileSize;
+}
+
 float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
 
 // PCG hash (Jarzynski & Olano 2020): well-mixed 32-bit values from an index.

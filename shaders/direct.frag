@@ -31,9 +31,7 @@ float shadowVisibility(int light, vec3 x, vec3 n, vec3 w, float cosSurface, floa
     vec3 ndc = clip.xyz / clip.w * 0.5 + 0.5;
     float tile = float(uShadowTile);
     vec2 inTile = clamp(ndc.xy * tile, 1.0, tile - 1.0);
-    // Float maths for the tile's row and column: llvmpipe runs vector integer division lane by lane.
-    float row = floor((float(view) + 0.5) / float(uShadowTilesPerRow));
-    vec2 origin = vec2(float(view) - row * float(uShadowTilesPerRow), row) * tile;
+    vec2 origin = vec2(atlasTileOrigin(view, uShadowTilesPerRow, uShadowTile));
     vec2 atlasTexel = 1.0 / vec2(textureSize(shadowDepth, 0));
     vec2 coord = (origin + inTile) * atlasTexel;
     float depth = clamp(ndc.z, 0.0, 1.0);

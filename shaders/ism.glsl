@@ -33,12 +33,8 @@ bool paraboloidProject(vec3 origin, vec3 n, vec3 q, out vec2 uv, out float dist,
     return true;
 }
 
-// Float maths, not integer division: llvmpipe has no vector integer division and runs it lane by
-// lane. (vpl + 0.5) / tilesPerRow stays at least half a tile's fraction away from the next integer,
-// far more than float rounding, for any vpl below 2^20.
 ivec2 ismTileOrigin(int vpl, int tilesPerRow, int tileSize) {
-    int row = int((float(vpl) + 0.5) / float(tilesPerRow));
-    return ivec2(vpl - row * tilesPerRow, row) * tileSize;
+    return atlasTileOrigin(vpl, tilesPerRow, tileSize);  // common.glsl
 }
 
 ivec2 ismTexelInTile(vec2 uv, int tileSize) {
