@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from renderer.errors import RequestError
-from server import controls
 from server.protocol import FrameRate, pack_frame, unpack_frame
+from server.stream import motion
 
 CAMERA = {"position": (0.0, 0.0, -2.0), "target": (0.0, 0.0, 0.0), "up": (0.0, 1.0, 0.0), "fov_y": 60.0}
 LIGHT = {"position": (0.0, 1.0, 0.0), "target": (0.0, 0.0, 0.0)}
 
 
 def test_orbit_keeps_the_distance_and_turns_by_the_yaw():
-    turned = controls.orbit(CAMERA, 90.0, 0.0)
+    turned = motion.orbit(CAMERA, 90.0, 0.0)
     assert turned is not CAMERA and CAMERA["position"] == (0.0, 0.0, -2.0), "the input is not changed"
     np.testing.assert_allclose(np.linalg.norm(turned["position"]), 2.0, rtol=1e-12)
     # Yaw 90 degrees moves the eye from -z to the side: (+-2, 0, 0).
@@ -26,13 +26,13 @@ def test_orbit_keeps_the_distance_and_turns_by_the_yaw():
 def test_orbit_stops_short_of_the_poles():
     camera = CAMERA
     for _ in range(20):
-        camera = controls.orbit(camera, 0.0, 10.0)
+        camera = motion.orbit(camera, 0.0, 10.0)
     direction = np.array(camera["position"]) / np.linalg.norm(camera["position"])
-    assert abs(direction[1]) < controls.POLE_LIMIT
+    assert abs(direction[1]) < motion.POLE_LIMIT
 
 
 def test_pan_moves_eye_and_target_together_by_the_view_height():
-    moved = controls.pan(CAMERA, 0.5, 0.0)
+    moved = motion.pan(CAMERA, 0.5, 0.0)
     shift = np.array(moved["target"]) - np.array(CAMERA["target"])
     np.testing.assert_allclose(np.array(moved["position"]) - np.array(CAMERA["position"]), shift, atol=1e-12)
     height = 2.0 * 2.0 * math.tan(math.radians(30.0))
@@ -41,28 +41,28 @@ def test_pan_moves_eye_and_target_together_by_the_view_height():
 
 
 def test_zoom_scales_the_distance_and_refuses_wild_factors():
-    closer = controls.zoom(CAMERA, 0.5)
+    closer = motion.zoom(CAMERA, 0.5)
     assert np.linalg.norm(closer["position"]) == pytest.approx(1.0)
-    assert np.linalg.norm(controls.zoom(CAMERA, 1e-2)["position"]) >= controls.MIN_ZOOM_DISTANCE
+    assert np.linalg.norm(motion.zoom(CAMERA, 1e-2)["position"]) >= motion.MIN_ZOOM_DISTANCE
     with pytest.raises(RequestError, match="zoom"):
-        controls.zoom(CAMERA, 0.0)
+        motion.zoom(CAMERA, 0.0)
 
 
 def test_light_moves_with_the_image_plane_and_aims_about_world_up():
-    moved = controls.move_light(LIGHT, CAMERA, 0.0, -0.25)
+    moved = motion.move_light(LIGHT, CAMERA, 0.0, -0.25)
     np.testing.assert_allclose(np.array(moved["position"]) - np.array(LIGHT["position"]),
                                np.array(moved["target"]) - np.array(LIGHT["target"]), atol=1e-12)
     assert moved["position"][1] > LIGHT["position"][1], "dragging up (dy < 0) raises the light"
-    aimed = controls.aim_light({"position": (0, 0, 0), "target": (0, 0, 1)}, 0.0, 0.0)
+    aimed = motion.aim_light({"position": (0, 0, 0), "target": (0, 0, 1)}, 0.0, 0.0)
     np.testing.assert_allclose(aimed["target"], (0, 0, 1), atol=1e-12)
-    aimed = controls.aim_light({"position": (0, 0, 0), "target": (0, 0, 1)}, 90.0, 0.0)
+    aimed = motion.aim_light({"position": (0, 0, 0), "target": (0, 0, 1)}, 90.0, 0.0)
     np.testing.assert_allclose(np.abs(aimed["target"]), (1, 0, 0), atol=1e-12)
 
 
 @pytest.mark.parametrize("bad", [[1], [1, "a"], [1, float("nan")], [True, 1], "12", None])
 def test_control_vectors_are_checked(bad):
     with pytest.raises(RequestError, match="orbit"):
-        controls.parse_vector(bad, "orbit")
+        motion.parse_vector(bad, "orbit")
 
 
 def test_frames_round_trip_and_the_rate_counts_deliveries():

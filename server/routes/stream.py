@@ -31,13 +31,13 @@ from renderer.display import to_display
 from renderer.lights import LIGHT_TYPES, MAX_LIGHTS
 from renderer.methods import REFERENCE, views_of
 from renderer.request import FIELDS, RenderRequest, RequestError, parse_request
-from server import controls
 from server.encode import encode_jpeg
 from server.protocol import FrameRate, encode_message, error_message, pack_frame, round_passes
 from server.reference_jobs import reference_components
 from server.render_process import Output, Rendered, RenderStopped
 from server.requests import build_request, check_objects, default_camera, default_light, scene_defaults
 from server.state import AppState, get_state, get_worker
+from server.stream import motion as controls
 from server.worker import WorkerStopping
 
 log = logging.getLogger(__name__)

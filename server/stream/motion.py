@@ -1,4 +1,4 @@
-"""Camera and light controls of the stream as pure functions: a camera or light dict in, a new one out.
+"""The stream's motion controls as pure functions: a camera, light or object dict in, a new one out.
 
 Cameras and lights are the request's dicts (``position``, ``target``, ``up``, ``fov_y`` for a camera;
 ``position``, ``target`` for a light); angles are degrees, image-plane moves are fractions of the
@@ -43,15 +43,13 @@ def _tuple(vector: np.ndarray) -> tuple[float, ...]:
 
 
 def orbit(camera: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
-    """The eye turned around the target: yaw about world up, pitch about the camera's right axis,
-    stopping short of the poles where the view would flip."""
+    """The eye turned around the target (:func:`turn` of the offset from the target), stopping short
+    of the poles where the view would flip: there only the yaw is taken."""
     target = _point(camera, "target")
-    offset = rotate(_point(camera, "position") - target, WORLD_UP, -yaw)
-    right = np.cross(offset, WORLD_UP)
-    if np.linalg.norm(right) > 1e-9:
-        rotated = rotate(offset, right / np.linalg.norm(right), pitch)
-        if abs(np.dot(rotated / np.linalg.norm(rotated), WORLD_UP)) < POLE_LIMIT:
-            offset = rotated
+    offset = turn(_point(camera, "position") - target, yaw, 0.0)
+    pitched = turn(offset, 0.0, pitch)
+    if abs(np.dot(pitched / np.linalg.norm(pitched), WORLD_UP)) < POLE_LIMIT:
+        offset = pitched
     return {**camera, "position": _tuple(target + offset), "up": (0.0, 1.0, 0.0)}
 
 
