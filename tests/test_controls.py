@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from renderer.errors import RequestError
-from server.protocol import FrameRate, pack_frame, unpack_frame
 from server.stream import motion
+from server.stream.protocol import FrameRate, pack_frame, unpack_frame
 
 CAMERA = {"position": (0.0, 0.0, -2.0), "target": (0.0, 0.0, 0.0), "up": (0.0, 1.0, 0.0), "fov_y": 60.0}
 LIGHT = {"position": (0.0, 1.0, 0.0), "target": (0.0, 0.0, 0.0)}

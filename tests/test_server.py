@@ -13,9 +13,9 @@ from PIL import Image
 
 from renderer.request import parse_request
 from server import Settings, create_app
-from server.protocol import FRAME_HEADER, FRAME_MAGIC
 from server.reference_jobs import reference_available
 from server.render_process import Output
+from server.stream.protocol import FRAME_HEADER, FRAME_MAGIC
 from server.worker import QueueFull, RenderWorker
 
 SMALL = {"width": 48, "height": 48, "vpl_count": 16, "point_count": 5000}

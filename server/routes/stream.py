@@ -1,6 +1,6 @@
 """WebSocket ``/api/stream``: JSON controls in, binary JPEG frames and JSON stats out.
 
-Protocol (see the README for every key; the wire format is in server/protocol.py):
+Protocol (see the README for every key; the wire format is in server/stream/protocol.py):
 - client -> server, text: a JSON object of controls, e.g. ``{"orbit": [5, 0], "interactive": true}``,
   ``{"vpl_count": 512}``, ``{"light": {"cutoff_deg": 40}}``, ``{"scene": "sibenik/sibenik.obj"}``.
 - server -> client: binary frames, and text ``hello`` once, ``stats`` after each frame,
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import asyncio
 import itertools
-import json
 import logging
 import time
 from dataclasses import asdict, dataclass
@@ -32,18 +31,25 @@ from renderer.lights import LIGHT_TYPES, MAX_LIGHTS
 from renderer.methods import REFERENCE, views_of
 from renderer.request import FIELDS, RenderRequest, RequestError, parse_request
 from server.encode import encode_jpeg
-from server.protocol import FrameRate, encode_message, error_message, pack_frame, round_passes
 from server.reference_jobs import reference_components
 from server.render_process import Output, Rendered, RenderStopped
 from server.requests import build_request, check_objects, default_camera, default_light, scene_defaults
 from server.state import AppState, get_state, get_worker
 from server.stream import motion as controls
+from server.stream.protocol import (
+    FrameRate,
+    encode_message,
+    error_message,
+    pack_frame,
+    parse_message,
+    receive_text,
+    round_passes,
+)
 from server.worker import WorkerStopping
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/api")
 
-MAX_MESSAGE_BYTES = 16 * 1024
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
 MOTION_KEYS = ("orbit", "pan", "zoom", "light_aim", "light_move", "object_move", "object_rotate")
@@ -70,30 +76,6 @@ class PendingFrame:
     request: RenderRequest
     settings: dict[str, Any]  # the controls in force when it was submitted, which it shows
     controls: dict[str, Any] | None = None  # the same as StreamSession.snapshot() gives them (for cancel)
-
-
-def parse_message(text: str) -> dict[str, Any]:
-    """One control message as a dict of known controls, or an error naming what is wrong."""
-    if len(text) > MAX_MESSAGE_BYTES:
-        raise RequestError("message", f"longer than {MAX_MESSAGE_BYTES} bytes")
-    try:
-        message = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise RequestError("message", f"not JSON: {exc.msg}") from None
-    if not isinstance(message, dict):
-        raise RequestError("message", "must be a JSON object")
-    unknown = [k for k in message if k not in CONTROL_KEYS]
-    if unknown:
-        raise RequestError(unknown[0], f"unknown control (known: {', '.join(CONTROL_KEYS)})")
-    return message
-
-
-async def receive_text(websocket: WebSocket) -> str | None:
-    """The next text message; None for a binary one (not a control); raises WebSocketDisconnect."""
-    message = await websocket.receive()
-    if message["type"] == "websocket.disconnect":
-        raise WebSocketDisconnect(message.get("code", 1000))
-    return message.get("text")
 
 
 def edit_lights(message: dict[str, Any], lights: list[dict[str, Any]],
@@ -167,7 +149,7 @@ class StreamSession:
 
     async def apply(self, text: str) -> None:
         """Merge one control message into the state, all or nothing."""
-        message = parse_message(text)
+        message = parse_message(text, CONTROL_KEYS)
         if message.get("cancel"):
             await self.cancel()
             return

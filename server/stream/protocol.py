@@ -1,5 +1,7 @@
-"""The stream's wire format: the binary frame header and the JSON messages, in one place.
+"""The stream's wire format: the binary frame header, the JSON messages and the parsing of a control
+message, in one place.
 
+- client -> server, text: a JSON object of controls (``parse_message``); a binary message is not one.
 - server -> client, binary: a 20-byte header ``<4sIHHBBHf`` (magic ``ISMF``, frame id, width, height,
   format 1 = JPEG, flags bit 0 = preview, reserved, render ms) followed by the JPEG bytes.
 - server -> client, text: ``hello`` once, ``stats`` after each frame, ``error`` for a bad message.
@@ -11,12 +13,42 @@ import json
 import struct
 import time
 from collections import deque
+from collections.abc import Collection
 from typing import Any
+
+from fastapi import WebSocket, WebSocketDisconnect
+
+from renderer.errors import RequestError
 
 FRAME_HEADER = struct.Struct("<4sIHHBBHf")
 FRAME_MAGIC = b"ISMF"
 FORMAT_JPEG = 1
 FLAG_PREVIEW = 1
+MAX_MESSAGE_BYTES = 16 * 1024
+
+
+def parse_message(text: str, known: Collection[str]) -> dict[str, Any]:
+    """One control message as a dict of `known` controls, or an error naming what is wrong."""
+    if len(text) > MAX_MESSAGE_BYTES:
+        raise RequestError("message", f"longer than {MAX_MESSAGE_BYTES} bytes")
+    try:
+        message = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RequestError("message", f"not JSON: {exc.msg}") from None
+    if not isinstance(message, dict):
+        raise RequestError("message", "must be a JSON object")
+    unknown = [k for k in message if k not in known]
+    if unknown:
+        raise RequestError(unknown[0], f"unknown control (known: {', '.join(known)})")
+    return message
+
+
+async def receive_text(websocket: WebSocket) -> str | None:
+    """The next text message; None for a binary one (not a control); raises WebSocketDisconnect."""
+    message = await websocket.receive()
+    if message["type"] == "websocket.disconnect":
+        raise WebSocketDisconnect(message.get("code", 1000))
+    return message.get("text")
 
 
 def pack_frame(frame_id: int, width: int, height: int, preview: bool, render_ms: float, jpeg: bytes) -> bytes:
