@@ -8,20 +8,24 @@ Public API::
     result.linear   # (H, W, 3) float32 radiance, row 0 at the top
     result.display  # (H, W, 3) uint8 sRGB
     result.timings.passes  # {pass name: ms}
+
+The package imports nothing by itself: ``renderer.request`` (validation) needs no GL, and
+``renderer.renderer`` (moderngl) loads when ``Renderer`` is first asked for.
 """
 
-from renderer.request import Camera, RenderRequest, RequestError, SpotLight, load_request, parse_request
+from __future__ import annotations
 
-__all__ = [
-    "Camera", "RenderRequest", "RenderResult", "Renderer", "RequestError", "SpotLight", "load_request",
-    "parse_request",
-]
+from importlib import import_module
+
+_EXPORTS = {
+    "Camera": "renderer.camera", "RenderRequest": "renderer.request", "RequestError": "renderer.errors",
+    "SpotLight": "renderer.lights", "load_request": "renderer.request", "parse_request": "renderer.request",
+    "Renderer": "renderer.renderer", "RenderResult": "renderer.renderer",
+}
+__all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str) -> object:
-    # Renderer pulls in moderngl; import it lazily so request validation works without GL.
-    if name in ("Renderer", "RenderResult"):
-        from renderer import renderer as module
-
-        return getattr(module, name)
-    raise AttributeError(name)
+    if name not in _EXPORTS:
+        raise AttributeError(name)
+    return getattr(import_module(_EXPORTS[name]), name)

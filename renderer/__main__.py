@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from renderer.layout import points_per_ism_of
 from renderer.request import FIELDS, VIEWS, RequestError, describe_fields, load_request, parse_request
 
 
@@ -69,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     if request.method == "reference":
         return render_reference(request, output)
 
-    from renderer.gl import GLContextError
+    from renderer.core.gl import GLContextError
     from renderer.renderer import Renderer
 
     try:
@@ -120,7 +121,7 @@ def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-d
 
 def print_timings(request, result, device: dict[str, str]) -> None:  # type: ignore[no-untyped-def]
     print(f"{request.scene} {request.width}x{request.height}, {request.vpl_count} VPLs, "
-          f"{request.point_count} points ({request.resolved_points_per_ism} per ISM), ISM {request.ism_size}^2, "
+          f"{request.point_count} points ({points_per_ism_of(request)} per ISM), ISM {request.ism_size}^2, "
           f"view {request.view} on {device['renderer']}", file=sys.stderr)
     for name, ms in result.timings.passes.items():
         print(f"  {name:<12} {ms:8.2f} ms" if ms == ms else f"  {name:<12}      n/a", file=sys.stderr)

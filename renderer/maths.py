@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -51,3 +53,22 @@ def near_far(eye: np.ndarray, bounds: np.ndarray) -> tuple[float, float]:
     far = float(np.linalg.norm(far_point)) * 1.01 + 1e-3
     near = max(far * 1e-4, diagonal * 2e-3, 1e-4)
     return near, far
+
+
+WORLD_UP = np.array([0.0, 1.0, 0.0])
+
+
+def rotate(vector: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
+    """Rodrigues' rotation of `vector` about unit `axis`."""
+    angle = math.radians(degrees)
+    return (vector * math.cos(angle) + np.cross(axis, vector) * math.sin(angle)
+            + axis * np.dot(axis, vector) * (1 - math.cos(angle)))
+
+
+def turn(direction: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
+    """A direction turned by yaw about world up, then pitch about its right axis (degrees)."""
+    direction = rotate(direction, WORLD_UP, -yaw)
+    right = np.cross(direction, WORLD_UP)
+    if np.linalg.norm(right) > 1e-9:
+        direction = rotate(direction, right / np.linalg.norm(right), pitch)
+    return direction

@@ -31,10 +31,9 @@ from typing import Any
 import numpy as np
 
 from renderer.errors import RequestError
-from renderer.lights import Light, PointLight, SpotLight
-from renderer.objects import moved_geometry, object_centres, resolve_objects
 from renderer.request import RenderRequest
-from renderer.scene import Scene, load_scene
+from renderer.scenes import Scene, load_scene
+from renderer.scenes.objects import moved_geometry, object_centres, resolve_objects
 
 log = logging.getLogger(__name__)
 
@@ -155,7 +154,7 @@ def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max
                      "rfilter": {"type": "box"}},
             "sampler": {"type": "independent", "sample_count": spp, "seed": request.seed},
         },
-        **{f"light_{i}": _emitter(light) for i, light in enumerate(lights)},
+        **{f"light_{i}": light.emitter() for i, light in enumerate(lights)},
     }
     for index, first, count in scene.material_ranges():
         path = folder / f"mesh_{index}_{first}.ply"
@@ -166,28 +165,6 @@ def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max
         description[f"mesh_{index}_{first}"] = {"type": "ply", "filename": str(path), "face_normals": not smooth,
                                                 "bsdf": _bsdf(scene, index, folder)}
     return description
-
-
-def _emitter(light: Light) -> dict[str, Any]:
-    """A light as the Mitsuba emitter of the same name and convention."""
-    import mitsuba as mi
-
-    if isinstance(light, SpotLight):
-        return {"type": "spot", "intensity": {"type": "rgb", "value": list(light.intensity)},
-                "cutoff_angle": light.cutoff_deg, "beam_width": light.beam_deg,
-                "to_world": mi.ScalarTransform4f().look_at(origin=list(light.position), target=list(light.target),
-                                                           up=_any_up(light.position, light.target))}
-    if isinstance(light, PointLight):
-        return {"type": "point", "position": list(light.position),
-                "intensity": {"type": "rgb", "value": list(light.intensity)}}
-    return {"type": "directional", "direction": list(light.unit_direction),
-            "irradiance": {"type": "rgb", "value": list(light.irradiance)}}
-
-
-def _any_up(position: tuple[float, ...], target: tuple[float, ...]) -> list[float]:
-    direction = np.asarray(target, dtype=np.float64) - np.asarray(position, dtype=np.float64)
-    direction /= np.linalg.norm(direction)
-    return [0.0, 1.0, 0.0] if abs(direction[1]) < 0.99 else [1.0, 0.0, 0.0]
 
 
 def _render_depth(scene: Scene, request: RenderRequest, spp: int, max_depth: int, variant: str) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The renderer: the public entry point that the CLI, the server and the tests drive.
 
 :class:`Renderer` owns one GL context (use it from one thread), the shader library, the scene cache
-and one :class:`~renderer.pipeline.Pipeline` per method. ``render(request)`` returns the image of the
+and one :class:`~renderer.core.pipeline.Pipeline` per method. ``render(request)`` returns the image of the
 requested view, the per-pass timings and the passes that ran. Work is done only where a request
 changes it: a scene loads once, a point cloud is sampled once per (scene, point_count, seed),
 resources are reallocated only when the layout changes, and a pass reruns only when its inputs did.
@@ -19,19 +19,19 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from renderer.core.frame import Frame, build_frame
+from renderer.core.gl import check_gl_error, create_context, describe_context
+from renderer.core.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
+from renderer.core.records import unpack_vpls
+from renderer.core.shaders import ShaderLibrary
 from renderer.display import to_display
-from renderer.frame import Frame, build_frame
-from renderer.gl import check_gl_error, create_context, describe_context
-from renderer.methods import REFERENCE, build_passes
-from renderer.objects import pick_object, resolve_objects
+from renderer.methods import method
 from renderer.passes.present import OUTPUT_SLOTS
-from renderer.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
-from renderer.points import sample_point_cloud
-from renderer.records import unpack_vpls
 from renderer.request import RenderRequest, RequestError
-from renderer.scene import Scene, load_scene
-from renderer.scene_gpu import SceneGpu
-from renderer.shaders import ShaderLibrary
+from renderer.scenes import Scene, load_scene
+from renderer.scenes.gpu import SceneGpu
+from renderer.scenes.objects import pick_object, resolve_objects
+from renderer.scenes.points import sample_point_cloud
 
 log = logging.getLogger(__name__)
 SCENE_CACHE_SIZE = 3
@@ -194,7 +194,7 @@ class Renderer:
         key = (layout.method, layout)
         pipeline = self.pipelines.get(key)
         if pipeline is None:
-            pipeline = Pipeline(self.gpu, build_passes(layout.method), self.timer, OUTPUT_SLOTS)
+            pipeline = Pipeline(self.gpu, method(layout.method).build_passes(), self.timer, OUTPUT_SLOTS)
             while self.pipelines and (len(self.pipelines) >= PIPELINE_CACHE_SIZE or self._kept_bytes()
                                       + pipeline.slot_bytes(layout) > PIPELINE_CACHE_BYTES):
                 _, evicted = self.pipelines.popitem(last=False)
@@ -218,7 +218,7 @@ class Renderer:
         a True stops the frame with :class:`RenderCancelled` (the samples done so far are kept).
         """
         start = time.perf_counter()
-        if request.method == REFERENCE:
+        if method(request.method).path_traced:
             raise RequestError("method", "the reference is path-traced by Mitsuba 3 in a process pool "
                                          "(renderer.reference.ReferencePool), not on the GL context")
         scene_gpu = self.scene_gpu(request)
@@ -252,7 +252,7 @@ class Renderer:
 
     def _run_frame(self, frame: Frame, should_stop: Callable[[], bool] | None) -> _FrameRun:
         layout = frame.layout
-        if layout.method in ("ism", "ir"):
+        if method(layout.method).visibility is not None:  # its visibility maps share one atlas
             width, height = layout.atlas_size
             max_size = self.ctx.info["GL_MAX_TEXTURE_SIZE"]
             if max(width, height) > max_size:

@@ -17,11 +17,17 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from renderer.errors import RequestError, quote
-from renderer.lights import LIGHT_TYPES, MAX_LIGHTS, VIEWS_PER_LIGHT, Light, SpotLight, check_vectors, make_light
-from renderer.methods import DEFAULT_METHOD, METHOD_NAMES, all_views, views_of
+from renderer.camera import CAMERA_FIELDS, Camera
+from renderer.errors import RequestError
+from renderer.fields import Spec, check_value, parse_fields
+from renderer.layout import points_per_ism_of
+from renderer.lights import LIGHT_FIELDS, MAX_LIGHTS, Light, SpotLight, make_light, view_count
+from renderer.methods import DEFAULT_METHOD, METHOD_NAMES, all_views, method
 
-Vec3 = tuple[float, float, float]
+__all__ = [
+    "CAMERA_FIELDS", "FIELDS", "LIGHT_FIELDS", "MAX_OBJECTS_MOVED", "OBJECT_FIELDS", "VIEWS", "Camera", "RenderRequest",
+    "RequestError", "Spec", "SpotLight", "describe_fields", "load_request", "parse_request",
+]
 
 # Views are the slots the methods declare (renderer/methods); every method's views, in pipeline order.
 VIEWS = all_views()
@@ -32,47 +38,8 @@ VPL_SAMPLING_MODES = ("flux", "stratified", "importance")
 
 MAX_ATLAS_TEXELS = 1 << 28  # 4096 VPLs at 256^2: 1 GiB of 32-bit depth, the largest atlas allowed
 MAX_SPLATS = 1 << 28  # vpl_count * points_per_ism: one compute invocation each
-AUTO_HALF_GATHER_PIXELS = 512 * 512  # from here up the default gather runs at half resolution
-AUTO_WIDE_INTERLEAVE_VPLS = 1024  # from here up (and from AUTO_WIDE_INTERLEAVE_SIDE up) the default k is 8
-AUTO_WIDE_INTERLEAVE_SIDE = 800
 MAX_ATLAS_SIDE = 16384  # texels: the shadow and RSM atlases of every light view (GL's texture limit)
 
-
-@dataclass(frozen=True)
-class Spec:
-    """How one scalar or vector field is checked: its kind, bounds, choices and documentation."""
-
-    kind: str  # "int", "float", "str", "vec3", "bool"
-    default: Any
-    doc: str
-    lo: float | None = None
-    hi: float | None = None
-    choices: tuple[str, ...] | None = None
-    nullable: bool = False
-    power_of_two: bool = False
-
-
-CAMERA_FIELDS: dict[str, Spec] = {
-    "position": Spec("vec3", None, "eye position in metres (default: the scene's camera)"),
-    "target": Spec("vec3", None, "point looked at, metres"),
-    "up": Spec("vec3", None, "up direction (need not be unit length)"),
-    "fov_y": Spec("float", None, "vertical field of view, degrees", 1.0, 170.0),
-}
-
-LIGHT_FIELDS: dict[str, Spec] = {
-    "type": Spec("str", None, "spot, point or directional (default: the scene light's, spot)",
-                 choices=tuple(LIGHT_TYPES)),
-    "position": Spec("vec3", None, "spot, point: light position, metres (default: the scene's light)"),
-    "target": Spec("vec3", None, "spot: point the axis aims at, metres"),
-    "intensity": Spec("vec3", None, "spot: radiant intensity on the axis; point: in every direction; RGB, W/sr",
-                      0.0, 1.0e6),
-    "cutoff_deg": Spec("float", None, "spot: half-angle where the falloff reaches 0, degrees", 1.0, 89.0),
-    "beam_deg": Spec("float", None, "spot: half-angle of full intensity, degrees (<= cutoff_deg)", 0.0, 89.0),
-    "direction": Spec("vec3", None, "directional: the direction the light travels (default: the scene "
-                      "spot's axis)"),
-    "irradiance": Spec("vec3", None, "directional: RGB W/m^2 on a surface facing the light (default: the "
-                       "scene spot's at its target)", 0.0, 1.0e6),
-}
 
 OBJECT_FIELDS: dict[str, Spec] = {
     "translate": Spec("vec3", None, "offset, metres", -1.0e4, 1.0e4),
@@ -134,86 +101,55 @@ FIELDS: dict[str, Spec] = {
 }
 
 
-@dataclass(frozen=True)
-class Camera:
-    position: Vec3
-    target: Vec3
-    up: Vec3 = (0.0, 1.0, 0.0)
-    fov_y: float = 45.0
+def _default(name: str) -> Any:
+    """A field's default as the table states it (the dataclass takes its defaults from here)."""
+    return FIELDS[name].default
 
 
 @dataclass(frozen=True)
 class RenderRequest:
     """A validated render request. ``camera``/``light`` hold only the fields the request set."""
 
-    scene: str = "cornell_box"
-    width: int = 512
-    height: int = 512
+    scene: str = _default("scene")
+    width: int = _default("width")
+    height: int = _default("height")
     camera: tuple[tuple[str, Any], ...] = ()
     light: tuple[tuple[str, Any], ...] = ()
     lights: tuple[tuple[tuple[str, Any], ...], ...] | None = None
     objects: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
-    vpl_count: int = 256
-    point_count: int = 100_000
-    points_per_ism: int | None = None
-    ism_size: int = 64
-    method: str = DEFAULT_METHOD
-    view: str = "final"
-    seed: int = 0
-    bounces: int = 1
-    samples: int = 1
-    reference_spp: int = 256
-    exposure: float = 0.0
-    tone_map: str = "aces"
-    interleave: int | None = None
-    indirect_scale: int | None = None
-    visibility: str = "ism"
-    vpl_sampling: str = "flux"
-    r_min: float | None = None
-    ism_bias: float | None = None
-    visibility_jitter: float = 0.0
-    rsm_size: int = 256
-    shadow_map_size: int = 1024
+    vpl_count: int = _default("vpl_count")
+    point_count: int = _default("point_count")
+    points_per_ism: int | None = _default("points_per_ism")
+    ism_size: int = _default("ism_size")
+    method: str = _default("method")
+    view: str = _default("view")
+    seed: int = _default("seed")
+    bounces: int = _default("bounces")
+    samples: int = _default("samples")
+    reference_spp: int = _default("reference_spp")
+    exposure: float = _default("exposure")
+    tone_map: str = _default("tone_map")
+    interleave: int | None = _default("interleave")
+    indirect_scale: int | None = _default("indirect_scale")
+    visibility: str = _default("visibility")
+    vpl_sampling: str = _default("vpl_sampling")
+    r_min: float | None = _default("r_min")
+    ism_bias: float | None = _default("ism_bias")
+    visibility_jitter: float = _default("visibility_jitter")
+    rsm_size: int = _default("rsm_size")
+    shadow_map_size: int = _default("shadow_map_size")
     base_dir: str | None = field(default=None, compare=False)
 
     @property
     def light_view_count(self) -> int:
         """Shadow-map / RSM tiles of the lights (a light without a type is the scene's spot)."""
         lights = self.lights if self.lights is not None else (self.light,)
-        return sum(VIEWS_PER_LIGHT[dict(light).get("type", "spot")] for light in lights)
-
-    @property
-    def resolved_interleave(self) -> int:
-        """k of the interleaved sampling: the request's, else 8 from AUTO_WIDE_INTERLEAVE_VPLS VPLs and
-        AUTO_WIDE_INTERLEAVE_SIDE pixels a side up (16 VPLs per pixel instead of 64), else 4. Against
-        Mitsuba at 800x800 with 1024 VPLs (half-resolution gather, seeds 0-2) k = 8 has the lower error
-        at 1 sample (0.071-0.074 rel RMSE after a 4x box, k = 4: 0.073-0.077) and the same within the
-        seeds' spread at 16 (0.049-0.050 against 0.047-0.049), for a quarter of the gather. At 256x256
-        its blur window (8 of 256 pixels) costs accuracy: 0.050 at 16 samples against k = 4's 0.041."""
-        if self.interleave is not None:
-            return self.interleave
-        wide = self.vpl_count >= AUTO_WIDE_INTERLEAVE_VPLS and min(self.width, self.height) >= AUTO_WIDE_INTERLEAVE_SIDE
-        return 8 if wide else 4
-
-    @property
-    def resolved_indirect_scale(self) -> int:
-        """The gather's resolution divisor: the request's, else 2 from AUTO_HALF_GATHER_PIXELS up. Against
-        Mitsuba (800x800 and 512x512 Cornell box, 1, 4 and 16 samples) the half-resolution gather's error
-        equals the full one's within 3%: the ISMs' error dominates, and the indirect light is smooth
-        where the edge-aware upsampling has neighbours to blend."""
-        if self.indirect_scale is not None:
-            return self.indirect_scale
-        return 2 if self.width * self.height >= AUTO_HALF_GATHER_PIXELS else 1
-
-    @property
-    def resolved_points_per_ism(self) -> int:
-        return self.points_per_ism if self.points_per_ism is not None else min(self.point_count, 2048)
+        return sum(view_count(dict(light)) for light in lights)
 
     def resolve_camera(self, default: Camera) -> Camera:
         """The scene's default camera with this request's camera fields applied."""
         camera = replace(default, **dict(self.camera))
-        check_vectors("camera", {"position": camera.position, "target": camera.target, "up": camera.up})
-        _check_frame("camera", camera.position, camera.target, camera.up)
+        camera.check("camera")
         return camera
 
     def resolve_lights(self, default: SpotLight) -> tuple[Light, ...]:
@@ -224,8 +160,8 @@ class RenderRequest:
         return tuple(make_light(dict(fields), default, f"lights[{i}]") for i, fields in enumerate(self.lights))
 
     def object_transforms(self) -> dict[str, Any]:
-        """``objects`` as :class:`renderer.objects.ObjectTransform` s by name."""
-        from renderer.objects import ObjectTransform
+        """``objects`` as :class:`renderer.scenes.objects.ObjectTransform` s by name."""
+        from renderer.scenes.objects import ObjectTransform
 
         return {name: ObjectTransform(**dict(fields)) for name, fields in self.objects}
 
@@ -285,13 +221,13 @@ def parse_request(data: Mapping[str, Any], base_dir: str | Path | None = None) -
     for key, value in data.items():
         if key in ("camera", "light"):
             specs = CAMERA_FIELDS if key == "camera" else LIGHT_FIELDS
-            values[key] = _parse_object(key, value, specs)
+            values[key] = parse_fields(key, value, specs)
         elif key == "lights":
             values[key] = _parse_lights(value)
         elif key == "objects":
             values[key] = _parse_objects(value)
         elif key in FIELDS:
-            values[key] = _check(key, value, FIELDS[key])
+            values[key] = check_value(key, value, FIELDS[key])
         else:
             known = ", ".join(sorted([*FIELDS, "camera", "light", "lights", "objects"]))
             raise RequestError(key, f"unknown field (known: {known})")
@@ -325,21 +261,6 @@ def load_request(path: str | Path) -> RenderRequest:
     return parse_request(data, base_dir=path.parent)
 
 
-def _parse_object(name: str, value: Any, specs: dict[str, Spec]) -> tuple[tuple[str, Any], ...]:
-    if value is None:
-        return ()
-    if not isinstance(value, Mapping):
-        raise RequestError(name, "must be an object")
-    parsed = []
-    for key, item in value.items():
-        if key not in specs:
-            raise RequestError(f"{name}.{key}", f"unknown field (known: {', '.join(specs)})")
-        checked = _check(f"{name}.{key}", item, specs[key])
-        if checked is not None:
-            parsed.append((key, checked))
-    return tuple(sorted(parsed))
-
-
 def _parse_objects(value: Any) -> tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]:
     if value is None:
         return ()
@@ -351,7 +272,7 @@ def _parse_objects(value: Any) -> tuple[tuple[str, tuple[tuple[str, Any], ...]],
     for name, transform in value.items():
         if not isinstance(name, str) or not name or len(name) > 200:
             raise RequestError("objects", "object names must be strings of 1 to 200 characters")
-        parsed.append((name, _parse_object(f"objects.{name}", transform, OBJECT_FIELDS)))
+        parsed.append((name, parse_fields(f"objects.{name}", transform, OBJECT_FIELDS)))
     return tuple(sorted(parsed))
 
 
@@ -362,55 +283,12 @@ def _parse_lights(value: Any) -> tuple[tuple[tuple[str, Any], ...], ...] | None:
         raise RequestError("lights", "must be a list of light objects")
     if not 1 <= len(value) <= MAX_LIGHTS:
         raise RequestError("lights", f"must hold 1 to {MAX_LIGHTS} lights, not {len(value)}")
-    return tuple(_parse_object(f"lights[{i}]", light, LIGHT_FIELDS) or () for i, light in enumerate(value))
-
-
-def _check(name: str, value: Any, spec: Spec) -> Any:
-    """Type- and range-check one value against its spec."""
-    if value is None:
-        if spec.nullable or spec.default is None:
-            return None
-        raise RequestError(name, "must not be null")
-    if spec.kind == "vec3":
-        if not isinstance(value, list | tuple) or len(value) != 3:
-            raise RequestError(name, "must be a list of 3 numbers")
-        vector = tuple(_number(f"{name}[{i}]", v, spec) for i, v in enumerate(value))
-        return vector
-    if spec.kind == "str":
-        if not isinstance(value, str):
-            raise RequestError(name, "must be a string")
-        if spec.choices is not None and value not in spec.choices:
-            raise RequestError(name, f"must be one of {', '.join(spec.choices)}, not {quote(value)}")
-        return value
-    if spec.kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int | float) or int(value) != value:
-            raise RequestError(name, "must be an integer")
-        value = int(value)
-        _range(name, value, spec)
-        if spec.power_of_two and value & (value - 1):
-            raise RequestError(name, f"must be a power of two, not {value}")
-        return value
-    return _number(name, value, spec)
-
-
-def _number(name: str, value: Any, spec: Spec) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise RequestError(name, "must be a finite number")
-    value = float(value)
-    _range(name, value, spec)
-    return value
-
-
-def _range(name: str, value: float, spec: Spec) -> None:
-    if spec.lo is not None and value < spec.lo:
-        raise RequestError(name, f"must be >= {spec.lo:g}, not {value:g}")
-    if spec.hi is not None and value > spec.hi:
-        raise RequestError(name, f"must be <= {spec.hi:g}, not {value:g}")
+    return tuple(parse_fields(f"lights[{i}]", light, LIGHT_FIELDS) or () for i, light in enumerate(value))
 
 
 def _check_combinations(request: RenderRequest) -> None:
     """Bounds that involve several fields."""
-    per_ism = request.resolved_points_per_ism
+    per_ism = points_per_ism_of(request)
     if per_ism > request.point_count:
         raise RequestError("points_per_ism", f"must be <= point_count ({request.point_count})")
     total_vpls = request.vpl_count * request.bounces
@@ -429,23 +307,10 @@ def _check_combinations(request: RenderRequest) -> None:
         if columns * tile > MAX_ATLAS_SIDE:
             raise RequestError(name, f"{views} light views (a point light has 6) in tiles of {tile} make an atlas "
                                      f"{columns * tile} texels wide, over {MAX_ATLAS_SIDE}: use a smaller {name}")
-    if request.view not in views_of(request.method):
+    method_views = method(request.method).views
+    if request.view not in method_views:
         raise RequestError("view", f"{request.view} is not a view of method {request.method!r} "
-                                   f"(its views: {', '.join(views_of(request.method))})")
-
-
-def _check_frame(name: str, position: Vec3, target: Vec3, up: Vec3 | None) -> None:
-    forward = [t - p for t, p in zip(target, position, strict=True)]
-    if math.hypot(*forward) < 1e-9:
-        raise RequestError(f"{name}.target", "must differ from the position")
-    if up is not None:
-        cross = (
-            forward[1] * up[2] - forward[2] * up[1],
-            forward[2] * up[0] - forward[0] * up[2],
-            forward[0] * up[1] - forward[1] * up[0],
-        )
-        if math.hypot(*cross) < 1e-9 * max(math.hypot(*up), 1e-30):
-            raise RequestError(f"{name}.up", "must not be parallel to the view direction")
+                                   f"(its views: {', '.join(method_views)})")
 
 
 def describe_fields() -> str:

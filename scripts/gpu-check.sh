@@ -42,7 +42,7 @@ import json
 import os
 import sys
 
-from renderer.gl import create_context, describe_context
+from renderer.core.gl import create_context, describe_context
 
 device = describe_context(create_context())
 print("gpu-check: EGL picked", json.dumps(device))
@@ -59,14 +59,14 @@ $PY -m pytest -q -x -p no:cacheprovider tests/test_passes.py tests/test_pipeline
     2>&1 | tee "$OUT_DIR/tests.txt" | tail -5 || echo "gpu-check: some tests FAILED (see $OUT_DIR/tests.txt); the bench runs anyway"
 
 echo "gpu-check: the thesis' tables at 800x800"
-$PY -m renderer.bench --scene cornell_box --scene sibenik --frames $FRAMES --warmup 2 \
+$PY -m renderer.tools.bench --scene cornell_box --scene sibenik --frames $FRAMES --warmup 2 \
     --json "$OUT_DIR/thesis-800.json" --out "$OUT_DIR/thesis-800" 2>&1 | grep -v "row/s" || true
 for motion in light camera; do
-    $PY -m renderer.bench --scene cornell_box --vpls 1024 --motion "$motion" --frames $FRAMES --warmup 2 \
+    $PY -m renderer.tools.bench --scene cornell_box --vpls 1024 --motion "$motion" --frames $FRAMES --warmup 2 \
         --json "$OUT_DIR/cornell-800-1024-$motion.json" --out "$OUT_DIR/cornell-800-1024-$motion" \
         2>&1 | grep -v "row/s" || true
 done
 echo "gpu-check: Sibenik 1920x1080, 1024 VPLs"
-$PY -m renderer.bench --scene sibenik --vpls 1024 --width 1920 --height 1080 --frames $FRAMES --warmup 2 --passes \
+$PY -m renderer.tools.bench --scene sibenik --vpls 1024 --width 1920 --height 1080 --frames $FRAMES --warmup 2 --passes \
     --json "$OUT_DIR/sibenik-1080-1024.json" --out "$OUT_DIR/sibenik-1080-1024" 2>&1 | grep -v "row/s" || true
 echo "gpu-check: done; JSON under $OUT_DIR"

@@ -3,66 +3,33 @@
 The gather dominates a frame: every pixel of the indirect resolution evaluates vpl_count / k^2 VPLs
 (interleaved sampling in k x k groups), once per accumulated sample. The splat is vpl_count x
 points_per_ism invocations per sample. Memory is
-the sum of the method's slots at the request's layout (renderer.pipeline.slot_bytes) plus the point
+the sum of the method's slots at the request's layout (renderer.core.pipeline.slot_bytes) plus the point
 cloud. A request over a bound is refused with 422 naming the field that weighs most in it.
 """
 
 from __future__ import annotations
 
-import math
-from collections import defaultdict
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from renderer.errors import RequestError
-from renderer.frame import layout_of
-from renderer.methods import REFERENCE, slots_of
-from renderer.pipeline import slot_bytes
+from renderer.layout import Cost, estimate
+from renderer.methods import method
 from renderer.request import RenderRequest
 
 if TYPE_CHECKING:
     from server.settings import Settings
 
-POINT_BYTES = 16  # one vec4 per cloud point
-# Which request field sizes each slot size class (the field named when memory is over its bound).
-SIZE_CLASS_FIELDS = {"screen": "width", "indirect": "width", "indirect_interleaved": "width", "shadow":
-                     "shadow_map_size", "rsm": "rsm_size", "atlas": "ism_size", "atlas_words": "ism_size",
-                     "rsm_texels": "rsm_size", "points": "point_count", "vpl": "vpl_count"}
-
-
-@dataclass(frozen=True)
-class Cost:
-    gather: float  # pixel-VPL evaluations
-    splats: float
-    memory_bytes: int
-    memory_by_field: dict[str, int]
-
-
-def estimate(request: RenderRequest) -> Cost:
-    if request.method == REFERENCE:  # path traced in the reference pool: no GPU memory, no gather
-        return Cost(0.0, 0.0, 0, {})
-    layout = layout_of(request)
-    k = 1 << (min(request.resolved_interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
-    width, height = layout.indirect_size
-    gather = width * height * request.vpl_count * request.bounces / (k * k) * request.samples
-    splats = float(layout.total_vpls * layout.points_per_ism) * request.samples if request.method == "ism" else 0.0
-    by_field: dict[str, int] = defaultdict(int)
-    for slot in slots_of(request.method):
-        by_field[SIZE_CLASS_FIELDS[slot.size]] += slot_bytes(slot, layout)
-    by_field["point_count"] += request.point_count * POINT_BYTES
-    return Cost(gather, splats, sum(by_field.values()), dict(by_field))
-
-
 def check_cost(request: RenderRequest, settings: Settings) -> Cost:
     """Raise :class:`RequestError` naming the field when the request is over one of the bounds."""
-    if request.method == REFERENCE:
+    path_traced = method(request.method).path_traced
+    if path_traced:
         paths = request.width * request.height * request.reference_spp
         if paths > settings.max_reference_paths:
             raise RequestError("reference_spp", f"width x height x reference_spp = {paths:.3g} paths, over "
                                                 f"this server's {settings.max_reference_paths:.3g} "
                                                 "(ISM_MAX_REFERENCE_PATHS)")
     sample_pixels = request.width * request.height * request.samples
-    if request.method != REFERENCE and sample_pixels > settings.max_sample_pixels:
+    if not path_traced and sample_pixels > settings.max_sample_pixels:
         raise RequestError("samples", f"width x height x samples = {sample_pixels:.3g}, over this server's "
                                       f"{settings.max_sample_pixels:.3g} (ISM_MAX_SAMPLE_PIXELS)")
     cost = estimate(request)

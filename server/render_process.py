@@ -162,10 +162,10 @@ _references: dict[str, Any] = {}
 
 def _reference_of(request: Any) -> Any:
     """The cached reference image of the request's view, if one was path-traced (kept in memory)."""
-    from renderer.methods import REFERENCE_VIEWS
+    from renderer.methods import RADIANCE_VIEWS
     from renderer.reference import cache_key, find_cached
 
-    if request.view not in REFERENCE_VIEWS:
+    if request.view not in RADIANCE_VIEWS:
         return None
     key = cache_key(request)
     if key not in _references:

@@ -10,7 +10,7 @@ import uuid
 from typing import Any
 
 from renderer.errors import RequestError, quote
-from renderer.lights import LIGHT_TYPES, Light
+from renderer.lights import Light, light_type
 from renderer.request import Camera, RenderRequest, parse_request
 from server.cost import check_cost
 from server.state import AppState
@@ -46,7 +46,7 @@ def default_camera(defaults: dict[str, Any]) -> Camera:
 def default_light(defaults: dict[str, Any]) -> Light:
     """The scene's light from its defaults, of its own type."""
     light = defaults["light"]
-    return LIGHT_TYPES[light.get("type", "spot")](**light)
+    return light_type(light.get("type", "spot"))(**light)
 
 
 async def check_geometry(state: AppState, request: RenderRequest, key: str | None = None) -> None:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from renderer.errors import RequestError, quote
-from renderer.scene import BUILTIN_SCENES, SCENE_PRESETS, SCENE_SUFFIXES
+from renderer.scenes import BUILTIN_SCENES, SCENE_PRESETS, SCENE_SUFFIXES
 
 MAX_SCENE_FILES = 500
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from renderer.scene import SHARED_SCENES_DIR
+from renderer.scenes import SHARED_SCENES_DIR
 
 
 def default_scene_dirs() -> list[Path]:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from renderer.request import Camera, SpotLight
-from renderer.scene import SHARED_SCENES_DIR, Material, Scene, _make_scene
+from renderer.scenes import SHARED_SCENES_DIR, Material, Scene, make_scene
 
 FAILURE_DIR = Path(__file__).parent / "_failures"
 
@@ -43,7 +43,7 @@ def plane_scene(albedo=(0.5, 0.5, 0.5), half_size=50.0, light_height=1.0, cutoff
     tris = np.array([[quad[0], quad[2], quad[1]], [quad[0], quad[3], quad[2]]])  # normal +y
     camera = Camera((0.0, 3.0, 0.001), (0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y=60.0)
     light = SpotLight((0.0, light_height, 0.0), (0.0, 0.0, 0.0), intensity, cutoff, beam)
-    return _make_scene("plane", tris, None, None, np.zeros(2, int), [Material("floor", albedo)], camera, light, "")
+    return make_scene("plane", tris, None, None, np.zeros(2, int), [Material("floor", albedo)], camera, light, "")
 
 
 def requires_shared_scene(relative: str) -> Path:

@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from renderer.core.sampling import gather_offset, pixel_jitter, radical_inverse, vpl_rotation
+from renderer.layout import indirect_scale_of, requested_interleave
 from renderer.metrics import relative_rmse
 from renderer.request import parse_request
-from renderer.sampling import gather_offset, pixel_jitter, radical_inverse, vpl_rotation
 
 BASE = {"width": 64, "height": 64, "vpl_count": 64, "point_count": 20_000, "ism_size": 32}
 
@@ -83,13 +84,13 @@ def test_the_half_resolution_gather_visits_every_pixel_of_its_block():
 
 def test_the_defaults_gather_at_half_resolution_and_widen_the_interleave_where_measured():
     small, large = parse_request({"width": 256, "height": 256}), parse_request({"width": 512, "height": 512})
-    assert (small.resolved_indirect_scale, large.resolved_indirect_scale) == (1, 2)
-    assert parse_request({"width": 800, "height": 800, "indirect_scale": 1}).resolved_indirect_scale == 1
+    assert (indirect_scale_of(small), indirect_scale_of(large)) == (1, 2)
+    assert indirect_scale_of(parse_request({"width": 800, "height": 800, "indirect_scale": 1})) == 1
     wide = {"width": 800, "height": 800}
-    assert parse_request({**wide, "vpl_count": 512}).resolved_interleave == 4
-    assert parse_request({**wide, "vpl_count": 1024}).resolved_interleave == 8
-    assert parse_request({**wide, "vpl_count": 1024, "interleave": 4}).resolved_interleave == 4
-    assert parse_request({"width": 512, "height": 512, "vpl_count": 1024}).resolved_interleave == 4
+    assert requested_interleave(parse_request({**wide, "vpl_count": 512})) == 4
+    assert requested_interleave(parse_request({**wide, "vpl_count": 1024})) == 8
+    assert requested_interleave(parse_request({**wide, "vpl_count": 1024, "interleave": 4})) == 4
+    assert requested_interleave(parse_request({"width": 512, "height": 512, "vpl_count": 1024})) == 4
 
 
 def test_the_half_resolution_gather_shades_its_offset_pixel_exactly(renderer):

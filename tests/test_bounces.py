@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from renderer.request import RequestError, parse_request
-from renderer.scene import load_scene
-from renderer.scene_gpu import point_albedo
+from renderer.scenes import load_scene
+from renderer.scenes.gpu import point_albedo
 
 BASE = {"width": 48, "height": 48, "vpl_count": 64, "point_count": 20_000, "interleave": 1}
 
@@ -75,7 +75,7 @@ def test_bounces_add_light_and_are_validated(renderer):
 
 
 def test_the_scene_albedo_of_points_follows_the_materials():
-    from renderer.points import sample_point_cloud
+    from renderer.scenes.points import sample_point_cloud
 
     scene = load_scene("cornell_box")
     cloud = sample_point_cloud(scene, 2000, 0)

@@ -12,12 +12,12 @@ import pytest
 from conftest import requires_shared_scene
 from PIL import Image
 
-from renderer.methods import build_passes
-from renderer.pipeline import PipelineError, RenderPass, Slot, check_edges
-from renderer.points import sample_point_cloud
+from renderer.core.pipeline import PipelineError, RenderPass, Slot, check_edges
+from renderer.core.shaders import ShaderError, ShaderLibrary
+from renderer.methods import method
 from renderer.request import parse_request
-from renderer.scene import build_cornell_box, load_scene_file
-from renderer.shaders import ShaderError, ShaderLibrary
+from renderer.scenes import build_cornell_box, load_scene_file
+from renderer.scenes.points import sample_point_cloud
 
 
 def run_cli(*args, cwd=None):
@@ -108,7 +108,7 @@ def test_exact_kd_is_read_from_the_mtl():
 
 
 def test_pipeline_edges_are_checked_and_both_ends_named():
-    passes = build_passes("ism")
+    passes = method("ism").build_passes()
     check_edges(passes)
 
     class Early(RenderPass):
@@ -143,7 +143,7 @@ def test_bench_passes_prints_throughput_beside_ceilings(tmp_path):
     import subprocess
     import sys
 
-    result = subprocess.run([sys.executable, "-m", "renderer.bench", "--passes", "--scene", "cornell_box",
+    result = subprocess.run([sys.executable, "-m", "renderer.tools.bench", "--passes", "--scene", "cornell_box",
                              "--vpls", "64", "--points", "5000", "--width", "64", "--height", "64", "--frames", "1",
                              "--warmup", "0", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]

@@ -10,8 +10,8 @@ import pytest
 import trimesh
 from conftest import save_diff
 
-from renderer.diagnostics import query_ism_visibility
 from renderer.request import parse_request
+from renderer.tools.diagnostics import query_ism_visibility
 
 REFERENCE = Path(__file__).parent / "references" / "cornell_final_96.npy"
 

@@ -10,7 +10,7 @@ import pytest
 from conftest import plane_scene
 
 from renderer.request import RequestError, parse_request
-from renderer.scene import load_scene
+from renderer.scenes import load_scene
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 

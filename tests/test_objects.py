@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from renderer.objects import ObjectTransform, moved_geometry, object_centres, object_matrix, resolve_objects
 from renderer.request import RequestError, parse_request
-from renderer.scene import _make_scene, load_scene
+from renderer.scenes import load_scene, make_scene
+from renderer.scenes.objects import ObjectTransform, moved_geometry, object_centres, object_matrix, resolve_objects
 
 MOVE = {"tall_block": {"translate": [-0.08, 0.0, -0.05], "rotate_deg": [0.0, 25.0, 0.0], "scale": 0.8}}
 
@@ -31,7 +31,7 @@ def test_a_moved_block_renders_like_a_scene_built_with_the_block_moved(renderer)
     scene = load_scene("cornell_box")
     transforms = resolve_objects(scene, parse_request({"objects": MOVE}).object_transforms())
     positions, normals = moved_geometry(scene, transforms, object_centres(scene))
-    by_hand = _make_scene("moved_by_hand", positions, normals, None, scene.material_ids, scene.materials,
+    by_hand = make_scene("moved_by_hand", positions, normals, None, scene.material_ids, scene.materials,
                           scene.default_camera, scene.default_light, "")
     renderer.add_scene("moved_by_hand", by_hand)
     base = {"width": 64, "height": 64, "vpl_count": 64, "point_count": 5000}

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import plane_scene
 
-from renderer.records import pack_vpls
+from renderer.core.records import pack_vpls
 from renderer.request import parse_request
 
 

@@ -6,24 +6,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from renderer.methods import METHODS, build_passes, views_of
-from renderer.pipeline import SCENE_INPUTS, PipelineError, cull, view_slots
-from renderer.records import VPL_STRIDE_BYTES, glsl_header, pack_vpls, unpack_vpls
+from renderer.core.pipeline import SCENE_INPUTS, PipelineError, cull, view_slots
+from renderer.core.records import VPL_STRIDE_BYTES, glsl_header, pack_vpls, unpack_vpls
+from renderer.methods import METHODS, method
 from renderer.request import VIEWS, parse_request
 
 LIGHT_PASSES = {"shadow", "rsm", "vpl", "ism_splat", "pullpush"}
+RASTER_METHODS = [m.name for m in METHODS.values() if not m.path_traced]
 SMALL = {"width": 48, "height": 40, "vpl_count": 64, "point_count": 5000, "ism_size": 32}
 
 
-@pytest.mark.parametrize("method", list(METHODS))
-def test_every_view_of_every_method_has_its_inputs_written_upstream(method):
-    passes = build_passes(method)
-    for view in views_of(method):
+@pytest.mark.parametrize("name", RASTER_METHODS)
+def test_every_view_of_every_method_has_its_inputs_written_upstream(name):
+    passes = build_passes(name)
+    for view in method(name).views:
         needed = cull(passes, view, ("present.linear", "present.display"))
         written = set(SCENE_INPUTS)
         for render_pass in needed:
             missing = set(render_pass.reads(view)) - written
-            assert not missing, f"{method}/{view}: {render_pass.name} reads {missing} that no earlier pass wrote"
+            assert not missing, f"{name}/{view}: {render_pass.name} reads {missing} that no earlier pass wrote"
             written.update(slot.name for slot in render_pass.outputs)
         assert needed[-1].name == "present"
 
@@ -32,22 +33,31 @@ def test_the_rsm_method_declares_no_ism_slot():
     passes = build_passes("rsm")
     declared = {s for p in passes for s in p.inputs} | {slot.name for p in passes for slot in p.outputs}
     assert not [s for s in declared if s.startswith("ism.")]
-    assert not [v for v in views_of("rsm") if v.startswith("ism.")]
-    assert {"ism.raw", "ism.filled"} <= set(views_of("ism"))
+    assert not [v for v in method("rsm").views if v.startswith("ism.")]
+    assert {"ism.raw", "ism.filled"} <= set(method("ism").views)
 
 
-@pytest.mark.parametrize("method", list(METHODS))
-def test_views_are_the_slots_that_declare_a_view(method):
-    passes = build_passes(method)
+@pytest.mark.parametrize("name", RASTER_METHODS)
+def test_views_are_the_slots_that_declare_a_view(name):
+    """The catalogue states a method's views without GL; they are exactly its passes' view slots,
+    radiance from the last pass back (final leads), then the buffers in pipeline order."""
+    passes = build_passes(name)
     slots = {slot.view_name: slot for p in passes for slot in p.outputs if slot.view is not None}
-    assert set(views_of(method)) == set(slots) == set(view_slots(passes))
-    assert views_of(method)[0] == "final"
+    radiance = [s.view_name for p in reversed(passes) for s in p.outputs if s.view == "radiance"]
+    buffers = [s.view_name for p in passes for s in p.outputs if s.view not in (None, "radiance")]
+    assert method(name).views == (*radiance, *buffers)
+    assert set(method(name).views) == set(slots) == set(view_slots(passes))
+    assert method(name).views[0] == "final"
     present = passes[-1]
     # Every view's slot, and what the compose pass reads: the final view composes in the present pass.
     compose_inputs = {s for p in passes if p.name == "compose" for s in p.inputs}
     assert set(present.inputs) == {slot.name for slot in slots.values()} | compose_inputs
     assert set(present.reads("final")) == compose_inputs
-    assert set(VIEWS) >= set(views_of(method))
+    assert set(VIEWS) >= set(method(name).views)
+
+
+def build_passes(name):
+    return method(name).build_passes()
 
 
 def test_a_buffer_view_culls_the_gi_chain():
@@ -68,7 +78,7 @@ def test_a_view_of_another_method_is_refused_naming_the_field():
 
 
 def test_a_cycle_free_graph_is_still_checked_when_built():
-    from renderer.pipeline import Pipeline, RenderPass, Slot
+    from renderer.core.pipeline import Pipeline, RenderPass, Slot
 
     class Reader(RenderPass):
         name = "reader"

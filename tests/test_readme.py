@@ -14,7 +14,7 @@ import pytest
 from conftest import LiveServer
 from PIL import Image
 
-from renderer.scene import SHARED_SCENES_DIR
+from renderer.scenes import SHARED_SCENES_DIR
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 

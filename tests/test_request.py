@@ -8,7 +8,7 @@ import json
 import pytest
 
 from renderer.request import FIELDS, RenderRequest, RequestError, load_request, parse_request
-from renderer.scene import build_cornell_box
+from renderer.scenes import build_cornell_box
 
 
 def test_defaults_match_the_documented_table():

@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import moderngl
 
-from renderer.gl import bind_textures, set_uniforms
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources
+from renderer.core.gl import bind_textures, set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 
 def sampler_name(slot: str) -> str:

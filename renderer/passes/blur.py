@@ -11,12 +11,12 @@ from typing import TYPE_CHECKING
 
 import moderngl
 
-from renderer.gl import bind_textures, set_uniforms
+from renderer.core.gl import bind_textures, set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 from renderer.passes.indirect import sub_image_size
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 DEPTH_TOLERANCE = 0.05  # relative depth difference of neighbours that are averaged
 NORMAL_TOLERANCE = 0.9  # minimum cosine between their normals

@@ -13,11 +13,11 @@ from typing import TYPE_CHECKING
 
 import moderngl
 
-from renderer.gl import set_uniforms
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.core.gl import set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 GROUP = 64  # local size of bounce_flux.comp
 

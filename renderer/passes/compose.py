@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from renderer.core.pipeline import Layout, Slot
 from renderer.passes.base import FullscreenPass
-from renderer.pipeline import Layout, Slot
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 
 class ComposePass(FullscreenPass):

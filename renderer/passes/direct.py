@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING, Any
 
 import moderngl
 
+from renderer.core.pipeline import Resources, Slot
 from renderer.passes.base import FullscreenPass
-from renderer.pipeline import Resources, Slot
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 
 class DirectPass(FullscreenPass):

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from renderer.core.pipeline import Slot
 from renderer.passes.base import SceneRasterPass
-from renderer.pipeline import Slot
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 
 class GBufferPass(SceneRasterPass):

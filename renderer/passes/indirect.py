@@ -12,13 +12,13 @@ from typing import TYPE_CHECKING, Any
 
 import moderngl
 
-from renderer.gl import set_uniforms
+from renderer.core.gl import set_uniforms
+from renderer.core.pipeline import Layout, Resources, Slot
+from renderer.methods import method
 from renderer.passes.base import FullscreenPass
-from renderer.pipeline import Layout, Resources, Slot
-from renderer.records import SLOPE_TEXELS
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 
 def sub_image_size(layout: Layout, interleave: int) -> tuple[int, int]:
@@ -45,7 +45,7 @@ class IndirectPass(FullscreenPass):
     def defines(self, layout: Layout) -> dict[str, object]:
         if self.visibility is None:
             return {"VISIBILITY": False}
-        return {"VISIBILITY": True, "ISM_SLOPE_TEXELS": SLOPE_TEXELS[layout.method]}
+        return {"VISIBILITY": True, "ISM_SLOPE_TEXELS": method(layout.method).slope_texels}
 
     def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
         textures = {"gbufferPosition": resources.texture("gbuffer.position"),

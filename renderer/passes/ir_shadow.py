@@ -14,11 +14,11 @@ from typing import TYPE_CHECKING
 
 import moderngl
 
-from renderer.gl import set_uniforms
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.core.gl import set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 CLIP_PLANES = 5  # the VPL's tangent plane and the four sides of its tile
 

@@ -13,13 +13,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from renderer.gl import set_uniforms
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
-from renderer.records import ISM_SPLAT_LOCAL_SIZE
-from renderer.sampling import splat_seed
+from renderer.core.gl import set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.core.records import ISM_SPLAT_LOCAL_SIZE
+from renderer.core.sampling import splat_seed
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 MAX_GROUPS_X = 65535
 MAX_SPLAT_RADIUS = 2  # a splat covers at most 5 x 5 texels; pull-push fills what is left

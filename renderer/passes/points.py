@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from renderer.gl import set_uniforms
+from renderer.core.gl import set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.core.records import POINTS_LOCAL_SIZE
 from renderer.passes.ism_splat import dispatch_grid
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
-from renderer.records import POINTS_LOCAL_SIZE
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 
 class PointsPass(RenderPass):

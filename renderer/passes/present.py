@@ -15,13 +15,13 @@ from typing import TYPE_CHECKING, Any
 
 import moderngl
 
-from renderer.gl import bind_textures, set_uniforms
+from renderer.core.gl import bind_textures, set_uniforms
+from renderer.core.pipeline import VIEW_MAPPINGS, Gpu, Layout, RenderPass, Resources, Slot, view_slots
 from renderer.passes.base import FullscreenPass
 from renderer.passes.compose import ComposePass
-from renderer.pipeline import VIEW_MAPPINGS, Gpu, Layout, RenderPass, Resources, Slot, view_slots
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 TONE_MAP_CODES = {"clamp": 0, "reinhard": 1, "aces": 2}
 OUTPUT_SLOTS = ("present.linear", "present.display")
@@ -34,7 +34,7 @@ def brightest_texel_flux(frame: Frame, rsm_size: int) -> float:
     brightest = 1e-30
     for view in frame.light_views:
         light = frame.lights[view.light]
-        rgb = light.irradiance if view.orthographic else light.intensity  # type: ignore[union-attr]
+        rgb = light.emission
         area = (view.extent[0] * view.extent[1] if view.orthographic else (2.0 * view.tan_half_fov) ** 2)
         brightest = max(brightest, max(rgb) * area / rsm_size**2)
     return brightest

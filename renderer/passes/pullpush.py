@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING
 
 import moderngl
 
-from renderer.gl import set_uniforms
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
-from renderer.records import PULLPUSH_LOCAL_SIZE
+from renderer.core.gl import set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.core.records import PULLPUSH_LOCAL_SIZE
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 
 def _groups(size: tuple[int, int]) -> tuple[int, int]:

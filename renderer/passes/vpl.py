@@ -18,12 +18,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from renderer.gl import bind_textures, set_uniforms
-from renderer.pipeline import Gpu, Layout, RenderPass, Resources, Slot
-from renderer.sampling import splat_seed, vpl_rotation
+from renderer.core.gl import bind_textures, set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.core.sampling import splat_seed, vpl_rotation
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 EQUAL_FLUX_GROUP = 64  # local size of vpl_equal_flux.comp
 

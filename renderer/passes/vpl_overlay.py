@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING
 
 import moderngl
 
-from renderer.gl import set_uniforms
+from renderer.core.gl import set_uniforms
+from renderer.core.pipeline import Gpu, Layout, Resources, Slot
 from renderer.passes.base import FullscreenPass
-from renderer.pipeline import Gpu, Layout, Resources, Slot
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
 
 
 class VplOverlayPass(FullscreenPass):

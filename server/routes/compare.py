@@ -18,7 +18,7 @@ import numpy as np
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import Response
 
-from renderer.methods import REFERENCE, REFERENCE_VIEWS
+from renderer.methods import RADIANCE_VIEWS, method
 from renderer.metrics import ERROR_VIEW_SCALE, compare, error_view
 from renderer.request import RequestError
 from server.encode import encode_png
@@ -42,13 +42,13 @@ async def compare_with_reference(
 ) -> Any:
     """The request against its Mitsuba 3 reference (cached on disk once rendered)."""
     request = build_request(state, request_fields(body))
-    if request.method == REFERENCE:
+    if method(request.method).path_traced:
         raise RequestError("method", "compare a rasterised method (ism, ir or rsm) with the reference")
     await check_geometry(state, request)
     started = time.perf_counter()
     reference_task = asyncio.ensure_future(reference_components(state, request))
     ours: dict[str, np.ndarray] = {}
-    for view in REFERENCE_VIEWS:  # after the first, only the present pass reruns
+    for view in RADIANCE_VIEWS:  # after the first, only the present pass reruns
         rendered = await render_for_client(state, worker, http, request.with_overrides(view=view), Output("npy"))
         if rendered is None:
             reference_task.cancel()
@@ -63,5 +63,5 @@ async def compare_with_reference(
         "reference_spp": request.reference_spp, "width": request.width, "height": request.height,
         "render_ms": round(rendered_ms, 1), "error_view_scale": ERROR_VIEW_SCALE,
         "components": {view: {k: round(v, 5) for k, v in compare(ours[view], references[view]).items()}
-                       for view in REFERENCE_VIEWS},
+                       for view in RADIANCE_VIEWS},
     }

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Depends, Request
 from fastapi.responses import Response
 
 from renderer.display import to_display
-from renderer.methods import REFERENCE
+from renderer.methods import method
 from renderer.request import RenderRequest, RequestError
 from server.encode import MEDIA_TYPES, encode_jpeg, encode_npy, encode_png
 from server.models import RenderRequestModel, request_fields
@@ -45,7 +45,7 @@ async def render(body: RenderRequestModel, http: Request, state: AppState = Depe
     fmt = choose_format(body.format, http.headers.get("accept"))
     request = build_request(state, request_fields(body))
     await check_geometry(state, request)
-    if request.method == REFERENCE:
+    if method(request.method).path_traced:
         image = (await reference_components(state, request))[request.view]
         return Response(encode_linear(image, fmt, request, body.quality), media_type=MEDIA_TYPES[fmt])
     rendered = await render_for_client(state, worker, http, request, Output(fmt, body.quality))

@@ -1,8 +1,8 @@
 """Benchmark: the thesis' tables at 800x800, ms per frame against VPL count and against point count.
 
-    python -m renderer.bench                      # both sweeps, Cornell box and Sibenik (when present)
-    python -m renderer.bench --scene cornell_box --vpls 1024 --points 100000   # one row
-    python -m renderer.bench --json rows.json --out bench-out
+    python -m renderer.tools.bench                      # both sweeps, Cornell box and Sibenik (when present)
+    python -m renderer.tools.bench --scene cornell_box --vpls 1024 --points 100000   # one row
+    python -m renderer.tools.bench --json rows.json --out bench-out
 
 Every row renders `--warmup` frames, then `--frames` timed frames; `frame_ms` is the median wall time
 of a render call (all passes and the readback of the display image), `passes` the median per-pass
@@ -12,8 +12,8 @@ because its inputs did not change).
 default), ``camera`` (an orbiting camera: the light passes are reused) or ``none`` (a still frame).
 Writes a markdown table and a PNG plot beside the thesis' numbers.
 
-    python -m renderer.bench --convergence --size 256   # error against time: ism, ir, Mitsuba 3
-    python -m renderer.bench --passes --scene cornell_box --vpls 1024   # per-pass throughput vs ceilings
+    python -m renderer.tools.bench --convergence --size 256   # error against time: ism, ir, Mitsuba 3
+    python -m renderer.tools.bench --passes --scene cornell_box --vpls 1024   # per-pass throughput vs ceilings
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from renderer.layout import indirect_scale_of, points_per_ism_of
 from renderer.request import RequestError, parse_request
-from renderer.scene import SHARED_SCENES_DIR
+from renderer.scenes import SHARED_SCENES_DIR
 
 VPL_SWEEP = (16, 32, 64, 128, 256, 512, 1024, 2048, 4096)
 POINT_SWEEP = (1_000, 10_000, 50_000, 100_000, 200_000)
@@ -101,8 +102,8 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
         "sweep": row.sweep, "scene": row.scene, "motion": args.motion, "width": request.width,
         "height": request.height,
         "vpl_count": row.vpl_count, "point_count": row.point_count,
-        "points_per_ism": request.resolved_points_per_ism, "ism_size": request.ism_size,
-        "interleave": renderer.last_frame.interleave, "indirect_scale": request.resolved_indirect_scale,
+        "points_per_ism": points_per_ism_of(request), "ism_size": request.ism_size,
+        "interleave": renderer.last_frame.interleave, "indirect_scale": indirect_scale_of(request),
         "frame_ms": round(statistics.median(walls), 3),
         "passes": passes,
     }
@@ -168,7 +169,7 @@ def plot(rows: list[dict[str, Any]], path: Path, device: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m renderer.bench", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m renderer.tools.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--scene", action="append", choices=["cornell_box", "sibenik", "sponza"],
                         help="scene(s) to run (default: cornell_box and sibenik)")
     parser.add_argument("--vpls", type=int, action="append", help="VPL count(s) for single rows")
@@ -208,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
 
     renderer = Renderer(timing="auto")
     if args.convergence:
-        from renderer.convergence import run
+        from renderer.tools.convergence import run
 
         for scene_name in args.scene or ["cornell_box"]:
             scene = scene_argument(scene_name)
@@ -232,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
         if measured is not None:
             rows.append(measured)
             if args.passes:
-                from renderer.throughput import throughput_rows, throughput_table
+                from renderer.tools.throughput import throughput_rows, throughput_table
 
                 measured["throughput"] = throughput_rows(renderer, measured["passes"])
                 progress.write(throughput_table(measured["throughput"], device, (

@@ -7,8 +7,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from renderer.gl import set_uniforms
-from renderer.records import ISM_QUERY_LOCAL_SIZE, SLOPE_TEXELS
+from renderer.core.gl import set_uniforms
+from renderer.core.records import ISM_QUERY_LOCAL_SIZE
+from renderer.methods import method
 
 if TYPE_CHECKING:
     from renderer.renderer import Renderer
@@ -21,10 +22,12 @@ def query_ism_visibility(renderer: Renderer, vpl_ids: np.ndarray, points: np.nda
     exact shadow maps (method ir). vpl_ids (K,) int, points and normals (K, 3) -> (K,) bool."""
     frame, pipeline = renderer.last_frame, renderer.pipeline
     assert frame is not None and pipeline is not None, "render a frame first"
-    slot = {"ism": "ism.filled", "ir": "ir.depth"}[frame.layout.method]
+    described = method(frame.layout.method)
+    slot = described.visibility
+    assert slot is not None, f"method {described.name} has no visibility maps"
     ctx = renderer.ctx
     count = len(vpl_ids)
-    shader = renderer.shaders.compute("ism_query.comp", {"ISM_SLOPE_TEXELS": SLOPE_TEXELS[frame.layout.method]})
+    shader = renderer.shaders.compute("ism_query.comp", {"ISM_SLOPE_TEXELS": described.slope_texels})
     queries = np.zeros((count, 2, 4), dtype=np.float32)
     queries[:, 0, :3] = points
     queries[:, 0, 3] = np.asarray(vpl_ids, dtype=np.int32).view(np.float32)  # bit-cast, read as int

@@ -2,7 +2,7 @@
 
 A pass declares the slots it reads (by name), the slots it writes (:class:`Slot`: name, format, size
 class, one line of description, and how the slot is shown when it is a view) and the frame aspects
-it depends on (``camera``, ``lights``, ``gather``, ...: see :class:`renderer.frame.Frame`).
+it depends on (``camera``, ``lights``, ``gather``, ...: see :class:`renderer.core.frame.Frame`).
 
 :class:`Pipeline` owns a method's passes, their resources, the :class:`Layout` they are allocated for
 and the timer. Per frame it
@@ -18,7 +18,6 @@ checked once per pass list, naming both ends of a bad edge.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -27,116 +26,17 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import moderngl
 import numpy as np
 
+from renderer.core.shaders import ShaderLibrary
 from renderer.errors import RenderCancelled
-from renderer.records import VPL_STRIDE_BYTES
-from renderer.shaders import ShaderLibrary
+from renderer.layout import TEXTURE_FORMATS, VIEW_MAPPINGS, Layout, Slot, slot_bytes
 
 if TYPE_CHECKING:
-    from renderer.frame import Frame
+    from renderer.core.frame import Frame
+
+__all__ = ["VIEW_MAPPINGS", "Gpu", "Layout", "Pipeline", "RenderPass", "Resources", "Slot", "slot_bytes"]
 
 # Slots that come from the scene rather than from a pass.
 SCENE_INPUTS = ("scene.vertices", "scene.points")
-
-_TEXTURE_FORMATS = {  # format name -> (components, dtype)
-    "rgba32f": (4, "f4"),
-    "rgba16f": (4, "f2"),
-    "r32f": (1, "f4"),
-    "rgba8": (4, "f1"),
-}
-
-# How a slot is shown when it is a view (present.frag's uMode). "radiance" slots are named after
-# their prefix ("final.radiance" is the view "final") and get exposure and the tone map.
-VIEW_MAPPINGS = {
-    "radiance": 0, "position": 1, "normal": 2, "albedo": 3, "distance": 4, "shadow_depth": 5, "flux": 6,
-    "ism_depth": 7,
-}
-
-
-@dataclass(frozen=True)
-class Slot:
-    """A resource one pass writes and later passes read; ``view`` says how it is shown (None: not a view)."""
-
-    name: str
-    format: str  # a key of _TEXTURE_FORMATS, "depth", or "ssbo"
-    size: str  # size class: screen, indirect, indirect_interleaved, shadow, rsm, atlas, vpl, atlas_words,
-    # rsm_texels
-    doc: str
-    view: str | None = None
-
-    @property
-    def view_name(self) -> str:
-        return self.name.split(".")[0] if self.view == "radiance" else self.name
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Everything that sizes a resource or changes a shader: a change here means reallocation."""
-
-    method: str
-    width: int
-    height: int
-    vpl_count: int
-    ism_size: int
-    points_per_ism: int
-    point_count: int
-    rsm_size: int
-    shadow_map_size: int
-    vpl_sampling: str
-    indirect_scale: int = 1
-    light_views: int = 1  # shadow-map / RSM tiles: 1 per spot or directional light, 6 per point light
-    bounces: int = 1  # VPL generations: vpl_count VPLs each (renderer/passes/bounce.py)
-
-    @property
-    def total_vpls(self) -> int:
-        """VPLs of every generation: each has its ISM tile, its record and its place in the gather."""
-        return self.vpl_count * self.bounces
-
-    @property
-    def light_tiles_per_row(self) -> int:
-        return math.isqrt(self.light_views - 1) + 1
-
-    def light_atlas(self, tile: int) -> tuple[int, int]:
-        """Size of an atlas of `light_views` square tiles of `tile` texels, row by row."""
-        columns = self.light_tiles_per_row
-        return columns * tile, -(-self.light_views // columns) * tile
-
-    @property
-    def tiles_per_row(self) -> int:
-        return int(np.ceil(np.sqrt(self.total_vpls)))
-
-    @property
-    def atlas_size(self) -> tuple[int, int]:
-        rows = -(-self.total_vpls // self.tiles_per_row)
-        return self.tiles_per_row * self.ism_size, rows * self.ism_size
-
-    @property
-    def indirect_size(self) -> tuple[int, int]:
-        return -(-self.width // self.indirect_scale), -(-self.height // self.indirect_scale)
-
-    def size_of(self, size_class: str) -> tuple[int, int]:
-        sizes = {
-            "screen": (self.width, self.height),
-            # the indirect gather's resolution, and room for its k x k deinterleaved sub-images
-            "indirect": self.indirect_size,
-            "indirect_interleaved": (self.indirect_size[0] + 7, self.indirect_size[1] + 7),
-            "shadow": self.light_atlas(self.shadow_map_size),
-            "rsm": self.light_atlas(self.rsm_size),
-            "atlas": self.atlas_size,
-        }
-        return sizes[size_class]
-
-    def buffer_bytes(self, size_class: str) -> int:
-        if size_class == "vpl":
-            return self.total_vpls * VPL_STRIDE_BYTES
-        if size_class == "points":  # one vec4 per cloud point
-            return self.point_count * 16
-        if size_class == "rsm_texels":  # one vec4 per RSM texel
-            return self.light_views * self.rsm_size * self.rsm_size * 16
-        if size_class == "atlas_words":
-            width, height = self.atlas_size
-            return width * height * 4
-        raise KeyError(size_class)
-
 
 class Resources:
     """Named GL resources of one pipeline: textures and buffers by slot name."""
@@ -246,17 +146,6 @@ def cull(passes: Sequence[RenderPass], view: str, outputs: Iterable[str]) -> lis
     return [p for p in passes if p.name in needed]
 
 
-def slot_bytes(slot: Slot, layout: Layout) -> int:
-    """GPU memory a slot takes at a layout (what allocate_slot will allocate)."""
-    if slot.format == "ssbo":
-        return max(layout.buffer_bytes(slot.size), 16)
-    width, height = layout.size_of(slot.size)
-    if slot.format == "depth":
-        return width * height * 4
-    components, dtype = _TEXTURE_FORMATS[slot.format]
-    return width * height * components * {"f1": 1, "f2": 2, "f4": 4}[dtype]
-
-
 def allocate_slot(ctx: moderngl.Context, slot: Slot, layout: Layout) -> Any:
     """Create the GL object a slot declares."""
     if slot.format == "ssbo":
@@ -265,7 +154,7 @@ def allocate_slot(ctx: moderngl.Context, slot: Slot, layout: Layout) -> Any:
     if slot.format == "depth":
         texture = ctx.depth_texture(size)
     else:
-        components, dtype = _TEXTURE_FORMATS[slot.format]
+        components, dtype = TEXTURE_FORMATS[slot.format]
         texture = ctx.texture(size, components, dtype=dtype)
     texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
     texture.repeat_x = texture.repeat_y = False

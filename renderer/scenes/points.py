@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from renderer.scene import Scene
+from renderer.scenes import Scene
 
 
 @dataclass(frozen=True)

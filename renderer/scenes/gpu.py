@@ -12,10 +12,10 @@ import itertools
 import moderngl
 import numpy as np
 
-from renderer.gl import set_uniforms
-from renderer.objects import ObjectTransform, moved_geometry, object_centres
-from renderer.points import PointCloud
-from renderer.scene import Scene
+from renderer.core.gl import set_uniforms
+from renderer.scenes import Scene
+from renderer.scenes.objects import ObjectTransform, moved_geometry, object_centres
+from renderer.scenes.points import PointCloud
 
 SRGB8_ALPHA8 = 0x8C43
 # One point-cloud sample (points_update.comp's PointSample, std430): its triangle, barycentrics 1 and 2,

@@ -1,4 +1,4 @@
-"""Per-pass throughput against a measured ceiling (``python -m renderer.bench --passes``).
+"""Per-pass throughput against a measured ceiling (``python -m renderer.tools.bench --passes``).
 
 Each pass's work in its own unit, divided by its median time: VPL-pixel evaluations per second for
 the gather, points per second for the ISM splat, texels per second for pull-push and the VPL pass,
@@ -17,9 +17,9 @@ from typing import Any
 
 import moderngl
 
-from renderer.gl import set_uniforms
+from renderer.core.gl import set_uniforms
+from renderer.core.records import ISM_SPLAT_LOCAL_SIZE, PULLPUSH_LOCAL_SIZE
 from renderer.passes.ism_splat import dispatch_grid
-from renderer.records import ISM_SPLAT_LOCAL_SIZE, PULLPUSH_LOCAL_SIZE
 
 FULLSCREEN = ("direct", "blur", "compose", "present")
 RASTER = ("gbuffer", "shadow", "rsm")

@@ -1,4 +1,4 @@
-"""The convergence benchmark (``python -m renderer.bench --convergence``): error against wall time.
+"""The convergence benchmark (``python -m renderer.tools.bench --convergence``): error against wall time.
 
 For one scene and size it renders ``ism`` (samples 1, 2, 4, ... at each VPL count), ``ir`` and Mitsuba 3
 (spp 4 ... 1024, the ``final`` image: direct + one bounce) and measures each image's relative RMSE

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from renderer.errors import RequestError, quote
-from renderer.scene import Scene
+from renderer.scenes import Scene
 
 Vec3 = tuple[float, float, float]
 

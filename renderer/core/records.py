@@ -23,11 +23,6 @@ PULLPUSH_LOCAL_SIZE = 8  # 8 x 8 invocations, each a 2x2 block
 ISM_QUERY_LOCAL_SIZE = 64
 POINTS_LOCAL_SIZE = 64
 
-# The slope term of the paraboloid depth test (ism.glsl's ISM_SLOPE_TEXELS define) per method: ISMs
-# spread depths over a few texels by splatting and pull-push, exact maps only by their rasterisation.
-SLOPE_TEXELS = {"ism": 3.0, "ir": 1.0}
-
-
 def glsl_header() -> str:
     """The source of the generated include ``records.glsl``."""
     members = "\n".join(f"    vec4 {name};" for name in VPL_FIELDS)

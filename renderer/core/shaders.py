@@ -4,7 +4,7 @@ Sources live in the top-level ``shaders/`` folder, one file per stage named afte
 is identified by its stage files and a set of defines; compiled programs are cached on that key so
 a settings change that only alters a uniform never recompiles. Every file gets its own source-string
 number through ``#line``, so a compile error can name the file and the line it is on. Generated
-includes (``records.glsl``, from :mod:`renderer.records`) resolve like files.
+includes (``records.glsl``, from :mod:`renderer.core.records`) resolve like files.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import moderngl
 
-from renderer import records
+from renderer.core import records
 
-SHADER_DIR = Path(os.environ.get("ISM_SHADER_DIR", Path(__file__).resolve().parent.parent / "shaders"))
+SHADER_DIR = Path(os.environ.get("ISM_SHADER_DIR", Path(__file__).resolve().parents[2] / "shaders"))
 GLSL_VERSION = "#version 430 core"
 
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$')

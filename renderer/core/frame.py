@@ -16,18 +16,17 @@ from typing import Any
 
 import numpy as np
 
+from renderer.camera import Camera
+from renderer.core.sampling import gather_offset, pixel_jitter
+from renderer.layout import Layout, gather_interleave, layout_of
 from renderer.lights import MAX_LIGHT_VIEWS, MAX_LIGHTS, Light, LightView
 from renderer.maths import look_at, near_far, perspective
-from renderer.pipeline import Layout
-from renderer.request import Camera, RenderRequest
-from renderer.sampling import gather_offset, pixel_jitter
-from renderer.scene import Scene
-from renderer.scene_gpu import SceneGpu
+from renderer.methods import method
+from renderer.request import RenderRequest
+from renderer.scenes import Scene
+from renderer.scenes.gpu import SceneGpu
 
 R_MIN_FRACTION = 0.02  # default r_min: this fraction of the scene diagonal
-ISM_BIAS_FRACTION = 0.01  # default ISM depth bias: this fraction of the scene diagonal
-# Exact shadow maps (method ir) hold the true nearest surface: a quarter of the ISMs' bias is enough.
-IR_BIAS_FRACTION = 0.0025
 
 
 # What each aspect is made of; passes name these in `depends`.
@@ -39,17 +38,6 @@ ASPECTS = {
     "display": "exposure and tone map",
     "view": "the requested view",
 }
-
-
-def layout_of(request: RenderRequest) -> Layout:
-    """What sizes the resources and shapes the shaders for this request."""
-    return Layout(
-        method=request.method, width=request.width, height=request.height, vpl_count=request.vpl_count,
-        ism_size=request.ism_size, points_per_ism=request.resolved_points_per_ism,
-        point_count=request.point_count, rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size,
-        vpl_sampling=request.vpl_sampling, indirect_scale=request.resolved_indirect_scale,
-        light_views=request.light_view_count, bounces=request.bounces,
-    )
 
 
 @dataclass(frozen=True)
@@ -165,8 +153,6 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) ->
                                request.width, request.height) @ look_at(eye, np.array(camera.target),
                                                                         np.array(camera.up))
     diagonal = scene.diagonal
-    # k x k groups need at least k^2 VPLs; k stays a power of two (shifts, not divisions, in the shaders).
-    interleave = 1 << (min(request.resolved_interleave, math.isqrt(request.vpl_count)).bit_length() - 1)
     return Frame(
         layout=layout_of(request), scene_gpu=scene_gpu, view=request.view, camera=camera, eye=eye,
         view_projection=view_projection, lights=lights,
@@ -174,8 +160,8 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) ->
         seed=request.seed,
         r_min=sample_r_min(request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal, sample),
         ism_bias=request.ism_bias if request.ism_bias is not None else (
-            IR_BIAS_FRACTION if request.method == "ir" else ISM_BIAS_FRACTION) * diagonal,
-        interleave=interleave, visibility_jitter=request.visibility_jitter, exposure=request.exposure,
+            method(request.method).bias_fraction * diagonal),
+        interleave=gather_interleave(request), visibility_jitter=request.visibility_jitter, exposure=request.exposure,
         tone_map=request.tone_map, sample=sample, jitter=jitter,
     )
 

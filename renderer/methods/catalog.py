@@ -1,0 +1,123 @@
+"""The method catalogue, without GL (after Mitsuba 3's plugin registry): one descriptor per method.
+
+Request validation, pricing, the renderer, the diagnostics and the stream's hello ask a method's
+descriptor, never its name: its kind (``raster``, a GL pass list; ``path_traced``, Mitsuba 3 in a
+process pool), its views, its visibility facts and a lazily imported pass builder, so that
+``import renderer.request`` needs no GL. A new method is a descriptor here (and, for a raster method,
+its difference from the shared GI pass list in renderer/methods/raster.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+from renderer.errors import RequestError
+
+if TYPE_CHECKING:
+    from renderer.core.pipeline import RenderPass
+
+RASTER, PATH_TRACED = "raster", "path_traced"
+# The views every raster GI method shares: radiance first (final leads), then its buffers in pipeline
+# order: a method's own buffers (its visibility maps) come after the RSM's, the VPL overlay last.
+# (tests/test_pipeline.py checks these against the pass lists.)
+RADIANCE_VIEWS = ("final", "indirect", "direct")
+SHARED_BUFFERS = ("gbuffer.position", "gbuffer.normal", "gbuffer.albedo", "gbuffer.depth", "shadow.depth",
+                  "rsm.position", "rsm.normal", "rsm.flux")
+OVERLAY_VIEWS = ("vpl.positions",)
+
+
+@dataclass(frozen=True)
+class Method:
+    """One GI method. ``visibility``: the slot the gather tests VPL visibility in (None: none);
+    ``bias_fraction``: the default depth bias of that test as a fraction of the scene diagonal;
+    ``slope_texels``: the slope term of the paraboloid depth test (ism.glsl's ISM_SLOPE_TEXELS);
+    ``splats``: whether each VPL's map is splatted from ``points_per_ism`` cloud points."""
+
+    name: str
+    description: str
+    kind: str = RASTER
+    own_buffers: tuple[str, ...] = ()
+    visibility: str | None = None
+    bias_fraction: float = 0.0
+    slope_texels: float = 0.0
+    splats: bool = False
+    builder: str = ""  # "module:function" building the pass list (imported on first use)
+
+    @property
+    def views(self) -> tuple[str, ...]:
+        if self.kind == PATH_TRACED:
+            return RADIANCE_VIEWS
+        return (*RADIANCE_VIEWS, *SHARED_BUFFERS, *self.own_buffers, *OVERLAY_VIEWS)
+
+    @property
+    def path_traced(self) -> bool:
+        return self.kind == PATH_TRACED
+
+    def build_passes(self) -> list[RenderPass]:
+        """A fresh pass list, in execution order (imports the GL passes)."""
+        if not self.builder:
+            raise RequestError("method", f"{self.name} is not rendered by a GL pass list")
+        module, function = self.builder.split(":")
+        return getattr(import_module(module), function)(self)
+
+
+METHODS: dict[str, Method] = {m.name: m for m in (
+    Method("ism", "one-bounce GI, VPL visibility from imperfect shadow maps (Ritschel et al. 2008)",
+           own_buffers=("ism.raw", "ism.filled"), visibility="ism.filled", bias_fraction=0.01,
+           # ISMs spread depths over a few texels by splatting and pull-push
+           slope_texels=3.0, splats=True, builder="renderer.methods.raster:build_ism"),
+    Method("ir", "instant radiosity with exact visibility (Keller 1997): paraboloid shadow maps of the "
+           "triangles per VPL", own_buffers=("ir.depth",), visibility="ir.depth",
+           # exact maps hold the true nearest surface: a quarter of the ISMs' bias is enough
+           bias_fraction=0.0025, slope_texels=1.0, builder="renderer.methods.raster:build_ir"),
+    Method("rsm", "reflective shadow maps without indirect visibility (Dachsbacher and Stamminger 2005)",
+           builder="renderer.methods.raster:build_rsm"),
+    Method("reference", "Mitsuba 3 path tracing: the ground truth", kind=PATH_TRACED),
+)}
+DEFAULT_METHOD = "ism"
+METHOD_NAMES = tuple(METHODS)
+
+
+def method(name: str) -> Method:
+    """A method's descriptor, or an error naming the known ones."""
+    if name not in METHODS:
+        raise RequestError("method", f"must be one of {', '.join(METHODS)}, not {name!r}")
+    return METHODS[name]
+
+
+def all_views() -> tuple[str, ...]:
+    """Every method's views, without repeats (the request's ``view`` choices)."""
+    return tuple(dict.fromkeys(view for m in METHODS.values() for view in m.views))
+
+
+def describe_methods() -> list[dict[str, object]]:
+    """The catalogue as JSON for clients (the stream's hello), in catalogue order."""
+    return [{"name": m.name, "description": m.description, "kind": m.kind, "views": list(m.views)}
+            for m in METHODS.values()]
+
+
+# What each view's colours mean (renderer/passes/present.py maps buffers to [0, 1] this way).
+LEGENDS = {
+    "final": "final: direct + indirect radiance, W/(sr m²), with the exposure and tone map",
+    "direct": "direct light only (global illumination off)",
+    "indirect": "indirect light only: every bounce, from the VPLs",
+    "gbuffer.position": "G-buffer position: RGB = x, y, z across the scene's box",
+    "gbuffer.normal": "G-buffer normal: RGB = n × 0.5 + 0.5",
+    "gbuffer.albedo": "G-buffer albedo, linear RGB",
+    "gbuffer.depth": "distance from the eye: white near, black far",
+    "shadow.depth": "shadow maps, one tile per light view (a point light has 6): distance from the light, white "
+                    "near, black far",
+    "rsm.position": "RSM position, one tile per light view: RGB = x, y, z across the scene's box",
+    "rsm.normal": "RSM normal: RGB = n × 0.5 + 0.5",
+    "rsm.flux": "RSM reflected flux per texel, 1 = the brightest texel a light can give",
+    "vpl.positions": "the VPLs as dots over the frame (later bounces too)",
+    "ism.raw": "ISM atlas as splatted, one tile per VPL: depth white near, black far; dark red = holes",
+    "ism.filled": "ISM atlas after pull-push: holes filled from coarser levels; dark red = tiles left empty",
+    "ir.depth": "exact paraboloid shadow maps of the VPLs (method ir): white near, black far",
+}
+
+
+def view_legends() -> dict[str, str]:
+    return dict(LEGENDS)

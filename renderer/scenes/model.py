@@ -1,0 +1,114 @@
+"""The scene model: triangle soup sorted by material, Lambertian albedo, named objects, and the
+default camera, spot light and exposure a scene is first shown with."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from renderer.camera import Camera
+from renderer.lights import SpotLight
+
+MAX_TRIANGLES = 5_000_000
+MAX_TEXTURE_SIZE = 4096
+
+
+@dataclass
+class Material:
+    """A Lambertian material: linear albedo, optionally times an sRGB texture (HxWx4 uint8)."""
+
+    name: str
+    albedo: tuple[float, float, float]
+    texture: np.ndarray | None = None
+
+
+@dataclass
+class Scene:
+    """A triangle scene; triangles are sorted by material so each draws as one range.
+
+    Arrays: ``positions`` (T, 3, 3) float32 metres, ``normals`` (T, 3, 3) float32 unit vertex
+    normals, ``uvs`` (T, 3, 2) float32, ``material_ids`` (T,) int32, non-decreasing, ``object_ids``
+    (T,) int32 into ``object_names`` (the objects a request can move: see renderer/objects.py).
+    """
+
+    name: str
+    positions: np.ndarray
+    normals: np.ndarray
+    uvs: np.ndarray
+    material_ids: np.ndarray
+    materials: list[Material]
+    default_camera: Camera
+    default_light: SpotLight
+    credits: str = ""
+    key: str = field(default="")
+    default_exposure: float = 0.0  # stops: what the demo page starts the scene with
+    object_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    object_names: list[str] = field(default_factory=lambda: ["scene"])
+
+    def __post_init__(self) -> None:
+        if len(self.object_ids) != len(self.positions):
+            self.object_ids = np.zeros(len(self.positions), np.int32)
+
+    @property
+    def triangle_count(self) -> int:
+        return int(self.positions.shape[0])
+
+    @cached_property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) float64: min and max corner."""
+        flat = self.positions.reshape(-1, 3).astype(np.float64)
+        return np.stack([flat.min(axis=0), flat.max(axis=0)])
+
+    @property
+    def diagonal(self) -> float:
+        return float(np.linalg.norm(self.bounds[1] - self.bounds[0]))
+
+    @cached_property
+    def triangle_areas(self) -> np.ndarray:
+        """(T,) float64 world-space triangle areas, m^2."""
+        p = self.positions.astype(np.float64)
+        return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+    def material_ranges(self) -> list[tuple[int, int, int]]:
+        """(material index, first triangle, triangle count) for each material that has triangles."""
+        ids = self.material_ids
+        starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+        ends = np.r_[starts[1:], len(ids)]
+        return [(int(ids[s]), int(s), int(e - s)) for s, e in zip(starts, ends, strict=True)]
+
+
+# -- the built-in Cornell box -----------------------------------------------------------------------
+# Cornell University's measured data (mm), quads in the order given there.
+
+
+def make_scene(
+    name: str, tris: np.ndarray, normals: np.ndarray | None, uvs: np.ndarray | None, ids: np.ndarray,
+    materials: list[Material], camera: Camera, light: SpotLight, credits: str, key: str = "",
+    objects: tuple[np.ndarray, list[str]] | None = None, exposure: float = 0.0,
+) -> Scene:
+    """Drop degenerate triangles, fill missing normals with face normals, fix dtypes."""
+    tris = np.asarray(tris, dtype=np.float64)
+    face_normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    area2 = np.linalg.norm(face_normals, axis=1)
+    keep = area2 > 1e-12
+    face_normals = face_normals[keep] / area2[keep, None]
+    tris = tris[keep]
+    if normals is None:
+        normals = np.repeat(face_normals[:, None, :], 3, axis=1)
+    else:
+        normals = np.asarray(normals, dtype=np.float64)[keep]
+        length = np.linalg.norm(normals, axis=2, keepdims=True)
+        bad = ~np.isfinite(length) | (length < 1e-8)
+        normals = np.where(bad, face_normals[:, None, :], normals / np.maximum(length, 1e-8))
+    uvs = np.zeros((len(tris), 3, 2)) if uvs is None else np.asarray(uvs)[keep]
+    object_ids, object_names = objects if objects is not None else (np.zeros(len(keep), np.int32), [name])
+    return Scene(
+        name=name, positions=tris.astype(np.float32), normals=normals.astype(np.float32),
+        uvs=uvs.astype(np.float32), material_ids=np.asarray(ids)[keep].astype(np.int32), materials=materials,
+        default_camera=camera, default_light=light, credits=credits, key=key or name,
+        object_ids=np.asarray(object_ids)[keep].astype(np.int32), object_names=list(object_names),
+        default_exposure=exposure,
+    )
+

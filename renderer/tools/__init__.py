@@ -1,0 +1,1 @@
+"""Tools that measure: the benchmark, the convergence study, throughput ceilings, diagnostics."""
