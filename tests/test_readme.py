@@ -59,3 +59,10 @@ def test_readme_curl_example_runs(server, command, tmp_path):
     else:
         image = np.load(io.BytesIO(data))
         assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.float32
+
+
+def test_the_readme_request_table_is_the_field_table():
+    """One field table: the README's request table is what `python -m renderer fields` prints."""
+    from renderer.request import describe_fields
+
+    assert describe_fields() in README.read_text()
