@@ -12,7 +12,7 @@ layout(std430, binding = 0) readonly buffer VplLights { Vpl vplLights[]; };
 
 uniform sampler2D gbufferPosition;
 uniform sampler2D gbufferNormal;
-uniform int uVplCount;
+uniform int uTotalVpls;  // VPLs of every generation (renderer: layout.total_vpls)
 uniform int uInterleave;
 uniform ivec2 uGroup;    // (gx, gy) of this draw
 uniform ivec2 uSubSize;  // ceil(indirect resolution / k)
@@ -64,10 +64,10 @@ void main() {
     // Accumulated samples rotate which VPL subset a pixel group gathers, so over k^2 samples every pixel
     // sees every subset and the interleaving's fixed k x k pattern averages away.
     int group = (uGroup.x + k * uGroup.y + uGroupRotation) % stride;
-    int groupSize = (uVplCount - group + stride - 1) / stride;
+    int groupSize = (uTotalVpls - group + stride - 1) / stride;
 
     vec3 irradiance = vec3(0.0);
-    for (int i = group; i < uVplCount; i += stride) {
+    for (int i = group; i < uTotalVpls; i += stride) {
         Vpl light = vplLights[i];
         vec3 d = x - light.position.xyz;
         float r2 = dot(d, d);
@@ -82,5 +82,5 @@ void main() {
 #endif
         irradiance += light.flux.rgb * (INV_PI * cosLight * cosReceiver * visibility / max(r2, uRMin2));
     }
-    outIrradiance = vec4(irradiance * (float(uVplCount) / float(max(groupSize, 1))), 1.0);
+    outIrradiance = vec4(irradiance * (float(uTotalVpls) / float(max(groupSize, 1))), 1.0);
 }

@@ -17,7 +17,7 @@ layout(std430, binding = 0) readonly buffer ScenePoints { vec4 scenePoints[]; };
 layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };
 layout(std430, binding = 2) buffer IsmWords { uint ismWords[]; };
 
-uniform int uVplCount;
+uniform int uTotalVpls;  // VPLs of every generation (renderer: layout.total_vpls)
 uniform int uPointCount;
 uniform int uPointsPerIsm;
 uniform int uTileSize;
@@ -30,7 +30,7 @@ uniform uint uSeed;
 void main() {
     uint j = gl_GlobalInvocationID.x;
     uint vpl = gl_GlobalInvocationID.y;
-    if (j >= uint(uPointsPerIsm) || vpl >= uint(uVplCount)) return;
+    if (j >= uint(uPointsPerIsm) || vpl >= uint(uTotalVpls)) return;
     Vpl light = vplLights[vpl];
     if (light.position.w == 0.0) return;
     uint count = uint(uPointCount);

@@ -17,7 +17,7 @@ uniform sampler2D rsmNormal;
 uniform int uRsmSize;
 uniform int uRsmTilesPerRow;
 uniform int uRsmViews;  // tiles in the atlas
-uniform int uVplCount;
+uniform int uVplCount;  // VPLs per generation (renderer: vpl_count)
 uniform uint uSeed;
 uniform float uRotation;  // accumulation: sample s shifts every u by s * golden ratio (mod 1)
 

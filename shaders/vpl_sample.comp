@@ -23,7 +23,7 @@ uniform sampler2D rsmFlux;
 uniform int uRsmSize;
 uniform int uRsmTilesPerRow;
 uniform int uRsmViews;  // tiles in the atlas
-uniform int uVplCount;
+uniform int uVplCount;  // VPLs per generation (renderer: vpl_count)
 uniform uint uSeed;
 uniform float uRotation;  // accumulation: sample s shifts every u by s * golden ratio (mod 1), so the
                           // union of the samples' VPLs stays stratified inside every stratum

@@ -57,7 +57,7 @@ class IndirectPass(FullscreenPass):
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         layout = self.layout
         return {
-            **frame.ism_uniforms(), "uVplCount": layout.total_vpls, "uInterleave": frame.interleave,
+            **frame.ism_uniforms(), "uTotalVpls": layout.total_vpls, "uInterleave": frame.interleave,
             "uRMin2": frame.r_min**2, "uJitter": frame.visibility_jitter,
             "uGroupRotation": frame.sample % (frame.interleave * frame.interleave),
             "uSubSize": sub_image_size(layout, frame.interleave), "uScale": layout.indirect_scale,

@@ -58,7 +58,7 @@ class IsmSplatPass(RenderPass):
         # Each ISM sees points_per_ism of the points, so each stands for total area / points_per_ism.
         area = points.area_per_point * points.count / layout.points_per_ism
         set_uniforms(
-            self.shader, **frame.ism_uniforms(), uVplCount=layout.total_vpls, uPointCount=points.count,
+            self.shader, **frame.ism_uniforms(), uTotalVpls=layout.total_vpls, uPointCount=points.count,
             uPointsPerIsm=layout.points_per_ism, uSplatRadius=math.sqrt(area / math.pi),
             uSeed=splat_seed(frame.seed, frame.sample),
         )
