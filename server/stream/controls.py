@@ -192,14 +192,15 @@ def edit_light(controls: Controls, patch: Json, _: Context) -> Controls:
     return controls.with_light({**current, **patch})
 
 
-def move_object(change: Callable[[Json, Controls, Any], Json]) -> Apply:
-    """A motion of the message's ``object``: `change(transform, controls, value)` gives its transform."""
+def move_object(key: str, parse: Parse, change: Callable[[Json, Controls, Any], Json]) -> Apply:
+    """Control `key`, a motion of the message's ``object``: `change(transform, controls, value parsed)`
+    gives its new transform. The object is checked before the value (an error names it first)."""
     def apply(controls: Controls, value: Any, context: Context) -> Controls:
         name = context.message.get("object")
         if not isinstance(name, str) or name not in context.defaults.get("objects", []):
             raise RequestError("object", "object_move and object_rotate need object: the name of one of the "
                                          "scene's objects")
-        transform = change(dict(controls.objects.get(name, {})), controls, value)
+        transform = change(dict(controls.objects.get(name, {})), controls, parse(key, value))
         return replace(controls, objects={**controls.objects, name: transform})
     return apply
 
@@ -242,10 +243,10 @@ CONTROLS: dict[str, Control] = {
                          motion=True),
     "light_move": Control(vector, lambda controls, v, _: controls.with_light(
         motion.move_light(controls.light, controls.camera, *v)), motion=True),
-    "object_move": Control(vector, move_object(lambda transform, controls, v: motion.move_object(
+    "object_move": Control(apply=move_object("object_move", vector, lambda transform, controls, v: motion.move_object(
         transform, controls.camera, *v)), motion=True),
-    "object_rotate": Control(number, move_object(lambda transform, _, degrees: motion.rotate_object(
-        transform, degrees)), motion=True),
+    "object_rotate": Control(apply=move_object("object_rotate", number, lambda transform, _, degrees: (
+        motion.rotate_object(transform, degrees))), motion=True),
 }
 
 
