@@ -13,8 +13,9 @@ from typing import Any
 import numpy as np
 
 from renderer.errors import RequestError
+from renderer.lights import LIGHT_TYPES, LightType
+from renderer.maths import WORLD_UP, turn
 
-WORLD_UP = np.array([0.0, 1.0, 0.0])
 POLE_LIMIT = 0.995  # |cos| of the view direction to world up beyond which orbiting stops
 MIN_ZOOM_DISTANCE = 1e-3  # metres from the target
 
@@ -25,13 +26,6 @@ def parse_vector(value: Any, name: str, length: int = 2) -> list[float]:
             or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
         raise RequestError(name, f"must be a list of {length} finite numbers")
     return [float(v) for v in value]
-
-
-def rotate(vector: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
-    """Rodrigues' rotation of `vector` about unit `axis`."""
-    angle = math.radians(degrees)
-    return (vector * math.cos(angle) + np.cross(axis, vector) * math.sin(angle)
-            + axis * np.dot(axis, vector) * (1 - math.cos(angle)))
 
 
 def _point(item: dict[str, Any], key: str) -> np.ndarray:
@@ -88,36 +82,25 @@ def zoom(camera: dict[str, Any], factor: float) -> dict[str, Any]:
     return {**camera, "position": _tuple(target + offset)}
 
 
+def light_type(light: dict[str, Any]) -> type[LightType] | None:
+    """The class of a light dict's type (none given: a spot, the scene's light); None for a type the
+    request refuses (naming ``light.type``): the motion leaves such a light as it is."""
+    name = light.get("type", "spot")
+    return LIGHT_TYPES.get(name) if isinstance(name, str) else None
+
+
 def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> dict[str, Any]:
-    """The light moved in the camera's image plane, like pan: a spot's position and aim point together,
-    a point light's position. A directional light has no position: moving it turns it (see aim_light)."""
-    if light.get("type") == "directional":
-        return aim_light(light, dx * 90.0, -dy * 90.0)
-    shift = image_plane_shift(camera, dx, dy)
-    moved = {**light, "position": _tuple(_point(light, "position") + shift)}
-    if "target" in light:
-        moved["target"] = _tuple(_point(light, "target") + shift)
-    return moved
-
-
-def turn(direction: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
-    """A direction turned by yaw about world up, then pitch about its right axis (degrees)."""
-    direction = rotate(direction, WORLD_UP, -yaw)
-    right = np.cross(direction, WORLD_UP)
-    if np.linalg.norm(right) > 1e-9:
-        direction = rotate(direction, right / np.linalg.norm(right), pitch)
-    return direction
+    """The light moved in the camera's image plane, like pan, as its type moves (a spot's position and
+    aim point together, a point light's position; a directional light has none: it turns)."""
+    kind = light_type(light)
+    return dict(light) if kind is None else kind.moved(light, image_plane_shift(camera, dx, dy), (dx, dy))
 
 
 def aim_light(light: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
-    """A spot's axis or a directional light's direction turned (yaw about world up, pitch about the
-    light's right axis); a point light shines everywhere and stays as it is."""
-    if light.get("type") == "directional":
-        return {**light, "direction": _tuple(turn(_point(light, "direction"), yaw, pitch))}
-    if "target" not in light:
-        return dict(light)
-    position = _point(light, "position")
-    return {**light, "target": _tuple(position + turn(_point(light, "target") - position, yaw, pitch))}
+    """The light turned as its type turns (yaw about world up, pitch about the light's right axis): a
+    spot's axis, a directional light's direction; a point light shines everywhere and stays."""
+    kind = light_type(light)
+    return dict(light) if kind is None else kind.aimed(light, yaw, pitch)
 
 
 def move_object(transform: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> dict[str, Any]:
