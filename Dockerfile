@@ -27,13 +27,15 @@ COPY renderer ./renderer
 COPY server ./server
 COPY shaders ./shaders
 COPY web ./web
+# The project's scenes (Cornell box OBJs, Sibenik, Sponza; credits in scenes/README.md).
+COPY scenes ./scenes
 
 RUN useradd --system --uid 10001 --home-dir /app --shell /usr/sbin/nologin ism
 USER ism
 
 ENV ISM_HOST=0.0.0.0 \
     ISM_PORT=8000 \
-    ISM_SCENE_DIRS='["/scenes"]' \
+    ISM_SCENE_DIRS='["/app/scenes"]' \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     NVIDIA_VISIBLE_DEVICES=all \

@@ -6,8 +6,6 @@ services:
     image: ism-gi:latest
     ports:
       - "8000:8000"
-    volumes:
-      - ../shared/scenes:/scenes:ro
     environment:
       ISM_MAX_CLIENTS: "16"
     restart: unless-stopped
@@ -18,8 +16,6 @@ services:
     build: .
     ports:
       - "8001:8000"
-    volumes:
-      - ../shared/scenes:/scenes:ro
     environment:
       NVIDIA_DRIVER_CAPABILITIES: graphics,compute,utility
       ISM_STREAM_VPL_COUNT: "1024"

@@ -9,8 +9,7 @@
 # 3. runs the tests of the renderer on GL (not the server ones, whose deadlines assume a CPU's speed);
 # 4. runs the bench rows of the thesis' two tables at 800x800 (Cornell box and Sibenik) and Sibenik
 #    at 1920x1080 with 1024 VPLs, and writes their JSON and tables under OUT_DIR.
-# Scenes come from ISM_SCENES_DIR, else ../shared/scenes, else ./shared/scenes; Sibenik rows are
-# skipped (and said so) when it is absent.
+# Scenes come from the project's scenes/ (or ISM_SCENES_DIR).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT_DIR=${1:-gpu-check-$(date +%Y%m%d-%H%M%S)}
@@ -25,9 +24,6 @@ fi
 NVIDIA_EGL_VENDOR=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json
 if [ -z "${__EGL_VENDOR_LIBRARY_FILENAMES:-}" ] && [ -f "$NVIDIA_EGL_VENDOR" ]; then
     export __EGL_VENDOR_LIBRARY_FILENAMES=$NVIDIA_EGL_VENDOR
-fi
-if [ -z "${ISM_SCENES_DIR:-}" ] && [ ! -d ../shared/scenes ] && [ -d shared/scenes ]; then
-    export ISM_SCENES_DIR=$PWD/shared/scenes
 fi
 if [ ! -x .venv/bin/python ]; then
     bash scripts/setup.sh --dev

@@ -8,11 +8,11 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from renderer.scenes import SHARED_SCENES_DIR
+from renderer.scenes import SCENES_DIR
 
 
 def default_scene_dirs() -> list[Path]:
-    return [SHARED_SCENES_DIR] if SHARED_SCENES_DIR.is_dir() else []
+    return [SCENES_DIR] if SCENES_DIR.is_dir() else []
 
 
 class Settings(BaseSettings):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from renderer.request import Camera, SpotLight
-from renderer.scenes import SHARED_SCENES_DIR, Material, Scene, make_scene
+from renderer.scenes import SCENES_DIR, Material, Scene, make_scene
 
 FAILURE_DIR = Path(__file__).parent / "_failures"
 
@@ -46,10 +46,9 @@ def plane_scene(albedo=(0.5, 0.5, 0.5), half_size=50.0, light_height=1.0, cutoff
     return make_scene("plane", tris, None, None, np.zeros(2, int), [Material("floor", albedo)], camera, light, "")
 
 
-def requires_shared_scene(relative: str) -> Path:
-    path = SHARED_SCENES_DIR / relative
-    if not path.is_file():
-        pytest.skip(f"shared scene {relative} not found under {SHARED_SCENES_DIR}")
+def requires_scene(relative: str) -> Path:
+    path = SCENES_DIR / relative
+    assert path.is_file(), f"scene {relative} is missing from the project's scenes/ ({SCENES_DIR})"
     return path
 
 

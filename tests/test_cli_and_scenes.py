@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import requires_shared_scene
+from conftest import requires_scene
 from PIL import Image
 
 from renderer.core.pipeline import PipelineError, RenderPass, Slot, check_edges
@@ -86,7 +86,7 @@ def test_point_cloud_is_area_weighted_with_triangle_ids_and_barycentrics():
     ("sponza/sponza.glb", 60_000, True),
 ])
 def test_shared_scenes_load_and_render(renderer, relative, min_triangles, textured):
-    path = requires_shared_scene(relative)
+    path = requires_scene(relative)
     scene = load_scene_file(path)
     assert scene.triangle_count >= min_triangles
     assert any(m.texture is not None for m in scene.materials) == textured
@@ -102,7 +102,7 @@ def test_shared_scenes_load_and_render(renderer, relative, min_triangles, textur
 
 
 def test_exact_kd_is_read_from_the_mtl():
-    path = requires_shared_scene("cornell/CornellBox-Original.obj")
+    path = requires_scene("cornell/CornellBox-Original.obj")
     albedos = {m.name: m.albedo for m in load_scene_file(path).materials}
     assert albedos["leftWall"] == (0.63, 0.065, 0.05)
 

@@ -14,7 +14,7 @@ import pytest
 from conftest import LiveServer
 from PIL import Image
 
-from renderer.scenes import SHARED_SCENES_DIR
+from renderer.scenes import SCENES_DIR
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -44,8 +44,8 @@ def test_the_readme_has_curl_examples():
 @pytest.mark.skipif(shutil.which("curl") is None, reason="curl is not installed")
 @pytest.mark.parametrize("command", curl_examples())
 def test_readme_curl_example_runs(server, command, tmp_path):
-    if "sibenik" in command and not (SHARED_SCENES_DIR / "sibenik" / "sibenik.obj").is_file():
-        pytest.skip("the Sibenik scene is not in ../shared/scenes")
+    if "sibenik" in command:
+        assert (SCENES_DIR / "sibenik" / "sibenik.obj").is_file(), "the Sibenik scene is missing from scenes/"
     done = subprocess.run(command.replace("localhost:8000", f"127.0.0.1:{server.port}"), shell=True, cwd=tmp_path,
                           capture_output=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -59,6 +59,16 @@ def test_readme_curl_example_runs(server, command, tmp_path):
     else:
         image = np.load(io.BytesIO(data))
         assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.float32
+
+
+def test_nothing_refers_to_the_folder_outside_the_project():
+    """The project carries its scenes and cites its sources: no path into a sibling folder."""
+    root = README.parent
+    files = [root / name for name in ("README.md", "compose.yaml", "Dockerfile")]
+    files += [p for folder in ("renderer", "server", "scripts", "tests", "web", "deploy") if (root / folder).is_dir()
+              for p in (root / folder).rglob("*") if p.suffix in (".py", ".sh", ".js", ".html", ".yaml", ".cfg")]
+    sibling = "../" + "shared"
+    assert not [str(p.relative_to(root)) for p in files if sibling in p.read_text(errors="replace")]
 
 
 def test_the_readme_request_table_is_the_field_table():

@@ -16,7 +16,7 @@ from renderer.scenes.model import MAX_TEXTURE_SIZE, MAX_TRIANGLES, Material, Sce
 from renderer.scenes.presets import SCENE_PRESETS
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-SHARED_SCENES_DIR = Path(os.environ.get("ISM_SCENES_DIR", REPO_ROOT.parent / "shared" / "scenes"))
+SCENES_DIR = Path(os.environ.get("ISM_SCENES_DIR", REPO_ROOT / "scenes"))  # the project's scenes/
 SCENE_SUFFIXES = (".obj", ".glb", ".gltf")
 
 
@@ -185,11 +185,11 @@ def _auto_camera_light(tris: np.ndarray) -> tuple[Camera, SpotLight]:
 
 
 def resolve_scene_path(name: str, base_dir: str | None = None) -> Path:
-    """Find a scene file: as given, then relative to the request's folder, then the shared scenes."""
+    """Find a scene file: as given, then relative to the request's folder, then the project's scenes/."""
     candidates = [Path(name)]
     if base_dir is not None:
         candidates.append(Path(base_dir) / name)
-    candidates.append(SHARED_SCENES_DIR / name)
+    candidates.append(SCENES_DIR / name)
     for candidate in candidates:
         if candidate.is_file():
             return candidate

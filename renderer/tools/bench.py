@@ -29,7 +29,7 @@ from typing import Any
 
 from renderer.layout import indirect_scale_of, points_per_ism_of
 from renderer.request import RequestError, parse_request
-from renderer.scenes import SHARED_SCENES_DIR
+from renderer.scenes import SCENES_DIR
 
 VPL_SWEEP = (16, 32, 64, 128, 256, 512, 1024, 2048, 4096)
 POINT_SWEEP = (1_000, 10_000, 50_000, 100_000, 200_000)
@@ -60,7 +60,7 @@ def scene_argument(name: str) -> str | None:
     """A bench scene name as a request's scene (None when its file is absent)."""
     if name not in SCENE_FILES:
         return name
-    path = SHARED_SCENES_DIR / SCENE_FILES[name]
+    path = SCENES_DIR / SCENE_FILES[name]
     return str(path) if path.is_file() else None
 
 
@@ -78,7 +78,7 @@ def plan_rows(args: argparse.Namespace) -> list[Row]:
 def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any] | None:
     scene = scene_argument(row.scene)
     if scene is None:
-        print(f"skipping {row.scene}: {SCENE_FILES[row.scene]} not found under {SHARED_SCENES_DIR}", file=sys.stderr)
+        print(f"skipping {row.scene}: {SCENE_FILES[row.scene]} not found under {SCENES_DIR}", file=sys.stderr)
         return None
     fields: dict[str, Any] = {"scene": scene, "width": args.width, "height": args.height,
                               "vpl_count": row.vpl_count, "point_count": row.point_count,
@@ -214,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
         for scene_name in args.scene or ["cornell_box"]:
             scene = scene_argument(scene_name)
             if scene is None:
-                print(f"skipping {scene_name}: not found under {SHARED_SCENES_DIR}", file=sys.stderr)
+                print(f"skipping {scene_name}: not found under {SCENES_DIR}", file=sys.stderr)
                 continue
             for size in args.size or [256]:
                 run(renderer, scene, size, tuple(args.vpls or (256, 1024)), args.reference_spp, args.out,
