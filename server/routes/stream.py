@@ -23,17 +23,14 @@ from dataclasses import dataclass
 from typing import Any
 from urllib.parse import urlsplit
 
-import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from renderer.display import to_display
-from renderer.methods import REFERENCE, views_of
+from renderer.methods import DEFAULT_METHOD, views_of
 from renderer.request import FIELDS, RenderRequest, RequestError
-from server.encode import encode_jpeg
-from server.reference_jobs import reference_components
-from server.render_process import Output, Rendered, RenderStopped
+from server.render_process import Output, RenderStopped
 from server.requests import build_request, scene_defaults
 from server.state import AppState, get_state, get_worker
+from server.stream.accumulation import Accumulation
 from server.stream.controls import CONTROLS, Controls, display_only, moves
 from server.stream.protocol import (
     FrameRate,
@@ -44,13 +41,12 @@ from server.stream.protocol import (
     receive_text,
     round_passes,
 )
+from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, path_traced
 from server.worker import WorkerStopping
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/api")
 
-REFERENCE_PREVIEW_SPP = 4
-REFERENCE_CHUNK_SPP = 16
 _connection_ids = itertools.count(1)
 
 
@@ -85,13 +81,9 @@ class StreamSession:
         self.frame_id = 0
         self.frame_rate = FrameRate()
         self.last_was_preview = False
-        self.samples = 0  # samples in the last full-quality frame of the current view (0: none yet)
-        self.redisplay = False  # the next frame shows the kept mean again (a display-only change)
-        self.delivered_samples = 0  # samples of the last full-quality frame delivered
-        self.reference_task: asyncio.Future | None = None  # a reference of the current view being path traced
-        self.reference_request: RenderRequest | None = None
-        self.reference_sum: np.ndarray | None = None  # method reference: chunk images x their spp, summed
-        self.generation = 0  # counts view changes: a reference chunk of an older view is not summed
+        self.accumulation = Accumulation()
+        self.progressive = ProgressiveReference(state)  # the mean of a path-traced method's frames
+        self.view_reference = ViewReference(state)  # the reference control's
         # The controls of the last full-quality frame delivered, and its samples (what cancel returns to).
         self.last_good: tuple[Controls, int] | None = None
 
@@ -115,13 +107,10 @@ class StreamSession:
         self.controls = controls.resolved(self.request(controls), defaults)  # the request raises naming the field
         # Any change restarts the accumulation, but for the display's: the mean is linear, it is kept
         # and shown again with the new exposure or tone map.
-        self.redisplay = display_only(message) and self.samples > 0
-        if not self.redisplay:
-            self.samples = self.delivered_samples = 0
-            self.generation += 1
+        self.accumulation.change(display_only(message))
         self.interactive = bool(message.get("interactive", False)) or moves(message)
         if message.get("reference"):
-            self.start_reference()
+            self.view_reference.start(self.request(self.controls))
         self.last_input = time.perf_counter()
         if self.pending_input is None:
             self.pending_input = self.last_input
@@ -132,13 +121,13 @@ class StreamSession:
         delivered at full quality (the page still shows it); answered with ``{"type": "cancelled"}``
         and those settings. Its accumulation goes on from the samples it had."""
         self.worker.stop_running(self.key)
+        samples = None
         if self.last_good is not None:
-            self.controls, self.samples = self.last_good
-            self.delivered_samples = self.samples
+            self.controls, samples = self.last_good
+        self.accumulation.return_to(samples)
         self.dirty = False
         self.interactive = False
         self.pending_input = None
-        self.generation += 1
         await self.ws.send_text(encode_message("cancelled", settings=self.controls.settings()))
 
     async def pick(self, point: Any) -> None:
@@ -163,12 +152,12 @@ class StreamSession:
     @property
     def accumulating(self) -> bool:
         """A still view whose full-quality frame has fewer samples than it will get."""
-        if self.dirty or self.last_was_preview or self.samples == 0:
+        if self.dirty or self.last_was_preview:
             return False
         fields = self.controls.fields
-        if fields.get("method") == REFERENCE:
-            return self.samples < int(fields.get("reference_spp", FIELDS["reference_spp"].default))
-        return self.samples < self.controls.max_samples
+        if path_traced(fields.get("method") or DEFAULT_METHOD):
+            return self.accumulation.unfinished(int(fields.get("reference_spp", FIELDS["reference_spp"].default)))
+        return self.accumulation.unfinished(self.controls.max_samples)
 
     # -- frames -------------------------------------------------------------------------------------
     def submit(self) -> PendingFrame:
@@ -178,21 +167,12 @@ class StreamSession:
         recent = (time.perf_counter() - self.last_input) * 1e3 < self.settings.idle_refine_ms
         preview = self.interactive and (recent or self.pending_input is not None)
         request = self.request(self.controls, preview)
-        reference = request.method == REFERENCE
-        if reference:
-            # Path traced progressively, in chunks of REFERENCE_CHUNK_SPP samples per pixel with their own
-            # seeds (each a short job: a drag waits for at most one chunk), averaged here.
-            spp = REFERENCE_PREVIEW_SPP if preview else min(REFERENCE_CHUNK_SPP, request.reference_spp)
-            chunk = 0 if preview else self.samples // REFERENCE_CHUNK_SPP
-            request = request.with_overrides(reference_spp=spp, seed=(request.seed * 1009 + chunk) % 2**31)
-        elif not preview:
-            # 1, 2, 4, ... samples: the render process continues this stream's running mean.
-            # A display change shows the kept mean again (at least the samples last delivered).
-            samples = max(self.delivered_samples, 1) if self.redisplay else min(max(1, 2 * self.samples),
-                                                                                 self.controls.max_samples)
-            request = request.with_overrides(samples=samples)
-            self.samples = samples
-        self.redisplay = False
+        reference = path_traced(request.method)
+        if reference:  # path traced progressively, a chunk a frame, averaged here
+            request = chunk_request(request, self.accumulation.samples, preview)
+        elif not preview:  # the render process continues this stream's running mean
+            request = request.with_overrides(samples=self.accumulation.next_samples(self.controls.max_samples))
+        self.accumulation.redisplay = False
         quality = self.controls.quality
         self.frame_id += 1
         control_time, self.pending_input = self.pending_input, None
@@ -200,7 +180,8 @@ class StreamSession:
         self.last_was_preview = preview
 
         if reference:
-            future = asyncio.ensure_future(self.reference_frame(request, quality, accumulate=not preview))
+            future = asyncio.ensure_future(self.progressive.frame(request, quality,
+                                                                  None if preview else self.accumulation))
         else:
             future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("jpeg", quality),
                                                             accumulate=not preview))
@@ -216,46 +197,12 @@ class StreamSession:
         older_than = 0.0 if frame.request.samples > 1 else self.settings.stale_after_ms / 1e3
         self.worker.stop_running(self.key, older_than)
 
-    async def reference_frame(self, request: RenderRequest, quality: int, accumulate: bool) -> Rendered:
-        """A stream frame of the reference method: one chunk path traced in the reference pool, averaged
-        with the earlier chunks of this view, encoded off the event loop."""
-        started, generation = time.perf_counter(), self.generation
-        image = (await reference_components(self.state, request))[request.view].astype(np.float64)
-        spp = request.reference_spp
-        if accumulate and generation == self.generation:  # not a chunk of a view changed meanwhile
-            if self.samples == 0 or self.reference_sum is None:
-                self.reference_sum = np.zeros_like(image)
-            self.reference_sum += image * spp
-            self.samples += spp
-            image = self.reference_sum / self.samples
-            spp = self.samples
-        display = to_display(image.astype(np.float32), True, request.exposure, request.tone_map)
-        jpeg = await asyncio.to_thread(encode_jpeg, display, quality)
-        return Rendered(jpeg, request.width, request.height, {}, ["reference"], (time.perf_counter() - started) * 1e3,
-                        {"samples": spp, "reference_spp": spp})
-
-    def start_reference(self) -> None:
-        """Path-trace the current view in the background; frames carry metrics once it exists."""
-        if self.reference_task is not None and not self.reference_task.done():
-            self.reference_task.cancel()
-        request = self.request(self.controls)
-        self.reference_task = asyncio.ensure_future(reference_components(self.state, request))
-        self.reference_task.add_done_callback(lambda f: f.cancelled() or f.exception())
-        self.reference_request = request
-
     async def reference_done(self) -> None:
-        task, self.reference_task = self.reference_task, None
-        assert task is not None
-        try:
-            task.result()
-        except Exception as exc:
-            field = exc.field if isinstance(exc, RequestError) else "reference"
-            await self.ws.send_text(error_message(field, f"reference failed: {exc}"))
-            return
-        spp = self.reference_request.reference_spp if self.reference_request else None
-        await self.ws.send_text(encode_message("reference", status="ready", reference_spp=spp))
-        self.redisplay = self.samples > 0  # show the kept mean again, now with its metrics
-        self.dirty = True
+        ready, message = self.view_reference.finish()
+        await self.ws.send_text(message)
+        if ready:  # show the kept mean again, now with its metrics
+            self.accumulation.redisplay = self.accumulation.samples > 0
+            self.dirty = True
 
     async def deliver(self, frame: PendingFrame) -> None:
         try:
@@ -272,8 +219,8 @@ class StreamSession:
             return
         request = frame.request
         if not frame.preview:
-            self.delivered_samples = int(rendered.info.get("samples", 1))
-            self.last_good = (frame.controls, self.delivered_samples)  # a frame to return to
+            self.accumulation.delivered = int(rendered.info.get("samples", 1))
+            self.last_good = (frame.controls, self.accumulation.delivered)  # a frame to return to
         await self.ws.send_bytes(pack_frame(frame.frame_id, request.width, request.height, frame.preview,
                                             rendered.render_ms, rendered.data))
         now = time.perf_counter()
@@ -312,8 +259,8 @@ class StreamSession:
                 if in_flight is None and (self.dirty or refine or self.accumulating):
                     in_flight = self.submit()
                 waiting: set[asyncio.Future] = {receive, shutdown}
-                if self.reference_task is not None:
-                    waiting.add(self.reference_task)
+                if self.view_reference.task is not None:
+                    waiting.add(self.view_reference.task)
                 if in_flight is not None:
                     waiting.add(in_flight.future)
                 timeout = None
@@ -322,7 +269,7 @@ class StreamSession:
                 done, _ = await asyncio.wait(waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
                 if shutdown in done:
                     raise WorkerStopping("the server is stopping")
-                if self.reference_task is not None and self.reference_task in done:
+                if self.view_reference.task is not None and self.view_reference.task in done:
                     await self.reference_done()
                 if in_flight is not None and in_flight.future in done:
                     await self.deliver(in_flight)
