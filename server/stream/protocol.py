@@ -4,7 +4,8 @@ message, in one place.
 - client -> server, text: a JSON object of controls (``parse_message``); a binary message is not one.
 - server -> client, binary: a 20-byte header ``<4sIHHBBHf`` (magic ``ISMF``, frame id, width, height,
   format 1 = JPEG, flags bit 0 = preview, reserved, render ms) followed by the JPEG bytes.
-- server -> client, text: ``hello`` once, ``stats`` after each frame, ``error`` for a bad message.
+- server -> client, text: ``hello`` once, ``stats`` after each frame, ``error`` for a bad message (and
+  ``picked``, ``reference``, ``cancelled`` answering those controls).
 """
 
 from __future__ import annotations
@@ -14,11 +15,17 @@ import struct
 import time
 from collections import deque
 from collections.abc import Collection
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fastapi import WebSocket, WebSocketDisconnect
 
 from renderer.errors import RequestError
+from renderer.methods import describe_methods
+from renderer.request import FIELDS
+
+if TYPE_CHECKING:
+    from renderer.request import RenderRequest
+    from server.render_process import Rendered
 
 FRAME_HEADER = struct.Struct("<4sIHHBBHf")
 FRAME_MAGIC = b"ISMF"
@@ -73,6 +80,33 @@ def encode_message(kind: str, **fields: Any) -> str:
 
 def error_message(field: str | None, message: str) -> str:
     return encode_message("error", field=field, message=message)
+
+
+def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], fit_max_side: int,
+                  settings: dict[str, Any], scene_objects: list[str]) -> str:
+    """``hello``, once: the scenes, the views and each method's, the device, the page's limit, the
+    settings in force and the scene's objects."""
+    methods = describe_methods()
+    return encode_message(
+        "hello", scenes=scenes, device=device, limits={"fit_max_side": fit_max_side}, settings=settings,
+        views=list(FIELDS["view"].choices or ()), scene_objects=scene_objects,
+        method_views={m["name"]: m["views"] for m in methods},
+    )
+
+
+def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered: Rendered, fps: float,
+                  latency_ms: float | None, max_samples: int, settings: dict[str, Any]) -> str:
+    """``stats``, after each frame: what it cost (per pass), what it shows (its request and the
+    settings in force when it was asked for), the rate and the latency the client sees."""
+    info = rendered.info
+    return encode_message(
+        "stats", frame_id=frame_id, preview=preview, render_ms=round(rendered.render_ms, 2),
+        passes=round_passes(rendered.passes), ran=rendered.ran, fps=round(fps, 2), latency_ms=latency_ms,
+        bytes=len(rendered.data), width=request.width, height=request.height, vpl_count=request.vpl_count,
+        samples=info.get("samples", 1), max_samples=max_samples, metrics=info.get("metrics"),
+        reference_spp=info.get("reference_spp"), credits=info.get("credits", ""),
+        scene_objects=info.get("objects", []), settings=settings,
+    )
 
 
 def round_passes(passes: dict[str, float]) -> dict[str, float | None]:

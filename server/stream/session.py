@@ -1,0 +1,280 @@
+"""One stream client's session: its controls (controls.py) and the scheduling of its frames.
+
+Latest wins: at most one frame in flight per connection; controls that arrive meanwhile are merged
+into the controls and the next frame shows all of them; a frame made stale by them is stopped. While
+the user drags (``interactive``, or a motion control), frames render at reduced resolution and VPL
+count; after a quiet moment the full-quality frame follows, and a still view then accumulates 1, 2,
+4, ... samples up to ``max_samples`` (a path-traced method: chunks up to ``reference_spp``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from fastapi import WebSocket
+
+from renderer.methods import DEFAULT_METHOD
+from renderer.request import FIELDS, RenderRequest, RequestError
+from server.render_process import Output, RenderStopped
+from server.requests import build_request, scene_defaults
+from server.state import AppState, get_worker
+from server.stream.accumulation import Accumulation
+from server.stream.controls import CONTROLS, Controls, display_only, moves
+from server.stream.protocol import (
+    FrameRate,
+    encode_message,
+    error_message,
+    hello_message,
+    pack_frame,
+    parse_message,
+    receive_text,
+    stats_message,
+)
+from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, path_traced
+from server.worker import WorkerStopping
+
+log = logging.getLogger(__name__)
+_connection_ids = itertools.count(1)
+
+
+@dataclass(frozen=True)
+class PendingFrame:
+    """A frame handed to the worker, with what its delivery needs to know."""
+
+    future: asyncio.Future
+    frame_id: int
+    preview: bool
+    control_time: float | None  # when the oldest control it shows arrived
+    request: RenderRequest
+    controls: Controls  # in force when it was submitted: what it shows (and what cancel returns to)
+
+
+class StreamSession:
+    """One WebSocket client: its controls, its in-flight frame, its statistics."""
+
+    def __init__(self, websocket: WebSocket, state: AppState) -> None:
+        self.ws = websocket
+        self.state = state
+        self.worker = get_worker(websocket)
+        self.settings = state.settings
+        self.key = f"ws:{next(_connection_ids)}"
+        self.controls = Controls(self.settings.default_scene, {
+            "width": self.settings.stream_width, "height": self.settings.stream_height,
+            "vpl_count": self.settings.stream_vpl_count}, max_samples=self.settings.max_samples)
+        self.interactive = False
+        self.last_input = 0.0
+        self.pending_input: float | None = time.perf_counter()  # oldest control not yet in a frame
+        self.dirty = True
+        self.frame_id = 0
+        self.frame_rate = FrameRate()
+        self.last_was_preview = False
+        self.accumulation = Accumulation()
+        self.progressive = ProgressiveReference(state)  # the mean of a path-traced method's frames
+        self.view_reference = ViewReference(state)  # the reference control's
+        # The controls of the last full-quality frame delivered, and its samples (what cancel returns to).
+        self.last_good: tuple[Controls, int] | None = None
+
+    # -- controls -----------------------------------------------------------------------------------
+    async def scene_defaults(self, scene: str) -> dict[str, Any]:
+        """The scene's default camera and light, from the renderer's scene cache (loaded there once)."""
+        return await scene_defaults(self.state, self.state.scenes.resolve(scene), self.key)
+
+    async def apply(self, text: str) -> None:
+        """Merge one control message into the state, all or nothing."""
+        message = parse_message(text, CONTROLS)
+        if message.get("cancel"):
+            await self.cancel()
+            return
+        if "pick" in message:
+            await self.pick(message.pop("pick"))
+            if not message:
+                return  # a pick alone changes nothing: the accumulation goes on
+        defaults = await self.scene_defaults(self.controls.scene_of(message))
+        controls = self.controls.apply(message, defaults)
+        self.controls = controls.resolved(self.request(controls), defaults)  # the request raises naming the field
+        self.accumulation.change(display_only(message))
+        self.interactive = bool(message.get("interactive", False)) or moves(message)
+        if message.get("reference"):
+            self.view_reference.start(self.request(self.controls))
+        self.last_input = time.perf_counter()
+        if self.pending_input is None:
+            self.pending_input = self.last_input
+        self.dirty = True
+
+    async def cancel(self) -> None:
+        """``{"cancel": true}``: stop the frame in flight and return to the controls of the last frame
+        delivered at full quality (the page still shows it); answered with ``{"type": "cancelled"}``
+        and those settings. Its accumulation goes on from the samples it had."""
+        self.worker.stop_running(self.key)
+        samples = None
+        if self.last_good is not None:
+            self.controls, samples = self.last_good
+        self.accumulation.return_to(samples)
+        self.dirty = False
+        self.interactive = False
+        self.pending_input = None
+        await self.ws.send_text(encode_message("cancelled", settings=self.controls.settings()))
+
+    async def pick(self, point: Any) -> None:
+        """Answer ``{"pick": [x, y]}`` (fractions of the frame from its top left) with the object seen
+        there: ``{"type": "picked", "object": name or null}``, ray cast in the render process."""
+        x, y = CONTROLS["pick"].parse("pick", point)
+        request = self.request(self.controls)
+        picked = await asyncio.wrap_future(self.worker.call(f"pick:{self.key}", "pick", request, x, y))
+        await self.ws.send_text(encode_message("picked", object=picked["object"], x=x, y=y))
+
+    def request(self, controls: Controls, preview: bool = False) -> RenderRequest:
+        """The render request of `controls` within the server's bounds (raises naming the field); a
+        preview's at the reduced resolution and VPL count."""
+        data = controls.request_fields()
+        if preview:
+            divisor = self.settings.preview_divisor
+            data["width"] = max(16, int(data.get("width", 512)) // divisor)
+            data["height"] = max(16, int(data.get("height", 512)) // divisor)
+            data["vpl_count"] = min(int(data.get("vpl_count", 256)), self.settings.preview_vpl_count)
+        return build_request(self.state, data)
+
+    @property
+    def accumulating(self) -> bool:
+        """A still view whose full-quality frame has fewer samples than it will get."""
+        if self.dirty or self.last_was_preview:
+            return False
+        fields = self.controls.fields
+        if path_traced(fields.get("method") or DEFAULT_METHOD):
+            return self.accumulation.unfinished(int(fields.get("reference_spp", FIELDS["reference_spp"].default)))
+        return self.accumulation.unfinished(self.controls.max_samples)
+
+    # -- frames -------------------------------------------------------------------------------------
+    def submit(self) -> PendingFrame:
+        # A drag in progress: a control came in since the last frame was submitted (it waited for a slow
+        # frame: in Sibenik a full frame outlasts the idle window, and the drag would go on at full
+        # quality, 4 fps), or the last one is younger than the idle window.
+        recent = (time.perf_counter() - self.last_input) * 1e3 < self.settings.idle_refine_ms
+        preview = self.interactive and (recent or self.pending_input is not None)
+        request = self.request(self.controls, preview)
+        reference = path_traced(request.method)
+        if reference:  # path traced progressively, a chunk a frame, averaged here
+            request = chunk_request(request, self.accumulation.samples, preview)
+        elif not preview:  # the render process continues this stream's running mean
+            request = request.with_overrides(samples=self.accumulation.next_samples(self.controls.max_samples))
+        self.accumulation.redisplay = False
+        quality = self.controls.quality
+        self.frame_id += 1
+        control_time, self.pending_input = self.pending_input, None
+        self.dirty = False
+        self.last_was_preview = preview
+
+        if reference:
+            future = asyncio.ensure_future(self.progressive.frame(request, quality,
+                                                                  None if preview else self.accumulation))
+        else:
+            future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("jpeg", quality),
+                                                            accumulate=not preview))
+        # A frame whose client left is never delivered: mark its outcome as seen, so asyncio does not log it.
+        future.add_done_callback(lambda f: f.cancelled() or f.exception())
+        return PendingFrame(future, self.frame_id, preview, control_time, request, self.controls)
+
+    def stop_stale(self, frame: PendingFrame) -> None:
+        """New controls made the in-flight frame stale: an accumulation step (several samples) stops
+        at once, a single frame only past stale_after_ms (short ones finish: latest wins)."""
+        # (A display-only change stops an accumulation step too: the samples it finished are kept, and
+        # the kept mean is shown again with the new exposure at once.)
+        older_than = 0.0 if frame.request.samples > 1 else self.settings.stale_after_ms / 1e3
+        self.worker.stop_running(self.key, older_than)
+
+    async def reference_done(self) -> None:
+        ready, message = self.view_reference.finish()
+        await self.ws.send_text(message)
+        if ready:  # show the kept mean again, now with its metrics
+            self.accumulation.redisplay = self.accumulation.samples > 0
+            self.dirty = True
+
+    async def deliver(self, frame: PendingFrame) -> None:
+        try:
+            rendered = frame.future.result()
+        except asyncio.CancelledError:
+            return
+        except WorkerStopping:
+            raise
+        except RenderStopped:
+            return  # replaced by newer controls: their frame follows
+        except Exception as exc:
+            field = exc.field if isinstance(exc, RequestError) else None
+            await self.ws.send_text(error_message(field, self.state.scenes.redact(f"render failed: {exc}")))
+            return
+        request = frame.request
+        if not frame.preview:
+            self.accumulation.delivered = int(rendered.info.get("samples", 1))
+            self.last_good = (frame.controls, self.accumulation.delivered)  # a frame to return to
+        await self.ws.send_bytes(pack_frame(frame.frame_id, request.width, request.height, frame.preview,
+                                            rendered.render_ms, rendered.data))
+        now = time.perf_counter()
+        fps = self.frame_rate.tick(now, busy_s=rendered.render_ms / 1e3)
+        latency = round((now - frame.control_time) * 1e3, 2) if frame.control_time is not None else None
+        await self.ws.send_text(stats_message(frame.frame_id, frame.preview, request, rendered, fps, latency,
+                                              self.controls.max_samples, frame.controls.settings()))
+
+    async def receive(self, text: str | None, in_flight: PendingFrame | None) -> None:
+        """Apply a message from the client; a bad one is answered with an error and the stream goes on."""
+        try:
+            if text is None:
+                raise RequestError("message", "binary messages are not controls: send JSON text")
+            await self.apply(text)
+            if in_flight is not None and self.dirty:
+                self.stop_stale(in_flight)
+        except RequestError as exc:
+            await self.ws.send_text(error_message(exc.field, str(exc)))
+        except RecursionError:
+            await self.ws.send_text(error_message("message", "message: nested too deeply"))
+        except WorkerStopping:
+            raise
+        except Exception as exc:  # whatever a message does, the stream goes on
+            log.warning("control message failed: %s", exc, exc_info=True)
+            await self.ws.send_text(error_message(None, f"message: could not apply it ({type(exc).__name__})"))
+
+    # -- the loop -----------------------------------------------------------------------------------
+    async def run(self) -> None:
+        defaults = await self.scene_defaults(self.controls.scene)
+        self.controls = self.controls.for_scene(self.controls.scene, defaults)
+        await self.ws.send_text(hello_message(self.state.scenes.listing(), self.worker.device,
+                                              self.settings.fit_max_side, self.controls.settings(),
+                                              defaults.get("objects", [])))
+        receive: asyncio.Task = asyncio.create_task(receive_text(self.ws))
+        assert self.state.shutdown is not None
+        shutdown = asyncio.create_task(self.state.shutdown.wait())
+        in_flight: PendingFrame | None = None
+        try:
+            while True:
+                idle_ms = (time.perf_counter() - self.last_input) * 1e3
+                refine = self.last_was_preview and idle_ms >= self.settings.idle_refine_ms
+                if in_flight is None and (self.dirty or refine or self.accumulating):
+                    in_flight = self.submit()
+                waiting: set[asyncio.Future] = {receive, shutdown}
+                if self.view_reference.task is not None:
+                    waiting.add(self.view_reference.task)
+                if in_flight is not None:
+                    waiting.add(in_flight.future)
+                timeout = None
+                if in_flight is None and self.last_was_preview:
+                    timeout = max(self.settings.idle_refine_ms - idle_ms, 0) / 1e3 + 1e-3
+                done, _ = await asyncio.wait(waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+                if shutdown in done:
+                    raise WorkerStopping("the server is stopping")
+                if self.view_reference.task is not None and self.view_reference.task in done:
+                    await self.reference_done()
+                if in_flight is not None and in_flight.future in done:
+                    await self.deliver(in_flight)
+                    in_flight = None
+                if receive in done:
+                    # receive.result() raises WebSocketDisconnect when the client left
+                    await self.receive(receive.result(), in_flight)
+                    receive = asyncio.create_task(receive_text(self.ws))
+        finally:
+            receive.cancel()
+            shutdown.cancel()
+            self.worker.cancel(self.key)
