@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING, Any
 from fastapi import WebSocket, WebSocketDisconnect
 
 from renderer.errors import RequestError
-from renderer.methods import describe_methods
+from renderer.lights import light_schema
+from renderer.methods import describe_methods, view_legends
 from renderer.request import FIELDS
 
 if TYPE_CHECKING:
@@ -84,13 +85,15 @@ def error_message(field: str | None, message: str) -> str:
 
 def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], fit_max_side: int,
                   settings: dict[str, Any], scene_objects: list[str]) -> str:
-    """``hello``, once: the scenes, the views and each method's, the device, the page's limit, the
-    settings in force and the scene's objects."""
+    """``hello``, once: the scenes, the views and each method's, the method catalogue, the views'
+    legends and the light types' schema (the page builds its choices, legends and light sliders from
+    them), the device, the page's limit, the settings in force and the scene's objects."""
     methods = describe_methods()
     return encode_message(
         "hello", scenes=scenes, device=device, limits={"fit_max_side": fit_max_side}, settings=settings,
         views=list(FIELDS["view"].choices or ()), scene_objects=scene_objects,
         method_views={m["name"]: m["views"] for m in methods},
+        methods=methods, legends=view_legends(), light_types=light_schema(),
     )
 
 
