@@ -20,10 +20,3 @@ __all__ = [
     "DEFAULT_METHOD", "METHODS", "METHOD_NAMES", "PATH_TRACED", "RADIANCE_VIEWS", "RASTER", "Method", "all_views",
     "describe_methods", "method", "view_legends",
 ]
-
-# Transitional names for code being moved to the descriptors (removed when the stream package lands).
-REFERENCE = "reference"
-
-
-def views_of(name: str) -> tuple[str, ...]:
-    return method(name).views
