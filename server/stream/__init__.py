@@ -4,7 +4,8 @@
   table of controls it is driven by; ``apply(message, defaults)`` gives the next value.
 - ``motion``: the camera, light and object motion controls as pure functions.
 - ``session``: one client's frame scheduling (latest wins, preview, idle refine, accumulation).
-- ``reference``: the progressive path-traced reference of a path-traced method.
+- ``accumulation``: how far a still view has accumulated (both paths count their samples there).
+- ``reference``: the progressive path-traced frames of a path-traced method, the reference control's job.
 - ``protocol``: the wire format (frame header, JSON messages) and the parsing of a control message.
 
 Nothing here imports the package ``server`` itself or its routes (no import loop through the app).

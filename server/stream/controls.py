@@ -51,7 +51,7 @@ class Controls:
         lights[self.light_index] = light
         return replace(self, lights=tuple(lights))
 
-    def for_scene(self, scene: str, defaults: Mapping[str, Any]) -> Controls:
+    def for_scene(self, scene: str, defaults: Json) -> Controls:
         """`scene` from its own camera, light and exposure, no object moved (a new scene, or the first)."""
         return replace(self, scene=scene, camera=dict(defaults["camera"]), lights=(dict(defaults["light"]),),
                        light_index=0, objects={}, fields={**self.fields, "exposure": defaults.get("exposure", 0.0)})
@@ -60,7 +60,7 @@ class Controls:
         """The scene a message leaves in force (`apply` wants that scene's defaults)."""
         return CONTROLS["scene"].parse("scene", message["scene"]) if "scene" in message else self.scene
 
-    def apply(self, message: Mapping[str, Any], defaults: Mapping[str, Any]) -> Controls:
+    def apply(self, message: Mapping[str, Any], defaults: Json) -> Controls:
         """The value after a message of known controls, in the table's order, or the error of the first
         control that is wrong. `defaults`: the scene's (``scene_of(message)``) camera, light and objects.
         The camera and lights are then still as the client gave them: :meth:`resolved` completes them."""
@@ -77,7 +77,7 @@ class Controls:
                         controls = control.apply(controls, value, context)
         return controls
 
-    def resolved(self, request: RenderRequest, defaults: Mapping[str, Any]) -> Controls:
+    def resolved(self, request: RenderRequest, defaults: Json) -> Controls:
         """The value with the camera and lights its `request` resolved against the scene's (target not
         the eye, up not parallel), its moved objects checked to be the scene's."""
         camera = asdict(request.resolve_camera(default_camera(defaults)))
@@ -105,7 +105,7 @@ class Context(NamedTuple):
     """What a control's apply may read besides its own value."""
 
     message: Mapping[str, Any]  # the whole message (``object`` names what object_move moves)
-    defaults: Mapping[str, Any]  # the scene's camera, light, exposure and object names
+    defaults: Json  # the scene's camera, light, exposure and object names
 
 
 Parse = Callable[[str, Any], Any]  # (key, value as sent) -> value, or RequestError naming the key

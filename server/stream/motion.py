@@ -76,7 +76,7 @@ def zoom(camera: dict[str, Any], factor: float) -> dict[str, Any]:
         raise RequestError("zoom", "must be between 0.01 and 100")
     target = _point(camera, "target")
     offset = (_point(camera, "position") - target) * factor
-    length = np.linalg.norm(offset)
+    length = float(np.linalg.norm(offset))
     if length < MIN_ZOOM_DISTANCE:
         offset *= MIN_ZOOM_DISTANCE / max(length, 1e-12)
     return {**camera, "position": _tuple(target + offset)}

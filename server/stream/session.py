@@ -169,6 +169,7 @@ class StreamSession:
         self.dirty = False
         self.last_was_preview = preview
 
+        future: asyncio.Future
         if reference:
             future = asyncio.ensure_future(self.progressive.frame(request, quality,
                                                                   None if preview else self.accumulation))
