@@ -139,7 +139,7 @@ def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max
 
     camera = request.resolve_camera(scene.default_camera)
     lights = request.resolve_lights(scene.default_light)
-    # Moved objects: the same transforms as the rasteriser's vertex buffer (renderer/objects.py).
+    # Moved objects: the same transforms as the rasteriser's vertex buffer (renderer/scenes/objects.py).
     positions, normals = moved_geometry(scene, resolve_objects(scene, request.object_transforms()),
                                         object_centres(scene))
     smooth = not np.allclose(scene.normals, scene.normals[:, :1], atol=1e-6)

@@ -212,7 +212,7 @@ class Renderer:
         """Render the request's view; see :class:`RenderResult` for what comes back.
 
         ``request.samples`` frames are averaged in linear float32, each with its pixel jitter and VPL
-        rotation (renderer/sampling.py). With an `accumulation` key, the running mean of that key is
+        rotation (renderer/core/sampling.py). With an `accumulation` key, the running mean of that key is
         continued when the request is the same but for ``samples`` (a still view in the stream gets
         1, 2, 4, ... samples without redoing the earlier ones). `should_stop` is asked between passes;
         a True stops the frame with :class:`RenderCancelled` (the samples done so far are kept).

@@ -1,4 +1,4 @@
-// Ceiling of pull-push (renderer/throughput.py): one imageLoad and one imageStore per texel of an r32f
+// Ceiling of pull-push (renderer/tools/throughput.py): one imageLoad and one imageStore per texel of an r32f
 // image, the pyramid's arithmetic and tile clamping removed.
 #include "records.glsl"
 

@@ -1,4 +1,4 @@
-// Ceiling of the gather (renderer/throughput.py): the same loop shape as indirect.frag, LOOP VPLs per
+// Ceiling of the gather (renderer/tools/throughput.py): the same loop shape as indirect.frag, LOOP VPLs per
 // pixel read from the same SSBO, with the work removed: one record load and an add per iteration
 // (FETCH 1: plus one texelFetch from an atlas, the ISM lookup's memory access without its maths).
 #include "common.glsl"

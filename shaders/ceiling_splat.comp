@@ -1,4 +1,4 @@
-// Ceiling of the ISM splat (renderer/throughput.py): the same invocation count, each one atomicMin at
+// Ceiling of the ISM splat (renderer/tools/throughput.py): the same invocation count, each one atomicMin at
 // a hashed word of the atlas, the projection and the footprint loop removed.
 #include "common.glsl"
 

@@ -1,4 +1,4 @@
-// Ceiling of the scene raster passes (renderer/throughput.py): the scene's triangles transformed by
+// Ceiling of the scene raster passes (renderer/tools/throughput.py): the scene's triangles transformed by
 // one matrix into a small target, so the cost is vertex work and triangle setup, not fill.
 in vec3 inPosition;
 uniform mat4 uViewProjection;

@@ -18,7 +18,7 @@ uniform ivec2 uGroup;    // (gx, gy) of this draw
 uniform ivec2 uSubSize;  // ceil(indirect resolution / k)
 uniform int uScale;      // indirect_scale s: the gather runs at screen / s ...
 uniform ivec2 uSize;     // ... and its pixel p shades full-resolution pixel p * s + uGatherOffset
-uniform ivec2 uGatherOffset;  // in [0, s)^2, moving with the accumulated sample (renderer/sampling.py)
+uniform ivec2 uGatherOffset;  // in [0, s)^2, moving with the accumulated sample (renderer/core/sampling.py)
 uniform float uRMin2;  // r_min^2, m^2
 uniform int uGroupRotation;  // sample s: s mod k^2 (0 for a single frame)
 

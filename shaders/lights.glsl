@@ -1,4 +1,4 @@
-// The frame's lights as uniform arrays (renderer/lights.py: each light's record()) and their shadow-map
+// The frame's lights as uniform arrays (renderer/lights/: each light's record()) and their shadow-map
 // / RSM tiles (views). Conventions of ism-method.md and Mitsuba 3's emitters of the same names:
 //   spot:        radiant intensity I (W/sr) on the axis, falloff linear in the angle from 1 at the
 //                beam angle to 0 at the cutoff; one perspective view.

@@ -7,7 +7,7 @@
 #else
 uniform sampler2D sourceSlot;
 #endif
-uniform int uMode;          // renderer/pipeline.py: VIEW_MAPPINGS
+uniform int uMode;          // renderer/layout.py: VIEW_MAPPINGS
 uniform float uExposure;    // linear factor 2^EV
 uniform int uToneMap;       // 0 clamp, 1 reinhard, 2 aces
 uniform vec3 uBoundsMin;

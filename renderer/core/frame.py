@@ -59,7 +59,7 @@ class Frame:
     visibility_jitter: float
     exposure: float
     tone_map: str
-    sample: int = 0  # the accumulated sample this frame is (renderer/sampling.py)
+    sample: int = 0  # the accumulated sample this frame is (renderer/core/sampling.py)
     jitter: tuple[float, float] = (0.0, 0.0)
 
     @property

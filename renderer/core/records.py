@@ -27,7 +27,7 @@ def glsl_header() -> str:
     """The source of the generated include ``records.glsl``."""
     members = "\n".join(f"    vec4 {name};" for name in VPL_FIELDS)
     return "\n".join([
-        "// Generated from renderer/records.py: edit it there.",
+        "// Generated from renderer/core/records.py: edit it there.",
         "#ifndef RECORDS_GLSL",
         "#define RECORDS_GLSL",
         f"#define VPL_STRIDE_BYTES {VPL_STRIDE_BYTES}",

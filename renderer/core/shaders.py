@@ -26,7 +26,7 @@ _ERROR_LOCATION = re.compile(r"(\d+)[:(](\d+)\)?")
 
 Defines = tuple[tuple[str, str], ...]
 
-# Include files made from Python, so layouts and sizes are stated once (renderer/records.py).
+# Include files made from Python, so layouts and sizes are stated once (renderer/core/records.py).
 GENERATED_INCLUDES = {"records.glsl": records.glsl_header}
 
 

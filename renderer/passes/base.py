@@ -104,7 +104,7 @@ class SceneRasterPass(RenderPass):
 
 
 class LightAtlasPass(SceneRasterPass):
-    """A scene raster pass with one square tile per light view (renderer/lights.py), row by row."""
+    """A scene raster pass with one square tile per light view (renderer/lights/), row by row."""
 
     def tile(self) -> int:
         raise NotImplementedError

@@ -1,6 +1,6 @@
 """The point cloud (method step "point cloud"), rebuilt on the GPU from the current triangles.
 
-The cloud is sampled once per (scene, point_count, seed) by area on the CPU (renderer/points.py);
+The cloud is sampled once per (scene, point_count, seed) by area on the CPU (renderer/scenes/points.py);
 each point keeps its triangle id and barycentrics (``scene.points``). This pass turns them into
 positions and normals from ``scene.vertices``, so when a request moves an object its points follow
 without resampling, and only this pass and the ISM passes after it rerun. Writes

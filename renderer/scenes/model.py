@@ -30,7 +30,7 @@ class Scene:
 
     Arrays: ``positions`` (T, 3, 3) float32 metres, ``normals`` (T, 3, 3) float32 unit vertex
     normals, ``uvs`` (T, 3, 2) float32, ``material_ids`` (T,) int32, non-decreasing, ``object_ids``
-    (T,) int32 into ``object_names`` (the objects a request can move: see renderer/objects.py).
+    (T,) int32 into ``object_names`` (the objects a request can move: see renderer/scenes/objects.py).
     """
 
     name: str

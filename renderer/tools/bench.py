@@ -187,12 +187,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--frames", type=int, default=5, help="timed frames per row (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed frames per row")
     parser.add_argument("--convergence", action="store_true",
-                        help="error against wall time for ism, ir and Mitsuba 3 (see renderer/convergence.py)")
+                        help="error against wall time for ism, ir and Mitsuba 3 (see renderer/tools/convergence.py)")
     parser.add_argument("--size", type=int, action="append", help="--convergence image size(s) (default 256)")
     parser.add_argument("--reference-spp", type=int, default=4096, help="--convergence reference spp")
     parser.add_argument("--no-ir", action="store_true", help="--convergence without the ir method")
     parser.add_argument("--passes", action="store_true",
-                        help="per-pass throughput in its own unit beside a measured ceiling (renderer/throughput.py)")
+                        help="per-pass throughput in its own unit beside a measured ceiling "
+                             "(renderer/tools/throughput.py)")
     parser.add_argument("--json", type=Path, help="write the rows as JSON here")
     parser.add_argument("--out", type=Path, default=Path("bench-out"), help="folder for the table and plot")
     return parser
