@@ -7,11 +7,11 @@ and the time from a control message to the first frame that reflects it.
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import time
 
+from stream_args import stream_parser
 from websockets.sync.client import connect
 
 
@@ -28,11 +28,7 @@ def next_frame(ws):  # type: ignore[no-untyped-def]
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--url", default="ws://127.0.0.1:8000/api/stream")
-    parser.add_argument("--size", type=int, default=512)
-    parser.add_argument("--vpls", type=int, default=256)
-    parser.add_argument("--seconds", type=float, default=15.0)
+    parser = stream_parser(size=512, vpls=256, seconds=15.0)
     parser.add_argument("--latency-samples", type=int, default=8)
     parser.add_argument("--scene", help="a scene name as GET /api/scenes lists it (default: the server's)")
     args = parser.parse_args()

@@ -10,7 +10,6 @@ always has work waiting and the scheduler's round robin decides who gets frames.
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import threading
@@ -18,6 +17,7 @@ import time
 import urllib.request
 from urllib.parse import urlsplit
 
+from stream_args import stream_parser
 from websockets.sync.client import connect
 
 
@@ -62,12 +62,8 @@ def client(url: str, seconds: float, size: int, vpls: int, counts: list[int], er
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--url", default="ws://127.0.0.1:8000/api/stream")
+    parser = stream_parser(size=256, vpls=64, seconds=300.0)
     parser.add_argument("--clients", type=int, default=8)
-    parser.add_argument("--seconds", type=float, default=300.0)
-    parser.add_argument("--size", type=int, default=256)
-    parser.add_argument("--vpls", type=int, default=64)
     args = parser.parse_args()
     host = urlsplit(args.url)
     if host.hostname not in ("127.0.0.1", "localhost", "::1"):
