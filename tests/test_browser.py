@@ -71,6 +71,33 @@ def test_page_loads_and_frames_arrive_on_the_canvas(page):
     assert "Cornell" in page.inner_text("#credits")
 
 
+
+def test_the_page_loads_and_runs_without_a_console_error(page, server_url):
+    # A module that fails to import, a bad selector or a thrown handler shows only in the console.
+    context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
+    fresh = context.new_page()
+    errors: list[str] = []
+    fresh.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+    fresh.on("pageerror", lambda error: errors.append(f"uncaught: {error}"))
+    try:
+        fresh.goto(server_url)
+        wait_for_stats(fresh, "s => !s.preview")
+        box = fresh.locator("#view").bounding_box()
+        fresh.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        fresh.mouse.down()
+        fresh.mouse.move(box["x"] + box["width"] / 2 + 30, box["y"] + box["height"] / 2, steps=3)
+        fresh.mouse.up()
+        fresh.mouse.wheel(0, 100)
+        fresh.select_option("#viewmode", "direct")
+        fresh.eval_on_selector("#intensity", "e => { e.value = Number(e.value) - 0.5; "
+                                             "e.dispatchEvent(new Event('input')); }")
+        fresh.press("#view", "ArrowLeft")
+        wait_for_stats(fresh, "s => !s.preview && s.settings.view === 'direct'")
+        fresh.wait_for_timeout(300)
+        assert errors == []
+    finally:
+        context.close()
+
 def test_moving_the_vpl_slider_changes_the_image_and_the_stats(page):
     wait_for_stats(page, "s => !s.preview")
     before = canvas_pixels(page)
@@ -401,9 +428,9 @@ def test_a_slow_frame_shows_progress_and_cancel_returns_to_the_last_frame(page):
 
 
 def test_switching_to_sponza_sets_the_light_controls_and_nudging_them_keeps_it_lit(page):
-    from conftest import requires_shared_scene
+    from conftest import requires_scene
 
-    requires_shared_scene("sponza/sponza.glb")
+    requires_scene("sponza/sponza.glb")
     page.evaluate("window.scrollTo(0, 0)")
     page.select_option("#scene", "sponza/sponza.glb")
     stats = wait_for_stats(page, "s => s.settings.scene === 'sponza/sponza.glb' && !s.preview", timeout_ms=60000)
@@ -426,9 +453,9 @@ def test_switching_to_sponza_sets_the_light_controls_and_nudging_them_keeps_it_l
 
 
 def test_switching_scenes_sets_the_scene_exposure(page):
-    from conftest import requires_shared_scene
+    from conftest import requires_scene
 
-    requires_shared_scene("sibenik/sibenik.obj")
+    requires_scene("sibenik/sibenik.obj")
     page.evaluate("window.scrollTo(0, 0)")
     page.select_option("#scene", "sibenik/sibenik.obj")
     stats = wait_for_stats(page, "s => s.settings.scene === 'sibenik/sibenik.obj' && !s.preview", timeout_ms=60000)

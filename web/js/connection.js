@@ -1,0 +1,88 @@
+// One client of /api/stream, used by the main stream and the compared one: it opens the socket,
+// decodes the binary frames, parses the JSON messages and, when asked, reconnects after a close.
+
+// server/protocol.py's frame header, little-endian "<4sIHHBBHf": magic "ISMF", frame id u32, width
+// u16, height u16, format u8 (1 = JPEG), flags u8 (bit 0: preview), reserved u16, render ms f32;
+// the JPEG bytes follow.
+export const HEADER_BYTES = 20;
+const MAGIC = "ISMF";
+const FLAG_PREVIEW = 1;
+const IMAGE_TYPES = { 1: "image/jpeg" };
+
+// The header's fields and the image bytes of a binary frame message, or null if it is not a frame.
+export function decodeFrame(buffer) {
+  if (buffer.byteLength < HEADER_BYTES) return null;
+  if (String.fromCharCode(...new Uint8Array(buffer, 0, 4)) !== MAGIC) return null;
+  const view = new DataView(buffer);
+  const format = view.getUint8(12);
+  return {
+    frameId: view.getUint32(4, true), width: view.getUint16(8, true), height: view.getUint16(10, true),
+    format, preview: (view.getUint8(13) & FLAG_PREVIEW) !== 0, renderMs: view.getFloat32(16, true),
+    image: new Blob([new Uint8Array(buffer, HEADER_BYTES)], { type: IMAGE_TYPES[format] || "image/jpeg" }),
+  };
+}
+
+// Draw a decoded frame on a canvas, sized to the frame.
+export async function drawFrame(target, frame) {
+  const bitmap = await createImageBitmap(frame.image);
+  if (target.width !== frame.width || target.height !== frame.height) {
+    target.width = frame.width;
+    target.height = frame.height;
+  }
+  target.getContext("2d").drawImage(bitmap, 0, 0);
+  bitmap.close();
+}
+
+export function streamUrl() {
+  return `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/stream`;
+}
+
+export class StreamClient {
+  // handlers: onOpen(), onMessage(message) for each JSON message, onFrame(frame) for each decoded
+  // frame, onClose(); reconnectMs: open again that long after the server closed it (null: never).
+  constructor({ onOpen = () => {}, onMessage = () => {}, onFrame = () => {}, onClose = () => {},
+    reconnectMs = null } = {}) {
+    Object.assign(this, { onOpen, onMessage, onFrame, onClose, reconnectMs });
+    this.socket = null;
+    this.closed = false;
+    this.retry = null;
+  }
+
+  open() {
+    const socket = new WebSocket(streamUrl());
+    socket.binaryType = "arraybuffer";
+    socket.onopen = () => this.onOpen();
+    socket.onmessage = (event) => {
+      if (typeof event.data === "string") {
+        this.onMessage(JSON.parse(event.data));
+      } else {
+        const frame = decodeFrame(event.data);
+        if (frame) this.onFrame(frame);
+      }
+    };
+    socket.onclose = () => {
+      if (this.closed || this.socket !== socket) return;
+      this.onClose();
+      if (this.reconnectMs !== null) this.retry = setTimeout(() => this.open(), this.reconnectMs);
+    };
+    this.socket = socket;
+    return this;
+  }
+
+  get isOpen() {
+    return this.socket !== null && this.socket.readyState === WebSocket.OPEN;
+  }
+
+  // Send controls (an object, sent as JSON) if the socket is open; says whether it was.
+  send(controls) {
+    if (!this.isOpen) return false;
+    this.socket.send(JSON.stringify(controls));
+    return true;
+  }
+
+  close() {
+    this.closed = true;
+    clearTimeout(this.retry);
+    if (this.socket) this.socket.close();
+  }
+}

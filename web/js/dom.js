@@ -1,0 +1,23 @@
+// Small DOM helpers shared by the modules.
+
+export const $ = (id) => document.getElementById(id);
+
+// Replace a select's options: `values` are strings or [value, text] pairs; `selected` is a value.
+export function fillSelect(select, values, selected) {
+  select.replaceChildren(...values.map((entry) => {
+    const [value, text] = Array.isArray(entry) ? entry : [entry, entry];
+    const option = document.createElement("option");
+    option.value = value;
+    option.textContent = text;
+    option.selected = value === selected;
+    return option;
+  }));
+}
+
+// An element with attributes and children: make("label", { class: "x" }, "text", child).
+export function make(tag, attributes = {}, ...children) {
+  const element = document.createElement(tag);
+  for (const [key, value] of Object.entries(attributes)) element.setAttribute(key, value);
+  element.append(...children);
+  return element;
+}

@@ -1,0 +1,60 @@
+// The "Global illumination" panel: compare with another method or the error view, measure against
+// the reference, the samples a still view accumulates, the bounces, and the VPL and ISM settings.
+// The sliders are exponents: 2^n VPLs, 10^x points, 2^n points per ISM, 2^n samples.
+import { setCompareMode } from "../compare.js";
+import { $, make } from "../dom.js";
+import { bind, send } from "../send.js";
+
+const vplCount = () => 2 ** Number($("vpl_count").value);
+const pointCount = () => Math.round(10 ** Number($("point_count").value) / 1000) * 1000;
+const pointsPerIsm = () => Math.min(2 ** Number($("points_per_ism").value), pointCount());
+const maxSamples = () => 2 ** Number($("max_samples").value);
+
+export function setup() {
+  $("compare_mode").addEventListener("change", () => setCompareMode($("compare_mode").value));
+  $("reference").addEventListener("click", () => send({ reference: true }));
+  bind("max_samples", () => ({ max_samples: maxSamples() }), showOutputs);
+  bind("bounces", () => ({ bounces: Number($("bounces").value) }));
+  bind("vpl_count", () => ({ vpl_count: vplCount() }), showOutputs);
+  bind("point_count", () => ({ point_count: pointCount(), points_per_ism: pointsPerIsm() }), showOutputs);
+  bind("points_per_ism", () => ({ points_per_ism: pointsPerIsm() }), showOutputs);
+  bind("ism_size", () => ({ ism_size: Number($("ism_size").value) }));
+  showOutputs();
+}
+
+function showOutputs() {
+  $("vpl_count_out").textContent = vplCount();
+  $("point_count_out").textContent = pointCount().toLocaleString();
+  $("points_per_ism_out").textContent = pointsPerIsm();
+  $("max_samples_out").textContent = maxSamples();
+}
+
+// What a new stream starts with.
+export function controls() {
+  return { vpl_count: vplCount(), point_count: pointCount(), points_per_ism: pointsPerIsm(),
+    ism_size: Number($("ism_size").value) };
+}
+
+// The panel from settings (a shared URL, a cancel's return to the last frame).
+export function restore(settings) {
+  if (settings.vpl_count) $("vpl_count").value = Math.round(Math.log2(settings.vpl_count));
+  if (settings.point_count) $("point_count").value = Math.log10(settings.point_count).toFixed(1);
+  if (settings.points_per_ism) $("points_per_ism").value = Math.round(Math.log2(settings.points_per_ism));
+  if (settings.max_samples) $("max_samples").value = Math.round(Math.log2(settings.max_samples));
+  if (settings.ism_size) $("ism_size").value = settings.ism_size;
+  if (settings.bounces) $("bounces").value = settings.bounces;
+  showOutputs();
+}
+
+export const on = {
+  hello(hello) {
+    // Every method can be compared with: its options go between "nothing" and the error view.
+    const select = $("compare_mode");
+    for (const option of [...select.options]) if (option.dataset.method) option.remove();
+    const errorView = select.querySelector('option[value="error"]');
+    for (const method of hello.methods) {
+      select.insertBefore(make("option", { value: method.name, "data-method": "" }, method.name), errorView);
+    }
+    if (hello.settings.max_samples) restore({ max_samples: hello.settings.max_samples });  // the server's default
+  },
+};

@@ -1,0 +1,53 @@
+// Controls go to the server batched: whatever the page sets is merged into state.pending and sent
+// at most once per animation frame (the server merges what arrives while a frame renders: latest wins).
+import { $ } from "./dom.js";
+import { state } from "./store.js";
+
+const flushListeners = [];
+
+export function send(controls) {
+  Object.assign(state.pending, controls);
+  if (!state.scheduled) {
+    state.scheduled = true;
+    requestAnimationFrame(flush);
+  }
+}
+
+// Add a 2D delta (orbit, pan, light and object moves) to what is pending: drags between two sends add up.
+export function accumulate(key, delta) {
+  const current = state.pending[key] || [0, 0];
+  state.pending[key] = [current[0] + delta[0], current[1] + delta[1]];
+  send({ interactive: true });
+}
+
+// Zooms multiply: a zoom factor below 1 moves the camera closer.
+export function zoomBy(factor) {
+  state.pending.zoom = (state.pending.zoom || 1) * factor;
+  send({ interactive: true });
+}
+
+// Call listener(controls) with every batch sent (the compared stream mirrors them).
+export function onFlush(listener) {
+  flushListeners.push(listener);
+}
+
+function flush() {
+  state.scheduled = false;
+  if (!state.client || !state.client.isOpen) return;
+  const controls = state.pending;
+  if (Object.keys(controls).length === 0) return;
+  state.client.send(controls);
+  // A pick alone renders nothing: the "rendering…" notice waits only for controls that make a frame.
+  if (!("pick" in controls && Object.keys(controls).length === 1)) state.sentAt = performance.now();
+  state.pending = {};
+  for (const listener of flushListeners) listener(controls);
+}
+
+// Send controls() whenever the input (or select) `id` changes; show() first updates what it displays.
+export function bind(id, controls, show = () => {}) {
+  const element = $(id);
+  element.addEventListener(element.tagName === "SELECT" ? "change" : "input", () => {
+    show();
+    send(controls());
+  });
+}
