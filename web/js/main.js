@@ -7,7 +7,6 @@ import * as compare from "./compare.js";
 import { StreamClient, drawFrame } from "./connection.js";
 import { $ } from "./dom.js";
 import * as input from "./input.js";
-import { withCatalogue } from "./legacy_hello.js";
 import * as overlay from "./overlay.js";
 import { send } from "./send.js";
 import * as share from "./share.js";
@@ -53,7 +52,7 @@ state.client = new StreamClient({
   onOpen() { $("fps").textContent = "connected"; },
   onClose() { $("fps").textContent = "disconnected: retrying…"; },
   onMessage(message) {
-    if (message.type === "hello") state.hello = withCatalogue(message);
+    if (message.type === "hello") state.hello = message;
     if (message.type === "stats") {
       state.lastStats = message;
       state.recentStats.push(message);

@@ -81,9 +81,9 @@ function buildSliders(shown) {
   $("light_sliders").replaceChildren(...rows);
 }
 
-// A slider's label: the schema's label, else the field's name without its unit suffix, and the unit.
+// A slider's label: the field's name without its unit suffix, then the unit (the doc is its tooltip).
 function labelOf(name, field) {
-  const words = field.label || name.replace(/_(deg|m|ms)$/, "").replaceAll("_", " ");
+  const words = name.replace(/_deg$/, "").replaceAll("_", " ");
   const text = words.charAt(0).toUpperCase() + words.slice(1);
   return field.unit ? `${text} (${field.unit})` : text;
 }
@@ -100,7 +100,8 @@ function makeSlider(name, field) {
   const [lo, hi] = [toPosition(min), toPosition(max)];
   const input = make("input", { id, type: "range", min: lo, max: hi, step: step || (hi - lo) / SLIDER_STEPS });
   const output = make("output", { id: `${id}_out` });
-  const row = make("label", {}, make("span", { id: `${id}_label` }, labelOf(name, field)), " ", output, input);
+  const row = make("label", { title: field.doc || "" }, make("span", { id: `${id}_label` }, labelOf(name, field)),
+    " ", output, input);
   const value = () => fromPosition(Number(input.value));
   const show = () => { output.textContent = value(); };
   const controls = () => {

@@ -2,7 +2,7 @@
 // final or the direct view), the frame's resolution, what a drag moves, and the exposure.
 import { $, fillSelect } from "../dom.js";
 import { bind, send } from "../send.js";
-import { state } from "../store.js";
+import { methodOf, state } from "../store.js";
 
 let fitMaxSide = 512;  // the largest side "Fit" asks for (the server's, from the hello)
 let sentSide = null;  // the side last asked for
@@ -10,7 +10,7 @@ let syncedScene = null;  // the scene whose exposure the slider shows
 
 export function setup() {
   bind("scene", () => ({ scene: $("scene").value }));
-  bind("method", () => ({ method: $("method").value }));
+  bind("method", () => ({ method: $("method").value }), showMethod);
   bind("viewmode", () => ({ view: $("viewmode").value }));
   bind("resolution", () => { sentSide = frameSide(); return { width: sentSide, height: sentSide }; });
   bind("exposure", () => ({ exposure: Number($("exposure").value) }), showOutputs);
@@ -28,6 +28,12 @@ export function setup() {
 
 function showOutputs() {
   $("exposure_out").textContent = $("exposure").value;
+}
+
+// The selected method's description from the catalogue, under its select.
+function showMethod() {
+  const method = methodOf($("method").value);
+  $("method_description").textContent = method ? method.description : "";
 }
 
 // What a new stream starts with (not the exposure: the scene's own applies).
@@ -49,6 +55,7 @@ export function restore(settings) {
   for (const [id, key] of [["method", "method"], ["exposure", "exposure"], ["scene", "scene"]]) {
     if (settings[key] !== undefined && settings[key] !== null) $(id).value = settings[key];
   }
+  showMethod();
   if (settings.view) {
     $("viewmode").value = settings.view;
     $("gi").checked = settings.view !== "direct";
@@ -59,7 +66,8 @@ export function restore(settings) {
 export const on = {
   hello(hello) {
     fillSelect($("scene"), hello.scenes.map((s) => s.name), hello.settings.scene);
-    fillSelect($("method"), hello.methods.map((m) => [m.name, `${m.name}: ${m.description}`]), hello.settings.method);
+    fillSelect($("method"), hello.methods.map((m) => m.name), hello.settings.method);
+    showMethod();
     fillSelect($("viewmode"), hello.views, "final");
     if (hello.limits?.fit_max_side) fitMaxSide = hello.limits.fit_max_side;
     sendFitSide();
