@@ -16,6 +16,7 @@ const PAGE_IDS = { irradiance: "intensity", cutoff_deg: "cutoff", beam_deg: "bea
 let lights = [];  // every light of the settings in force
 let light = null;  // the selected one
 let signature = null;  // what the controls were last set from (see syncLights)
+let sliders = {};  // field name -> { field, value() } of the sliders shown
 
 export function setup() {
   bind("light_type", () => ({ light: { type: $("light_type").value }, interactive: false }));
@@ -73,9 +74,11 @@ function syncLights(settings, force = false) {
 // One slider per field of the light's type with a `slider` in the schema.
 function buildSliders(shown) {
   const fields = state.hello.light_types[shown.type]?.fields || {};
+  sliders = {};
   const rows = Object.entries(fields).filter(([, field]) => field.slider).map(([name, field]) => {
     const slider = makeSlider(name, field);
     slider.set(shown[name]);
+    sliders[name] = slider;
     return slider.row;
   });
   $("light_sliders").replaceChildren(...rows);
@@ -105,7 +108,7 @@ function makeSlider(name, field) {
   const value = () => fromPosition(Number(input.value));
   const show = () => { output.textContent = value(); };
   const controls = () => {
-    if (field.kind !== "vec3") return { light: { [name]: value() } };
+    if (field.kind !== "vec3") return { light: withBounds({ [name]: value() }) };
     const current = light[name] || [1, 1, 1];
     const peak = Math.max(...current, 1e-12);
     return { light: { [name]: current.map((c) => Number((c * value() / peak).toPrecision(4))) } };
@@ -116,5 +119,17 @@ function makeSlider(name, field) {
     input.value = toPosition(field.kind === "vec3" ? Math.max(...current) : current);
     show();
   };
-  return { row, set };
+  return { row, set, field, value };
+}
+
+// A field whose slider names another as its bound (slider.at_most: a spot's beam is at most its
+// cutoff) goes with that one, clamped to it: moving either slider keeps the pair valid.
+function withBounds(fields) {
+  for (const [name, slider] of Object.entries(sliders)) {
+    const bound = slider.field.slider.at_most;
+    if (!sliders[bound] || !(name in fields || bound in fields)) continue;
+    fields[bound] = sliders[bound].value();
+    fields[name] = Math.min(slider.value(), fields[bound]);
+  }
+  return fields;
 }
