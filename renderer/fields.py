@@ -24,6 +24,7 @@ class Slider:
     min: float
     max: float
     step: float = 0.0  # 0: any value (a log slider's steps are in the exponent)
+    at_most: str = ""  # another field of the same object this one may not exceed (the page keeps it so)
 
 
 @dataclass(frozen=True)

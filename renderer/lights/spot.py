@@ -39,7 +39,7 @@ class SpotLight(LightType):
         "cutoff_deg": Spec("float", None, "half-angle where the falloff reaches 0", 1.0, 89.0, unit="°",
                            slider=Slider("linear", 5.0, 89.0, 1.0)),
         "beam_deg": Spec("float", None, "half-angle of full intensity (<= cutoff_deg)", 0.0, 89.0, unit="°",
-                         slider=Slider("linear", 0.0, 89.0, 1.0)),
+                         slider=Slider("linear", 0.0, 89.0, 1.0, at_most="cutoff_deg")),
     }
 
     @classmethod

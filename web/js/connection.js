@@ -1,7 +1,7 @@
 // One client of /api/stream, used by the main stream and the compared one: it opens the socket,
 // decodes the binary frames, parses the JSON messages and, when asked, reconnects after a close.
 
-// server/protocol.py's frame header, little-endian "<4sIHHBBHf": magic "ISMF", frame id u32, width
+// server/stream/protocol.py's frame header, little-endian "<4sIHHBBHf": magic "ISMF", frame id u32, width
 // u16, height u16, format u8 (1 = JPEG), flags u8 (bit 0: preview), reserved u16, render ms f32;
 // the JPEG bytes follow.
 export const HEADER_BYTES = 20;
