@@ -154,7 +154,7 @@ class RenderRequest:
 
     def resolve_lights(self, default: SpotLight) -> tuple[Light, ...]:
         """The lights: ``lights`` (each missing field from the scene's light, see
-        :func:`renderer.lights.light_defaults`), else the scene's light with ``light``'s fields applied."""
+        each type's ``defaults_from``), else the scene's light with ``light``'s fields applied."""
         if self.lights is None:
             return (make_light(dict(self.light), default, "light"),)
         return tuple(make_light(dict(fields), default, f"lights[{i}]") for i, fields in enumerate(self.lights))
