@@ -1,7 +1,11 @@
 // The last pass: the selected slot as linear values (the .npy output) and as display sRGB.
 // Radiance views get exposure and the tone map; buffer views get a fixed mapping to [0, 1].
 // COMPOSE 1 (the final view): the composition itself (compose.glsl) instead of reading final.radiance,
-// one full-screen pass and two float render targets fewer.
+// one full-screen pass and two float render targets fewer. The plain program gets no COMPOSE define:
+// GLSL (unlike C) makes an undefined name in #if an error, so it defaults to 0 here.
+#ifndef COMPOSE
+#define COMPOSE 0
+#endif
 #if COMPOSE
 #include "compose.glsl"
 #else

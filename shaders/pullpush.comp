@@ -63,8 +63,8 @@ void main() {
         ivec2 f = 2 * c + quadrant;
         float d = imageLoad(inFine, f).r;
         if (d < 0.0) {
-            ivec2 step = quadrant * 2 - 1;  // toward the fine texel's side of the coarse texel
-            ivec2 other = clamp(c + step, lo, hi);
+            ivec2 toward = quadrant * 2 - 1;  // the fine texel's side of the coarse texel
+            ivec2 other = clamp(c + toward, lo, hi);
             float c10 = imageLoad(inCoarse, ivec2(other.x, c.y)).r;
             float c01 = imageLoad(inCoarse, ivec2(c.x, other.y)).r;
             float c11 = imageLoad(inCoarse, other).r;

@@ -1,11 +1,16 @@
 // Running sums of the RSM's flux along the Morton curve: cdf[m] = sum over texels 0..m of
 // (rgb flux, luminance of the flux), the inverse-CDF table of equal-flux VPL strata (vpl_equal_flux.comp).
-// One work group: each thread sums a contiguous chunk, thread 0 scans the chunk sums, then each thread
-// writes its chunk's running sums from its chunk's offset.
+// One work group: the curve is cut into CHUNKS contiguous chunks, each invocation sums CHUNKS / THREADS
+// of them, invocation 0 scans the chunk sums, then each invocation writes its chunks' running sums from
+// each chunk's offset. The chunks, not the invocations, fix the order of the additions: the group size
+// can change without changing a bit of the table. 512 invocations: half of what GL guarantees (1024,
+// also NVIDIA's limit), so the group launches whatever registers the compiler gives it.
 #include "common.glsl"
 #include "morton.glsl"
 
-#define THREADS 1024
+#define CHUNKS 1024
+#define THREADS 512
+#define CHUNKS_PER_THREAD (CHUNKS / THREADS)
 layout(local_size_x = THREADS) in;
 
 layout(std430, binding = 1) writeonly buffer FluxCdf { vec4 cdf[]; };
@@ -15,7 +20,7 @@ uniform int uRsmSize;
 uniform int uRsmTilesPerRow;
 uniform int uRsmViews;  // tiles in the atlas
 
-shared vec4 chunkOffsets[THREADS];
+shared vec4 chunkOffsets[CHUNKS];
 
 vec4 fluxAndLuminance(uint m) {
     vec3 flux = texelFetch(rsmFlux, rsmAtlasTexel(m, uRsmSize, uRsmTilesPerRow), 0).rgb;
@@ -25,26 +30,34 @@ vec4 fluxAndLuminance(uint m) {
 void main() {
     uint thread = gl_LocalInvocationID.x;
     uint texels = uint(uRsmViews * uRsmSize * uRsmSize);
-    uint chunk = (texels + THREADS - 1u) / THREADS;
-    uint first = min(thread * chunk, texels);
-    uint end = min(first + chunk, texels);
+    uint chunk = (texels + CHUNKS - 1u) / CHUNKS;
 
-    vec4 sum = vec4(0.0);
-    for (uint m = first; m < end; ++m) sum += fluxAndLuminance(m);
-    chunkOffsets[thread] = sum;
+    for (uint k = 0u; k < CHUNKS_PER_THREAD; ++k) {
+        uint c = thread + k * THREADS;
+        uint first = min(c * chunk, texels);
+        uint end = min(first + chunk, texels);
+        vec4 sum = vec4(0.0);
+        for (uint m = first; m < end; ++m) sum += fluxAndLuminance(m);
+        chunkOffsets[c] = sum;
+    }
     barrier();
     if (thread == 0u) {  // exclusive scan of the chunk sums, 1024 adds
         vec4 running = vec4(0.0);
-        for (uint t = 0u; t < THREADS; ++t) {
+        for (uint t = 0u; t < CHUNKS; ++t) {
             vec4 chunkSum = chunkOffsets[t];
             chunkOffsets[t] = running;
             running += chunkSum;
         }
     }
     barrier();
-    vec4 running = chunkOffsets[thread];
-    for (uint m = first; m < end; ++m) {
-        running += fluxAndLuminance(m);
-        cdf[m] = running;
+    for (uint k = 0u; k < CHUNKS_PER_THREAD; ++k) {
+        uint c = thread + k * THREADS;
+        uint first = min(c * chunk, texels);
+        uint end = min(first + chunk, texels);
+        vec4 running = chunkOffsets[c];
+        for (uint m = first; m < end; ++m) {
+            running += fluxAndLuminance(m);
+            cdf[m] = running;
+        }
     }
 }
