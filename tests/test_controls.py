@@ -12,7 +12,16 @@ import pytest
 from renderer.errors import RequestError
 from server.stream import motion
 from server.stream.controls import CONTROLS, Controls, display_only, moves
-from server.stream.protocol import FrameRate, hello_message, pack_frame, parse_message, unpack_frame
+from server.stream.protocol import (
+    FORMAT_PNG,
+    FrameRate,
+    hello_message,
+    image_format,
+    pack_frame,
+    parse_message,
+    scene_title,
+    unpack_frame,
+)
 
 CAMERA = {"position": (0.0, 0.0, -2.0), "target": (0.0, 0.0, 0.0), "up": (0.0, 1.0, 0.0), "fov_y": 60.0}
 LIGHT = {"position": (0.0, 1.0, 0.0), "target": (0.0, 0.0, 0.0)}
@@ -105,7 +114,7 @@ START = Controls("cornell_box", {"width": 64, "height": 48}).for_scene("cornell_
 def test_the_table_gives_the_known_motion_and_display_only_controls():
     assert {"orbit", "pan", "zoom", "light_aim", "light_move", "object_move", "object_rotate"} == {
         key for key, control in CONTROLS.items() if control.motion}
-    assert {"exposure", "tone_map", "quality", "reference"} == {
+    assert {"exposure", "tone_map", "quality", "reference", "object"} == {
         key for key, control in CONTROLS.items() if control.display_only}
     assert "vpl_count" in CONTROLS and "samples" not in CONTROLS, "the stream owns samples"
     assert moves({"orbit": [1, 0]}) and not moves({"interactive": True})
@@ -150,9 +159,83 @@ def test_a_pick_is_a_point_of_the_frame():
 
 
 def test_the_hello_carries_the_catalogues_the_page_builds_from():
-    hello = json.loads(hello_message([], {}, 640, START.settings(), []))
+    from server.settings import Settings
+
+    hello = json.loads(hello_message([{"name": "sibenik/sibenik.obj", "builtin": False, "credits": ""}], {},
+                                     Settings(max_reference_paths=2**26), START.settings(), []))
+    assert hello["limits"]["max_reference_paths"] == 2**26 and hello["limits"]["fit_max_side"] == 640
+    assert hello["scenes"][0]["title"] == "Sibenik (OBJ)"
+    assert "virtual point lights" in hello["fields"]["vpl_count"]["doc"] and hello["fields"]["vpl_count"]["hi"] == 4096
     assert {m["name"]: m["kind"] for m in hello["methods"]}["reference"] == "path_traced"
     assert hello["method_views"]["reference"] == ["final", "indirect", "direct"]
     assert "final" in hello["legends"] and {"spot", "point", "directional"} <= set(hello["light_types"])
     with pytest.raises(RequestError, match="unknown control"):
         parse_message('{"warp": 1}', CONTROLS)
+
+
+def test_a_buffer_view_goes_as_png_and_scenes_have_titles():
+    png = pack_frame(3, 16, 16, False, 1.0, b"\x89PNG\r\n", image_format(b"\x89PNG\r\n"))
+    assert unpack_frame(png)[0]["format"] == FORMAT_PNG and image_format(b"\xff\xd8") == 1
+    assert scene_title({"name": "cornell_box", "builtin": True}) == "Cornell box"
+    assert scene_title({"name": "sponza/sponza.glb", "builtin": False}) == "Sponza (glTF)"
+
+
+# -- the selected object, the orbit's pivot, the path budget -----------------------------------------
+def test_an_object_is_selected_then_moved_and_a_bad_one_is_refused():
+    selected = START.apply({"object": "tall_block"}, DEFAULTS)
+    assert selected.object == "tall_block" and selected.settings()["object"] == "tall_block"
+    moved = selected.apply({"object_move": [0.1, 0.0]}, DEFAULTS)
+    assert moved.objects["tall_block"]["translate"][0] != 0, "the selected object moves"
+    assert START.apply({"object": None}, DEFAULTS).object is None
+    with pytest.raises(RequestError) as error:
+        START.apply({"object": "teapot"}, DEFAULTS)
+    assert error.value.field == "object"
+    assert moved.for_scene("cornell_box", DEFAULTS).object is None, "a new scene selects nothing"
+
+
+def test_the_orbit_turns_about_the_scene_centre_seen_from_outside():
+    camera = {"position": (0.0, 0.0, -2.0), "target": (0.0, 0.0, -1.0), "up": (0.0, 1.0, 0.0), "fov_y": 60.0}
+    bounds = [[-0.5, -0.5, -0.5], [0.5, 0.5, 0.5]]
+    pivoted = motion.pivot_on_axis(camera, bounds)
+    np.testing.assert_allclose(pivoted["target"], (0.0, 0.0, 0.0), atol=1e-12)  # the same view, deeper
+    turned = START.apply({"camera": camera, "orbit": [90, 0]}, {**DEFAULTS, "bounds": bounds})
+    np.testing.assert_allclose(np.abs(turned.camera["position"]), (2.0, 0.0, 0.0), atol=1e-9)
+    inside = {**camera, "position": (0.0, 0.0, 0.2)}
+    assert motion.pivot_on_axis(inside, bounds) == inside, "inside the scene: about the target"
+    assert motion.pivot_on_axis(camera, None) == camera
+
+
+def test_a_path_traced_view_is_made_to_fit_the_path_budget():
+    from server.stream.reference import fit_paths
+
+    fields = {"width": 640, "height": 640, "method": "reference"}
+    fit_paths(fields, 2**26)  # 256 spp by default: 512 x 512 fits
+    assert (fields["width"], fields["height"]) == (512, 512)
+    small = {"width": 256, "height": 128, "reference_spp": 64}
+    fit_paths(small, 2**26)
+    assert (small["width"], small["height"]) == (256, 128), "within the budget: as asked"
+
+
+def test_the_stream_picks_as_the_renderer_does_and_outlines_moved_objects():
+    from dataclasses import asdict
+
+    from renderer.maths import look_at, perspective
+    from renderer.scenes import load_scene
+    from renderer.scenes.objects import pick_object
+    from server.stream.geometry import _load
+
+    scene, geometry = load_scene("cornell_box"), _load("cornell_box")
+    camera = asdict(scene.default_camera)
+    view_projection = perspective(camera["fov_y"], 1.0, 0.01, 10.0) @ look_at(
+        np.array(camera["position"]), np.array(camera["target"]), np.array(camera["up"]))
+    for x, y in np.random.default_rng(1).random((60, 2)):
+        assert geometry.pick(camera, 1.0, x, y, {})[0] == pick_object(scene, scene.positions, view_projection, x, y)
+    assert geometry.pick(camera, 1.0, 0.01, 0.01, {}) == (None, None)
+    name, point = geometry.pick(camera, 1.0, 0.5, 0.5, {})
+    assert name == "tall_block" and 0.0 < point[2] < 0.56
+    # The tall block moved aside: the ray through the middle now hits what was behind it, and its
+    # outline moved with it.
+    moved = {"tall_block": {"translate": (0.3, 0.0, 0.0)}}
+    assert geometry.pick(camera, 1.0, 0.5, 0.5, moved)[0] != "tall_block"
+    before, after = np.array(geometry.outline("tall_block", {})), np.array(geometry.outline("tall_block", moved))
+    np.testing.assert_allclose(after - before, [[0.3, 0.0, 0.0]] * 8, atol=1e-5)

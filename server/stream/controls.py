@@ -40,6 +40,7 @@ class Controls:
     objects: dict[str, Json] = field(default_factory=dict)  # moved objects: name -> translate, rotate_deg, scale
     quality: int = 80  # of the JPEG frames
     max_samples: int = 64  # a still view accumulates up to this many samples
+    object: str | None = None  # the selected object: what object_move and object_rotate move, outlined
 
     @property
     def light(self) -> Json:
@@ -54,7 +55,8 @@ class Controls:
     def for_scene(self, scene: str, defaults: Json) -> Controls:
         """`scene` from its own camera, light and exposure, no object moved (a new scene, or the first)."""
         return replace(self, scene=scene, camera=dict(defaults["camera"]), lights=(dict(defaults["light"]),),
-                       light_index=0, objects={}, fields={**self.fields, "exposure": defaults.get("exposure", 0.0)})
+                       light_index=0, objects={}, object=None,
+                       fields={**self.fields, "exposure": defaults.get("exposure", 0.0)})
 
     def scene_of(self, message: Mapping[str, Any]) -> str:
         """The scene a message leaves in force (`apply` wants that scene's defaults)."""
@@ -104,8 +106,8 @@ class Controls:
 class Context(NamedTuple):
     """What a control's apply may read besides its own value."""
 
-    message: Mapping[str, Any]  # the whole message (``object`` names what object_move moves)
-    defaults: Json  # the scene's camera, light, exposure and object names
+    message: Mapping[str, Any]  # the whole message
+    defaults: Json  # the scene's camera, light, exposure, object names and (once known) ``bounds``
 
 
 Parse = Callable[[str, Any], Any]  # (key, value as sent) -> value, or RequestError naming the key
@@ -192,17 +194,32 @@ def edit_light(controls: Controls, patch: Json, _: Context) -> Controls:
     return controls.with_light({**current, **patch})
 
 
+def select_object(controls: Controls, name: Any, context: Context) -> Controls:
+    if name is not None and (not isinstance(name, str) or name not in context.defaults.get("objects", [])):
+        raise RequestError("object", "must be null or the name of one of the scene's objects")
+    return replace(controls, object=name)
+
+
 def move_object(key: str, parse: Parse, change: Callable[[Json, Controls, Any], Json]) -> Apply:
-    """Control `key`, a motion of the message's ``object``: `change(transform, controls, value parsed)`
-    gives its new transform. The object is checked before the value (an error names it first)."""
+    """Control `key`, a motion of the selected object (the message's ``object``, applied before the
+    motions, or the one selected before): `change(transform, controls, value parsed)` gives its new
+    transform. The object is checked before the value (an error names it first)."""
     def apply(controls: Controls, value: Any, context: Context) -> Controls:
-        name = context.message.get("object")
-        if not isinstance(name, str) or name not in context.defaults.get("objects", []):
+        name = controls.object
+        if name is None:
             raise RequestError("object", "object_move and object_rotate need object: the name of one of the "
-                                         "scene's objects")
+                                         "scene's objects (or a pick that selected one)")
         transform = change(dict(controls.objects.get(name, {})), controls, parse(key, value))
         return replace(controls, objects={**controls.objects, name: transform})
     return apply
+
+
+def orbit(controls: Controls, turn: list[float], context: Context) -> Controls:
+    """The camera orbited about the point of its view axis nearest the scene's centre, when the eye
+    is outside the scene's box (a model seen from outside turns about its middle); inside it (a nave,
+    an atrium), or before the box is known, about the camera's target."""
+    camera = motion.pivot_on_axis(controls.camera, context.defaults.get("bounds"))
+    return replace(controls, camera=motion.orbit(camera, *turn))
 
 
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
@@ -213,13 +230,14 @@ DISPLAY_FIELDS = ("exposure", "tone_map")  # applied to the kept linear mean whe
 # light), motions last; an error names the first wrong control in this order.
 CONTROLS: dict[str, Control] = {
     "cancel": Control(),  # back to the last full-quality frame's controls
-    "pick": Control(parse_point),  # answered with the object there; changes nothing
+    "pick": Control(parse_point),  # answered with the object there, which becomes the selected one
     "scene": Control(checked(lambda v: isinstance(v, str), "must be a string"),
                      lambda controls, scene, context: controls.for_scene(scene, context.defaults)),
     **{key: Control(apply=set_request_field(key), display_only=key in DISPLAY_FIELDS) for key in STREAM_FIELDS},
     "max_samples": Control(integer(1, 1024), set_field("max_samples")),
     "reference": Control(checked(lambda v: isinstance(v, bool),
-                                 "must be true (path-trace the current view for its metrics)"), display_only=True),
+                                 "must be true (path-trace the current view for its metrics) or false (stop)"),
+                         display_only=True),
     "interactive": Control(checked(lambda v: isinstance(v, bool), "must be true or false")),
     "quality": Control(integer(1, 100), set_field("quality"), display_only=True),
     "reset_view": Control(apply=lambda controls, reset, context: replace(
@@ -232,9 +250,9 @@ CONTROLS: dict[str, Control] = {
     "light": Control(checked(is_object, "must be an object"), edit_light),
     "objects": Control(checked(is_object, "must be an object: {name: {translate, rotate_deg, scale}}"),
                        lambda controls, moved, _: replace(controls, objects={**controls.objects, **moved})),
-    "object": Control(),  # what object_move and object_rotate move
-    "orbit": Control(vector, lambda controls, v, _: replace(controls, camera=motion.orbit(controls.camera, *v)),
-                     motion=True),
+    # The selected object: a selection changes no pixel (the page outlines it from the stats).
+    "object": Control(apply=select_object, display_only=True),
+    "orbit": Control(vector, orbit, motion=True),
     "pan": Control(vector, lambda controls, v, _: replace(controls, camera=motion.pan(controls.camera, *v)),
                    motion=True),
     "zoom": Control(number, lambda controls, v, _: replace(controls, camera=motion.zoom(controls.camera, v)),

@@ -47,6 +47,24 @@ def orbit(camera: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
     return {**camera, "position": _tuple(target + offset), "up": (0.0, 1.0, 0.0)}
 
 
+def pivot_on_axis(camera: dict[str, Any], bounds: Any) -> dict[str, Any]:
+    """The camera with its target moved along its view axis to the axis point nearest the centre of
+    `bounds` ((min, max) corners), so that an orbit turns about the middle of what it sees; the view is
+    the same. Unchanged when `bounds` is None or the eye is inside the box (the scene surrounds it)."""
+    if bounds is None:
+        return camera
+    low, high = np.asarray(bounds, dtype=np.float64)
+    eye = _point(camera, "position")
+    if np.all(eye >= low) and np.all(eye <= high):
+        return camera
+    axis = _point(camera, "target") - eye
+    axis /= np.linalg.norm(axis)
+    depth = float(np.dot((low + high) / 2.0 - eye, axis))
+    if depth <= MIN_ZOOM_DISTANCE:  # the scene is behind the eye: keep the target
+        return camera
+    return {**camera, "target": _tuple(eye + depth * axis)}
+
+
 def image_plane_shift(camera: dict[str, Any], dx: float, dy: float) -> np.ndarray:
     """World vector for a move of (dx, dy) in the camera's image plane (x right, y down), in
     fractions of the view height at the target."""

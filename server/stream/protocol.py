@@ -3,7 +3,8 @@ message, in one place.
 
 - client -> server, text: a JSON object of controls (``parse_message``); a binary message is not one.
 - server -> client, binary: a 20-byte header ``<4sIHHBBHf`` (magic ``ISMF``, frame id, width, height,
-  format 1 = JPEG, flags bit 0 = preview, reserved, render ms) followed by the JPEG bytes.
+  format 1 = JPEG or 2 = PNG (a still buffer view), flags bit 0 = preview, reserved, render ms)
+  followed by the image bytes.
 - server -> client, text: ``hello`` once, ``stats`` after each frame, ``error`` for a bad message (and
   ``picked``, ``reference``, ``cancelled`` answering those controls).
 """
@@ -27,10 +28,16 @@ from renderer.request import FIELDS
 if TYPE_CHECKING:
     from renderer.request import RenderRequest
     from server.render_process import Rendered
+    from server.settings import Settings
 
 FRAME_HEADER = struct.Struct("<4sIHHBBHf")
 FRAME_MAGIC = b"ISMF"
 FORMAT_JPEG = 1
+FORMAT_PNG = 2
+PNG_SIGNATURE = b"\x89PNG"
+# The server's bounds a page can keep within before asking (the hello's limits; server/cost.py).
+LIMITS = ("fit_max_side", "max_pixels", "max_reference_paths", "max_gather", "max_splats", "max_sample_pixels",
+          "max_gpu_bytes")
 FLAG_PREVIEW = 1
 MAX_MESSAGE_BYTES = 16 * 1024
 
@@ -59,10 +66,16 @@ async def receive_text(websocket: WebSocket) -> str | None:
     return message.get("text")
 
 
-def pack_frame(frame_id: int, width: int, height: int, preview: bool, render_ms: float, jpeg: bytes) -> bytes:
-    header = FRAME_HEADER.pack(FRAME_MAGIC, frame_id, width, height, FORMAT_JPEG, FLAG_PREVIEW if preview else 0, 0,
+def image_format(image: bytes) -> int:
+    """The header's format code of encoded image bytes."""
+    return FORMAT_PNG if image.startswith(PNG_SIGNATURE) else FORMAT_JPEG
+
+
+def pack_frame(frame_id: int, width: int, height: int, preview: bool, render_ms: float, image: bytes,
+               fmt: int = FORMAT_JPEG) -> bytes:
+    header = FRAME_HEADER.pack(FRAME_MAGIC, frame_id, width, height, fmt, FLAG_PREVIEW if preview else 0, 0,
                                float(render_ms))
-    return header + jpeg
+    return header + image
 
 
 def unpack_frame(data: bytes) -> tuple[dict[str, Any], bytes]:
@@ -79,28 +92,45 @@ def encode_message(kind: str, **fields: Any) -> str:
     return json.dumps({"type": kind, **fields})
 
 
-def error_message(field: str | None, message: str) -> str:
-    return encode_message("error", field=field, message=message)
+def error_message(field: str | None, message: str, **fields: Any) -> str:
+    """``error``: the control refused (`field`) and why; a session adds the settings still in force."""
+    return encode_message("error", field=field, message=message, **fields)
 
 
-def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], fit_max_side: int,
+def scene_title(entry: dict[str, Any]) -> str:
+    """A scene's name for people: "Cornell box", "Sibenik (OBJ)" for "sibenik/sibenik.obj"."""
+    name = str(entry["name"])
+    stem, _, suffix = name.rsplit("/", 1)[-1].partition(".")
+    words = stem.replace("_", " ").replace("-", " ").strip()
+    title = words[:1].upper() + words[1:]
+    kind = {"obj": "OBJ", "gltf": "glTF", "glb": "glTF"}.get(suffix.lower(), suffix.upper())
+    return title if entry.get("builtin") or not suffix else f"{title} ({kind})"
+
+
+def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: Settings,
                   settings: dict[str, Any], scene_objects: list[str]) -> str:
-    """``hello``, once: the scenes, the views and each method's, the method catalogue, the views'
-    legends and the light types' schema (the page builds its choices, legends and light sliders from
-    them), the device, the page's limit, the settings in force and the scene's objects."""
+    """``hello``, once: the scenes (with a title for people), the views and each method's, the method
+    catalogue, the views' legends, the light types' schema and the request fields' docs (the page
+    builds its choices, legends, sliders and tooltips from them), the device, the server's limits (the
+    page keeps within them), the settings in force and the scene's objects."""
     methods = describe_methods()
     return encode_message(
-        "hello", scenes=scenes, device=device, limits={"fit_max_side": fit_max_side}, settings=settings,
+        "hello", scenes=[{**scene, "title": scene_title(scene)} for scene in scenes], device=device,
+        limits={name: getattr(server, name) for name in LIMITS}, settings=settings,
         views=list(FIELDS["view"].choices or ()), scene_objects=scene_objects,
         method_views={m["name"]: m["views"] for m in methods},
         methods=methods, legends=view_legends(), light_types=light_schema(),
+        fields={name: spec.schema() for name, spec in FIELDS.items()},
     )
 
 
 def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered: Rendered, fps: float,
-                  latency_ms: float | None, max_samples: int, settings: dict[str, Any]) -> str:
+                  latency_ms: float | None, max_samples: int, settings: dict[str, Any], **fields: Any) -> str:
     """``stats``, after each frame: what it cost (per pass), what it shows (its request and the
-    settings in force when it was asked for), the rate and the latency the client sees."""
+    settings in force when it was asked for; ``width`` and ``height`` the frame's own, which a
+    path-traced view may have made smaller than the settings' to fit the path budget), how far its
+    view has accumulated (``samples`` of ``max_samples``, per pixel for a path-traced method), the
+    rate and the latency the client sees, and the session's `fields` (``messages``, ``outline``)."""
     info = rendered.info
     return encode_message(
         "stats", frame_id=frame_id, preview=preview, render_ms=round(rendered.render_ms, 2),
@@ -108,7 +138,7 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
         bytes=len(rendered.data), width=request.width, height=request.height, vpl_count=request.vpl_count,
         samples=info.get("samples", 1), max_samples=max_samples, metrics=info.get("metrics"),
         reference_spp=info.get("reference_spp"), credits=info.get("credits", ""),
-        scene_objects=info.get("objects", []), settings=settings,
+        scene_objects=info.get("objects", []), settings=settings, **fields,
     )
 
 

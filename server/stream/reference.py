@@ -12,19 +12,21 @@ never the event loop).
 from __future__ import annotations
 
 import asyncio
+import math
 import time
+from typing import Any
 
 import numpy as np
 
 from renderer.display import to_display
 from renderer.methods import PATH_TRACED, method
-from renderer.request import RenderRequest, RequestError
+from renderer.request import FIELDS, RenderRequest, RequestError
 from server.encode import encode_jpeg
 from server.reference_jobs import reference_components
 from server.render_process import Rendered
 from server.state import AppState
 from server.stream.accumulation import Accumulation
-from server.stream.protocol import encode_message, error_message
+from server.stream.protocol import encode_message
 
 PREVIEW_SPP = 4  # samples per pixel of a drag's frames
 CHUNK_SPP = 16  # samples per pixel of each chunk of a still view
@@ -33,6 +35,18 @@ CHUNK_SPP = 16  # samples per pixel of each chunk of a still view
 def path_traced(name: str) -> bool:
     """Frames of the method `name` are path traced here, not rendered by the render process."""
     return method(name).kind == PATH_TRACED
+
+
+def fit_paths(fields: dict[str, Any], max_paths: float) -> None:
+    """A path-traced view's `fields` (width, height, reference_spp) made to fit the server's path
+    budget by the largest frame of the same shape that does (16 pixels a side at least): the page
+    shows it scaled, instead of a refusal; the samples per pixel stay as asked."""
+    width, height = int(fields.get("width", 512)), int(fields.get("height", 512))
+    spp = int(fields.get("reference_spp") or FIELDS["reference_spp"].default)
+    if width * height * spp <= max_paths:
+        return
+    scale = math.sqrt(max_paths / (width * height * spp))
+    fields["width"], fields["height"] = max(16, int(width * scale + 1e-9)), max(16, int(height * scale + 1e-9))
 
 
 def chunk_request(request: RenderRequest, samples: int, preview: bool) -> RenderRequest:
@@ -70,20 +84,39 @@ class ProgressiveReference:
 
 
 class ViewReference:
-    """The reference of a stream's current view, path traced in the background on request."""
+    """The reference of a stream's current view, path traced in the background on request: it says
+    when it starts (``started``, with an estimate), when it is ready or failed (``reference``, status
+    ``ready`` or ``failed``), and can be cancelled (status ``cancelled``) (the page then
+    stops waiting; a Mitsuba job already running in the pool finishes there and fills the cache)."""
+
+    paths_per_s: float | None = None  # measured on the last reference that took a while (all streams)
 
     def __init__(self, state: AppState) -> None:
         self.state = state
         self.task: asyncio.Future | None = None
         self.request: RenderRequest | None = None
+        self.started = 0.0
 
-    def start(self, request: RenderRequest) -> None:
-        """Path-trace `request` (an earlier one still running is cancelled)."""
-        if self.task is not None and not self.task.done():
-            self.task.cancel()
+    def start(self, request: RenderRequest) -> str:
+        """Path-trace `request` (an earlier one still running is cancelled); the message that says so."""
+        self.cancel()
         self.task = asyncio.ensure_future(reference_components(self.state, request))
         self.task.add_done_callback(lambda f: f.cancelled() or f.exception())
         self.request = request
+        self.started = time.perf_counter()
+        paths = request.width * request.height * request.reference_spp
+        rate = ViewReference.paths_per_s
+        return encode_message("started", job="reference", reference_spp=request.reference_spp,
+                              width=request.width, height=request.height, paths=paths,
+                              estimate_s=round(paths / rate, 1) if rate else None)
+
+    def cancel(self) -> str | None:
+        """Stop waiting for the reference in progress; the message that says so (None: none ran)."""
+        if self.task is None or self.task.done():
+            return None
+        self.task.cancel()
+        self.task = None
+        return encode_message("reference", status="cancelled")
 
     def finish(self) -> tuple[bool, str]:
         """Whether the finished reference exists, and the message that tells the client."""
@@ -93,6 +126,11 @@ class ViewReference:
             task.result()
         except Exception as exc:
             field = exc.field if isinstance(exc, RequestError) else "reference"
-            return False, error_message(field, f"reference failed: {exc}")
-        spp = self.request.reference_spp if self.request else None
-        return True, encode_message("reference", status="ready", reference_spp=spp)
+            return False, encode_message("reference", status="failed", field=field, message=f"reference failed: {exc}")
+        elapsed = time.perf_counter() - self.started
+        request = self.request
+        if request is not None and elapsed > 1.0:  # path traced here, not found in the cache
+            ViewReference.paths_per_s = request.width * request.height * request.reference_spp / elapsed
+        spp = request.reference_spp if request else None
+        return True, encode_message("reference", status="ready", reference_spp=spp,
+                                    elapsed_s=round(elapsed, 1))

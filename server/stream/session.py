@@ -5,6 +5,12 @@ into the controls and the next frame shows all of them; a frame made stale by th
 the user drags (``interactive``, or a motion control), frames render at reduced resolution and VPL
 count; after a quiet moment the full-quality frame follows, and a still view then accumulates 1, 2,
 4, ... samples up to ``max_samples`` (a path-traced method: chunks up to ``reference_spp``).
+
+Every reply says how many control messages the stream had received when it was made (``messages``),
+so a client knows which of its messages a frame shows; a refused message is answered with an error
+that names the control and carries the settings still in force, and a frame that fails returns the
+stream to the last frame that did not. ``/api/stream?hold=1`` holds the first frame until the first
+control message (a page restoring a shared view renders that view first, not the default one).
 """
 
 from __future__ import annotations
@@ -13,16 +19,17 @@ import asyncio
 import itertools
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from fastapi import WebSocket
 
-from renderer.methods import DEFAULT_METHOD
+from renderer.methods import DEFAULT_METHOD, RADIANCE_VIEWS
 from renderer.request import FIELDS, RenderRequest, RequestError
 from server.render_process import Output, RenderStopped
 from server.requests import build_request, scene_defaults
 from server.state import AppState, get_worker
+from server.stream import geometry
 from server.stream.accumulation import Accumulation
 from server.stream.controls import CONTROLS, Controls, display_only, moves
 from server.stream.protocol import (
@@ -30,12 +37,13 @@ from server.stream.protocol import (
     encode_message,
     error_message,
     hello_message,
+    image_format,
     pack_frame,
     parse_message,
     receive_text,
     stats_message,
 )
-from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, path_traced
+from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, fit_paths, path_traced
 from server.worker import WorkerStopping
 
 log = logging.getLogger(__name__)
@@ -52,6 +60,7 @@ class PendingFrame:
     control_time: float | None  # when the oldest control it shows arrived
     request: RenderRequest
     controls: Controls  # in force when it was submitted: what it shows (and what cancel returns to)
+    messages: int  # control messages received when it was submitted
 
 
 class StreamSession:
@@ -69,7 +78,8 @@ class StreamSession:
         self.interactive = False
         self.last_input = 0.0
         self.pending_input: float | None = time.perf_counter()  # oldest control not yet in a frame
-        self.dirty = True
+        self.dirty = websocket.query_params.get("hold") != "1"  # held: the first frame waits for controls
+        self.messages = 0  # control messages received (the replies say how many they follow)
         self.frame_id = 0
         self.frame_rate = FrameRate()
         self.last_was_preview = False
@@ -81,8 +91,26 @@ class StreamSession:
 
     # -- controls -----------------------------------------------------------------------------------
     async def scene_defaults(self, scene: str) -> dict[str, Any]:
-        """The scene's default camera and light, from the renderer's scene cache (loaded there once)."""
-        return await scene_defaults(self.state, self.state.scenes.resolve(scene), self.key)
+        """The scene's default camera and light, from the renderer's scene cache (loaded there once),
+        and its box (``bounds``, the orbit's pivot) from its geometry here (loaded meanwhile)."""
+        source = self.state.scenes.resolve(scene)
+        loading = geometry.load(source)
+        defaults = await scene_defaults(self.state, source, self.key)
+        found = await self.geometry(loading)
+        return defaults if found is None else {**defaults, "bounds": found.bounds.tolist()}
+
+    async def geometry(self, loading: Any = None) -> geometry.SceneGeometry | None:
+        """The current scene's triangles in this process (None where they could not be loaded: the
+        render process then answers picks)."""
+        try:
+            return await asyncio.wrap_future(loading or geometry.load(self.state.scenes.resolve(self.controls.scene)))
+        except Exception as exc:  # an exotic file the render process reads: picks go there
+            log.warning("scene geometry not loaded here: %s", exc)
+            return None
+
+    def reply(self, kind: str, **fields: Any) -> str:
+        """A JSON reply, with the count of control messages it follows."""
+        return encode_message(kind, messages=self.messages, **fields)
 
     async def apply(self, text: str) -> None:
         """Merge one control message into the state, all or nothing."""
@@ -92,15 +120,18 @@ class StreamSession:
             return
         if "pick" in message:
             await self.pick(message.pop("pick"))
-            if not message:
-                return  # a pick alone changes nothing: the accumulation goes on
+            message = {"object": self.controls.object, **message}  # a selection: display only
         defaults = await self.scene_defaults(self.controls.scene_of(message))
         controls = self.controls.apply(message, defaults)
         self.controls = controls.resolved(self.request(controls), defaults)  # the request raises naming the field
         self.accumulation.change(display_only(message))
         self.interactive = bool(message.get("interactive", False)) or moves(message)
         if message.get("reference"):
-            self.view_reference.start(self.request(self.controls))
+            await self.ws.send_text(self.view_reference.start(self.request(self.controls)))
+        elif message.get("reference") is False:
+            cancelled = self.view_reference.cancel()
+            if cancelled:
+                await self.ws.send_text(cancelled)
         self.last_input = time.perf_counter()
         if self.pending_input is None:
             self.pending_input = self.last_input
@@ -118,20 +149,45 @@ class StreamSession:
         self.dirty = False
         self.interactive = False
         self.pending_input = None
-        await self.ws.send_text(encode_message("cancelled", settings=self.controls.settings()))
+        await self.ws.send_text(self.reply("cancelled", settings=self.controls.settings()))
 
     async def pick(self, point: Any) -> None:
         """Answer ``{"pick": [x, y]}`` (fractions of the frame from its top left) with the object seen
-        there: ``{"type": "picked", "object": name or null}``, ray cast in the render process."""
+        there, which becomes the selected one: ``{"type": "picked", "object": name or null, "point":
+        the point hit, "outline"}``, a ray cast over the scene's triangles here (geometry.py: it waits
+        for no frame), or in the render process where the geometry is not here."""
         x, y = CONTROLS["pick"].parse("pick", point)
         request = self.request(self.controls)
-        picked = await asyncio.wrap_future(self.worker.call(f"pick:{self.key}", "pick", request, x, y))
-        await self.ws.send_text(encode_message("picked", object=picked["object"], x=x, y=y))
+        found = await self.geometry()
+        hit: list[float] | None = None
+        if found is not None:
+            name, hit = await asyncio.to_thread(found.pick, self.controls.camera, request.width / request.height,
+                                                x, y, self.controls.objects)
+        else:
+            name = (await asyncio.wrap_future(self.worker.call(f"pick:{self.key}", "pick", request, x, y)))["object"]
+        self.controls = replace(self.controls, object=name)
+        await self.ws.send_text(self.reply("picked", object=name, point=hit, x=x, y=y,
+                                           outline=self.outline(self.controls, found)))
+
+    def outline(self, controls: Controls, found: geometry.SceneGeometry | None = None) -> list[list[float]] | None:
+        """The selected object's box as drawn (8 corners), if its geometry is here."""
+        if controls.object is None:
+            return None
+        if found is None:
+            loading = geometry.load(self.state.scenes.resolve(controls.scene))
+            if not loading.done() or loading.exception() is not None:
+                return None
+            found = loading.result()
+        if controls.object not in found.object_names:
+            return None
+        return found.outline(controls.object, controls.objects)
 
     def request(self, controls: Controls, preview: bool = False) -> RenderRequest:
         """The render request of `controls` within the server's bounds (raises naming the field); a
         preview's at the reduced resolution and VPL count."""
         data = controls.request_fields()
+        if path_traced(data.get("method") or DEFAULT_METHOD):  # the largest frame the path budget allows
+            fit_paths(data, self.settings.max_reference_paths)
         if preview:
             divisor = self.settings.preview_divisor
             data["width"] = max(16, int(data.get("width", 512)) // divisor)
@@ -144,10 +200,15 @@ class StreamSession:
         """A still view whose full-quality frame has fewer samples than it will get."""
         if self.dirty or self.last_was_preview:
             return False
-        fields = self.controls.fields
+        return self.accumulation.unfinished(self.target_samples(self.controls))
+
+    @staticmethod
+    def target_samples(controls: Controls) -> int:
+        """The samples a still view of `controls` accumulates to (a path-traced method: per pixel)."""
+        fields = controls.fields
         if path_traced(fields.get("method") or DEFAULT_METHOD):
-            return self.accumulation.unfinished(int(fields.get("reference_spp", FIELDS["reference_spp"].default)))
-        return self.accumulation.unfinished(self.controls.max_samples)
+            return int(fields.get("reference_spp") or FIELDS["reference_spp"].default)
+        return controls.max_samples
 
     # -- frames -------------------------------------------------------------------------------------
     def submit(self) -> PendingFrame:
@@ -173,12 +234,13 @@ class StreamSession:
         if reference:
             future = asyncio.ensure_future(self.progressive.frame(request, quality,
                                                                   None if preview else self.accumulation))
-        else:
-            future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("jpeg", quality),
-                                                            accumulate=not preview))
+        else:  # a still buffer view goes lossless (its values are data, not a picture)
+            lossless = not preview and request.view not in RADIANCE_VIEWS
+            future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("png" if lossless else "jpeg",
+                                                                                      quality), accumulate=not preview))
         # A frame whose client left is never delivered: mark its outcome as seen, so asyncio does not log it.
         future.add_done_callback(lambda f: f.cancelled() or f.exception())
-        return PendingFrame(future, self.frame_id, preview, control_time, request, self.controls)
+        return PendingFrame(future, self.frame_id, preview, control_time, request, self.controls, self.messages)
 
     def stop_stale(self, frame: PendingFrame) -> None:
         """New controls made the in-flight frame stale: an accumulation step (several samples) stops
@@ -204,24 +266,33 @@ class StreamSession:
             raise
         except RenderStopped:
             return  # replaced by newer controls: their frame follows
-        except Exception as exc:
+        except Exception as exc:  # back to the last frame that rendered, and the client is told so
             field = exc.field if isinstance(exc, RequestError) else None
-            await self.ws.send_text(error_message(field, self.state.scenes.redact(f"render failed: {exc}")))
+            if self.last_good is not None and frame.controls is self.controls:
+                self.controls, samples = self.last_good
+                self.accumulation.return_to(samples)
+            await self.ws.send_text(self.error(field, self.state.scenes.redact(f"render failed: {exc}")))
             return
         request = frame.request
         if not frame.preview:
             self.accumulation.delivered = int(rendered.info.get("samples", 1))
             self.last_good = (frame.controls, self.accumulation.delivered)  # a frame to return to
         await self.ws.send_bytes(pack_frame(frame.frame_id, request.width, request.height, frame.preview,
-                                            rendered.render_ms, rendered.data))
+                                            rendered.render_ms, rendered.data, image_format(rendered.data)))
         now = time.perf_counter()
         fps = self.frame_rate.tick(now, busy_s=rendered.render_ms / 1e3)
         latency = round((now - frame.control_time) * 1e3, 2) if frame.control_time is not None else None
         await self.ws.send_text(stats_message(frame.frame_id, frame.preview, request, rendered, fps, latency,
-                                              self.controls.max_samples, frame.controls.settings()))
+                                              self.target_samples(frame.controls), frame.controls.settings(),
+                                              messages=frame.messages, outline=self.outline(frame.controls)))
+
+    def error(self, field: str | None, message: str) -> str:
+        """An error reply: what was refused, and the settings still in force (the client shows them)."""
+        return error_message(field, message, messages=self.messages, settings=self.controls.settings())
 
     async def receive(self, text: str | None, in_flight: PendingFrame | None) -> None:
         """Apply a message from the client; a bad one is answered with an error and the stream goes on."""
+        self.messages += 1
         try:
             if text is None:
                 raise RequestError("message", "binary messages are not controls: send JSON text")
@@ -229,22 +300,21 @@ class StreamSession:
             if in_flight is not None and self.dirty:
                 self.stop_stale(in_flight)
         except RequestError as exc:
-            await self.ws.send_text(error_message(exc.field, str(exc)))
+            await self.ws.send_text(self.error(exc.field, str(exc)))
         except RecursionError:
-            await self.ws.send_text(error_message("message", "message: nested too deeply"))
+            await self.ws.send_text(self.error("message", "message: nested too deeply"))
         except WorkerStopping:
             raise
         except Exception as exc:  # whatever a message does, the stream goes on
             log.warning("control message failed: %s", exc, exc_info=True)
-            await self.ws.send_text(error_message(None, f"message: could not apply it ({type(exc).__name__})"))
+            await self.ws.send_text(self.error(None, f"message: could not apply it ({type(exc).__name__})"))
 
     # -- the loop -----------------------------------------------------------------------------------
     async def run(self) -> None:
         defaults = await self.scene_defaults(self.controls.scene)
         self.controls = self.controls.for_scene(self.controls.scene, defaults)
-        await self.ws.send_text(hello_message(self.state.scenes.listing(), self.worker.device,
-                                              self.settings.fit_max_side, self.controls.settings(),
-                                              defaults.get("objects", [])))
+        await self.ws.send_text(hello_message(self.state.scenes.listing(), self.worker.device, self.settings,
+                                              self.controls.settings(), defaults.get("objects", [])))
         receive: asyncio.Task = asyncio.create_task(receive_text(self.ws))
         assert self.state.shutdown is not None
         shutdown = asyncio.create_task(self.state.shutdown.wait())
