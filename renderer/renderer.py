@@ -19,6 +19,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
+from renderer.core.coherence import CoherentVpls
 from renderer.core.frame import Frame, build_frame
 from renderer.core.gl import check_gl_error, create_context, describe_context
 from renderer.core.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
@@ -119,6 +120,7 @@ class Renderer:
         self._custom_scenes: dict[str, Scene] = {}
         self._loaded: OrderedDict[tuple[str, str | None], Scene] = OrderedDict()
         self._accumulations: OrderedDict[str, Accumulation] = OrderedDict()
+        self._histories: OrderedDict[str, tuple[tuple[object, ...], CoherentVpls]] = OrderedDict()
         self.last_frame: Frame | None = None
 
     @property
@@ -208,7 +210,8 @@ class Renderer:
         return sum(p.slot_bytes(p.layout) for p in self.pipelines.values() if p.layout is not None)
 
     def render(self, request: RenderRequest, read_linear: bool = True,
-               should_stop: Callable[[], bool] | None = None, accumulation: str | None = None) -> RenderResult:
+               should_stop: Callable[[], bool] | None = None, accumulation: str | None = None,
+               history: str | None = None) -> RenderResult:
         """Render the request's view; see :class:`RenderResult` for what comes back.
 
         ``request.samples`` frames are averaged in linear float32, each with its pixel jitter and VPL
@@ -222,8 +225,9 @@ class Renderer:
             raise RequestError("method", "the reference is path-traced by Mitsuba 3 in a process pool "
                                          "(renderer.reference.ReferencePool), not on the GL context")
         scene_gpu = self.scene_gpu(request)
+        vpls = self.coherent_vpls(history, request)
         if request.samples == 1 and accumulation is None:
-            frame = self._run_frame(build_frame(request, scene_gpu), should_stop)
+            frame = self._run_frame(build_frame(request, scene_gpu, vpl_history=vpls), should_stop)
             images = self._timed_readback(read_linear)
             timings = self.timer.collect([*frame.ran, "readback"])
             return self._result(frame.frame, images["display"], images.get("linear"), timings, frame.ran, 1, start)
@@ -233,7 +237,9 @@ class Renderer:
         ran: list[str] = []
         last: Frame | None = None
         while state.count < request.samples:
-            step = self._run_frame(build_frame(request, scene_gpu, state.count), should_stop)
+            # Sample 0 may update a stream's persisting VPLs; later samples draw fresh, rotated sets.
+            step = self._run_frame(build_frame(request, scene_gpu, state.count,
+                                               vpl_history=vpls if state.count == 0 else None), should_stop)
             last = step.frame
             images = self._timed_readback(True)
             for name, ms in self.timer.collect([*step.ran, "readback"]).passes.items():
@@ -249,6 +255,21 @@ class Renderer:
             mean, radiance, request.exposure, request.tone_map)
         return self._result(last, display, mean if read_linear else None, PassTimings(passes), ran, state.count,
                             start)
+
+    def coherent_vpls(self, key: str | None, request: RenderRequest) -> CoherentVpls | None:
+        """The persisting VPL set of history `key` (renderer/core/coherence.py), new when the request's
+        VPL count, seed, scene, RSM size or light views differ from the set's (None without a key)."""
+        if key is None:
+            return None
+        identity = (request.scene, request.vpl_count, request.seed, request.rsm_size, request.light_view_count)
+        kept = self._histories.get(key)
+        if kept is None or kept[0] != identity:
+            kept = (identity, CoherentVpls(request.vpl_count, request.seed))
+        self._histories[key] = kept
+        self._histories.move_to_end(key)
+        while len(self._histories) > ACCUMULATION_CACHE_SIZE:
+            self._histories.popitem(last=False)
+        return kept[1]
 
     def _run_frame(self, frame: Frame, should_stop: Callable[[], bool] | None) -> _FrameRun:
         layout = frame.layout

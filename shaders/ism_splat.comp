@@ -16,6 +16,10 @@ layout(local_size_x = ISM_SPLAT_LOCAL_SIZE) in;
 layout(std430, binding = 0) readonly buffer ScenePoints { vec4 scenePoints[]; };
 layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };
 layout(std430, binding = 2) buffer IsmWords { uint ismWords[]; };
+#if TILE_LIST
+// Only the listed VPLs' tiles (a stream's persisting VPLs keep theirs): y indexes the list.
+layout(std430, binding = 3) readonly buffer TileList { uint tileList[]; };
+#endif
 
 uniform int uTotalVpls;  // VPLs of every generation (renderer: layout.total_vpls)
 uniform int uPointCount;
@@ -29,7 +33,11 @@ uniform uint uSeed;
 
 void main() {
     uint j = gl_GlobalInvocationID.x;
+#if TILE_LIST
+    uint vpl = tileList[gl_GlobalInvocationID.y];
+#else
     uint vpl = gl_GlobalInvocationID.y;
+#endif
     if (j >= uint(uPointsPerIsm) || vpl >= uint(uTotalVpls)) return;
     Vpl light = vplLights[vpl];
     if (light.position.w == 0.0) return;

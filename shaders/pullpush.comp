@@ -7,7 +7,10 @@
 //                on the way, and reset to "empty" for the next frame.
 //   STAGE_PUSH:  holes of fine level k take the bilinear value of the filled coarse level k+1
 //                (weights 9/16, 3/16, 3/16, 1/16 of the four nearest coarse texels of the tile).
+//   TILE_LIST:   only the listed tiles (a stream's persisting VPLs keep the rest): z indexes the list,
+//                (x, y) the coarse texel within that tile.
 #include "records.glsl"
+#include "common.glsl"
 
 layout(local_size_x = PULLPUSH_LOCAL_SIZE, local_size_y = PULLPUSH_LOCAL_SIZE) in;
 
@@ -28,9 +31,18 @@ layout(r32f, binding = 1) uniform readonly image2D inCoarse;  // level k+1, fill
 layout(r32f, binding = 2) uniform writeonly image2D outFine;  // level k, filled
 uniform int uCoarseTile;  // tile size at level k+1, a power of two
 #endif
+#if TILE_LIST
+layout(std430, binding = 3) readonly buffer TileList { uint tileList[]; };
+uniform int uTilesPerRow;
+uniform int uListTile;  // tile size at the coarse level of this dispatch
+#endif
 
 void main() {
     ivec2 c = ivec2(gl_GlobalInvocationID.xy);
+#if TILE_LIST
+    if (any(greaterThanEqual(c, ivec2(uListTile)))) return;
+    c += atlasTileOrigin(int(tileList[gl_GlobalInvocationID.z]), uTilesPerRow, uListTile);
+#endif
 #if STAGE_PULL
     if (any(greaterThanEqual(c, imageSize(outCoarse)))) return;
     float sum = 0.0;

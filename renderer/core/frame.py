@@ -11,12 +11,13 @@ Aspects are the named, comparable parts of a frame that passes declare as their 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from renderer.camera import Camera
+from renderer.core.coherence import CoherentVpls
 from renderer.core.sampling import gather_offset, pixel_jitter
 from renderer.layout import Layout, gather_interleave, layout_of
 from renderer.lights import MAX_LIGHT_VIEWS, MAX_LIGHTS, Light, LightView
@@ -37,6 +38,7 @@ ASPECTS = {
     "gather": "r_min, ism_bias, visibility_jitter and the interleave factor",
     "display": "exposure and tone map",
     "view": "the requested view",
+    "vpl_history": "the stream's persisting VPL set, if the frame has one (renderer/core/coherence.py)",
 }
 
 
@@ -61,6 +63,7 @@ class Frame:
     tone_map: str
     sample: int = 0  # the accumulated sample this frame is (renderer/core/sampling.py)
     jitter: tuple[float, float] = (0.0, 0.0)
+    vpl_history: CoherentVpls | None = field(default=None, compare=False)  # a stream's persisting VPLs
 
     @property
     def scene(self) -> Scene:
@@ -126,6 +129,8 @@ class Frame:
             return (self.exposure, self.tone_map)
         if name == "view":
             return self.view
+        if name == "vpl_history":
+            return None if self.vpl_history is None else id(self.vpl_history)
         raise KeyError(f"unknown frame aspect {name!r} (known: {', '.join(ASPECTS)})")
 
     def scene_input_versions(self) -> dict[str, Any]:
@@ -140,9 +145,11 @@ class Frame:
         }
 
 
-def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) -> Frame:
+def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0,
+                vpl_history: CoherentVpls | None = None) -> Frame:
     """Resolve the request against its scene and compute the frame's matrices; `sample` > 0 is an
-    accumulated sample with its pixel jitter and VPL rotation."""
+    accumulated sample with its pixel jitter and VPL rotation; `vpl_history` a stream's persisting
+    VPL set that this frame updates instead of drawing fresh VPLs."""
     scene = scene_gpu.scene
     camera = request.resolve_camera(scene.default_camera)
     lights = request.resolve_lights(scene.default_light)
@@ -162,7 +169,7 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0) ->
         ism_bias=request.ism_bias if request.ism_bias is not None else (
             method(request.method).bias_fraction * diagonal),
         interleave=gather_interleave(request), visibility_jitter=request.visibility_jitter, exposure=request.exposure,
-        tone_map=request.tone_map, sample=sample, jitter=jitter,
+        tone_map=request.tone_map, sample=sample, jitter=jitter, vpl_history=vpl_history,
     )
 
 

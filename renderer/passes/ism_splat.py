@@ -3,7 +3,9 @@ depth map, all VPLs in one compute dispatch.
 
 Reads ``points.position`` and ``vpl.lights``; writes ``ism.words``, the atlas as 32-bit words (float bits
 of depth / scene diagonal, 0xffffffff = empty) filled with atomicMin. Tile i of the atlas, at
-(i mod tiles_per_row, i div tiles_per_row) * ism_size, is VPL i's ISM.
+(i mod tiles_per_row, i div tiles_per_row) * ism_size, is VPL i's ISM. With a stream's persisting VPL
+set whose tiles the atlas holds, only the tiles of the VPLs that changed are splatted (and, after
+this pass, pulled and pushed): the set's ``splatted`` says which (None: all).
 """
 
 from __future__ import annotations
@@ -43,13 +45,33 @@ class IsmSplatPass(RenderPass):
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
         self.shader = gpu.shaders.compute("ism_splat.comp", {"MAX_SPLAT_RADIUS": MAX_SPLAT_RADIUS})
+        self.list_shader = gpu.shaders.compute("ism_splat.comp", {"MAX_SPLAT_RADIUS": MAX_SPLAT_RADIUS,
+                                                                  "TILE_LIST": 1})
+        self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.layout = layout
+        self.atlas_owner: tuple[int, object] | None = None  # whose VPLs' tiles the atlas holds
         words = resources.buffer("ism.words")
         # Empty once here; from then on the pull-push resolve resets every word it reads.
         words.write(np.full(words.size // 4, 0xFFFFFFFF, dtype=np.uint32).tobytes())
 
+    def tiles_to_splat(self, frame: Frame) -> list[int] | None:
+        """The tiles this frame must splat: None for all, or a persisting set's changed VPLs when the
+        atlas already holds that set's tiles of the same point cloud."""
+        history = frame.vpl_history
+        owner = None if history is None else (id(history), frame.scene_input_versions()["scene.points"])
+        held, self.atlas_owner = self.atlas_owner, owner
+        if history is None:
+            return None
+        pending = history.take_pending()
+        return pending if held == owner else None
+
     def execute(self, frame: Frame, resources: Resources) -> None:
         layout = self.layout
+        tiles = self.tiles_to_splat(frame)
+        if frame.vpl_history is not None:
+            frame.vpl_history.splatted = tiles  # what the pull-push redoes
+        if tiles == []:
+            return
         points = frame.scene_gpu.points
         assert points is not None
         resources.buffer("points.position").bind_to_storage_buffer(0)
@@ -57,11 +79,19 @@ class IsmSplatPass(RenderPass):
         resources.buffer("ism.words").bind_to_storage_buffer(2)
         # Each ISM sees points_per_ism of the points, so each stands for total area / points_per_ism.
         area = points.area_per_point * points.count / layout.points_per_ism
+        shader = self.shader if tiles is None else self.list_shader
         set_uniforms(
-            self.shader, **frame.ism_uniforms(), uTotalVpls=layout.total_vpls, uPointCount=points.count,
+            shader, **frame.ism_uniforms(), uTotalVpls=layout.total_vpls, uPointCount=points.count,
             uPointsPerIsm=layout.points_per_ism, uSplatRadius=math.sqrt(area / math.pi),
             uSeed=splat_seed(frame.seed, frame.sample),
         )
+        if tiles is not None:
+            self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
+            self.tile_list.bind_to_storage_buffer(3)
         # x: the VPL's points, y: the VPL (total_vpls <= 12288, under the 65535 groups GL guarantees).
-        self.shader.run(-(-layout.points_per_ism // ISM_SPLAT_LOCAL_SIZE), layout.total_vpls)
+        shader.run(-(-layout.points_per_ism // ISM_SPLAT_LOCAL_SIZE),
+                   layout.total_vpls if tiles is None else len(tiles))
         self.ctx.memory_barrier()
+
+    def release(self) -> None:
+        self.tile_list.release()

@@ -4,7 +4,9 @@ Reads ``ism.words``; writes ``ism.raw`` (level-0 depths, holes = -1: the atlas b
 ``ism.filled`` (after pull-push). 2 log2(ism_size) dispatches, each invocation a 2x2 block. (One work
 group per tile with the pyramid in shared memory was tried: 2.5x slower on llvmpipe, whose barriers
 switch coroutines.) The pyramid has log2(ism_size) coarser levels; every level keeps the
-tile grid, so no depth crosses from one VPL's ISM into another's.
+tile grid, so no depth crosses from one VPL's ISM into another's. When the splat made only some tiles
+(a stream's persisting VPLs keep theirs), only those are pulled and pushed: one dispatch per level
+over (tile texels, listed tiles), the same arithmetic per texel, so each tile comes out bit-identical.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import moderngl
+import numpy as np
 
 from renderer.core.gl import set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
@@ -19,6 +22,9 @@ from renderer.core.records import PULLPUSH_LOCAL_SIZE
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
+
+
+STAGES = ((1, 1), (1, 0), (0, 0))  # (STAGE_PULL, FROM_WORDS): the first pull, the pulls, the pushes
 
 
 def _groups(size: tuple[int, int]) -> tuple[int, int]:
@@ -35,9 +41,10 @@ class PullPushPass(RenderPass):
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
-        self.first_pull = gpu.shaders.compute("pullpush.comp", {"STAGE_PULL": 1, "FROM_WORDS": 1})
-        self.pull = gpu.shaders.compute("pullpush.comp", {"STAGE_PULL": 1, "FROM_WORDS": 0})
-        self.push = gpu.shaders.compute("pullpush.comp", {"STAGE_PULL": 0, "FROM_WORDS": 0})
+        self.variants = {listed: tuple(gpu.shaders.compute("pullpush.comp", {
+            "STAGE_PULL": pull, "FROM_WORDS": words, "TILE_LIST": int(listed)}) for pull, words in STAGES)
+            for listed in (False, True)}
+        self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.layout = layout
         width, height = layout.atlas_size
         self.levels: list[moderngl.Texture] = []  # pyramid levels 1 .. log2(ism_size)
@@ -48,20 +55,34 @@ class PullPushPass(RenderPass):
             tile //= 2
 
     def execute(self, frame: Frame, resources: Resources) -> None:
+        tiles = frame.vpl_history.splatted if frame.vpl_history is not None else None
+        if tiles == []:
+            return
+        first_pull, pull, push = self.variants[tiles is not None]
+        if tiles is not None:
+            self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
+            self.tile_list.bind_to_storage_buffer(3)
+
+        def run(shader: moderngl.ComputeShader, level_size: tuple[int, int], coarse_tile: int) -> None:
+            if tiles is None:
+                shader.run(*_groups(level_size))
+            else:
+                set_uniforms(shader, uTilesPerRow=self.layout.tiles_per_row, uListTile=coarse_tile)
+                shader.run(*_groups((coarse_tile, coarse_tile)), len(tiles))
+            self.ctx.memory_barrier()
+
         raw, filled = resources.texture("ism.raw"), resources.texture("ism.filled")
         # Pull, first level: resolve the splat words into ism.raw (resetting them) and average 2x2.
         resources.buffer("ism.words").bind_to_storage_buffer(0)
         raw.bind_to_image(0, read=False, write=True)
         self.levels[0].bind_to_image(1, read=False, write=True)
-        set_uniforms(self.first_pull, uAtlasWidth=self.layout.atlas_size[0])
-        self.first_pull.run(*_groups(self.levels[0].size))
-        self.ctx.memory_barrier()
+        set_uniforms(first_pull, uAtlasWidth=self.layout.atlas_size[0])
+        run(first_pull, self.levels[0].size, self.layout.ism_size // 2)
         # Pull: each coarser level averages the valid texels of its 2x2 blocks.
-        for finer, coarse in zip(self.levels, self.levels[1:], strict=False):
+        for level, (finer, coarse) in enumerate(zip(self.levels, self.levels[1:], strict=False)):
             finer.bind_to_image(0, read=True, write=False)
             coarse.bind_to_image(1, read=False, write=True)
-            self.pull.run(*_groups(coarse.size))
-            self.ctx.memory_barrier()
+            run(pull, coarse.size, self.layout.ism_size >> (level + 2))
         # Push: from the coarsest level down, holes take the filled coarser level's bilinear value.
         chain = [raw, *self.levels]
         for level in range(len(self.levels) - 1, -1, -1):
@@ -70,10 +91,10 @@ class PullPushPass(RenderPass):
             fine.bind_to_image(0, read=True, write=False)
             coarse.bind_to_image(1, read=True, write=False)
             target.bind_to_image(2, read=False, write=True)
-            set_uniforms(self.push, uCoarseTile=self.layout.ism_size >> (level + 1))
-            self.push.run(*_groups(coarse.size))
-            self.ctx.memory_barrier()
+            set_uniforms(push, uCoarseTile=self.layout.ism_size >> (level + 1))
+            run(push, coarse.size, self.layout.ism_size >> (level + 1))
 
     def release(self) -> None:
+        self.tile_list.release()
         for texture in self.levels:
             texture.release()

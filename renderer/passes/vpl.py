@@ -10,14 +10,20 @@ The RSM's texels in Morton order form a curve; strata are runs of it. ``vpl_samp
   flux on a uniformly chosen lit texel (``stratified``) or one chosen in proportion to flux.
 
 Either way the VPL flux sums to the RSM flux exactly, and u_i is a fixed per-VPL random number (a
-static pattern, stable while the light moves) that accumulated samples rotate. Writes ``vpl.lights``:
-an SSBO of ``vpl_count`` records {position, normal, flux} (48 bytes each).
+static pattern, stable while the light moves) that accumulated samples rotate. A frame with a
+stream's persisting set (``frame.vpl_history``) updates that set against the RSM instead
+(renderer/core/coherence.py: kept VPLs stay put, their flux from their RSM cells). Writes
+``vpl.lights``: an SSBO of ``vpl_count`` records {position, normal, flux} (48 bytes each) per
+generation.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
+
+from renderer.core.coherence import RsmTiles
 from renderer.core.gl import bind_textures, set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 from renderer.core.sampling import splat_seed, vpl_rotation
@@ -37,7 +43,7 @@ def threads_per_vpl(texels_per_stratum: int) -> int:
 
 class VplPass(RenderPass):
     name = "vpl"
-    depends = ("seed",)
+    depends = ("seed", "vpl_history")
     # The point cloud places the later generations of VPLs (bounces > 1).
     inputs = ("rsm.position", "rsm.normal", "rsm.flux", "points.position", "points.normal")
     outputs = (
@@ -66,6 +72,31 @@ class VplPass(RenderPass):
                 "uRsmViews": layout.light_views}
 
     def execute(self, frame: Frame, resources: Resources) -> None:
+        if frame.vpl_history is not None:
+            self.update_history(frame, resources)
+        else:
+            self.draw_fresh(frame, resources)
+        if self.bounce_shader is not None:
+            layout = self.layout
+            resources.buffer("vpl.lights").bind_to_storage_buffer(0)
+            resources.buffer("points.position").bind_to_storage_buffer(2)
+            resources.buffer("points.normal").bind_to_storage_buffer(3)
+            set_uniforms(self.bounce_shader, uVplCount=layout.vpl_count, uTotalVpls=layout.total_vpls,
+                         uPointCount=layout.point_count, uSeed=splat_seed(frame.seed, frame.sample))
+            self.bounce_shader.run(-(-(layout.total_vpls - layout.vpl_count) // EQUAL_FLUX_GROUP))
+        self.ctx.memory_barrier()
+
+    def update_history(self, frame: Frame, resources: Resources) -> None:
+        """The stream's persisting set against this frame's RSM (read back: the set lives on the CPU)."""
+        layout = self.layout
+        atlases = [np.frombuffer(resources.texture(name).read(), dtype=np.float32).reshape(
+            *layout.size_of("rsm")[::-1], 4) for name in ("rsm.position", "rsm.normal", "rsm.flux")]
+        rsm = RsmTiles.from_atlas(*atlases, frame.light_views, layout.rsm_size, layout.light_tiles_per_row)
+        assert frame.vpl_history is not None
+        records = frame.vpl_history.update(rsm, frame.scene.diagonal)
+        resources.buffer("vpl.lights").write(records.tobytes())
+
+    def draw_fresh(self, frame: Frame, resources: Resources) -> None:
         resources.buffer("vpl.lights").bind_to_storage_buffer(0)
         resources.buffer("vpl.cdf").bind_to_storage_buffer(1)
         if self.equal_flux:
@@ -86,11 +117,3 @@ class VplPass(RenderPass):
         )
         groups = -(-self.layout.vpl_count // EQUAL_FLUX_GROUP) if self.equal_flux else self.layout.vpl_count
         self.shader.run(groups)
-        if self.bounce_shader is not None:
-            layout = self.layout
-            resources.buffer("points.position").bind_to_storage_buffer(2)
-            resources.buffer("points.normal").bind_to_storage_buffer(3)
-            set_uniforms(self.bounce_shader, uVplCount=layout.vpl_count, uTotalVpls=layout.total_vpls,
-                         uPointCount=layout.point_count, uSeed=splat_seed(frame.seed, frame.sample))
-            self.bounce_shader.run(-(-(layout.total_vpls - layout.vpl_count) // EQUAL_FLUX_GROUP))
-        self.ctx.memory_barrier()

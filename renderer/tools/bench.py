@@ -191,6 +191,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--size", type=int, action="append", help="--convergence image size(s) (default 256)")
     parser.add_argument("--reference-spp", type=int, default=4096, help="--convergence reference spp")
     parser.add_argument("--no-ir", action="store_true", help="--convergence without the ir method")
+    parser.add_argument("--temporal", action="store_true",
+                        help="a light sliding along a path: flicker, frame-to-frame change, mean jumps and frame "
+                             "times with fresh and with persisting VPLs (see renderer/tools/temporal.py)")
+    parser.add_argument("--path-frames", type=int, default=10, help="--temporal frames along the path")
     parser.add_argument("--passes", action="store_true",
                         help="per-pass throughput in its own unit beside a measured ceiling "
                              "(renderer/tools/throughput.py)")
@@ -222,6 +226,17 @@ def main(argv: list[str] | None = None) -> int:
                     with_ir=not args.no_ir)
         return 0
     device = renderer.device["renderer"]
+    if args.temporal:
+        from renderer.tools.temporal import temporal_rows, temporal_table
+
+        names = args.scene or ["cornell_box", "sibenik"]
+        scenes = [(name, scene) for name in names if (scene := scene_argument(name)) is not None]
+        size = (args.size or [256])[0]
+        temporal = temporal_rows(renderer, scenes, list(args.vpls or (256, 1024)), size, max(3, args.path_frames))
+        print(temporal_table(temporal, device))
+        if args.json:
+            args.json.write_text(json.dumps({"device": device, "temporal": temporal}, indent=1))
+        return 0
     rows: list[dict[str, Any]] = []
     progress = tqdm(plan_rows(args), unit="row", file=sys.stderr)
     for row in progress:

@@ -1,0 +1,227 @@
+"""Temporally coherent VPLs (incremental instant radiosity, Laine et al. 2007) for a stream's frames.
+
+A request without history draws a fresh VPL set from each frame's RSM (renderer/passes/vpl.py), so a
+small light move re-places every VPL: the indirect light flickers and every ISM is splatted again. A
+:class:`CoherentVpls` set belongs to one stream (the renderer keeps one per history key) and persists
+across its frames:
+
+1. **Kept VPLs stay on their surface point**, with their normal, while the light moves.
+2. **Flux from the RSM, conserved exactly.** Every lit RSM texel belongs to the VPL nearest to the
+   surface point it sees (in position and normal: a texel on a wall goes to a wall's VPL, not to the
+   floor's next to it), and a VPL carries the summed flux of its cell: the flux the lights deliver to
+   its patch of surface, times the albedo. Every lit texel of every light view is counted once, so
+   the VPL flux sums to the RSM's reflected flux each frame. The cells are fixed on the surfaces, so a
+   light that moves changes each VPL's flux smoothly; a VPL whose patch falls into shadow or out of
+   the cone fades to zero flux, and is retired then.
+3. **A budget of replacements per frame, where the estimate is worst.** Dark VPLs, and VPLs whose
+   cell holds under a quarter of the mean flux (too dense), make room for new ones placed in the
+   cells holding the most flux (too sparse), at a texel drawn in proportion to flux there.
+4. **Only new VPLs need ISMs.** The slots whose VPL changed are ``pending``: the ISM splat and
+   pull-push redo only those tiles (a kept VPL's tile is bit-identical to a fresh splat of it).
+
+The random numbers come from the seed and the frame count, so the same sequence of controls gives
+the same frames. Later bounce generations sit on cloud points fixed by the seed: they persist as
+they are (their ISMs too); their flux follows from the first generation's each frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from renderer.lights import LightView
+
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+REPLACE_FRACTION = 1 / 32  # VPLs replaced per frame at most (dark ones first), at least one
+DENSE_RATIO = 0.25  # a cell under this fraction of the mean flux is too dense: its VPL may move
+SPARSE_RATIO = 2.0  # a cell over this multiple of the mean flux is too sparse: it gets a new VPL
+STALE_FRACTION = 0.25  # with more dark VPLs than this (a light moved far since), the set starts afresh
+NORMAL_WEIGHT = 0.05  # of the scene diagonal: how far a texel is from a VPL whose normal differs by 1
+
+
+@dataclass
+class RsmTiles:
+    """One frame's RSM as per-view arrays, (V, S, S, 3) float64 with row 0 at the bottom (GL texel rows)."""
+
+    position: np.ndarray
+    normal: np.ndarray
+    flux: np.ndarray
+    views: Sequence[LightView]
+
+    @classmethod
+    def from_atlas(cls, position: np.ndarray, normal: np.ndarray, flux: np.ndarray, views: Sequence[LightView],
+                   size: int, tiles_per_row: int) -> RsmTiles:
+        """Cut the atlases ((H, W, 4) float32, GL rows) into the views' tiles, row by row."""
+        def tiles(atlas: np.ndarray) -> np.ndarray:
+            return np.stack([atlas[(v // tiles_per_row) * size:(v // tiles_per_row + 1) * size,
+                                   (v % tiles_per_row) * size:(v % tiles_per_row + 1) * size, :3]
+                             for v in range(len(views))]).astype(np.float64)
+        return cls(tiles(position), tiles(normal), tiles(flux), views)
+
+    @property
+    def luminance(self) -> np.ndarray:
+        return self.flux @ LUMINANCE
+
+
+@dataclass
+class CoherentVpls:
+    """The persisting first-generation VPL set of one stream (see the module docstring)."""
+
+    vpl_count: int
+    seed: int
+    positions: np.ndarray = field(init=False)
+    normals: np.ndarray = field(init=False)
+    alive: np.ndarray = field(init=False)  # False: an empty slot
+    pending: set[int] = field(default_factory=set)  # slots whose ISM tile must be made again
+    splatted: list[int] | None = None  # the tiles the last splat made (None: all), for the pull-push
+    step: int = 0
+    last: dict[str, int] = field(default_factory=dict)  # the last update's counts, for the bench
+
+    def __post_init__(self) -> None:
+        self.positions = np.zeros((self.vpl_count, 3))
+        self.normals = np.zeros((self.vpl_count, 3))
+        self.alive = np.zeros(self.vpl_count, dtype=bool)
+
+    def update(self, rsm: RsmTiles, diagonal: float) -> np.ndarray:
+        """Keep, retire and add VPLs against this frame's RSM; (vpl_count, 12) float32 VPL records
+        {position (w = 1 for a VPL), normal, flux (W)}, as the VPL pass writes them."""
+        rng = np.random.default_rng([self.seed, self.step])
+        self.step += 1
+        old_alive, old_positions = self.alive.copy(), self.positions.copy()
+        texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal)
+        labels: np.ndarray | None = None
+        if len(texels.flux) == 0:
+            self.alive[:] = False
+        else:
+            labels, distances = self._nearest(texels, np.flatnonzero(self.alive))
+            cell = np.bincount(labels, weights=texels.luminance, minlength=self.vpl_count)
+            if not self.alive.any() or (self.alive & (cell <= 0.0)).sum() > STALE_FRACTION * self.vpl_count:
+                self.alive[:] = False
+                self._place(np.arange(self.vpl_count), texels, rng, weights=None)
+                labels = None
+            else:
+                self._replace(texels, labels, cell, rng)
+        moved = (self.alive != old_alive) | np.any(self.positions != old_positions, axis=1)
+        self.pending |= set(np.flatnonzero(moved).tolist())
+        if len(texels.flux) and (labels is None or moved.any()):
+            labels = self._relabel(texels, labels, distances if labels is not None else None, old_alive & moved,
+                                   self.alive & moved)
+        flux = np.zeros((self.vpl_count, 3)) if labels is None else np.stack(
+            [np.bincount(labels, weights=texels.flux[:, c], minlength=self.vpl_count) for c in range(3)], axis=1)
+        self.last = {"kept": int((old_alive & ~moved).sum()), "changed": int(moved.sum()),
+                     "empty": int((~self.alive).sum())}
+        return self._records(flux)
+
+    def take_pending(self) -> list[int]:
+        """The slots to splat again, in order, and none pending after."""
+        pending, self.pending = sorted(self.pending), set()
+        return pending
+
+    def _replace(self, texels: _Texels, labels: np.ndarray, cell: np.ndarray, rng: np.random.Generator) -> None:
+        """Within the budget: fill empty slots and move dark or too-dense VPLs into the cells that hold
+        the most flux (too sparse first). `labels`: each lit texel's slot; `cell`: each slot's luminance."""
+        mean = texels.luminance.sum() / self.vpl_count
+        budget = max(1, math.ceil(REPLACE_FRACTION * self.vpl_count))
+        free = list(np.flatnonzero(~self.alive))
+        by_flux = [int(i) for i in np.argsort(-cell, kind="stable") if self.alive[i]]
+        sparse = [i for i in by_flux if cell[i] > SPARSE_RATIO * mean]
+        dark = [int(i) for i in np.argsort(cell, kind="stable") if self.alive[i] and cell[i] <= 0.0]
+        dense = [int(i) for i in np.argsort(cell, kind="stable")
+                 if self.alive[i] and 0.0 < cell[i] < DENSE_RATIO * mean]
+        # Empty slots and dark VPLs always go where the flux is; too-dense ones only into too-sparse cells.
+        slots = (free + dark)[:budget]
+        slots += dense[:max(0, min(budget - len(slots), len(sparse) - len(slots)))]
+        if not slots:
+            return
+        self.alive[slots] = False
+        targets = [i for i in by_flux if i not in slots][:len(slots)]
+        weights = [np.where(labels == i, texels.luminance, 0.0) for i in targets]
+        self._place(np.array(slots[:len(targets)], dtype=np.int64), texels, rng, weights=weights)
+
+    # -- cells ----------------------------------------------------------------------------------------
+    def _features(self, slots: np.ndarray, weight: float) -> np.ndarray:
+        return np.c_[self.positions[slots], weight * self.normals[slots]]
+
+    def _nearest(self, texels: _Texels, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The slot among `slots` nearest to each lit texel's surface point, in position and normal,
+        and the distance."""
+        if len(slots) == 0:
+            return np.zeros(len(texels.flux), dtype=np.int64), np.full(len(texels.flux), np.inf)
+        tree = cKDTree(self._features(slots, texels.normal_weight))
+        distances, nearest = tree.query(texels.features, workers=-1)
+        return slots[nearest], distances
+
+    def _relabel(self, texels: _Texels, labels: np.ndarray | None, distances: np.ndarray | None,
+                 removed: np.ndarray, added: np.ndarray) -> np.ndarray:
+        """The cells after slots were `removed` and `added`: the texels of removed slots look again
+        among every live VPL, the others only among the added ones (the rest of the set stayed)."""
+        live = np.flatnonzero(self.alive)
+        if labels is None or distances is None:
+            return self._nearest(texels, live)[0]
+        labels = labels.copy()
+        orphaned = np.flatnonzero(removed[labels])
+        if len(orphaned):
+            tree = cKDTree(self._features(live, texels.normal_weight))
+            near, nearest = tree.query(texels.features[orphaned], workers=-1)
+            labels[orphaned] = live[nearest]
+            distances = distances.copy()
+            distances[orphaned] = near
+        new = np.flatnonzero(added)
+        if len(new):
+            near, nearest = cKDTree(self._features(new, texels.normal_weight)).query(texels.features, workers=-1)
+            closer = near < distances
+            labels[closer] = new[nearest[closer]]
+        return labels
+
+    def _records(self, flux: np.ndarray) -> np.ndarray:
+        records = np.zeros((self.vpl_count, 12), dtype=np.float32)
+        records[:, 6] = 1.0  # an empty slot's normal: +z, as the VPL pass writes it
+        records[self.alive, 0:3] = self.positions[self.alive]
+        records[self.alive, 3] = 1.0
+        records[self.alive, 4:7] = self.normals[self.alive]
+        records[:, 8:11] = flux
+        return records
+
+    # -- placing new VPLs ---------------------------------------------------------------------------
+    def _place(self, slots: np.ndarray, texels: _Texels, rng: np.random.Generator,
+               weights: list[np.ndarray] | None) -> None:
+        """Put new VPLs into `slots` on lit texels: with `weights`, one per weighting (a cell's
+        luminance) at a texel drawn in proportion to it; without, all of them by equal-luminance
+        strata over every lit texel (a fresh set)."""
+        if weights is None:
+            cdf = np.cumsum(texels.luminance)
+            strata = (np.arange(len(slots)) + rng.random(len(slots))) / len(slots) * cdf[-1]
+            chosen = np.searchsorted(cdf, strata, side="right")
+        else:
+            chosen = np.array([np.searchsorted(np.cumsum(w), rng.random() * w.sum(), side="right") for w in weights],
+                              dtype=np.int64)
+        chosen = np.minimum(chosen, len(texels.flux) - 1)
+        self.alive[slots] = True
+        self.positions[slots] = texels.position[chosen]
+        normals = texels.normal[chosen]
+        self.normals[slots] = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+
+
+@dataclass(frozen=True)
+class _Texels:
+    """The lit texels of every view, flattened: (T, 3) position, normal and flux, (T,) luminance, and
+    (T, 6) the points the cells are made in (position, and the normal times `normal_weight` metres)."""
+
+    position: np.ndarray
+    normal: np.ndarray
+    flux: np.ndarray
+    luminance: np.ndarray
+    normal_weight: float
+    features: np.ndarray
+
+
+def _lit_texels(rsm: RsmTiles, normal_weight: float) -> _Texels:
+    luminance = rsm.luminance
+    lit = luminance > 0
+    position, normal = rsm.position[lit], rsm.normal[lit]
+    return _Texels(position, normal, rsm.flux[lit], luminance[lit], normal_weight,
+                   np.c_[position, normal_weight * normal])

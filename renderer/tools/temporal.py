@@ -1,0 +1,112 @@
+"""The image in motion: a light slides along a path in small steps, one sample per frame, and the indirect
+light's flicker is measured against the direct light's (``python -m renderer.tools.bench --temporal``).
+
+Every frame is averaged over 8x8-pixel blocks. For a smooth motion each block changes almost linearly,
+so the second difference in time, x[t+1] - 2 x[t] + x[t-1], is noise: its RMS over the image mean is
+the flicker. Also reported: the mean frame-to-frame change (RMS of x[t+1] - x[t] over the mean), the
+largest jump of the image mean between neighbouring frames, the frame times with the per-pass
+breakdown, and how many VPLs each frame re-splatted. ``fresh`` draws a new VPL set every frame (a
+request without history); ``coherent`` keeps a stream's persisting set (renderer/core/coherence.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from renderer.request import parse_request
+
+BLOCK = 8
+STEP_FRACTION = 0.007  # the light moves 0.7% of the scene box's largest side per frame (4 mm in the box)
+
+
+@dataclass(frozen=True)
+class MotionFigures:
+    flicker: float
+    change: float  # mean frame-to-frame change
+    largest_mean_jump: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {"flicker": round(self.flicker, 5), "change": round(self.change, 5),
+                "largest_mean_jump": round(self.largest_mean_jump, 5)}
+
+
+def block_means(image: np.ndarray, block: int = BLOCK) -> np.ndarray:
+    """(H, W, 3) -> (H / block, W / block) luminance-free means (the channels averaged too)."""
+    h, w = image.shape[0] // block * block, image.shape[1] // block * block
+    return image[:h, :w].reshape(h // block, block, w // block, block, -1).mean(axis=(1, 3, 4))
+
+
+def motion_figures(frames: list[np.ndarray]) -> MotionFigures:
+    """Flicker, mean change and largest mean jump of a sequence of (H, W, 3) images (>= 3 frames)."""
+    blocks = np.stack([block_means(f) for f in frames]).astype(np.float64)
+    mean = float(blocks.mean())
+    if mean <= 0:
+        return MotionFigures(0.0, 0.0, 0.0)
+    second = blocks[2:] - 2 * blocks[1:-1] + blocks[:-2]
+    first = blocks[1:] - blocks[:-1]
+    means = blocks.mean(axis=(1, 2))
+    jumps = np.abs(np.diff(means)) / np.maximum(means[:-1], 1e-30)
+    return MotionFigures(float(np.sqrt(np.mean(second**2)) / mean),
+                         float(np.mean(np.sqrt(np.mean(first**2, axis=(1, 2)))) / mean), float(jumps.max()))
+
+
+def light_path(renderer: Any, base: dict[str, Any], frames: int) -> list[dict[str, Any]]:
+    """The scene's light slid along x by STEP_FRACTION of the scene box per frame (its aim point too)."""
+    scene = renderer.scene_gpu(parse_request(base)).scene
+    light = scene.default_light
+    step = STEP_FRACTION * float(np.max(scene.bounds[1] - scene.bounds[0]))
+    return [{"position": [light.position[0] + step * t, *light.position[1:]],
+             "target": [light.target[0] + step * t, *light.target[1:]]} for t in range(frames)]
+
+
+def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
+             key: str = "temporal") -> dict[str, Any]:
+    """Render the path's indirect and direct views; the figures, frame times and pass breakdowns."""
+    indirect, direct, frame_ms, passes, resplatted = [], [], [], [], []
+    history = f"{key}-{id(base)}" if coherent else None
+    for light in light_path(renderer, base, frames):
+        request = parse_request({**base, "light": light, "view": "indirect"})
+        result = renderer.render(request, history=history)
+        indirect.append(result.linear)
+        frame_ms.append(result.timings.total_ms)
+        passes.append(result.timings.passes)
+        if coherent:
+            resplatted.append(renderer.coherent_vpls(history, request).last.get("changed", 0))
+        direct.append(renderer.render(parse_request({**base, "light": light, "view": "direct"})).linear)
+    steady = passes[2:] or passes  # the first frames compile shaders and fill the set
+    breakdown = {name: round(float(np.median([p.get(name, 0.0) for p in steady])), 2) for name in steady[0]}
+    return {
+        "indirect": motion_figures(indirect).as_dict(), "direct": motion_figures(direct).as_dict(),
+        "frame_ms": round(float(np.median(frame_ms[2:] or frame_ms)), 1), "passes": breakdown,
+        "resplatted": resplatted, "images": indirect,
+    }
+
+
+def temporal_rows(renderer: Any, scenes: list[tuple[str, str]], vpl_counts: list[int], size: int,
+                  frames: int) -> list[dict[str, Any]]:
+    """Both VPL sets along the path for each (name, request scene) and VPL count."""
+    rows = []
+    for name, scene in scenes:
+        for vpl_count in vpl_counts:
+            base = {"scene": scene, "width": size, "height": size, "vpl_count": vpl_count}
+            for coherent in (False, True):
+                row = run_path(renderer, base, frames, coherent)
+                row.pop("images")
+                rows.append({"scene": name, "vpl_count": vpl_count, "size": size,
+                             "vpls": "coherent" if coherent else "fresh", **row})
+    return rows
+
+
+def temporal_table(rows: list[dict[str, Any]], device: str) -> str:
+    lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame, {device}",
+             "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | direct flicker "
+             "| frame ms | re-splatted per frame |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        splats = "all" if r["vpls"] == "fresh" else f"{np.median(r['resplatted'][2:] or r['resplatted']):.0f}"
+        lines.append(f"| {r['scene']} | {r['vpl_count']} | {r['vpls']} | {r['indirect']['flicker']:.3f} | "
+                     f"{r['indirect']['change']:.1%} | {r['indirect']['largest_mean_jump']:.2%} | "
+                     f"{r['direct']['flicker']:.3f} | {r['frame_ms']:.0f} | {splats} |")
+    return "\n".join(lines)

@@ -1,0 +1,111 @@
+"""Temporally coherent VPLs (renderer/core/coherence.py): a stream's persisting set conserves the RSM's
+flux every frame, keeps its ISM tiles bit-identical to fresh splats, flickers far less than fresh
+sets along a light path, is deterministic, and leaves a still view's convergence as it was."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from renderer.metrics import relative_rmse
+from renderer.request import parse_request
+from renderer.tools.temporal import light_path, run_path
+
+SMALL = {"width": 64, "height": 64, "vpl_count": 64, "rsm_size": 64, "point_count": 20_000, "ism_size": 32}
+LIGHTS = {
+    "spot": None,
+    "point": [{"type": "point"}],
+    "directional": [{"type": "directional", "direction": [0.35, -1.0, 0.25]}],
+    "spot and point": [{}, {"type": "point", "position": [0.1, 0.4, 0.2], "intensity": [0.5, 0.5, 0.5]}],
+}
+
+
+def first_generation(renderer, count: int) -> np.ndarray:
+    return renderer.pipeline.read_slot("vpl.lights").reshape(-1, 12)[:count]
+
+
+@pytest.mark.parametrize("name", list(LIGHTS))
+def test_the_persisting_vpls_carry_the_rsms_flux_every_frame(renderer, name):
+    base = {**SMALL, "view": "indirect"}
+    if LIGHTS[name] is not None:
+        base["lights"] = LIGHTS[name]
+    history = f"flux-{name}"
+    for t, light in enumerate(light_path(renderer, SMALL, 5)):
+        request = dict(base)
+        if "lights" in request:  # slide the first light where it has a position, else turn it a little
+            first = dict(request["lights"][0])
+            if first.get("type") == "directional":
+                first["direction"] = [0.35 + 0.01 * t, -1.0, 0.25]
+            elif first.get("type") == "point":
+                first["position"] = light["position"]
+            else:
+                first.update(light)
+            request["lights"] = [first, *request["lights"][1:]]
+        else:
+            request["light"] = light
+        renderer.render(parse_request(request), history=history)
+        vpls = first_generation(renderer, SMALL["vpl_count"])
+        rsm = renderer.pipeline.read_slot("rsm.flux", flip=False)[..., :3].astype(np.float64).sum(axis=(0, 1))
+        np.testing.assert_allclose(vpls[:, 8:11].astype(np.float64).sum(axis=0), rsm, rtol=2e-5)
+        assert (vpls[:, 3] == 1.0).sum() == SMALL["vpl_count"]  # every slot holds a VPL
+
+
+def test_a_kept_vpls_ism_tile_is_bit_identical_to_a_fresh_splat(renderer):
+    history = "tiles"
+    for light in light_path(renderer, SMALL, 4):
+        renderer.render(parse_request({**SMALL, "light": light, "view": "indirect"}), history=history)
+    vpls = renderer.coherent_vpls(history, parse_request(SMALL))
+    assert vpls.splatted is not None and len(vpls.splatted) < SMALL["vpl_count"] // 4, vpls.splatted
+    pipeline, frame = renderer.pipeline, renderer.last_frame
+    kept = pipeline.read_slot("ism.filled", flip=False).copy()
+    splat, pullpush = pipeline.by_name["ism_splat"], pipeline.by_name["pullpush"]
+    splat.atlas_owner = None  # as if the atlas held another stream's tiles: every tile is splatted
+    splat.execute(frame, pipeline.resources)
+    pullpush.execute(frame, pipeline.resources)
+    assert vpls.splatted is None
+    assert np.array_equal(pipeline.read_slot("ism.filled", flip=False), kept)
+
+
+def test_the_same_controls_give_the_same_frames_bit_for_bit(renderer):
+    frames = {}
+    for history in ("replay-a", "replay-b"):
+        frames[history] = [renderer.render(parse_request({**SMALL, "light": light, "view": "indirect"}),
+                                           history=history).linear for light in light_path(renderer, SMALL, 4)]
+    for a, b in zip(frames["replay-a"], frames["replay-b"], strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_persisting_vpls_flicker_far_less_than_fresh_sets_along_a_light_path(renderer):
+    """The benchmark's measurement on a small frame (python -m renderer.tools.bench --temporal prints
+    the full one): a regression to per-frame resampling fails here."""
+    base = {"width": 128, "height": 128, "vpl_count": 256}
+    fresh = run_path(renderer, base, 8, coherent=False)
+    coherent = run_path(renderer, base, 8, coherent=True)
+    print(f"\ntemporal 128x128, 256 VPLs, 8 frames: indirect flicker fresh {fresh['indirect']['flicker']:.3f}, "
+          f"coherent {coherent['indirect']['flicker']:.3f} (direct {coherent['direct']['flicker']:.3f}); "
+          f"re-splatted per frame {coherent['resplatted'][1:]}")
+    assert coherent["indirect"]["flicker"] < 0.4 * fresh["indirect"]["flicker"]
+    assert coherent["indirect"]["flicker"] < 0.08
+    assert max(coherent["resplatted"][1:]) < base["vpl_count"] // 4
+
+
+def test_a_still_view_after_a_light_drag_converges_like_fresh_sampling(renderer):
+    """Sample 0 of a still view after a drag is the stream's set, later samples fresh rotated sets: the
+    16-sample mean is as close to a 64-sample fresh mean as a fresh 16-sample mean is."""
+    path = light_path(renderer, SMALL, 4)
+    for light in path:  # the drag: the stream's set follows the light
+        renderer.render(parse_request({**SMALL, "light": light, "view": "indirect"}), history="still")
+    still = {**SMALL, "light": path[-1], "view": "indirect"}
+    after_drag = renderer.render(parse_request({**still, "samples": 16}), accumulation="still", history="still").linear
+    fresh = renderer.render(parse_request({**still, "samples": 16}), accumulation="fresh").linear
+    converged = renderer.render(parse_request({**still, "samples": 64}), accumulation="converged").linear
+    errors = [relative_rmse(image, converged, box=4) for image in (after_drag, fresh)]
+    print(f"\n16 samples against 64: {errors[0]:.4f} after a drag, {errors[1]:.4f} fresh (rel RMSE, 4x box)")
+    assert errors[0] < 1.25 * errors[1] + 0.005
+
+
+def test_a_request_without_history_ignores_the_persisting_sets(renderer):
+    request = parse_request({**SMALL, "view": "indirect"})
+    before = renderer.render(request).linear
+    renderer.render(request, history="other")
+    assert np.array_equal(renderer.render(request).linear, before)
