@@ -195,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a light sliding along a path: flicker, frame-to-frame change, mean jumps and frame "
                              "times with fresh and with persisting VPLs (see renderer/tools/temporal.py)")
     parser.add_argument("--path-frames", type=int, default=10, help="--temporal frames along the path")
+    parser.add_argument("--path-reference-spp", type=int, default=0,
+                        help="--temporal: the error against Mitsuba 3 at this spp at two frames (0: none)")
     parser.add_argument("--passes", action="store_true",
                         help="per-pass throughput in its own unit beside a measured ceiling "
                              "(renderer/tools/throughput.py)")
@@ -232,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
         names = args.scene or ["cornell_box", "sibenik"]
         scenes = [(name, scene) for name in names if (scene := scene_argument(name)) is not None]
         size = (args.size or [256])[0]
-        temporal = temporal_rows(renderer, scenes, list(args.vpls or (256, 1024)), size, max(3, args.path_frames))
+        temporal = temporal_rows(renderer, scenes, list(args.vpls or (256, 1024)), size, max(3, args.path_frames),
+                                 reference_spp=args.path_reference_spp)
         print(temporal_table(temporal, device))
         if args.json:
             args.json.write_text(json.dumps({"device": device, "temporal": temporal}, indent=1))

@@ -63,11 +63,13 @@ def light_path(renderer: Any, base: dict[str, Any], frames: int) -> list[dict[st
 
 
 def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
-             key: str = "temporal") -> dict[str, Any]:
-    """Render the path's indirect and direct views; the figures, frame times and pass breakdowns."""
+             key: str = "temporal", reference_spp: int = 0) -> dict[str, Any]:
+    """Render the path's indirect and direct views; the figures, frame times and pass breakdowns; with
+    `reference_spp`, the indirect light's error against Mitsuba 3 at the middle and last frames."""
     indirect, direct, frame_ms, passes, resplatted = [], [], [], [], []
     history = f"{key}-{id(base)}" if coherent else None
-    for light in light_path(renderer, base, frames):
+    path = light_path(renderer, base, frames)
+    for light in path:
         request = parse_request({**base, "light": light, "view": "indirect"})
         result = renderer.render(request, history=history)
         indirect.append(result.linear)
@@ -78,22 +80,31 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
         direct.append(renderer.render(parse_request({**base, "light": light, "view": "direct"})).linear)
     steady = passes[2:] or passes  # the first frames compile shaders and fill the set
     breakdown = {name: round(float(np.median([p.get(name, 0.0) for p in steady])), 2) for name in steady[0]}
+    errors = []
+    if reference_spp:
+        from renderer.metrics import relative_rmse
+        from renderer.reference import cached_components
+
+        for t in (frames // 2, frames - 1):
+            request = parse_request({**base, "light": path[t], "reference_spp": reference_spp})
+            errors.append(round(relative_rmse(indirect[t], cached_components(request)["indirect"], box=4), 4))
     return {
         "indirect": motion_figures(indirect).as_dict(), "direct": motion_figures(direct).as_dict(),
+        "reference_error": errors,
         "frame_ms": round(float(np.median(frame_ms[2:] or frame_ms)), 1), "passes": breakdown,
         "resplatted": resplatted, "images": indirect,
     }
 
 
 def temporal_rows(renderer: Any, scenes: list[tuple[str, str]], vpl_counts: list[int], size: int,
-                  frames: int) -> list[dict[str, Any]]:
+                  frames: int, reference_spp: int = 0) -> list[dict[str, Any]]:
     """Both VPL sets along the path for each (name, request scene) and VPL count."""
     rows = []
     for name, scene in scenes:
         for vpl_count in vpl_counts:
             base = {"scene": scene, "width": size, "height": size, "vpl_count": vpl_count}
             for coherent in (False, True):
-                row = run_path(renderer, base, frames, coherent)
+                row = run_path(renderer, base, frames, coherent, reference_spp=reference_spp)
                 row.pop("images")
                 rows.append({"scene": name, "vpl_count": vpl_count, "size": size,
                              "vpls": "coherent" if coherent else "fresh", **row})
@@ -103,10 +114,12 @@ def temporal_rows(renderer: Any, scenes: list[tuple[str, str]], vpl_counts: list
 def temporal_table(rows: list[dict[str, Any]], device: str) -> str:
     lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame, {device}",
              "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | direct flicker "
-             "| frame ms | re-splatted per frame |", "|---|---|---|---|---|---|---|---|---|"]
+             "| frame ms | re-splatted per frame | indirect error vs Mitsuba (mid, last) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         splats = "all" if r["vpls"] == "fresh" else f"{np.median(r['resplatted'][2:] or r['resplatted']):.0f}"
         lines.append(f"| {r['scene']} | {r['vpl_count']} | {r['vpls']} | {r['indirect']['flicker']:.3f} | "
                      f"{r['indirect']['change']:.1%} | {r['indirect']['largest_mean_jump']:.2%} | "
-                     f"{r['direct']['flicker']:.3f} | {r['frame_ms']:.0f} | {splats} |")
+                     f"{r['direct']['flicker']:.3f} | {r['frame_ms']:.0f} | {splats} | "
+                     f"{', '.join(f'{e:.3f}' for e in r['reference_error']) or '-'} |")
     return "\n".join(lines)
