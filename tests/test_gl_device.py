@@ -3,9 +3,12 @@ overrides, and on this machine the real enumeration, the context on the chosen d
 
 from __future__ import annotations
 
+import ctypes
 import json
+import os
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -96,41 +99,54 @@ def test_the_renderer_reports_the_device_it_chose(renderer):
     assert device["renderer"] and device["vendor"]
 
 
+def in_a_process(code: str) -> subprocess.CompletedProcess:
+    """Run `code` in a fresh interpreter: a context created here would become the current one and leave the
+    session's renderer drawing into a released context."""
+    prelude = "import ctypes, pytest\nfrom renderer.core import gl\nfrom renderer.core.gl import GLContextError\n"
+    return subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(code)], capture_output=True, text=True,
+                          cwd=ROOT, timeout=120)
+
+
+def check_in_a_process(code: str) -> None:
+    result = in_a_process(code)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
 def test_a_named_device_gets_the_context_and_a_missing_one_a_clear_error():
-    ctx = gl.create_context({"ISM_EGL_DEVICE": "0"})
-    try:
+    check_in_a_process("""
+        ctx = gl.create_context({"ISM_EGL_DEVICE": "0"})
         assert gl.describe_context(ctx)["index"] == 0
         assert gl.describe_context(ctx)["chosen_by"] == "ISM_EGL_DEVICE"
-    finally:
         ctx.release()
-    with pytest.raises(GLContextError, match="ISM_EGL_DEVICE=99, but EGL lists"):
-        gl.create_context({"ISM_EGL_DEVICE": "99"})
+        with pytest.raises(GLContextError, match="ISM_EGL_DEVICE=99, but EGL lists"):
+            gl.create_context({"ISM_EGL_DEVICE": "99"})
+    """)
 
 
-def test_require_gpu_on_a_software_renderer_fails_even_when_egl_lists_nothing(monkeypatch):
+def test_require_gpu_on_a_software_renderer_fails_even_when_egl_lists_nothing():
     if any(d.kind != "software" for d in gl.egl_devices()):
         pytest.skip("this machine has a GPU")
-    with pytest.raises(GLContextError, match="software rasteriser"):
-        gl.create_context({"ISM_REQUIRE_GPU": "1"})
-    monkeypatch.setattr(gl, "egl_devices", lambda libegl=gl.LIBEGL: [])  # then the GL renderer string decides
-    with pytest.raises(GLContextError, match="renders with llvmpipe"):
-        gl.create_context({"ISM_REQUIRE_GPU": "1"})
+    check_in_a_process("""
+        with pytest.raises(GLContextError, match="software rasteriser"):
+            gl.create_context({"ISM_REQUIRE_GPU": "1"})
+        gl.egl_devices = lambda libegl=gl.LIBEGL: []  # then the GL renderer string decides
+        with pytest.raises(GLContextError, match="renders with llvmpipe"):
+            gl.create_context({"ISM_REQUIRE_GPU": "1"})
+    """)
 
 
-def test_without_libgl_the_context_takes_glvnds_libopengl(monkeypatch):
+def test_without_libgl_the_context_takes_glvnds_libopengl():
     try:
-        import ctypes
-
         ctypes.CDLL("libOpenGL.so.0")
     except OSError:
         pytest.skip("libOpenGL.so.0 (libopengl0) is not installed")
-    monkeypatch.setattr(gl, "LIBGL_CANDIDATES", ("libGL-that-does-not-exist.so.1", "libOpenGL.so.0"))
-    ctx = gl.create_context({})
-    try:
-        buffer = ctx.buffer(b"\x01\x02\x03\x04")
-        assert buffer.read() == b"\x01\x02\x03\x04" and ctx.error == "GL_NO_ERROR"
-    finally:
+    check_in_a_process("""
+        gl.LIBGL_CANDIDATES = ("libGL-that-does-not-exist.so.1", "libOpenGL.so.0")
+        ctx = gl.create_context({})
+        buffer = ctx.buffer(b"\\x01\\x02\\x03\\x04")
+        assert buffer.read() == b"\\x01\\x02\\x03\\x04" and ctx.error == "GL_NO_ERROR"
         ctx.release()
+    """)
 
 
 def test_the_module_lists_the_devices_without_moderngl_or_numpy():
@@ -141,5 +157,5 @@ def test_the_module_lists_the_devices_without_moderngl_or_numpy():
     report = json.loads(result.stdout)
     assert report["devices"] == [d.as_dict() for d in gl.egl_devices()] and report["index"] >= 0
     result = subprocess.run([sys.executable, "-m", "renderer.core.gl"], capture_output=True, text=True, cwd=ROOT,
-                            timeout=60, env={"PATH": "/usr/bin:/bin", "ISM_EGL_DEVICE": "99"})
+                            timeout=60, env={**os.environ, "ISM_EGL_DEVICE": "99"})
     assert result.returncode == 1 and "ISM_EGL_DEVICE=99" in json.loads(result.stdout)["error"]
