@@ -6,13 +6,14 @@ small light move re-places every VPL: the indirect light flickers and every ISM 
 across its frames:
 
 1. **Kept VPLs stay on their surface point**, with their normal, while the light moves.
-2. **Flux from the RSM, conserved exactly.** Every lit RSM texel belongs to the VPL nearest to the
-   surface point it sees (in position and normal: a texel on a wall goes to a wall's VPL, not to the
-   floor's next to it), and a VPL carries the summed flux of its cell: the flux the lights deliver to
-   its patch of surface, times the albedo. Every lit texel of every light view is counted once, so
-   the VPL flux sums to the RSM's reflected flux each frame. The cells are fixed on the surfaces, so a
-   light that moves changes each VPL's flux smoothly; a VPL whose patch falls into shadow or out of
-   the cone fades to zero flux, and is retired then.
+2. **Flux from the RSM, conserved exactly.** Every lit RSM texel's flux is shared among the VPLs
+   nearest to the surface point it sees (in position and normal: a texel on a wall goes to a wall's
+   VPLs, not to the floor's next to it), with weights that fall smoothly to zero at the last of them,
+   and a VPL carries the flux of its soft cell: the flux the lights deliver to its patch of surface,
+   times the albedo. Each texel's weights sum to one, so the VPL flux sums to the RSM's reflected flux
+   each frame. The cells are fixed on the surfaces and soft, so a light that moves changes each
+   VPL's flux smoothly; a VPL whose patch falls into shadow or out of the cone fades to zero flux,
+   and is retired then.
 3. **A budget of replacements per frame, where the estimate is worst.** Dark VPLs, and VPLs whose
    cell holds under a quarter of the mean flux (too dense), make room for new ones placed in the
    cells holding the most flux (too sparse), at a texel drawn in proportion to flux there.
@@ -41,6 +42,9 @@ DENSE_RATIO = 0.25  # a cell under this fraction of the mean flux is too dense: 
 SPARSE_RATIO = 2.0  # a cell over this multiple of the mean flux is too sparse: it gets a new VPL
 STALE_FRACTION = 0.25  # with more dark VPLs than this (a light moved far since), the set starts afresh
 NORMAL_WEIGHT = 0.05  # of the scene diagonal: how far a texel is from a VPL whose normal differs by 1
+CELL_NEIGHBOURS = 5  # a texel's flux is shared among its nearest VPLs but the last of these
+FADE_FRAMES = 4  # a new VPL's cell grows to its full size over this many frames (no sudden light)
+FADE_START = 4.0  # a new VPL's distances count this many times over in its first frame
 
 
 @dataclass
@@ -76,6 +80,7 @@ class CoherentVpls:
     positions: np.ndarray = field(init=False)
     normals: np.ndarray = field(init=False)
     alive: np.ndarray = field(init=False)  # False: an empty slot
+    age: np.ndarray = field(init=False)  # frames since each VPL was placed
     pending: set[int] = field(default_factory=set)  # slots whose ISM tile must be made again
     splatted: list[int] | None = None  # the tiles the last splat made (None: all), for the pull-push
     step: int = 0
@@ -85,6 +90,7 @@ class CoherentVpls:
         self.positions = np.zeros((self.vpl_count, 3))
         self.normals = np.zeros((self.vpl_count, 3))
         self.alive = np.zeros(self.vpl_count, dtype=bool)
+        self.age = np.zeros(self.vpl_count, dtype=np.int64)
 
     def update(self, rsm: RsmTiles, diagonal: float) -> np.ndarray:
         """Keep, retire and add VPLs against this frame's RSM; (vpl_count, 12) float32 VPL records
@@ -93,25 +99,27 @@ class CoherentVpls:
         self.step += 1
         old_alive, old_positions = self.alive.copy(), self.positions.copy()
         texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal)
-        labels: np.ndarray | None = None
+        cells: _Cells | None = None
+        fresh = False
         if len(texels.flux) == 0:
             self.alive[:] = False
         else:
-            labels, distances = self._nearest(texels, np.flatnonzero(self.alive))
-            cell = np.bincount(labels, weights=texels.luminance, minlength=self.vpl_count)
-            if not self.alive.any() or (self.alive & (cell <= 0.0)).sum() > STALE_FRACTION * self.vpl_count:
+            cells = self._cells(texels) if self.alive.any() else None
+            cell = None if cells is None else cells.sum(texels.luminance, self.vpl_count)
+            fresh = cells is None or (self.alive & (cell <= 0.0)).sum() > STALE_FRACTION * self.vpl_count
+            if fresh:
                 self.alive[:] = False
                 self._place(np.arange(self.vpl_count), texels, rng, weights=None)
-                labels = None
             else:
-                self._replace(texels, labels, cell, rng)
+                self._replace(texels, cells.nearest, cell, rng)
         moved = (self.alive != old_alive) | np.any(self.positions != old_positions, axis=1)
         self.pending |= set(np.flatnonzero(moved).tolist())
-        if len(texels.flux) and (labels is None or moved.any()):
-            labels = self._relabel(texels, labels, distances if labels is not None else None, old_alive & moved,
-                                   self.alive & moved)
-        flux = np.zeros((self.vpl_count, 3)) if labels is None else np.stack(
-            [np.bincount(labels, weights=texels.flux[:, c], minlength=self.vpl_count) for c in range(3)], axis=1)
+        self.age = np.where(moved, 0, self.age + 1)
+        if fresh:
+            self.age[:] = FADE_FRAMES  # a whole new set has nothing to fade in against
+        if len(texels.flux) and (cells is None or moved.any()):
+            cells = self._cells(texels)
+        flux = np.zeros((self.vpl_count, 3)) if cells is None else cells.sum(texels.flux, self.vpl_count)
         self.last = {"kept": int((old_alive & ~moved).sum()), "changed": int(moved.sum()),
                      "empty": int((~self.alive).sum())}
         return self._records(flux)
@@ -123,7 +131,8 @@ class CoherentVpls:
 
     def _replace(self, texels: _Texels, labels: np.ndarray, cell: np.ndarray, rng: np.random.Generator) -> None:
         """Within the budget: fill empty slots and move dark or too-dense VPLs into the cells that hold
-        the most flux (too sparse first). `labels`: each lit texel's slot; `cell`: each slot's luminance."""
+        the most flux (too sparse first). `labels`: each lit texel's nearest slot; `cell`: each slot's
+        luminance."""
         mean = texels.luminance.sum() / self.vpl_count
         budget = max(1, math.ceil(REPLACE_FRACTION * self.vpl_count))
         free = list(np.flatnonzero(~self.alive))
@@ -131,7 +140,7 @@ class CoherentVpls:
         sparse = [i for i in by_flux if cell[i] > SPARSE_RATIO * mean]
         dark = [int(i) for i in np.argsort(cell, kind="stable") if self.alive[i] and cell[i] <= 0.0]
         dense = [int(i) for i in np.argsort(cell, kind="stable")
-                 if self.alive[i] and 0.0 < cell[i] < DENSE_RATIO * mean]
+                 if self.alive[i] and self.age[i] >= FADE_FRAMES and 0.0 < cell[i] < DENSE_RATIO * mean]
         # Empty slots and dark VPLs always go where the flux is; too-dense ones only into too-sparse cells.
         slots = (free + dark)[:budget]
         slots += dense[:max(0, min(budget - len(slots), len(sparse) - len(slots)))]
@@ -146,36 +155,24 @@ class CoherentVpls:
     def _features(self, slots: np.ndarray, weight: float) -> np.ndarray:
         return np.c_[self.positions[slots], weight * self.normals[slots]]
 
-    def _nearest(self, texels: _Texels, slots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The slot among `slots` nearest to each lit texel's surface point, in position and normal,
-        and the distance."""
-        if len(slots) == 0:
-            return np.zeros(len(texels.flux), dtype=np.int64), np.full(len(texels.flux), np.inf)
-        tree = cKDTree(self._features(slots, texels.normal_weight))
-        distances, nearest = tree.query(texels.features, workers=-1)
-        return slots[nearest], distances
-
-    def _relabel(self, texels: _Texels, labels: np.ndarray | None, distances: np.ndarray | None,
-                 removed: np.ndarray, added: np.ndarray) -> np.ndarray:
-        """The cells after slots were `removed` and `added`: the texels of removed slots look again
-        among every live VPL, the others only among the added ones (the rest of the set stayed)."""
+    def _cells(self, texels: _Texels) -> _Cells:
+        """Each lit texel's share of the live VPLs nearest to its surface point (in position and normal):
+        its CELL_NEIGHBOURS nearest with weights (1 - d / d_last)^2, the last neighbour's weight zero, so a
+        texel's flux moves between cells gradually as the texel slides (a hard partition would flip it)."""
         live = np.flatnonzero(self.alive)
-        if labels is None or distances is None:
-            return self._nearest(texels, live)[0]
-        labels = labels.copy()
-        orphaned = np.flatnonzero(removed[labels])
-        if len(orphaned):
-            tree = cKDTree(self._features(live, texels.normal_weight))
-            near, nearest = tree.query(texels.features[orphaned], workers=-1)
-            labels[orphaned] = live[nearest]
-            distances = distances.copy()
-            distances[orphaned] = near
-        new = np.flatnonzero(added)
-        if len(new):
-            near, nearest = cKDTree(self._features(new, texels.normal_weight)).query(texels.features, workers=-1)
-            closer = near < distances
-            labels[closer] = new[nearest[closer]]
-        return labels
+        k = min(CELL_NEIGHBOURS, len(live))
+        distances, nearest = cKDTree(self._features(live, texels.normal_weight)).query(
+            texels.features, k=k, workers=-1)
+        distances, nearest = distances.reshape(len(texels.flux), k), nearest.reshape(len(texels.flux), k)
+        if k == 1:
+            return _Cells(live[nearest], np.ones_like(distances))
+        # A new VPL counts as farther while it fades in, so its cell grows over FADE_FRAMES frames.
+        young = np.clip(1.0 - self.age[live] / FADE_FRAMES, 0.0, 1.0)
+        scaled = distances * (1.0 + (FADE_START - 1.0) * young[nearest])
+        weights = np.square(np.clip(1.0 - scaled / np.maximum(distances[:, -1:], 1e-30), 0.0, 1.0))
+        weights[distances[:, -1] <= 0.0] = 0.0
+        weights[:, 0] = np.where(weights.sum(axis=1) > 0, weights[:, 0], 1.0)  # coincident points: the nearest
+        return _Cells(live[nearest], weights / weights.sum(axis=1, keepdims=True))
 
     def _records(self, flux: np.ndarray) -> np.ndarray:
         records = np.zeros((self.vpl_count, 12), dtype=np.float32)
@@ -204,6 +201,24 @@ class CoherentVpls:
         self.positions[slots] = texels.position[chosen]
         normals = texels.normal[chosen]
         self.normals[slots] = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+
+
+@dataclass(frozen=True)
+class _Cells:
+    """(T, K) slots and weights (rows summing to 1) of each lit texel's flux among the VPLs."""
+
+    slots: np.ndarray
+    weights: np.ndarray
+
+    @property
+    def nearest(self) -> np.ndarray:
+        return self.slots[:, 0]
+
+    def sum(self, values: np.ndarray, count: int) -> np.ndarray:
+        """(T,) or (T, C) per-texel values summed into (count,) or (count, C) per-slot values."""
+        if values.ndim == 1:
+            return np.bincount(self.slots.ravel(), weights=(self.weights * values[:, None]).ravel(), minlength=count)
+        return np.stack([self.sum(values[:, c], count) for c in range(values.shape[1])], axis=1)
 
 
 @dataclass(frozen=True)
