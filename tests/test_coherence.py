@@ -75,17 +75,18 @@ def test_the_same_controls_give_the_same_frames_bit_for_bit(renderer):
         assert np.array_equal(a, b)
 
 
-def test_persisting_vpls_flicker_far_less_than_fresh_sets_along_a_light_path(renderer):
+def test_persisting_vpls_flicker_far_less_than_fresh_sets_along_a_light_path(renderer, capsys):
     """The benchmark's measurement on a small frame (python -m renderer.tools.bench --temporal prints
     the full one): a regression to per-frame resampling fails here."""
     base = {"width": 128, "height": 128, "vpl_count": 256}
     fresh = run_path(renderer, base, 8, coherent=False)
     coherent = run_path(renderer, base, 8, coherent=True)
-    print(f"\ntemporal 128x128, 256 VPLs, 8 frames: indirect flicker fresh {fresh['indirect']['flicker']:.3f}, "
-          f"coherent {coherent['indirect']['flicker']:.3f} (direct {coherent['direct']['flicker']:.3f}); "
-          f"re-splatted per frame {coherent['resplatted'][1:]}")
+    with capsys.disabled():  # the benchmark's figure in CI's log
+        print(f"\ntemporal 128x128, 256 VPLs, 8 frames: indirect flicker fresh {fresh['indirect']['flicker']:.3f}, "
+              f"coherent {coherent['indirect']['flicker']:.3f} (direct {coherent['direct']['flicker']:.3f}); "
+              f"re-splatted per frame {coherent['resplatted'][1:]}")
     assert coherent["indirect"]["flicker"] < 0.4 * fresh["indirect"]["flicker"]
-    assert coherent["indirect"]["flicker"] < 0.08
+    assert coherent["indirect"]["flicker"] < 0.05
     assert max(coherent["resplatted"][1:]) < base["vpl_count"] // 4
 
 
@@ -102,6 +103,19 @@ def test_a_still_view_after_a_light_drag_converges_like_fresh_sampling(renderer)
     errors = [relative_rmse(image, converged, box=4) for image in (after_drag, fresh)]
     print(f"\n16 samples against 64: {errors[0]:.4f} after a drag, {errors[1]:.4f} fresh (rel RMSE, 4x box)")
     assert errors[0] < 1.25 * errors[1] + 0.005
+
+
+def test_later_bounce_generations_persist_with_their_tiles(renderer):
+    """Generations after the first sit on cloud points fixed by the seed: a light move re-splats only
+    first-generation VPLs that changed, and every generation's flux stays finite and non-negative."""
+    request = {**SMALL, "bounces": 2, "view": "indirect"}
+    for light in light_path(renderer, SMALL, 4):
+        result = renderer.render(parse_request({**request, "light": light}), history="bounces")
+    vpls = renderer.coherent_vpls("bounces", parse_request(request))
+    assert vpls.splatted is not None and all(tile < SMALL["vpl_count"] for tile in vpls.splatted)
+    every = renderer.pipeline.read_slot("vpl.all").reshape(-1, 12)
+    assert np.isfinite(every).all() and (every[:, 8:11] >= 0).all() and every[SMALL["vpl_count"]:, 8:11].sum() > 0
+    assert np.isfinite(result.linear).all()
 
 
 def test_a_request_without_history_ignores_the_persisting_sets(renderer):

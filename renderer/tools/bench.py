@@ -88,11 +88,13 @@ def measure(renderer: Any, row: Row, args: argparse.Namespace) -> dict[str, Any]
         fields["points_per_ism"] = min(args.points_per_ism, row.point_count)
     request = parse_request(fields)
     defaults = renderer.scene_defaults(request.scene)
+    history = f"bench-{id(row)}" if args.motion == "light-coherent" else None
     for i in range(args.warmup):
-        renderer.render(moved(request, defaults, args.motion, i), read_linear=False)
+        renderer.render(moved(request, defaults, args.motion, i), read_linear=False, history=history)
     walls, per_pass, ran = [], [], set()
     for i in range(args.frames):
-        result = renderer.render(moved(request, defaults, args.motion, args.warmup + i), read_linear=False)
+        result = renderer.render(moved(request, defaults, args.motion, args.warmup + i), read_linear=False,
+                                 history=history)
         walls.append(result.frame_ms)
         per_pass.append(result.timings.passes)
         ran.update(result.ran)
@@ -115,7 +117,7 @@ def moved(request: Any, defaults: dict[str, Any], motion: str, frame: int) -> An
     if motion == "none":
         return request
     step = 1e-3 * (1 if frame % 2 else -1)
-    key = "light" if motion == "light" else "camera"
+    key = "light" if motion.startswith("light") else "camera"
     position = list(defaults[key]["position"])
     position[0] += step
     return parse_request({**request.to_dict(), key: {**dict(getattr(request, key)), "position": position}},
@@ -182,8 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="k (default: the renderer's, 8 from 1024 VPLs at 800x800 up)")
     parser.add_argument("--indirect-scale", type=int, default=None, choices=(1, 2),
                         help="gather indirect light at 1/s resolution (default: the renderer's, 2 from 512x512 up)")
-    parser.add_argument("--motion", choices=("light", "camera", "none"), default="light",
-                        help="what changes every frame: light (all passes rerun), camera, none")
+    parser.add_argument("--motion", choices=("light", "light-coherent", "camera", "none"), default="light",
+                        help="what changes every frame: light (all passes rerun, fresh VPLs: a request without "
+                             "history), light-coherent (a stream's persisting VPLs), camera, none")
     parser.add_argument("--frames", type=int, default=5, help="timed frames per row (median)")
     parser.add_argument("--warmup", type=int, default=2, help="untimed frames per row")
     parser.add_argument("--convergence", action="store_true",
