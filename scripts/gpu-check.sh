@@ -15,14 +15,15 @@
 # Sibenik at 1920x1080 with 1024 VPLs and --passes, the temporal bench (where the bench has --temporal)
 # and the server with two render processes on the device (where it has ISM_RENDER_DEVICES; else one).
 # OUT_DIR gets two files: summary.txt (rewritten after every step) and gpu-check.tar.gz (every log,
-# JSON, table and plot). GPU_CHECK_QUICK=1 (--quick) runs every step on tiny sizes, for rehearsals.
+# JSON, table and plot). GPU_CHECK_QUICK=1 (--quick) runs every step on tiny sizes, for rehearsals;
+# GPU_CHECK_TESTS (test files), GPU_CHECK_TESTS_CAP_S and GPU_CHECK_BUDGET_S change the tests and the times.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 case "${1:-}" in
     --prepare) shift; exec bash scripts/gpu_check_prepare.sh "$@" ;;
     --rehearse) shift; exec bash scripts/gpu_check_rehearse.sh "$@" ;;
     --quick) shift; export GPU_CHECK_QUICK=1 ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { print; next } NR > 1 { exit }' "$0"; exit 0 ;;
 esac
 export PYTHONUNBUFFERED=1 TQDM_DISABLE=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 OUT_DIR=${1:-${OUT:-gpu-check-$(date +%Y%m%d-%H%M%S)}}
@@ -41,13 +42,13 @@ exec > >(tee -a "$WORK/console.log") 2>&1
 
 summarize() {  # summary.txt: the steps so far, the device, the tests' tally, the bench tables
     {
-        echo "gpu-check $(date -u +%Y-%m-%dT%H:%M:%SZ) on $(hostname); mode $([ "$QUICK" = 1 ] && echo quick || echo full);" \
+        echo "gpu-check $(date -u +%Y-%m-%dT%H:%M:%SZ) on $(uname -n); mode $([ "$QUICK" = 1 ] && echo quick || echo full);" \
              "budget ${BUDGET}s, ${SECONDS}s used"
         [ -s "$WORK/nvidia-smi.log" ] && sed 's/^/nvidia-smi: /' "$WORK/nvidia-smi.log"
         [ -s "$WORK/egl.log" ] && { echo "EGL devices (before the install):"; sed 's/^/  /' "$WORK/egl.log"; }
         [ -s "$WORK/device.json" ] && { echo "GL context:"; sed 's/^/  /' "$WORK/device.json"; }
         echo
-        printf '%-16s %-10s %6s  %s\n' step status seconds note
+        printf '%-24s %-8s %7s  %s\n' step status seconds note
         cat "$STEPS"
         if [ -s "$WORK/tests.log" ]; then
             echo
@@ -71,7 +72,7 @@ pack() {  # the archive, rewritten after every step so a run stopped from outsid
 }
 
 record() {  # record STEP STATUS SECONDS NOTE
-    printf '%-16s %-10s %6s  %s\n' "$1" "$2" "$3" "$4" >> "$STEPS"
+    printf '%-24s %-8s %7s  %s\n' "$1" "$2" "$3" "$4" >> "$STEPS"
     summarize
     pack
 }
@@ -189,7 +190,8 @@ TESTS=(tests/test_gl_device.py tests/test_passes.py tests/test_pipeline.py tests
        tests/test_accumulation.py tests/test_lights.py tests/test_objects.py tests/test_bounces.py
        tests/test_cli_and_scenes.py)
 [ "$QUICK" = 1 ] && TESTS=(tests/test_gl_device.py tests/test_passes.py)
-step tests 200 "$PY" -m pytest -q -rfE -p no:cacheprovider --junitxml="$WORK/tests.xml" "${TESTS[@]}"
+[ -n "${GPU_CHECK_TESTS:-}" ] && read -r -a TESTS <<< "$GPU_CHECK_TESTS"  # a rehearsal's choice
+step tests "${GPU_CHECK_TESTS_CAP_S:-200}" "$PY" -m pytest -q -rfE -p no:cacheprovider --junitxml="$WORK/tests.xml" "${TESTS[@]}"
 
 # 5. The bench rows.
 if [ "$QUICK" = 1 ]; then

@@ -8,7 +8,8 @@
 #     PIP_NO_INDEX and PIP_CONFIG_FILE=/dev/null), apt-get and apt shims that fail;
 #   - on llvmpipe, with GPU_CHECK_ALLOW_CPU=1; --quick (GPU_CHECK_QUICK=1) runs each step on tiny sizes.
 # Then it checks what came back: at most 8 files in $OUT, the summary and the archive, every step ok.
-# GPU_CHECK_REHEARSE_PYTHON names another Python 3.12; --keep leaves the folder (else it is removed).
+# GPU_CHECK_REHEARSE_PYTHON names another Python 3.12; --keep leaves the folder (else it is removed);
+# GPU_CHECK_TESTS, GPU_CHECK_TESTS_CAP_S, GPU_CHECK_BUDGET_S and GPU_CHECK_FRAMES are passed through.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 quick=0
@@ -62,6 +63,9 @@ fi
 environment=(env -i "PATH=$root/shims:$root/python/bin:/usr/local/bin:/usr/bin:/bin" "HOME=$root/home"
              "TMPDIR=$root/tmp" "OUT=$root/out" "LANG=C.UTF-8" "GPU_CHECK_ALLOW_CPU=1" "GPU_CHECK_QUICK=$quick"
              "PIP_CONFIG_FILE=/dev/null" "PIP_NO_INDEX=1")
+for name in GPU_CHECK_TESTS GPU_CHECK_TESTS_CAP_S GPU_CHECK_BUDGET_S GPU_CHECK_FRAMES; do  # passed through
+    [ -n "${!name:-}" ] && environment+=("$name=${!name}")
+done
 if [ ${#network[@]} -gt 0 ]; then
     cut=$("${network[@]}" "${environment[@]}" python3 -c '
 import socket
