@@ -79,7 +79,7 @@ else
     echo "rehearse: unshare -n does not work here: the network stays, pip runs with --no-index, apt-get is a shim"
 fi
 echo "rehearse: python3 = $("$root/python/bin/python3" -c 'import sys; print(sys.version.split()[0])') (fresh venv" \
-     "of $python312); clean folder $root/repo ($(du -sm "$root/repo" | cut -f1) MiB); mode" \
+     "of $python312); clean folder $root/repo ($(du -sm --apparent-size "$root/repo" | cut -f1) MiB); mode" \
      "$([ "$quick" = 1 ] && echo quick || echo full)"
 command='bash scripts/gpu-check.sh "$OUT"'  # the device command, as --prepare prints it
 echo "rehearse: running: $command"
