@@ -2,10 +2,12 @@
 
 For one scene and size it renders ``ism`` (samples 1, 2, 4, ... at each VPL count), ``ir`` and Mitsuba 3
 (spp 4 ... 1024, the ``final`` image: direct + one bounce) and measures each image's relative RMSE
-(full resolution and after a 4x box filter) and mean ratio against a high-spp Mitsuba reference. The
-time-to-equal-error ratio says how much longer Mitsuba takes than ISM to reach an error: at ISM's
-own 1-sample error, at 0.08 and at 0.05 (log-log interpolation along each curve; None where a
-curve does not reach that error). Writes JSON rows, a markdown table and a log-log PNG plot.
+(full resolution and after a 4x box filter), HDR-FLIP and mean ratio against a high-spp Mitsuba
+reference. The time-to-equal-error ratio says how much longer Mitsuba takes than ISM to reach an error,
+for each of the three metrics: at ISM's own 1-sample error, and (RMSE after the box) at 0.08 and 0.05
+(log-log interpolation along each curve; None where a curve does not reach that error). The box
+filter forgives a path tracer's noise, so the full-resolution RMSE and FLIP are the stricter
+comparisons. Writes JSON rows, a markdown table and a log-log PNG plot.
 """
 
 from __future__ import annotations
@@ -26,11 +28,12 @@ ISM_SAMPLES = (1, 2, 4, 8, 16, 32, 64)
 IR_SAMPLES = (1, 2, 4, 8, 16)
 MITSUBA_SPP = (4, 16, 64, 256, 1024)
 ERROR_LEVELS = (0.08, 0.05)
+METRICS = {"rel_rmse4": "rel RMSE 4x box", "rel_rmse": "rel RMSE", "flip": "HDR-FLIP"}
 
 
 def _row(method: str, width: int, height: int, elapsed_ms: float, image: np.ndarray, reference: np.ndarray,
          **extra: Any) -> dict[str, Any]:
-    metrics = compare(image, reference)
+    metrics = compare(image, reference, with_flip=True)
     return {"method": method, "width": width, "height": height, "elapsed_ms": round(elapsed_ms, 1),
             **extra, **{k: round(v, 5) for k, v in metrics.items()}}
 
@@ -83,29 +86,35 @@ def ratios(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for vpl_count in sorted({r["vpl_count"] for r in rows if r["method"] == "ism"}):
         ism = [r for r in rows if r["method"] == "ism" and r["vpl_count"] == vpl_count]
-        one_sample = next(r["rel_rmse4"] for r in ism if r["samples"] == 1)
-        for label, error in (("ism 1-sample error", one_sample), *((f"{e:g}", e) for e in ERROR_LEVELS)):
-            t_ism, t_mitsuba = time_to_error(ism, error), time_to_error(mitsuba, error)
-            out.append({"vpl_count": vpl_count, "error_level": label, "rel_rmse4": round(error, 4),
-                        "ism_ms": round(t_ism, 1) if t_ism else None,
-                        "mitsuba_ms": round(t_mitsuba, 1) if t_mitsuba else None,
-                        "mitsuba_over_ism": round(t_mitsuba / t_ism, 2) if t_ism and t_mitsuba else None})
+        for key in METRICS:
+            if not all(key in r for r in ism + mitsuba):
+                continue  # rows of an earlier run without that metric
+            one_sample = next(r[key] for r in ism if r["samples"] == 1)
+            levels = [("ism 1-sample error", one_sample)]
+            levels += [(f"{e:g}", e) for e in ERROR_LEVELS] if key == "rel_rmse4" else []
+            for label, error in levels:
+                t_ism, t_mitsuba = time_to_error(ism, error, key), time_to_error(mitsuba, error, key)
+                out.append({"vpl_count": vpl_count, "metric": key, "error_level": label, "error": round(error, 4),
+                            "ism_ms": round(t_ism, 1) if t_ism else None,
+                            "mitsuba_ms": round(t_mitsuba, 1) if t_mitsuba else None,
+                            "mitsuba_over_ism": round(t_mitsuba / t_ism, 2) if t_ism and t_mitsuba else None})
     return out
 
 
 def markdown(rows: list[dict[str, Any]], speedups: list[dict[str, Any]], device: str, reference_spp: int) -> str:
     lines = [f"Device: {device}; Mitsuba variant {choose_variant()}; reference: Mitsuba {reference_spp} spp", "",
-             "| method | VPLs | samples / spp | ms | rel RMSE | rel RMSE 4x box | mean ratio |",
-             "|---|---|---|---|---|---|---|"]
+             "| method | VPLs | samples / spp | ms | rel RMSE | rel RMSE 4x box | HDR-FLIP | mean ratio |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         count = r.get("samples", r.get("spp"))
+        flip = f"{r['flip']:.4f}" if "flip" in r else "-"
         lines.append(f"| {r['method']} | {r.get('vpl_count', '')} | {count} | {r['elapsed_ms']:.0f} | "
-                     f"{r['rel_rmse']:.4f} | {r['rel_rmse4']:.4f} | {r['mean_ratio']:.4f} |")
-    lines += ["", "| ISM VPLs | error level | rel RMSE 4x | ISM ms | Mitsuba ms | Mitsuba / ISM |",
-              "|---|---|---|---|---|---|"]
+                     f"{r['rel_rmse']:.4f} | {r['rel_rmse4']:.4f} | {flip} | {r['mean_ratio']:.4f} |")
+    lines += ["", "| ISM VPLs | metric | error level | error | ISM ms | Mitsuba ms | Mitsuba / ISM |",
+              "|---|---|---|---|---|---|---|"]
     for s in speedups:
-        lines.append(f"| {s['vpl_count']} | {s['error_level']} | {s['rel_rmse4']} | {s['ism_ms']} | "
-                     f"{s['mitsuba_ms']} | {s['mitsuba_over_ism']} |")
+        lines.append(f"| {s['vpl_count']} | {METRICS[s['metric']]} | {s['error_level']} | {s['error']} | "
+                     f"{s['ism_ms']} | {s['mitsuba_ms']} | {s['mitsuba_over_ism']} |")
     return "\n".join(lines)
 
 
