@@ -1,41 +1,69 @@
 """Scene files: any OBJ+MTL or glTF/GLB file loads through trimesh, with ``Kd`` / ``baseColorFactor``
-and the diffuse / base-colour texture, by path or by name in the scene folders."""
+and the diffuse / base-colour texture, by path or by name in the scene folders.
+
+A file is checked before it is parsed (:func:`check_scene_file`: its size, the vertices and triangles
+it declares, its textures' dimensions, no reference outside its folder), and whatever goes wrong while
+parsing is told in this module's own words: an error may reach a web client, and a loader's own
+message can name folders.
+"""
 
 from __future__ import annotations
 
+import io
+import json
 import os
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from renderer.camera import Camera
 from renderer.errors import RequestError, quote
-from renderer.lights import SpotLight
 from renderer.scenes.cornell import BUILTIN_SCENES
-from renderer.scenes.model import MAX_TEXTURE_SIZE, MAX_TRIANGLES, Material, Scene, make_scene
-from renderer.scenes.presets import SCENE_PRESETS
+from renderer.scenes.model import (
+    MAX_COORDINATE,
+    MAX_TEXTURE_SIZE,
+    MAX_TRIANGLES,
+    Material,
+    Scene,
+    SceneLimits,
+    make_scene,
+    scene_limits,
+)
+from renderer.scenes.presets import SCENE_PRESETS, derived_view
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENES_DIR = Path(os.environ.get("ISM_SCENES_DIR", REPO_ROOT / "scenes"))  # the project's scenes/
 SCENE_SUFFIXES = (".obj", ".glb", ".gltf")
 
 
-def _read_mtl_albedos(obj_path: Path) -> dict[str, tuple[float, float, float]]:
+def _inside(folder: Path, name: str) -> Path | None:
+    """`name` (as a file refers to another) resolved inside `folder`, else None (a missing file too)."""
+    candidate = (folder / name).resolve()
+    return candidate if candidate.is_relative_to(folder.resolve()) and candidate.is_file() else None
+
+
+def _mtl_statements(folder: Path, libraries: list[str]) -> Iterator[tuple[Path, list[str]]]:
+    """(the library's path, a statement's words) of the OBJ's material libraries inside its folder."""
+    for library in libraries:
+        mtl = _inside(folder, library)
+        for raw in mtl.read_text(errors="replace").splitlines() if mtl is not None else []:
+            parts = raw.split("#")[0].split()
+            if len(parts) >= 2:
+                yield mtl, parts
+
+
+def _read_mtl_albedos(obj_path: Path, libraries: list[str]) -> dict[str, tuple[float, float, float]]:
     """Exact Kd values from the OBJ's material libraries (trimesh rounds them to 8 bits)."""
     albedos: dict[str, tuple[float, float, float]] = {}
-    for line in obj_path.read_text(errors="replace").splitlines():
-        if not line.startswith("mtllib"):
-            continue
-        mtl = obj_path.parent / line.split(maxsplit=1)[1].strip()
-        if not mtl.is_file():
-            continue
-        current = None
-        for raw in mtl.read_text(errors="replace").splitlines():
-            parts = raw.split("#")[0].split()
-            if len(parts) >= 2 and parts[0] == "newmtl":
-                current = parts[1]
-            elif len(parts) >= 4 and parts[0] == "Kd" and current is not None:
-                albedos[current] = (float(parts[1]), float(parts[2]), float(parts[3]))
+    current = None
+    for _, parts in _mtl_statements(obj_path.parent, libraries):
+        if parts[0] == "newmtl":
+            current = parts[1]
+        elif len(parts) >= 4 and parts[0] == "Kd" and current is not None:
+            albedos[current] = (float(parts[1]), float(parts[2]), float(parts[3]))
     return albedos
 
 
@@ -75,26 +103,47 @@ def _material_of(visual: object, exact_kd: dict[str, tuple[float, float, float]]
     return Material(name, albedo, _texture_array(image))
 
 
-def load_scene_file(path: Path) -> Scene:
-    """Load an OBJ/glTF/GLB file into a :class:`Scene` through trimesh."""
-    import trimesh
-
+def load_scene_file(path: Path, limits: SceneLimits | None = None) -> Scene:
+    """Load an OBJ/glTF/GLB file into a :class:`Scene` through trimesh, within `limits` (default: this
+    process's, :func:`renderer.scenes.model.scene_limits`); raises :class:`RequestError` naming ``scene``."""
     if path.suffix.lower() not in SCENE_SUFFIXES:
         raise RequestError("scene", f"{path.name}: unsupported format (use {', '.join(SCENE_SUFFIXES)})")
-    is_obj = path.suffix.lower() == ".obj"
-    obj_groups = _obj_groups(path) if is_obj else []
+    obj = check_scene_file(path, limits or scene_limits())
+    try:
+        return _load_checked(path, obj)
+    except RequestError:
+        raise
+    except Exception as exc:  # the loader's own message may name folders: ours names the file only
+        raise load_failure(path, exc) from None
+
+
+def load_failure(path: Path, exc: BaseException) -> RequestError:
+    """The project's words for what went wrong loading `path` (never the loader's text)."""
+    text = str(exc)
+    if "escapes resolver root" in text or isinstance(exc, PermissionError):
+        why = "it refers to a file outside its folder"
+    elif isinstance(exc, FileNotFoundError | KeyError):
+        why = "it refers to a file or buffer that is missing"
+    elif isinstance(exc, json.JSONDecodeError | UnicodeDecodeError):
+        why = "it is not valid JSON or text"
+    elif isinstance(exc, MemoryError):
+        why = "it does not fit in this server's memory"
+    else:
+        why = f"its data could not be read ({type(exc).__name__})"
+    return RequestError("scene", f"could not load {path.name}: {why}")
+
+
+def _load_checked(path: Path, obj: ObjSummary | None) -> Scene:
+    import trimesh
+
+    obj_groups = obj.groups if obj is not None else []
     # An OBJ with several o/g groups loads one part per group, so each group can move as an object;
     # trimesh does not keep their names, so they are matched to the file's groups by order and
     # triangle count (see _part_names). Otherwise parts are per material, as trimesh merges them.
     split = len(obj_groups) > 1
-    try:
-        loaded = trimesh.load(str(path), force="scene", process=False,
-                              **({"group_material": False, "split_object": True} if split else {}))
-    except Exception as exc:
-        # Only the file's name: the message may reach a web client, the folder must not.
-        reason = str(exc).replace(str(path.resolve()), path.name).replace(str(path), path.name)
-        raise RequestError("scene", f"could not load {path.name}: {quote(reason, 200)}") from None
-    exact_kd = _read_mtl_albedos(path) if path.suffix.lower() == ".obj" else {}
+    loaded = trimesh.load(str(path), force="scene", process=False,
+                          **({"group_material": False, "split_object": True} if split else {}))
+    exact_kd = _read_mtl_albedos(path, obj.libraries) if obj is not None else {}
     materials: list[Material] = []
     index_of: dict[tuple[str, int], int] = {}
     parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, str]] = []
@@ -117,7 +166,7 @@ def load_scene_file(path: Path) -> Scene:
         parts.append((index_of[key], vertices[faces], normals[faces], np.asarray(uv)[faces], str(node)))
     if not parts:
         raise RequestError("scene", f"{path.name} holds no triangles")
-    names = _part_names(parts, obj_groups, split, is_obj, path.stem, materials)
+    names = _part_names(parts, obj_groups, split, obj is not None, path.stem, materials)
     object_names = list(dict.fromkeys(names))
     part_objects = [object_names.index(n) for n in names]
     order = sorted(range(len(parts)), key=lambda i: parts[i][0])  # stable: by material, then file order
@@ -125,32 +174,182 @@ def load_scene_file(path: Path) -> Scene:
     tris = np.concatenate([p[1] for p in parts])
     if len(tris) > MAX_TRIANGLES:
         raise RequestError("scene", f"{path.name} has {len(tris)} triangles; at most {MAX_TRIANGLES} are supported")
+    _check_geometry(path, tris)
     ids = np.concatenate([np.full(len(p[1]), p[0]) for p in parts])
     preset = SCENE_PRESETS.get(path.stem.lower())
-    camera, light = (preset.camera, preset.light) if preset else _auto_camera_light(tris)
+    camera, light, exposure = (preset.camera, preset.light, preset.exposure) if preset else derived_view(tris)
     return make_scene(
         path.stem, tris, np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]), ids,
         materials, camera, light, preset.credits if preset else "", key=str(path.resolve()),
         objects=(np.concatenate([np.full(len(p[1]), o) for p, o in zip(parts, part_objects, strict=True)]),
-                 object_names), exposure=preset.exposure if preset else 0.0,
+                 object_names), exposure=exposure,
     )
 
 
-def _obj_groups(path: Path) -> list[tuple[str, int]]:
-    """The OBJ's o/g groups that hold faces, in file order: (name, triangles after fan triangulation)."""
-    groups: list[tuple[str, int]] = []
+def _check_geometry(path: Path, tris: np.ndarray) -> None:
+    """Finite coordinates within MAX_COORDINATE and some triangle with an area (the scene's camera and
+    light are placed from its box)."""
+    if not np.isfinite(tris).all() or float(np.abs(tris).max()) > MAX_COORDINATE:
+        raise RequestError("scene", f"{path.name} has coordinates that are not finite or beyond "
+                                    f"+-{MAX_COORDINATE:g} m")
+    edges = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    if not (np.linalg.norm(edges, axis=1) > 1e-12).any():
+        raise RequestError("scene", f"{path.name} holds no triangle with an area")
+
+
+# -- before parsing: what the file declares -------------------------------------------------------
+@dataclass
+class ObjSummary:
+    """What an OBJ declares: its o/g groups that hold faces in file order (name, triangles after fan
+    triangulation), its material libraries, its vertices and triangles."""
+
+    groups: list[tuple[str, int]] = field(default_factory=list)
+    libraries: list[str] = field(default_factory=list)
+    vertices: int = 0
+    triangles: int = 0
+
+
+def check_scene_file(path: Path, limits: SceneLimits) -> ObjSummary | None:
+    """Refuse a file over `limits` before it is parsed (RequestError naming ``scene``); an OBJ's summary."""
+    size = path.stat().st_size
+    if size > limits.max_bytes:
+        raise RequestError("scene", f"{path.name} is {size / 2**20:.0f} MiB; this server loads at most "
+                                    f"{limits.max_bytes / 2**20:.0f} MiB (ISM_MAX_SCENE_BYTES)")
+    if path.suffix.lower() == ".obj":
+        obj = _scan_obj(path, limits)
+        counts = (obj.vertices, obj.triangles)
+        textures = _mtl_textures(path.parent, obj.libraries)
+    else:
+        obj = None
+        gltf, binary = _read_gltf(path)
+        counts = _gltf_counts(gltf)
+        textures = _gltf_textures(path, gltf, binary)
+    limits.check_counts(path.name, *counts)
+    for name, source in textures:
+        _check_texture(path.name, name, source, limits)
+    return obj
+
+
+def _scan_obj(path: Path, limits: SceneLimits) -> ObjSummary:
+    """One pass over the OBJ's lines, stopped as soon as a count is over its bound."""
+    summary = ObjSummary()
     name, triangles = path.stem, 0
     with path.open(errors="replace") as lines:
         for line in lines:
-            if line.startswith(("o ", "g ")):
-                if triangles:
-                    groups.append((name, triangles))
-                name, triangles = line[2:].strip() or path.stem, 0
+            if line.startswith("v "):
+                summary.vertices += 1
             elif line.startswith("f "):
-                triangles += max(len(line.split()) - 3, 0)
+                count = max(len(line.split()) - 3, 0)
+                triangles += count
+                summary.triangles += count
+            elif line.startswith(("o ", "g ")):
+                if triangles:
+                    summary.groups.append((name, triangles))
+                name, triangles = line[2:].strip() or path.stem, 0
+            elif line.startswith("mtllib"):
+                summary.libraries += line.split()[1:2]
+            if summary.triangles > limits.max_triangles or summary.vertices > limits.max_vertices:
+                limits.check_counts(path.name, summary.vertices, summary.triangles)
     if triangles:
-        groups.append((name, triangles))
-    return groups
+        summary.groups.append((name, triangles))
+    return summary
+
+
+def _mtl_textures(folder: Path, libraries: list[str]) -> list[tuple[str, Any]]:
+    """The image files the material libraries name (inside the OBJ's folder; trimesh reads no other)."""
+    images = [(parts[-1], _inside(mtl.parent, parts[-1])) for mtl, parts in _mtl_statements(folder, libraries)
+              if parts[0].startswith("map_") or parts[0] in ("bump", "disp", "decal")]
+    return [(name, image) for name, image in images if image is not None]
+
+
+def _read_gltf(path: Path) -> tuple[dict[str, Any], bytes]:
+    """A glTF's JSON and, for a GLB, its binary chunk."""
+    data = path.read_bytes()
+    binary = b""
+    if path.suffix.lower() == ".glb":
+        if len(data) < 20 or data[:4] != b"glTF":
+            raise RequestError("scene", f"could not load {path.name}: it is not a GLB file")
+        length, kind = struct.unpack_from("<I4s", data, 12)
+        text, rest = data[20:20 + length], data[20 + length:]
+        if kind != b"JSON":
+            raise RequestError("scene", f"could not load {path.name}: its first chunk is not JSON")
+        if len(rest) >= 8 and rest[4:8] == b"BIN\x00":
+            binary = rest[8:8 + struct.unpack_from("<I", rest)[0]]
+    else:
+        text = data
+    try:
+        gltf = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise load_failure(path, exc) from None
+    if not isinstance(gltf, dict):
+        raise RequestError("scene", f"could not load {path.name}: it is not a glTF object")
+    return gltf, binary
+
+
+def _items(gltf: dict[str, Any], key: str) -> list[dict[str, Any]]:
+    items = gltf.get(key)
+    return [i if isinstance(i, dict) else {} for i in items] if isinstance(items, list) else []
+
+
+def _gltf_counts(gltf: dict[str, Any]) -> tuple[int, int]:
+    """Vertices and triangles the glTF declares, each mesh counted once per node that draws it."""
+    accessors = _items(gltf, "accessors")
+
+    def count(index: Any) -> int:
+        ok = isinstance(index, int) and 0 <= index < len(accessors) and isinstance(accessors[index].get("count"), int)
+        return max(int(accessors[index]["count"]), 0) if ok else 0
+
+    meshes = []
+    for mesh in _items(gltf, "meshes"):
+        vertices = triangles = 0
+        for primitive in _items(mesh, "primitives"):
+            attributes = primitive.get("attributes")
+            positions = count(attributes.get("POSITION")) if isinstance(attributes, dict) else 0
+            indices = count(primitive.get("indices")) if "indices" in primitive else positions
+            mode = primitive.get("mode", 4)
+            vertices += positions
+            triangles += indices // 3 if mode == 4 else max(indices - 2, 0) if mode in (5, 6) else 0
+        meshes.append((vertices, triangles))
+    uses = [node["mesh"] for node in _items(gltf, "nodes") if isinstance(node.get("mesh"), int)]
+    drawn = [meshes[i] for i in uses if 0 <= i < len(meshes)] or meshes
+    return sum(v for v, _ in drawn), sum(t for _, t in drawn)
+
+
+def _gltf_textures(path: Path, gltf: dict[str, Any], binary: bytes) -> list[tuple[str, Any]]:
+    """The glTF's images as (name, file path or bytes); a file outside the glTF's folder is refused."""
+    import base64
+
+    views = _items(gltf, "bufferViews")
+    found: list[tuple[str, Any]] = []
+    for index, image in enumerate(_items(gltf, "images")):
+        name = f"image {index}"
+        uri, view = image.get("uri"), image.get("bufferView")
+        if isinstance(uri, str) and uri.startswith("data:"):
+            found.append((name, base64.b64decode(uri.partition(",")[2] + "==", validate=False)))
+        elif isinstance(uri, str):
+            from urllib.parse import unquote
+
+            file = (path.parent / unquote(uri)).resolve()
+            if not file.is_relative_to(path.parent.resolve()):
+                raise RequestError("scene", f"could not load {path.name}: it refers to a file outside its folder")
+            if file.is_file():
+                found.append((name, file))
+        elif isinstance(view, int) and 0 <= view < len(views) and views[view].get("buffer", 0) == 0 and binary:
+            start = int(views[view].get("byteOffset", 0) or 0)
+            found.append((name, binary[start:start + int(views[view].get("byteLength", 0) or 0)]))
+    return found
+
+
+def _check_texture(scene: str, name: str, source: Any, limits: SceneLimits) -> None:
+    """A texture's dimensions from its header (nothing decoded) within the limits."""
+    from PIL import Image
+
+    try:
+        with Image.open(io.BytesIO(source) if isinstance(source, bytes) else source) as image:
+            size = image.size
+    except Exception:  # not an image PIL reads: trimesh skips it as well
+        return
+    limits.check_texture(scene, Path(name).name, *size)
 
 
 def _part_names(parts: list, obj_groups: list[tuple[str, int]], split: bool, is_obj: bool, stem: str,
@@ -165,23 +364,6 @@ def _part_names(parts: list, obj_groups: list[tuple[str, int]], split: bool, is_
     if [len(p[1]) for p in parts] == [count for _, count in obj_groups]:
         return [name for name, _ in obj_groups]
     return [materials[p[0]].name for p in parts]
-
-
-def _auto_camera_light(tris: np.ndarray) -> tuple[Camera, SpotLight]:
-    """A view from the +z side of the bounding box and a spot light above its centre, aimed down."""
-    lo, hi = tris.reshape(-1, 3).min(axis=0), tris.reshape(-1, 3).max(axis=0)
-    centre, size = (lo + hi) / 2, hi - lo
-    diagonal = float(np.linalg.norm(size))
-    eye = centre + np.array([0.0, 0.1 * size[1], 0.5 * size[2] + 1.2 * max(size[0], size[1])])
-    camera = Camera(tuple(eye.tolist()), tuple(centre.tolist()), fov_y=50.0)  # type: ignore[arg-type]
-    light_pos = centre + np.array([0.0, 0.45 * size[1], 0.0])
-    power = max(diagonal, 1e-3) ** 2
-    light = SpotLight(
-        tuple(light_pos.tolist()), tuple((centre - np.array([0, size[1], 0])).tolist()),  # type: ignore[arg-type]
-        (power, power, power), 60.0, 45.0,
-    )
-    return camera, light
-
 
 
 def resolve_scene_path(name: str, base_dir: str | None = None) -> Path:

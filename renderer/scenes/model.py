@@ -1,5 +1,6 @@
-"""The scene model: triangle soup sorted by material, Lambertian albedo, named objects, and the
-default camera, spot light and exposure a scene is first shown with."""
+"""The scene model: triangle soup sorted by material, Lambertian albedo, named objects, the default
+camera, spot light and exposure a scene is first shown with, and the bounds on what a scene file may
+hold (checked before it is parsed: renderer/scenes/loaders.py)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,51 @@ from functools import cached_property
 import numpy as np
 
 from renderer.camera import Camera
+from renderer.errors import RequestError, quote
 from renderer.lights import SpotLight
 
 MAX_TRIANGLES = 5_000_000
-MAX_TEXTURE_SIZE = 4096
+MAX_TEXTURE_SIZE = 4096  # larger textures are downscaled to this
+MAX_COORDINATE = 1.0e5  # metres: a scene's camera and light, placed around it, stay within the request's 1e6
+
+
+@dataclass(frozen=True)
+class SceneLimits:
+    """What a scene file may declare, checked before it is parsed (the server sets its own: ISM_MAX_SCENE_*).
+    The defaults keep a load here under about 15 s and 1.5 GB (a million triangles of OBJ: 13 s, 1.3 GB)."""
+
+    max_bytes: int = 128 << 20  # the file itself
+    max_triangles: int = 1_000_000  # OBJ faces after fan triangulation; glTF indices / 3, per node instance
+    max_vertices: int = 3_000_000
+    max_texture_side: int = 8192  # pixels, before the downscale to MAX_TEXTURE_SIZE
+    load_s: float = 30.0  # the render process stops a load that takes longer (server/render_child.py)
+
+    def check_counts(self, scene: str, vertices: int, triangles: int) -> None:
+        """Raise :class:`RequestError` naming ``scene`` for a file that declares too much geometry."""
+        for count, bound, what, setting in ((triangles, self.max_triangles, "triangles", "TRIANGLES"),
+                                            (vertices, self.max_vertices, "vertices", "VERTICES")):
+            if count > bound:
+                raise RequestError("scene", f"{scene} declares {count} {what}; this server loads at most "
+                                            f"{bound} (ISM_MAX_SCENE_{setting})")
+
+    def check_texture(self, scene: str, name: str, width: int, height: int) -> None:
+        if max(width, height) > self.max_texture_side:
+            raise RequestError("scene", f"{scene}: texture {quote(name)} is {width}x{height}; this server loads "
+                                        f"textures of at most {self.max_texture_side} pixels a side "
+                                        "(ISM_MAX_TEXTURE_SIDE)")
+
+
+_limits = [SceneLimits()]
+
+
+def scene_limits() -> SceneLimits:
+    """The bounds scene files are loaded under (this process's)."""
+    return _limits[0]
+
+
+def set_scene_limits(limits: SceneLimits) -> None:
+    """Load scene files under `limits` from now on (the render process sets the server's at its start)."""
+    _limits[0] = limits
 
 
 @dataclass

@@ -1,12 +1,20 @@
 """Hand-set default views of the real scenes (the Cornell box OBJs, Sibenik, Sponza) by file stem, with
-their credits: a scene file without a preset gets a camera and light placed from its bounding box."""
+their credits: a scene file without a preset gets a camera, a light and an exposure derived from its
+bounding box (:func:`derived_view`), within the request's bounds for any scale and shape."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from renderer.camera import Camera
 from renderer.lights import SpotLight
+
+FLAT = 0.05  # an axis whose extent is under this fraction of the diagonal is the normal of a flat scene
+MAX_INTENSITY = SpotLight.fields["intensity"].hi or 1.0e6
+MAX_EXPOSURE = 20.0
 
 
 @dataclass(frozen=True)
@@ -45,3 +53,45 @@ SCENE_PRESETS = {
         "Sponza atrium by Marko Dabrovic",
     ),
 }
+
+
+def derived_view(positions: np.ndarray) -> tuple[Camera, SpotLight, float]:
+    """A camera, spot light and exposure (stops) for triangles (T, 3, 3) of any scale and shape.
+
+    A scene with depth on every axis: the view from the +z side of its box, the spot above its centre
+    aimed down (as in a room). A flat scene (a floor, a wall, a quad): both face it along its normal
+    from the side its triangles face, so neither lies in its plane. The intensity grows with the
+    diagonal squared (the same irradiance at any scale) up to the field's bound; the exposure makes up
+    what the bound cut.
+    """
+    corners = positions.reshape(-1, 3).astype(np.float64)
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    centre, size = (low + high) / 2, high - low
+    diagonal = max(float(np.linalg.norm(size)), 1e-6)
+    thin = int(np.argmin(size))
+    if size[thin] >= FLAT * diagonal:
+        eye = centre + np.array([0.0, 0.1 * size[1], 0.5 * size[2] + 1.2 * max(size[0], size[1])])
+        camera = Camera(_point(eye), _point(centre), fov_y=50.0)
+        light_position, light_target = centre + [0.0, 0.45 * size[1], 0.0], centre - [0.0, size[1], 0.0]
+    else:
+        normal = np.zeros(3)
+        normal[thin] = 1.0 if _facing(positions, thin) >= 0 else -1.0
+        up = np.array([0.0, 0.0, -normal[thin]]) if thin == 1 else np.array([0.0, 1.0, 0.0])
+        distance = 0.55 * float(size.max()) / math.tan(math.radians(25.0)) + size[thin]
+        camera = Camera(_point(centre + normal * distance), _point(centre), _point(up), fov_y=50.0)
+        light_position, light_target = centre + normal * 0.5 * diagonal, centre
+    power = diagonal**2
+    intensity = min(power, MAX_INTENSITY)
+    exposure = min(math.log2(power / intensity), MAX_EXPOSURE)
+    light = SpotLight(_point(light_position), _point(light_target), (intensity,) * 3, 60.0, 45.0)
+    return camera, light, round(exposure, 3)
+
+
+def _facing(positions: np.ndarray, axis: int) -> float:
+    """The area-weighted normal of the triangles along `axis` (which side of a flat scene they face)."""
+    p = positions.astype(np.float64)
+    return float(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])[:, axis].sum())
+
+
+def _point(vector: np.ndarray) -> tuple[float, float, float]:
+    return (float(vector[0]), float(vector[1]), float(vector[2]))
