@@ -1,4 +1,5 @@
-"""The render process: a child process that owns the GL context and the renderer.
+"""The render process: a child process that owns the GL context and the renderer (and, with the same
+handle, the reference process that path-traces with Mitsuba 3: server/render_child.py has both).
 
 The web process never makes a GL call: a long render, a driver crash or an interpreter lock held
 through a long GL call in this process cannot stall health checks, other clients or shutdown. It is
@@ -10,20 +11,23 @@ encoded here, so the image crosses the process boundary once, compressed where i
 Cancellation is a second, one-way pipe of job ids to stop, polled by the renderer between passes
 (a pipe rather than shared memory: containers and chroots may have no writable /dev/shm). A
 job past its deadline is cancelled, and if the process does not answer within a grace period (stuck
-in one long GL call) it is killed; a killed or crashed process is started again for the next job.
+in one long GL call) it is killed; a killed or crashed process is started again (its worker does it at
+once, server/worker.py). The processes are started and reaped by the supervisor (server/supervisor.py).
 """
 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import logging
 import multiprocessing
 import multiprocessing.connection
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
+
+from server.supervisor import Supervisor
 
 log = logging.getLogger(__name__)
 
@@ -68,132 +72,27 @@ class Rendered:
     raw: bool = False
 
 
-# -- the child --------------------------------------------------------------------------------------
-class CancelInbox:
-    """The child's end of the cancel pipe: the job ids asked to stop so far."""
-
-    def __init__(self, conn: multiprocessing.connection.Connection) -> None:
-        self.conn = conn
-        self.ids: set[int] = set()
-
-    def stopped(self, job_id: int) -> bool:
-        while self.conn.poll():
-            self.ids.add(self.conn.recv())
-        return job_id in self.ids
-
-
-def _child_main(conn: multiprocessing.connection.Connection, cancel_conn: multiprocessing.connection.Connection,
-                timing: str) -> None:
-    """The render process: build the renderer, then serve jobs until the pipe closes."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the web process's to handle
-    try:
-        from renderer.renderer import Renderer
-
-        renderer = Renderer(timing=timing)
-    except BaseException as exc:  # reported to the parent, which fails its start
-        conn.send(("failed", 0, f"{type(exc).__name__}: {exc}"))
-        return
-    conn.send(("ready", 0, renderer.device))
-    cancel = CancelInbox(cancel_conn)
-    try:
-        while True:
-            try:
-                message = conn.recv()
-            except EOFError:
-                return
-            if message is None:
-                return
-            job_id, command, args = message
-            _serve(conn, renderer, cancel, job_id, command, args)
-    finally:
-        renderer.release()
-
-
-def _serve(conn: multiprocessing.connection.Connection, renderer: Any, cancel: CancelInbox, job_id: int,
-           command: str, args: Any) -> None:
-    from renderer.errors import RenderCancelled, RequestError
-
-    try:
-        if command == "render":
-            request, output, accumulation = args
-            reference = _reference_of(request) if accumulation is not None else None
-            result = renderer.render(request, read_linear=output.format == "npy" or reference is not None,
-                                     should_stop=lambda: cancel.stopped(job_id), accumulation=accumulation)
-            if reference is not None:
-                from renderer.metrics import compare
-
-                result.info["metrics"] = {k: round(v, 5) for k, v in compare(result.linear, reference).items()}
-                result.info["reference_spp"] = request.reference_spp
-            raw = output.format == "jpeg"  # encoded by the worker, overlapping the next frame
-            data = result.display.tobytes() if raw else _encode(result, output)
-            conn.send(("rendered", job_id, Rendered(b"", request.width, request.height, result.timings.passes,
-                                                    result.ran, result.frame_ms, result.info, raw=raw)))
-            conn.send_bytes(data)
-        elif command == "scene_defaults":
-            conn.send(("value", job_id, renderer.scene_defaults(*args)))
-        elif command == "pick":
-            # A dict, never None: None is the parent's "an earlier job's answer" (see _receive).
-            conn.send(("value", job_id, {"object": renderer.pick(*args)}))
-        elif command == "sleep":  # tests: a job of known length, cancellable (or not, like one long GL call)
-            seconds, cancellable = args
-            end = time.monotonic() + seconds
-            while time.monotonic() < end:
-                if cancellable and cancel.stopped(job_id):
-                    raise RenderCancelled("stopped while sleeping")
-                time.sleep(0.01)
-            conn.send(("value", job_id, seconds))
-        elif command == "crash":  # tests: a render process that dies mid-job
-            import os
-
-            os._exit(3)
-        else:
-            conn.send(("error", job_id, f"unknown command {command!r}"))
-    except RenderCancelled as exc:
-        conn.send(("cancelled", job_id, str(exc)))
-    except RequestError as exc:
-        conn.send(("request_error", job_id, (exc.field, exc.reason)))
-    except Exception as exc:  # one bad job must not end the process
-        log.exception("render job %s failed", job_id)
-        conn.send(("error", job_id, f"{type(exc).__name__}: {exc}"))
-
-
-_references: dict[str, Any] = {}
-
-
-def _reference_of(request: Any) -> Any:
-    """The cached reference image of the request's view, if one was path-traced (kept in memory)."""
-    from renderer.methods import RADIANCE_VIEWS
-    from renderer.reference import cache_key, find_cached
-
-    if request.view not in RADIANCE_VIEWS:
-        return None
-    key = cache_key(request)
-    if key not in _references:
-        found = find_cached(request)
-        if found is None:
-            return None
-        if len(_references) > 4:
-            _references.pop(next(iter(_references)))
-        _references[key] = found
-    return _references[key][request.view]
-
-
-def _encode(result: Any, output: Output) -> bytes:
-    from server.encode import encode
-
-    return encode(result, output.format, output.quality)
-
-
 # -- the parent's handle ----------------------------------------------------------------------------
 class RenderProcess:
     """The web process's handle on the render process: start, run one job, restart, stop.
 
-    Used from one thread (the worker's scheduling thread); :meth:`cancel` may be called from any.
+    `kind` names the child (``render`` or ``reference``: ``server.render_child.<kind>_main``) and `args`
+    its settings after the pipes (the render process: timing and scene limits; the reference process:
+    its cache folder). Used from one thread (the worker's scheduling thread); :meth:`cancel` may be
+    called from any.
     """
 
-    def __init__(self, timing: str = "query") -> None:
-        self.timing = timing
-        self._mp = multiprocessing.get_context("spawn")  # a fresh interpreter: no inherited GL or locks
+    def __init__(self, timing: str = "query", kind: str = "render", args: tuple[Any, ...] | None = None,
+                 supervisor: Supervisor | None = None) -> None:
+        if args is None and kind == "render":
+            from renderer.scenes.model import scene_limits
+
+            args = (timing, scene_limits())
+        self.kind = kind
+        self.args = args or ()
+        self.supervisor = supervisor or Supervisor()
+        self._mp = multiprocessing.get_context("spawn")
+        self.started_at = 0.0
         self._cancel: multiprocessing.connection.Connection | None = None  # the parent's end of the cancel pipe
         self._cancelled: int | None = None
         self._cancel_lock = threading.Lock()
@@ -215,23 +114,23 @@ class RenderProcess:
     def start(self) -> None:
         parent, child = self._mp.Pipe()
         cancel_reader, cancel_writer = self._mp.Pipe(duplex=False)
-        process = self._mp.Process(target=_child_main, args=(child, cancel_reader, self.timing), name="render",
-                                   daemon=True)
-        process.start()
+        target = getattr(importlib.import_module("server.render_child"), f"{self.kind}_main")
+        process = self.supervisor.spawn(target, (child, cancel_reader, *self.args), self.kind)
         child.close()
         cancel_reader.close()
         self._cancel = cancel_writer
         deadline = time.monotonic() + START_TIMEOUT_S
         while not parent.poll(POLL_S):
             if not process.is_alive() or time.monotonic() > deadline:
-                process.kill()
-                raise RenderProcessError(f"the render process did not start (exit code {process.exitcode})")
+                self.supervisor.kill(process)
+                raise RenderProcessError(f"the {self.kind} process did not start (exit code {process.exitcode})")
         kind, _, value = parent.recv()
         if kind != "ready":
-            process.join(5)
-            raise RenderProcessError(f"the render process could not start: {value}")
+            self.supervisor.kill(process)
+            raise RenderProcessError(f"the {self.kind} process could not start: {value}")
         self._process, self._conn, self.device = process, parent, value
-        log.info("render process %s on %s", process.pid, value.get("renderer"))
+        self.started_at = time.monotonic()
+        log.info("%s process %s on %s", self.kind, process.pid, value.get("renderer"))
 
     def restart(self) -> None:
         self.kill()
@@ -282,7 +181,7 @@ class RenderProcess:
                 if not self._process.is_alive():
                     code = self._process.exitcode
                     self.restart()
-                    raise RenderProcessError(f"the render process died (exit code {code}) and was restarted")
+                    raise RenderProcessError(f"the {self.kind} process died (exit code {code}) and was restarted")
                 if stopping is not None and stopping():
                     self.kill()
                     raise RenderStopped("the server is stopping")
@@ -298,7 +197,7 @@ class RenderProcess:
             self._process.join(1)
             code = self._process.exitcode
             self.restart()
-            raise RenderProcessError(f"the render process died (exit code {code}) and was restarted") from None
+            raise RenderProcessError(f"the {self.kind} process died (exit code {code}) and was restarted") from None
         finally:
             self.current_job = None
 
@@ -328,9 +227,7 @@ class RenderProcess:
             self._cancel.close()
             self._cancel = None
         if self._process is not None:
-            if self._process.is_alive():
-                self._process.kill()
-            self._process.join(5)
+            self.supervisor.kill(self._process)
             self._process = None
 
     def stop(self, timeout: float = 2.0) -> None:

@@ -8,8 +8,10 @@ waiting on a pipe: no GL call and no interpreter lock of the renderer's in this 
 
 A job that fails reports its exception to its own future; the worker goes on with the next. A job
 whose source sent newer work while it has run longer than ``stale_after_ms``, or whose source went
-away, is cancelled between passes. A job past ``deadline_s`` is stopped; a dead render process is
-restarted for the next job.
+away, is cancelled between passes. A job past its deadline (``deadline_s``, or its own) is stopped.
+A render process that dies is restarted by this thread: at once when it was running a job, and when
+idle within ``REVIVE_POLL_S``, with a backoff while it keeps dying (server/supervisor.py). The same
+worker drives the reference process, with a bound on every job it holds (``limit_prefix=""``).
 """
 
 from __future__ import annotations
@@ -27,8 +29,10 @@ import numpy as np
 from renderer.request import RenderRequest
 from server.encode import encode_jpeg
 from server.render_process import Output, Rendered, RenderProcess, RenderProcessError, RenderStopped
+from server.supervisor import Backoff
 
 log = logging.getLogger(__name__)
+REVIVE_POLL_S = 0.2  # how often an idle worker looks at its process
 
 
 class QueueFull(RuntimeError):
@@ -46,15 +50,20 @@ class RenderJob:
     args: Any
     future: Future = field(default_factory=Future)
     submitted: float = field(default_factory=time.monotonic)
+    deadline_s: float | None = None  # its own, instead of the worker's
 
 
 class RenderWorker:
     """Schedules jobs onto the render process; see the module docstring."""
 
     def __init__(self, timing: str = "query", rest_limit: int = 8, deadline_s: float = 60.0,
-                 stale_after_ms: float = 250.0) -> None:
-        self.process = RenderProcess(timing)
+                 stale_after_ms: float = 250.0, process: RenderProcess | None = None,
+                 limit_prefix: str = "rest:") -> None:
+        self.process = process or RenderProcess(timing)
         self._rest_limit = rest_limit
+        self._limit_prefix = limit_prefix  # the keys whose waiting jobs count against rest_limit
+        self._backoff = Backoff()
+        self._revive_at: float | None = None  # when a dead idle process is started again
         self.deadline_s = deadline_s
         self.stale_after_s = stale_after_ms / 1e3
         self._pending: OrderedDict[str, RenderJob] = OrderedDict()
@@ -72,6 +81,10 @@ class RenderWorker:
     def start(self) -> None:
         self.process.start()
         self._thread.start()
+
+    @property
+    def started(self) -> bool:
+        return self._thread.is_alive()
 
     def abort(self, reason: str = "the server is stopping") -> None:
         """Refuse new work, fail every waiting job and abandon the running one (shutdown). Safe from a
@@ -104,8 +117,12 @@ class RenderWorker:
         with self._condition:
             running = self._running
             waiting = len(self._pending)
+        if self._stopping:
+            status = "stopping"
+        else:
+            status = "ok" if self.alive and self.process.alive else ("restarting" if self.alive else "down")
         return {
-            "status": "ok" if self.alive and self.process.alive else ("stopping" if self._stopping else "down"),
+            "status": status,
             "device": self.device, "waiting": waiting, "frames_rendered": self.frames_rendered,
             "render_process": {"pid": self.process.pid, "alive": self.process.alive,
                                "restarts": self.process.restarts},
@@ -121,17 +138,21 @@ class RenderWorker:
         With `accumulate`, the render process continues the key's running mean of the same view."""
         return self._enqueue(RenderJob(key, "render", (request, output, key if accumulate else None)), rest)
 
-    def call(self, key: str, command: str, *args: Any) -> Future:
-        """Run a render-process command (``scene_defaults``, ``pick``) for source `key`."""
-        return self._enqueue(RenderJob(key, command, args), rest=False)
+    def call(self, key: str, command: str, *args: Any, deadline_s: float | None = None,
+             bounded: bool = False) -> Future:
+        """Run a render-process command (``scene_defaults``, ``pick``; the reference process's
+        ``reference``) for source `key`, within `deadline_s` (default the worker's); `bounded`: refused
+        with :class:`QueueFull` when the limit's jobs are waiting."""
+        return self._enqueue(RenderJob(key, command, args, deadline_s=deadline_s), rest=bounded)
 
     def _enqueue(self, job: RenderJob, rest: bool) -> Future:
         key = job.key
         with self._condition:
             if self._stopping:
                 raise WorkerStopping("the server is stopping")
-            if rest and sum(1 for k in self._pending if k.startswith("rest:")) >= self._rest_limit:
-                raise QueueFull(f"{self._rest_limit} renders are already waiting")
+            bounded = [k for k in self._pending if k.startswith(self._limit_prefix)]
+            if rest and key not in self._pending and len(bounded) >= self._rest_limit:
+                raise QueueFull(f"{self._rest_limit} {self.process.kind} jobs are already waiting")
             replaced = self._pending.get(key)
             if replaced is not None:
                 replaced.future.cancel()
@@ -183,25 +204,50 @@ class RenderWorker:
             job.future.set_exception(exc)
 
     def _next_job(self) -> RenderJob | None:
-        """The oldest waiting job that was not cancelled meanwhile; None when stopping."""
+        """The oldest waiting job that was not cancelled meanwhile; None when stopping or after
+        REVIVE_POLL_S without one."""
         with self._condition:
             while True:
-                while not self._pending and not self._stopping:
-                    self._condition.wait()
-                if self._stopping:
+                if not self._pending and not self._stopping:
+                    self._condition.wait(REVIVE_POLL_S)
+                if self._stopping or not self._pending:
                     return None
                 _, job = self._pending.popitem(last=False)
                 if job.future.set_running_or_notify_cancel():
                     self._running = (job.key, job.command, time.monotonic())
                     return job
 
+    def _revive(self) -> None:
+        """Start a dead idle process again: at once after its first death, then with the backoff."""
+        if self.process.alive or self._stopping:
+            self._revive_at = None
+            return
+        now = time.monotonic()
+        if self._revive_at is None:
+            self._revive_at = now + self._backoff.after_death(now - self.process.started_at)
+        if now < self._revive_at:
+            return
+        try:
+            self.process.restart()
+            log.warning("%s process was dead: started again (pid %s)", self.process.kind, self.process.pid)
+            self._revive_at = None
+        except RenderProcessError as exc:
+            log.warning("%s", exc)
+            self._revive_at = time.monotonic() + self._backoff.after_death(0.0)
+
     def _run(self) -> None:
         while True:
             job = self._next_job()
-            if job is None:
+            if self._stopping:
+                if job is not None:
+                    job.future.set_exception(WorkerStopping("the server is stopping"))
                 return
+            if job is None:
+                self._revive()
+                continue
+            deadline_s = job.deadline_s or self.deadline_s
             try:
-                value = self.process.run(job.command, job.args, self.deadline_s, stopping=lambda: self._stopping)
+                value = self.process.run(job.command, job.args, deadline_s, stopping=lambda: self._stopping)
                 self.frames_rendered += job.command == "render"
                 if isinstance(value, Rendered) and value.raw:
                     self._encoder.submit(self._encode, job, value)

@@ -1,0 +1,216 @@
+"""The children's side of server/render_process.py: the render process (the GL context and the
+renderer) and the reference process (Mitsuba 3), each serving one job at a time from its pipe.
+
+A scene's first load runs under a load deadline of its own (SIGALRM in this process's main thread,
+which runs the jobs): a file too slow to parse is refused naming the scene, and the renderer is
+free again, instead of the job running into the render deadline.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import multiprocessing.connection
+import signal
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from server.render_process import Output, Rendered
+
+log = logging.getLogger(__name__)
+Connection = multiprocessing.connection.Connection
+
+
+class CancelInbox:
+    """The child's end of the cancel pipe: the job ids asked to stop so far."""
+
+    def __init__(self, conn: Connection) -> None:
+        self.conn = conn
+        self.ids: set[int] = set()
+
+    def stopped(self, job_id: int) -> bool:
+        while self.conn.poll():
+            self.ids.add(self.conn.recv())
+        return job_id in self.ids
+
+
+class SceneLoadTimeout(BaseException):
+    """A scene load ran past its deadline (a BaseException: a loader's ``except Exception`` keeps it)."""
+
+
+@contextlib.contextmanager
+def load_deadline(seconds: float) -> Iterator[None]:
+    """Raise :class:`SceneLoadTimeout` in the block after `seconds` (main thread only)."""
+    def expire(signum: int, frame: Any) -> None:
+        raise SceneLoadTimeout
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+Handler = Callable[[int, str, Any], bool]
+
+
+def serve(conn: Connection, cancel: CancelInbox, handle: Handler) -> None:
+    """Serve jobs until the pipe closes: `handle` answers its commands (True when it knew the command),
+    the test commands and the errors of every job are answered here."""
+    from renderer.errors import RenderCancelled, RequestError
+
+    while True:
+        try:
+            message = conn.recv()
+        except EOFError:
+            return
+        if message is None:
+            return
+        job_id, command, args = message
+        try:
+            if not handle(job_id, command, args) and not _test_command(conn, cancel, job_id, command, args):
+                conn.send(("error", job_id, f"unknown command {command!r}"))
+        except RenderCancelled as exc:
+            conn.send(("cancelled", job_id, str(exc)))
+        except RequestError as exc:
+            conn.send(("request_error", job_id, (exc.field, exc.reason)))
+        except Exception as exc:  # one bad job must not end the process
+            log.exception("job %s failed", job_id)
+            conn.send(("error", job_id, f"{type(exc).__name__}: {exc}"))
+
+
+def _test_command(conn: Connection, cancel: CancelInbox, job_id: int, command: str, args: Any) -> bool:
+    from renderer.errors import RenderCancelled
+
+    if command == "sleep":  # tests: a job of known length, cancellable (or not, like one long GL call)
+        seconds, cancellable = args
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if cancellable and cancel.stopped(job_id):
+                raise RenderCancelled("stopped while sleeping")
+            time.sleep(0.01)
+        conn.send(("value", job_id, seconds))
+        return True
+    if command == "crash":  # tests: a process that dies mid-job
+        import os
+
+        os._exit(3)
+    return False
+
+
+# -- the render process -----------------------------------------------------------------------------
+def render_main(conn: Connection, cancel_conn: Connection, timing: str, limits: Any) -> None:
+    """The render process: build the renderer, then serve jobs until the pipe closes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the web process's to handle
+    try:
+        from renderer.renderer import Renderer
+        from renderer.scenes.model import set_scene_limits
+
+        set_scene_limits(limits)
+        renderer = Renderer(timing=timing)
+    except BaseException as exc:  # reported to the parent, which fails its start
+        conn.send(("failed", 0, f"{type(exc).__name__}: {exc}"))
+        return
+    conn.send(("ready", 0, renderer.device))
+    cancel = CancelInbox(cancel_conn)
+
+    def handle(job_id: int, command: str, args: Any) -> bool:
+        if command == "render":
+            _render(conn, renderer, cancel, job_id, args)
+        elif command == "scene_defaults":
+            conn.send(("value", job_id, _scene_defaults(renderer, args[0], limits.load_s)))
+        elif command == "pick":
+            # A dict, never None: None is the parent's "an earlier job's answer" (see _receive).
+            conn.send(("value", job_id, {"object": renderer.pick(*args)}))
+        else:
+            return False
+        return True
+
+    try:
+        serve(conn, cancel, handle)
+    finally:
+        renderer.release()
+
+
+def _scene_defaults(renderer: Any, source: str, load_s: float) -> dict[str, Any]:
+    import trimesh  # noqa: F401 (imported once, outside the first scene's deadline)
+
+    from renderer.errors import RequestError
+
+    try:
+        with load_deadline(load_s):
+            return renderer.scene_defaults(source)  # type: ignore[no-any-return]
+    except SceneLoadTimeout:
+        raise RequestError("scene", f"{Path(source).name} takes longer than this server's {load_s:g} s to "
+                                    "load (ISM_SCENE_LOAD_DEADLINE_S)") from None
+
+
+def _render(conn: Connection, renderer: Any, cancel: CancelInbox, job_id: int, args: Any) -> None:
+    request, output, accumulation = args
+    reference = _reference_of(request) if accumulation is not None else None
+    result = renderer.render(request, read_linear=output.format == "npy" or reference is not None,
+                             should_stop=lambda: cancel.stopped(job_id), accumulation=accumulation)
+    if reference is not None:
+        from renderer.metrics import compare
+
+        result.info["metrics"] = {k: round(v, 5) for k, v in compare(result.linear, reference).items()}
+        result.info["reference_spp"] = request.reference_spp
+    raw = output.format == "jpeg"  # encoded by the worker, overlapping the next frame
+    data = result.display.tobytes() if raw else _encode(result, output)
+    conn.send(("rendered", job_id, Rendered(b"", request.width, request.height, result.timings.passes,
+                                            result.ran, result.frame_ms, result.info, raw=raw)))
+    conn.send_bytes(data)
+
+
+_references: dict[str, Any] = {}
+KEPT_REFERENCES = 4
+
+
+def _reference_of(request: Any) -> Any:
+    """The cached reference image of the request's view, if one was path-traced (kept in memory, the
+    most recently used few; a disk hit marks the file used for the cache's LRU)."""
+    from renderer.methods import RADIANCE_VIEWS
+    from renderer.reference import cache_key, find_cached
+    from server.reference_cache import touch
+
+    if request.view not in RADIANCE_VIEWS:
+        return None
+    key = cache_key(request)
+    if key not in _references:
+        found = find_cached(request)
+        if found is None:
+            return None
+        touch(request)
+        while len(_references) >= KEPT_REFERENCES:
+            _references.pop(next(iter(_references)))
+        _references[key] = found
+    _references[key] = _references.pop(key)  # the most recent last
+    return _references[key][request.view]
+
+
+def _encode(result: Any, output: Output) -> bytes:
+    from server.encode import encode
+
+    return encode(result, output.format, output.quality)
+
+
+# -- the reference process --------------------------------------------------------------------------
+def reference_main(conn: Connection, cancel_conn: Connection, cache_dir: Path | None) -> None:
+    """The reference process: path-trace requests with Mitsuba 3 (through the disk cache). Mitsuba is
+    imported by the first job; a job is one long call, stopped by killing this process."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    conn.send(("ready", 0, {"renderer": "Mitsuba 3 (path-traced reference)"}))
+
+    def handle(job_id: int, command: str, args: Any) -> bool:
+        if command != "reference":
+            return False
+        from renderer.reference import cached_components
+
+        conn.send(("value", job_id, cached_components(args[0], None, cache_dir)))
+        return True
+
+    serve(conn, CancelInbox(cancel_conn), handle)
