@@ -1,26 +1,44 @@
 """Pydantic models of the render request, generated from the renderer's own field table
 (renderer.request.FIELDS) so the two can never disagree on names or bounds. Unknown fields are
-rejected (extra="forbid"); the renderer's cross-field checks run after the model."""
+rejected (extra="forbid") and types are strict: a boolean or a string is not a number, a number is not
+a string, an integer field takes no 3.5 (3.0 is 3), and numbers are finite; null only where the field table says
+it means "the default". The renderer's cross-field checks run after the model."""
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from fastapi import Body
+from pydantic import (
+    AllowInfNan,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    Strict,
+    StrictBool,
+    StrictInt,
+    StrictStr,
+    create_model,
+)
 
 from renderer.lights import MAX_LIGHTS
 from renderer.request import CAMERA_FIELDS, FIELDS, LIGHT_FIELDS, MAX_OBJECTS_MOVED, OBJECT_FIELDS, Spec
 
-Vec3 = tuple[float, float, float]
+
+def _integral(value: Any) -> Any:
+    """64.0 is the integer 64 (one number in JSON, as in the renderer's own check); 64.5 is not."""
+    return int(value) if isinstance(value, float) and value.is_integer() else value
+
+
+Number = Annotated[float, Strict(), AllowInfNan(False)]  # an int is a number too; a bool is not
+Integer = Annotated[StrictInt, BeforeValidator(_integral)]
+Vec3 = tuple[Number, Number, Number]
+STRICT_TYPES: dict[str, Any] = {"int": Integer, "float": Number, "str": StrictStr, "bool": StrictBool, "vec3": Vec3}
 
 
 def _annotation(spec: Spec) -> Any:
-    if spec.choices is not None:
-        base: Any = Literal[spec.choices]  # type: ignore[valid-type]
-    elif spec.kind == "vec3":
-        base = Vec3
-    else:
-        base = {"int": int, "float": float, "str": str, "bool": bool}[spec.kind]
+    base: Any = Literal[spec.choices] if spec.choices is not None else STRICT_TYPES[spec.kind]  # type: ignore[valid-type]
     return base | None if spec.nullable or spec.default is None else base
 
 
@@ -46,7 +64,7 @@ ObjectModel = _model("ObjectTransform", OBJECT_FIELDS)
 RenderFields = {k: v for k, v in FIELDS.items() if k != "scene"}
 
 RenderRequestModel = _model("RenderRequest", RenderFields, {
-    "scene": (str, Field("cornell_box", description="a name from GET /api/scenes")),
+    "scene": (StrictStr, Field("cornell_box", description="a name from GET /api/scenes")),
     "camera": (CameraModel | None, Field(None)),
     "light": (LightModel | None, Field(None)),
     "lights": (list[LightModel] | None, Field(None, min_length=1, max_length=MAX_LIGHTS, description=(
@@ -55,7 +73,7 @@ RenderRequestModel = _model("RenderRequest", RenderFields, {
         "moved objects by name (GET /api/scenes lists them): translate, rotate_deg, scale"))),
     "format": (Literal["png", "jpeg", "npy"] | None,
                Field(None, description="response format; default from the Accept header, else png")),
-    "quality": (int, Field(90, ge=1, le=100, description="JPEG quality")),
+    "quality": (Integer, Field(90, ge=1, le=100, description="JPEG quality")),
 })
 
 
@@ -71,3 +89,13 @@ def request_fields(model: BaseModel) -> dict[str, Any]:
     if data.get("lights") is not None:
         data["lights"] = [{k: v for k, v in light.items() if v is not None} for light in data["lights"]]
     return data
+
+
+# A small request of each endpoint, for the OpenAPI document (and schemathesis, which sends them).
+SMALL_REQUEST = {"width": 32, "height": 32, "vpl_count": 16, "point_count": 5000}
+EXAMPLES = {
+    "small": {"summary": "a small frame", "value": SMALL_REQUEST},
+    "reference": {"summary": "a small frame, 16 samples per pixel of the reference",
+                  "value": {**SMALL_REQUEST, "reference_spp": 16}},
+}
+RequestBody = Annotated[RenderRequestModel, Body(openapi_examples=EXAMPLES)]  # type: ignore[valid-type]
