@@ -11,6 +11,7 @@ import uvicorn
 from server.app import create_app
 from server.settings import Settings
 from server.state import AppState
+from server.ws_protocol import StreamProtocol
 
 SHUTDOWN_GRACE_S = 3  # in-flight requests get this long after SIGTERM; renders are stopped at once
 
@@ -26,9 +27,18 @@ def main() -> None:
     app = create_app(settings)
     shown_host = "localhost" if settings.host in ("127.0.0.1", "0.0.0.0") else settings.host
     print(f"ISM demo: open http://{shown_host}:{settings.port}/ (Cornell box by default; Ctrl-C stops)", flush=True)
-    config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="info", ws_max_size=64 * 1024,
-                            timeout_graceful_shutdown=SHUTDOWN_GRACE_S)
-    StoppingServer(config, app.state.ism).run()
+    # Keepalive pings every half read timeout, unanswered for as long: a stream that does not read is
+    # closed within ISM_STREAM_READ_TIMEOUT_S (server/ws_protocol.py).
+    ping_s = settings.stream_read_timeout_s / 2
+    config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="info",
+                            ws=StreamProtocol or "auto", ws_max_size=settings.max_body_bytes,
+                            ws_ping_interval=ping_s, ws_ping_timeout=ping_s, timeout_graceful_shutdown=SHUTDOWN_GRACE_S)
+    state: AppState = app.state.ism
+    try:
+        StoppingServer(config, state).run()
+    finally:
+        if state.supervisor is not None:
+            state.supervisor.stop()  # no child outlives the server, whatever happened to the lifespan
 
 
 class StoppingServer(uvicorn.Server):
@@ -42,6 +52,8 @@ class StoppingServer(uvicorn.Server):
     def handle_exit(self, sig: int, frame: FrameType | None) -> None:
         if self.ism_state.worker is not None:
             self.ism_state.worker.abort()
+        if self.ism_state.references is not None:
+            self.ism_state.references.abort()
         super().handle_exit(sig, frame)
 
 

@@ -1,5 +1,6 @@
-"""``create_app(settings)``: the FastAPI application, its typed state, its lifespan (the render worker
-and its render process), its error replies, the request body limit, and the routes."""
+"""``create_app(settings)``: the FastAPI application, its typed state, its lifespan (the supervisor,
+the render worker and its render process, the reference process), its error replies, the trusted
+hosts, the request body limit, and the routes."""
 
 from __future__ import annotations
 
@@ -15,15 +16,21 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from renderer.errors import MAX_QUOTED, RequestError
+from renderer.scenes import BUILTIN_SCENES
+from server.reference_jobs import References
+from server.render_process import RenderProcess, RenderProcessError, RenderStopped
 from server.routes import compare as compare_routes
 from server.routes import render as render_routes
 from server.routes import stream as stream_routes
+from server.scene_loading import SceneLoads
 from server.scenes import SceneCatalogue
 from server.settings import Settings
 from server.state import AppState
-from server.worker import RenderWorker
+from server.supervisor import Supervisor
+from server.worker import QueueFull, RenderWorker
 
 log = logging.getLogger(__name__)
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
@@ -34,24 +41,34 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
     """The demo application. `worker` replaces the render worker (tests); it is started and stopped
     by the app's lifespan like the default one."""
     settings = settings or Settings()
-    state = AppState(settings=settings, scenes=SceneCatalogue(settings.scene_dirs))
+    supervisor = Supervisor()
+    references = References(settings, supervisor)
+    scene_loads = SceneLoads(settings.scene_load_deadline_s)
+    state = AppState(settings=settings, scenes=SceneCatalogue(settings.scene_dirs), supervisor=supervisor,
+                     references=references, scene_loads=scene_loads)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        process = RenderProcess(settings.timing, args=(settings.timing, settings.scene_limits), supervisor=supervisor)
         render_worker = worker or RenderWorker(timing=settings.timing, rest_limit=settings.rest_queue,
                                                deadline_s=settings.render_deadline_s,
-                                               stale_after_ms=settings.stale_after_ms)
-        await asyncio.to_thread(render_worker.start)  # the render process takes a few seconds to start
+                                               stale_after_ms=settings.stale_after_ms, process=process)
         state.worker = render_worker
         state.shutdown = asyncio.Event()
-        log.info("render worker on %s", render_worker.device.get("renderer"))
         try:
+            await asyncio.to_thread(render_worker.start)  # the render process takes a few seconds to start
+            log.info("render worker on %s", render_worker.device.get("renderer"))
+            # The built-in scenes and the default one, known before anyone asks (GET /api/scenes lists them).
+            defaults = [*BUILTIN_SCENES, state.scenes.entries[settings.default_scene].source] \
+                if settings.default_scene in state.scenes.entries else list(BUILTIN_SCENES)
+            scene_loads.load_in_background(render_worker, defaults)
             yield
         finally:
             state.shutdown.set()
-            if state.reference is not None:
-                state.reference.shutdown()
+            references.abort()
             await asyncio.to_thread(render_worker.stop)
+            await asyncio.to_thread(references.stop)
+            await asyncio.to_thread(supervisor.stop)  # whatever child is left: terminated and reaped
 
     app = FastAPI(title="ISM global illumination", version="0.2.0", lifespan=lifespan,
                   description="Real-time GI with imperfect shadow maps: REST renders and a WebSocket stream.")
@@ -59,9 +76,18 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
 
     @app.exception_handler(RequestError)
     async def request_error(_: Request, exc: RequestError) -> JSONResponse:
-        message = state.scenes.redact(exc.reason)
-        return JSONResponse(status_code=422, content={"detail": [
-            {"loc": exc.field.split("."), "msg": message, "type": "value_error"}]})
+        # The message as the project built it: no path in it, and nothing of the client's rewritten (a
+        # guessed path must get the answer any unknown name gets).
+        return JSONResponse(status_code=getattr(exc, "status", 422), content={"detail": [
+            {"loc": exc.field.split("."), "msg": exc.reason, "type": "value_error"}]})
+
+    @app.exception_handler(QueueFull)
+    @app.exception_handler(RenderStopped)
+    @app.exception_handler(RenderProcessError)
+    async def render_stopped(_: Request, exc: Exception) -> JSONResponse:
+        # Work the server could not do (a full queue, the deadline, a dead render process, shutdown): 503.
+        prefix = "" if isinstance(exc, QueueFull) else "render stopped: "
+        return JSONResponse(status_code=503, content={"detail": prefix + str(exc)})
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
@@ -71,6 +97,8 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
         return JSONResponse(status_code=422, content={"detail": detail})
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    # Outermost: a request for another host name (DNS rebinding) gets 400 before anything reads it.
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.trusted_hosts, www_redirect=False)
     app.include_router(render_routes.router)
     app.include_router(compare_routes.router)
     app.include_router(stream_routes.router)
@@ -80,12 +108,26 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
         return FileResponse(WEB_DIR / "index.html")
 
     app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
+    app.openapi = lambda: openapi_with_scenes(app, list(state.scenes.entries))  # type: ignore[method-assign]
     return app
 
 
+def openapi_with_scenes(app: FastAPI, names: list[str]) -> dict[str, Any]:
+    """The OpenAPI document, its request's ``scene`` listing this server's catalogue (an enum)."""
+    if app.openapi_schema is None:
+        schema = FastAPI.openapi(app)
+        for model in schema.get("components", {}).get("schemas", {}).values():
+            scene = model.get("properties", {}).get("scene")
+            if scene is not None and scene.get("type") == "string":
+                scene["enum"] = names
+        app.openapi_schema = schema
+    return app.openapi_schema
+
+
 class BodyLimit:
-    """ASGI middleware: a request body over `limit` bytes gets 413 before the route sees it (by its
-    Content-Length, or while it streams in)."""
+    """ASGI middleware: a request body over `limit` bytes gets 413 before the route sees it, by its
+    Content-Length or, chunked, as it streams in. The body is read here (at most `limit` bytes) and
+    handed on whole: a route reading it itself would turn the error into a 400."""
 
     def __init__(self, app: Callable[..., Awaitable[None]], limit: int) -> None:
         self.app = app
@@ -100,35 +142,32 @@ class BodyLimit:
         if declared is not None and declared.isdigit() and int(declared) > self.limit:
             await self._reject(send)
             return
-        received = 0
-        started = False
-
-        async def limited_receive() -> dict[str, Any]:
-            nonlocal received
+        chunks, size = [], 0
+        while True:
             message = await receive()
-            if message["type"] == "http.request":
-                received += len(message.get("body", b""))
-                if received > self.limit:
-                    raise BodyTooLarge
-            return message
-
-        async def tracking_send(message: dict[str, Any]) -> None:
-            nonlocal started
-            started = started or message["type"] == "http.response.start"
-            await send(message)
-
-        try:
-            await self.app(scope, limited_receive, tracking_send)
-        except BodyTooLarge:
-            if not started:
+            if message["type"] != "http.request":
+                return  # the client left before its body was in: nobody to answer
+            chunks.append(message.get("body", b""))
+            size += len(chunks[-1])
+            if size > self.limit:
                 await self._reject(send)
+                return
+            if not message.get("more_body", False):
+                break
+        body: dict[str, Any] | None = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+
+        async def replay() -> dict[str, Any]:
+            nonlocal body
+            if body is not None:
+                message, body = body, None
+                return message
+            return await receive()  # then the client's disconnect, when it goes
+
+        await self.app(scope, replay, send)
 
     async def _reject(self, send: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
         body = json.dumps({"detail": f"the request body is over {self.limit} bytes"}).encode()
         await send({"type": "http.response.start", "status": 413,
-                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
+                                (b"connection", b"close")]})
         await send({"type": "http.response.body", "body": body})
-
-
-class BodyTooLarge(Exception):
-    pass

@@ -19,15 +19,21 @@ from renderer.request import RenderRequest
 if TYPE_CHECKING:
     from server.settings import Settings
 
+def check_reference_cost(request: RenderRequest, settings: Settings) -> None:
+    """The path-traced reference of the request within ISM_MAX_REFERENCE_PATHS (the reference method's
+    image, and the reference every compare and measurement path-traces), else an error naming the field."""
+    paths = request.width * request.height * request.reference_spp
+    if paths > settings.max_reference_paths:
+        raise RequestError("reference_spp", f"width x height x reference_spp = {paths:.3g} paths, over "
+                                            f"this server's {settings.max_reference_paths:.3g} "
+                                            "(ISM_MAX_REFERENCE_PATHS)")
+
+
 def check_cost(request: RenderRequest, settings: Settings) -> Cost:
     """Raise :class:`RequestError` naming the field when the request is over one of the bounds."""
     path_traced = method(request.method).path_traced
     if path_traced:
-        paths = request.width * request.height * request.reference_spp
-        if paths > settings.max_reference_paths:
-            raise RequestError("reference_spp", f"width x height x reference_spp = {paths:.3g} paths, over "
-                                                f"this server's {settings.max_reference_paths:.3g} "
-                                                "(ISM_MAX_REFERENCE_PATHS)")
+        check_reference_cost(request, settings)
     sample_pixels = request.width * request.height * request.samples
     if not path_traced and sample_pixels > settings.max_sample_pixels:
         raise RequestError("samples", f"width x height x samples = {sample_pixels:.3g}, over this server's "

@@ -5,15 +5,18 @@ from __future__ import annotations
 
 import asyncio
 import uuid
-from typing import Any
+from collections.abc import Awaitable
+from typing import Any, TypeVar
 
 from fastapi import HTTPException, Request
 from pydantic import BaseModel
 
-from renderer.request import RenderRequest, RequestError
-from server.render_process import Output, Rendered, RenderProcessError, RenderStopped
+from renderer.request import RenderRequest
+from server.render_process import Output, Rendered
 from server.state import AppState
 from server.worker import QueueFull, RenderWorker, WorkerStopping
+
+T = TypeVar("T")
 
 
 class Message(BaseModel):
@@ -23,8 +26,9 @@ class Message(BaseModel):
 ERROR_REPLIES: dict[int | str, dict[str, Any]] = {
     400: {"model": Message, "description": "the body could not be parsed (not UTF-8 JSON)"},
     413: {"model": Message, "description": "the request body is over the server's limit (ISM_MAX_BODY_BYTES)"},
-    503: {"model": Message, "description": "too many renders waiting, the server is stopping, or the render "
-                                          "was stopped (deadline, render process restarted)"},
+    503: {"model": Message, "description": "too many renders or references waiting, the server is stopping, "
+                                          "the render was stopped (deadline, render process restarted), or "
+                                          "the scene could not be loaded for a reason of the server's"},
 }
 DISCONNECT_POLL_S = 0.2
 
@@ -34,25 +38,30 @@ async def wait_for_disconnect(http: Request) -> None:
         await asyncio.sleep(DISCONNECT_POLL_S)
 
 
+async def until_disconnected(http: Request, awaitable: Awaitable[T]) -> T | None:
+    """`awaitable`'s result, or None when the client disconnects first (it is then cancelled)."""
+    task = asyncio.ensure_future(awaitable)
+    watcher = asyncio.create_task(wait_for_disconnect(http))
+    try:
+        await asyncio.wait({task, watcher}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        watcher.cancel()
+    if not task.done():
+        task.cancel()
+        return None
+    return task.result()
+
+
 async def render_for_client(state: AppState, worker: RenderWorker, http: Request, request: RenderRequest,
                             output: Output) -> Rendered | None:
-    """One REST render through the worker; None when the client disconnected (its render is stopped)."""
+    """One REST render through the worker; None when the client disconnected (its render is stopped).
+    A stopped render raises RenderStopped or RenderProcessError (503, server/app.py)."""
     key = f"rest:{uuid.uuid4().hex}"
     try:
         future = asyncio.wrap_future(worker.submit(key, request, output, rest=True))
     except (QueueFull, WorkerStopping) as exc:
         raise HTTPException(status_code=503, detail=str(exc)) from None
-    watcher = asyncio.create_task(wait_for_disconnect(http))
-    try:
-        await asyncio.wait({future, watcher}, return_when=asyncio.FIRST_COMPLETED)
-    finally:
-        watcher.cancel()
-    if not future.done():
+    rendered = await until_disconnected(http, future)
+    if rendered is None:
         worker.cancel(key)  # stop its render between passes
-        return None
-    try:
-        return future.result()
-    except RequestError:
-        raise
-    except (RenderStopped, RenderProcessError) as exc:
-        raise HTTPException(status_code=503, detail=f"render stopped: {state.scenes.redact(str(exc))}") from None
+    return rendered

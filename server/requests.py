@@ -5,8 +5,6 @@ Every route builds its requests here."""
 
 from __future__ import annotations
 
-import asyncio
-import uuid
 from typing import Any
 
 from renderer.errors import RequestError, quote
@@ -28,14 +26,12 @@ def build_request(state: AppState, fields: dict[str, Any]) -> RenderRequest:
     return request
 
 
-async def scene_defaults(state: AppState, source: str, key: str) -> dict[str, Any]:
+async def scene_defaults(state: AppState, source: str, key: str | None = None) -> dict[str, Any]:
     """A scene's default camera and light, from the render process's scene cache (loaded there once,
-    remembered here)."""
-    if source not in state.scene_defaults:
-        assert state.worker is not None
-        future = state.worker.call(f"defaults:{key}", "scene_defaults", source)
-        state.scene_defaults[source] = await asyncio.wrap_future(future)
-    return state.scene_defaults[source]
+    remembered here with its failures: server/scene_loading.py). `key` (the caller's) is not needed:
+    one load serves every caller of a scene."""
+    assert state.worker is not None and state.scene_loads is not None, "set by the app's lifespan"
+    return await state.scene_loads.get(state.worker, source)
 
 
 def default_camera(defaults: dict[str, Any]) -> Camera:
@@ -50,9 +46,7 @@ def default_light(defaults: dict[str, Any]) -> Light:
 
 
 async def check_geometry(state: AppState, request: RenderRequest, key: str | None = None) -> None:
-    """The request's camera and light resolved against the scene's: finite, not degenerate. `key`
-    names the caller's defaults job (one per caller: latest wins per key)."""
-    key = key or uuid.uuid4().hex
+    """The request's camera and light resolved against the scene's: finite, not degenerate."""
     defaults = await scene_defaults(state, request.scene, key)
     request.resolve_camera(default_camera(defaults))
     request.resolve_lights(default_light(defaults))

@@ -8,11 +8,18 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from renderer.reference import CACHE_DIR
 from renderer.scenes import SCENES_DIR
+from renderer.scenes.loaders import SceneLimits
+
+LOOPBACK_HOSTS = ("localhost", "127.0.0.1")
 
 
 def default_scene_dirs() -> list[Path]:
     return [SCENES_DIR] if SCENES_DIR.is_dir() else []
+
+
+_LIMITS = SceneLimits()
 
 
 class Settings(BaseSettings):
@@ -24,6 +31,10 @@ class Settings(BaseSettings):
     default_scene: str = "cornell_box"
     max_pixels: int = Field(2048 * 2048, description="largest width * height a request may ask for")
     max_clients: int = Field(16, ge=1, description="WebSocket streams served at once")
+    max_clients_per_address: int = Field(8, ge=1, description="WebSocket streams of one client address at once "
+                                         "(behind a proxy every client has the proxy's: raise it there)")
+    stream_read_timeout_s: float = Field(10.0, ge=1, description="a stream that has not read what it was sent "
+                                         "for this long (keepalive pings unanswered) is closed with 1008")
     rest_queue: int = Field(8, ge=1, description="REST renders waiting at once; more get 503")
     stream_width: int = Field(512, ge=16, le=4096)
     stream_height: int = Field(512, ge=16, le=4096)
@@ -47,5 +58,36 @@ class Settings(BaseSettings):
     max_reference_paths: float = Field(2.0**26, gt=0, description="pixels x reference_spp of a path-traced "
                                        "reference (2^26: 256x256 at 1024 spp)")
     max_body_bytes: int = Field(1 << 20, ge=1024, description="largest request body; more gets 413")
+    allowed_hosts: list[str] | None = Field(None, description="Host names the server answers to (HTTP and the "
+                                            "stream; others get 400); default: the bind address, localhost and "
+                                            "127.0.0.1; [\"*\"]: any")
     allowed_origins: list[str] = Field(default_factory=list, description="Origins allowed to open the stream "
                                        "besides the server's own (e.g. [\"https://demo.example\"]; [\"*\"] for any)")
+    # The path-traced reference (compare, the reference method, the page's measurement): one reference
+    # process, bounded like the renders.
+    reference_queue: int = Field(4, ge=1, description="references waiting at once; more get 503")
+    reference_deadline_s: float = Field(300.0, gt=0, description="a reference still path tracing after this is "
+                                        "stopped (its process is restarted)")
+    reference_cache: Path = Field(CACHE_DIR, description="folder of the reference's disk cache")
+    reference_cache_bytes: int = Field(1 << 30, ge=0, description="size bound of the reference cache; the least "
+                                       "recently used images are removed beyond it")
+    # Scene files, checked in the render process before and while they are parsed.
+    max_scene_bytes: int = Field(_LIMITS.max_bytes, ge=1, description="largest scene file")
+    max_scene_triangles: int = Field(_LIMITS.max_triangles, ge=1, description="most triangles a scene file may "
+                                     "declare (OBJ faces after triangulation, glTF indices / 3)")
+    max_scene_vertices: int = Field(_LIMITS.max_vertices, ge=1, description="most vertices a scene file may declare")
+    max_texture_side: int = Field(_LIMITS.max_texture_side, ge=1, description="largest side of a scene's texture")
+    scene_load_deadline_s: float = Field(_LIMITS.load_s, gt=0, description="a scene still loading after this is "
+                                         "refused (remembered until its file changes)")
+
+    @property
+    def trusted_hosts(self) -> list[str]:
+        """The Host names the server answers to."""
+        if self.allowed_hosts is not None:
+            return self.allowed_hosts
+        return list(dict.fromkeys([self.host, *LOOPBACK_HOSTS]))
+
+    @property
+    def scene_limits(self) -> SceneLimits:
+        return SceneLimits(self.max_scene_bytes, self.max_scene_triangles, self.max_scene_vertices,
+                           self.max_texture_side, self.scene_load_deadline_s)

@@ -9,9 +9,11 @@ from typing import TYPE_CHECKING
 from starlette.requests import HTTPConnection
 
 if TYPE_CHECKING:
-    from renderer.reference import ReferencePool
+    from server.reference_jobs import References
+    from server.scene_loading import SceneLoads
     from server.scenes import SceneCatalogue
     from server.settings import Settings
+    from server.supervisor import Supervisor
     from server.worker import RenderWorker
 
 
@@ -20,11 +22,12 @@ class AppState:
     settings: Settings
     scenes: SceneCatalogue
     worker: RenderWorker | None = None  # set by the lifespan
+    supervisor: Supervisor | None = None  # owns every child process (set by create_app)
     stream_count: int = 0
-    reference: ReferencePool | None = None  # the reference's process pool (server/reference_jobs.py), made on first use
+    streams_by_address: dict[str, int] = field(default_factory=dict)  # open streams per client address
+    references: References | None = None  # the path-traced reference (server/reference_jobs.py)
     shutdown: asyncio.Event | None = None  # set when the server stops: streams close with 1012
-    # Scene defaults (camera, light, credits) by catalogue source, as the renderer gave them.
-    scene_defaults: dict[str, dict] = field(default_factory=dict)
+    scene_loads: SceneLoads | None = None  # scene defaults and failures by source (server/scene_loading.py)
 
 
 def get_state(connection: HTTPConnection) -> AppState:

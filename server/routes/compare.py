@@ -21,11 +21,12 @@ from fastapi.responses import Response
 from renderer.methods import RADIANCE_VIEWS, method
 from renderer.metrics import ERROR_VIEW_SCALE, compare, error_view
 from renderer.request import RequestError
+from server.cost import check_reference_cost
 from server.encode import encode_png
-from server.models import RenderRequestModel, request_fields
+from server.models import RequestBody, request_fields
 from server.reference_jobs import reference_components
 from server.render_process import Output
-from server.rendering import ERROR_REPLIES, render_for_client
+from server.rendering import ERROR_REPLIES, render_for_client, until_disconnected
 from server.requests import build_request, check_geometry
 from server.state import AppState, get_state, get_worker
 from server.worker import RenderWorker
@@ -37,25 +38,32 @@ router = APIRouter(prefix="/api")
                                           "description": "metrics per component, or the error view"},
                                     **ERROR_REPLIES})
 async def compare_with_reference(
-    body: RenderRequestModel, http: Request, image: Literal["final", "direct", "indirect"] | None = Query(None),
+    body: RequestBody, http: Request, image: Literal["final", "direct", "indirect"] | None = Query(None),
     state: AppState = Depends(get_state), worker: RenderWorker = Depends(get_worker),
 ) -> Any:
     """The request against its Mitsuba 3 reference (cached on disk once rendered)."""
     request = build_request(state, request_fields(body))
     if method(request.method).path_traced:
         raise RequestError("method", "compare a rasterised method (ism, ir or rsm) with the reference")
+    check_reference_cost(request, state.settings)  # priced like the reference method, before anything runs
     await check_geometry(state, request)
     started = time.perf_counter()
     reference_task = asyncio.ensure_future(reference_components(state, request))
-    ours: dict[str, np.ndarray] = {}
-    for view in RADIANCE_VIEWS:  # after the first, only the present pass reruns
-        rendered = await render_for_client(state, worker, http, request.with_overrides(view=view), Output("npy"))
-        if rendered is None:
-            reference_task.cancel()
-            return Response(status_code=499)
-        ours[view] = np.load(io.BytesIO(rendered.data))
-    rendered_ms = (time.perf_counter() - started) * 1e3
-    references = await reference_task
+    reference_task.add_done_callback(lambda task: task.cancelled() or task.exception())
+    try:
+        ours: dict[str, np.ndarray] = {}
+        for view in RADIANCE_VIEWS:  # after the first, only the present pass reruns
+            rendered = await render_for_client(state, worker, http, request.with_overrides(view=view),
+                                               Output("npy"))
+            if rendered is None:
+                return Response(status_code=499)
+            ours[view] = np.load(io.BytesIO(rendered.data))
+        rendered_ms = (time.perf_counter() - started) * 1e3
+        references = await until_disconnected(http, reference_task)
+        if references is None:
+            return Response(status_code=499)  # the client went away: its reference is stopped
+    finally:
+        reference_task.cancel()  # a compare that failed or was left stops its reference (no-op when done)
     if image is not None:
         return Response(encode_png(error_view(ours[image], references[image])), media_type="image/png")
     return {

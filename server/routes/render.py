@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import uuid
 from typing import Any
 
 import numpy as np
@@ -11,13 +10,13 @@ from fastapi.responses import Response
 
 from renderer.display import to_display
 from renderer.methods import method
-from renderer.request import RenderRequest, RequestError
+from renderer.request import RenderRequest
 from server.encode import MEDIA_TYPES, encode_jpeg, encode_npy, encode_png
-from server.models import RenderRequestModel, request_fields
+from server.models import RequestBody, request_fields
 from server.reference_jobs import reference_components
 from server.render_process import Output
-from server.rendering import ERROR_REPLIES, render_for_client
-from server.requests import build_request, check_geometry, scene_defaults
+from server.rendering import ERROR_REPLIES, render_for_client, until_disconnected
+from server.requests import build_request, check_geometry
 from server.state import AppState, get_state, get_worker
 from server.worker import RenderWorker
 
@@ -38,7 +37,7 @@ def choose_format(explicit: str | None, accept: str | None) -> str:
 
 @router.post("/render", responses={200: {"content": {m: {} for m in MEDIA_TYPES.values()},
                                          "description": "the image"}, **ERROR_REPLIES})
-async def render(body: RenderRequestModel, http: Request, state: AppState = Depends(get_state),
+async def render(body: RequestBody, http: Request, state: AppState = Depends(get_state),
                  worker: RenderWorker = Depends(get_worker)) -> Response:
     """Render one image. The body is the renderer's request format plus ``format`` and ``quality``.
     A client that disconnects stops its render."""
@@ -46,7 +45,10 @@ async def render(body: RenderRequestModel, http: Request, state: AppState = Depe
     request = build_request(state, request_fields(body))
     await check_geometry(state, request)
     if method(request.method).path_traced:
-        image = (await reference_components(state, request))[request.view]
+        components = await until_disconnected(http, reference_components(state, request))
+        if components is None:
+            return Response(status_code=499)  # the client went away: its reference is stopped
+        image = components[request.view]
         return Response(encode_linear(image, fmt, request, body.quality), media_type=MEDIA_TYPES[fmt])
     rendered = await render_for_client(state, worker, http, request, Output(fmt, body.quality))
     if rendered is None:
@@ -63,21 +65,23 @@ def encode_linear(image: np.ndarray, fmt: str, request: RenderRequest, quality: 
 
 
 @router.get("/scenes")
-async def scenes(state: AppState = Depends(get_state)) -> dict[str, Any]:
+async def scenes(state: AppState = Depends(get_state), worker: RenderWorker = Depends(get_worker)) -> dict[str, Any]:
     """Built-in scenes and scene files of the configured folders; send ``name`` as a request's scene.
-    Each lists its ``objects`` (the names ``objects`` of a request can move), loading the scene in the
-    render process the first time (then remembered)."""
+    Never waits on a load: each scene has its ``status`` (``ready`` with its ``objects``, the names
+    ``objects`` of a request can move; ``failed`` with its ``error``; ``loading``; ``unloaded``), and
+    the scenes not known yet start loading in the render process, one at a time (then remembered)."""
+    assert state.scene_loads is not None
     listing = state.scenes.listing()
-    for entry in listing:
-        try:
-            defaults = await scene_defaults(state, state.scenes.resolve(str(entry["name"])), uuid.uuid4().hex)
-            entry["objects"] = defaults.get("objects", [])
-        except RequestError as exc:  # a file that does not load: listed, with why
-            entry["objects"], entry["error"] = [], exc.reason
+    sources = [state.scenes.resolve(str(entry["name"])) for entry in listing]
+    for entry, source in zip(listing, sources, strict=True):
+        entry.update(state.scene_loads.describe(source))
+    state.scene_loads.load_in_background(worker, sources)
     return {"default": state.settings.default_scene, "scenes": listing}
 
 
 @router.get("/health")
 async def health(state: AppState = Depends(get_state), worker: RenderWorker = Depends(get_worker)) -> dict[str, Any]:
-    """The server's state, answered from the web process alone (never waits on a render)."""
-    return {**worker.status(), "streams": state.stream_count}
+    """The server's state, answered from the web process alone (never waits on a render): the render
+    process, the reference process (``reference``; null before the first reference) and the streams."""
+    references = state.references.status() if state.references is not None else None
+    return {**worker.status(), "reference": references, "streams": state.stream_count}
