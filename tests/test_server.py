@@ -24,7 +24,7 @@ SMALL = {"width": 48, "height": 48, "vpl_count": 16, "point_count": 5000}
 @pytest.fixture(scope="module")
 def client():
     settings = Settings(stream_width=64, stream_height=64, stream_vpl_count=16, max_clients=6,
-                        max_pixels=512 * 512, idle_refine_ms=50)
+                        max_pixels=512 * 512, idle_refine_ms=50, allowed_hosts=["testserver"])
     with TestClient(create_app(settings)) as test_client:
         yield test_client
 
@@ -169,7 +169,8 @@ def test_a_drag_stays_in_preview_when_frames_outlast_the_idle_window():
     """Where a frame takes longer than idle_refine_ms (Sibenik, Sponza: 200+ ms full frames), a control
     that arrived during the last frame still means a drag: its frame is a preview (it used to go full
     quality, 4 fps). Here the idle window is 0 ms, so only the pending control can say so."""
-    settings = Settings(stream_width=64, stream_height=64, stream_vpl_count=16, idle_refine_ms=0)
+    settings = Settings(stream_width=64, stream_height=64, stream_vpl_count=16, idle_refine_ms=0,
+                        allowed_hosts=["testserver"])
     with TestClient(create_app(settings)) as slow, slow.websocket_connect("/api/stream") as ws:
         assert ws.receive_json()["type"] == "hello"
         _, first = receive_frame(ws)
@@ -203,8 +204,18 @@ def test_stream_edits_several_lights_of_any_type(client):
             expect_error(ws, bad, field)
 
 
+def listed_scenes(client, until_ready: str, timeout: float = 30.0) -> dict:
+    """GET /api/scenes by name, again until the scene `until_ready` has loaded (it never waits on a load)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        scenes = {s["name"]: s for s in client.get("/api/scenes").json()["scenes"]}
+        if scenes[until_ready]["status"] == "ready" or time.monotonic() > deadline:
+            return scenes
+        time.sleep(0.1)
+
+
 def test_scenes_list_their_objects_and_the_stream_moves_one(client):
-    scenes = {s["name"]: s for s in client.get("/api/scenes").json()["scenes"]}
+    scenes = listed_scenes(client, "cornell_box")
     assert {"short_block", "tall_block", "floor"} <= set(scenes["cornell_box"]["objects"])
     with client.websocket_connect("/api/stream") as ws:
         assert ws.receive_json()["type"] == "hello"
