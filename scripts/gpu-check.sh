@@ -155,7 +155,7 @@ step imports 60 "$PY" -c '
 import importlib, sys
 required = "numpy moderngl glcontext trimesh PIL matplotlib scipy rtree pytest tqdm".split()
 missing = []
-for name in required + "fastapi uvicorn pydantic_settings websockets".split():
+for name in required + "flip_evaluator fastapi uvicorn pydantic_settings websockets".split():
     try:
         module = importlib.import_module(name)
     except ImportError as exc:
