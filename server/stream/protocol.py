@@ -120,7 +120,7 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
         views=list(FIELDS["view"].choices or ()), scene_objects=scene_objects,
         method_views={m["name"]: m["views"] for m in methods},
         methods=methods, legends=view_legends(), light_types=light_schema(),
-        fields={name: spec.schema() for name, spec in FIELDS.items()},
+        fields={name: {**spec.schema(), "default": spec.default} for name, spec in FIELDS.items()},
     )
 
 

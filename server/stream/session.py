@@ -80,6 +80,7 @@ class StreamSession:
         self.pending_input: float | None = time.perf_counter()  # oldest control not yet in a frame
         self.dirty = websocket.query_params.get("hold") != "1"  # held: the first frame waits for controls
         self.messages = 0  # control messages received (the replies say how many they follow)
+        self.cancelled_at = 0  # the last frame id asked for before the last cancel
         self.frame_id = 0
         self.frame_rate = FrameRate()
         self.last_was_preview = False
@@ -140,8 +141,10 @@ class StreamSession:
     async def cancel(self) -> None:
         """``{"cancel": true}``: stop the frame in flight and return to the controls of the last frame
         delivered at full quality (the page still shows it); answered with ``{"type": "cancelled"}``
-        and those settings. Its accumulation goes on from the samples it had."""
+        and those settings. Its accumulation stops at the samples it had (a still view's Cancel
+        stops accumulating), until the next change."""
         self.worker.stop_running(self.key)
+        self.cancelled_at = self.frame_id  # a frame asked for before comes back from a view left: not shown
         samples = None
         if self.last_good is not None:
             self.controls, samples = self.last_good
@@ -273,6 +276,8 @@ class StreamSession:
                 self.accumulation.return_to(samples)
             await self.ws.send_text(self.error(field, self.state.scenes.redact(f"render failed: {exc}")))
             return
+        if frame.frame_id <= self.cancelled_at:
+            return  # it finished despite the cancel (a path-traced chunk runs to its end): not shown
         request = frame.request
         if not frame.preview:
             self.accumulation.delivered = int(rendered.info.get("samples", 1))
