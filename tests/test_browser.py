@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import math
 import os
 import shutil
 from pathlib import Path
@@ -37,6 +39,21 @@ def page(server_url):
         page.goto(server_url)
         yield page
         browser.close()
+
+
+PHONE = {"viewport": {"width": 390, "height": 844}, "has_touch": True, "is_mobile": True}
+
+
+@contextlib.contextmanager
+def another_page(page, url: str, **options):
+    """A page of its own browser context (viewport, touch), at `url`; closed after."""
+    context = page.context.browser.new_context(**options)
+    try:
+        other = context.new_page()
+        other.goto(url)
+        yield other
+    finally:
+        context.close()
 
 
 def frames(page) -> int:
@@ -244,16 +261,22 @@ def test_the_bounces_selector_adds_generations_of_vpls(page):
 
 
 def test_an_object_is_dragged_along_the_floor_and_turned(page):
-    page.wait_for_function("document.getElementById('object_select').options.length >= 7")
-    page.select_option("#object_select", "short_block")
+    page.wait_for_function("document.getElementById('object_select').options.length >= 8")  # and "none"
+    page.evaluate("window.ism.socket.send(JSON.stringify({scene: 'cornell_box'}))")  # the scene's own view
+    wait_for_stats(page, "s => !s.preview && s.settings.camera.position[2] === -0.8")
+    # The tall block is selected; a drag that starts on the short block moves the short block.
+    page.select_option("#object_select", "tall_block")
+    wait_for_stats(page, "s => s.settings.object === 'tall_block'")
     page.select_option("#drag_mode", "object")
-    page.evaluate("window.scrollTo(0, 0)")
     box = page.locator("#view").bounding_box()
-    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] * 0.7)
+    page.mouse.move(box["x"] + box["width"] * 0.65, box["y"] + box["height"] * 0.8)  # on the short block
     page.mouse.down()
-    page.mouse.move(box["x"] + box["width"] / 2 + 30, box["y"] + box["height"] * 0.7, steps=5)
+    page.mouse.move(box["x"] + box["width"] * 0.65 + 30, box["y"] + box["height"] * 0.8, steps=5)
     page.mouse.up()
     stats = wait_for_stats(page, "s => s.settings.objects.short_block && !s.preview")
+    assert "tall_block" not in stats["settings"]["objects"] and stats["settings"]["object"] == "short_block"
+    assert page.eval_on_selector("#object_select", "e => e.value") == "short_block"
+    assert stats["outline"] and len(stats["outline"]) == 8, "the selected object's box, for the page to draw"
     translate = stats["settings"]["objects"]["short_block"]["translate"]
     assert translate[0] != 0 and translate[1] == 0  # along the floor: no height change
     page.eval_on_selector("#object_turn", "e => { e.value = 45; e.dispatchEvent(new Event('input')); }")
@@ -318,6 +341,17 @@ def test_keys_reset_the_view_toggle_the_overlay_and_the_help(page):
     assert page.is_visible("#help") and "Keys" in page.inner_text("#help")
     page.keyboard.press("h")
     assert not page.is_visible("#help")
+    # Escape and the close button close it; while it shows, the frame under it still takes clicks.
+    page.keyboard.press("h")
+    page.keyboard.press("Escape")
+    assert not page.is_visible("#help")
+    page.click("#help_toggle")
+    box = page.locator("#view").bounding_box()
+    picks = page.evaluate("window.ism.client.sent")
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)  # under the help
+    page.wait_for_function(f"window.ism.client.sent > {picks}")
+    page.click("#help_close")
+    assert not page.is_visible("#help")
     # The GI toggle shows the direct light alone, and back.
     page.keyboard.press("g")
     wait_for_stats(page, "s => s.settings.view === 'direct'")
@@ -328,11 +362,7 @@ def test_keys_reset_the_view_toggle_the_overlay_and_the_help(page):
 
 
 def test_a_phone_sized_page_fits_and_the_canvas_takes_touch(page, server_url):
-    context = page.context.browser.new_context(viewport={"width": 390, "height": 844}, has_touch=True,
-                                               is_mobile=True)
-    phone = context.new_page()
-    try:
-        phone.goto(server_url)
+    with another_page(page, server_url, **PHONE) as phone:
         wait_for_frames(phone, 0)
         box = phone.locator("#view").bounding_box()
         assert box["width"] >= 350  # the frame takes the phone's width, the panel goes below it
@@ -347,8 +377,6 @@ def test_a_phone_sized_page_fits_and_the_canvas_takes_touch(page, server_url):
         assert phone.locator("#intensity").is_visible()
         phone.locator("#screenshot").scroll_into_view_if_needed()
         assert phone.locator("#screenshot").is_enabled()
-    finally:
-        context.close()
 
 
 def test_the_actions_are_above_the_fold_at_800_pixels_height(page, server_url):
@@ -389,21 +417,30 @@ def test_fit_renders_at_the_canvas_device_size_up_to_the_server_cap(page, server
 def test_a_shared_url_restores_the_same_view_and_frame(page, server_url):
     page.evaluate("window.scrollTo(0, 0)")
     page.eval_on_selector("#vpl_count", "e => { e.value = 5; e.dispatchEvent(new Event('input')); }")
-    page.evaluate("window.ism.socket.send(JSON.stringify({orbit: [12, 4], "
+    page.evaluate("window.ism.socket.send(JSON.stringify({orbit: [12, 4], exposure: 1, "
                   "objects: {short_block: {rotate_deg: [0, 30, 0]}}}))")
     stats = wait_for_stats(page, "s => s.settings.vpl_count === 32 && !s.preview && s.samples === s.max_samples "
-                                 "&& s.settings.objects.short_block", timeout_ms=60000)
+                                 "&& s.settings.objects.short_block && s.settings.exposure === 1", timeout_ms=60000)
     page.wait_for_function(f"location.hash.length > 10 && Number(document.getElementById('view').dataset.frameId) "
                            f">= {stats['frame_id']}")
     url, pixels = page.url, canvas_pixels(page)
+    # Readable and short: only what differs from a new stream, as name=value pairs.
+    fragment = url.split("#", 1)[1]
+    assert "vpl_count=32" in fragment and "objects.short_block.rotate_deg=0,30,0" in fragment and "%7B" not in fragment
+    assert "point_count" not in fragment and len(fragment) < 400, fragment
     context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
     other = context.new_page()
     try:
         other.goto(url)
         restored = wait_for_stats(other, "s => !s.preview && s.samples === s.max_samples", timeout_ms=60000)
-        for key in ("camera", "lights", "objects", "vpl_count", "width", "view"):
-            assert restored["settings"][key] == stats["settings"][key], key
+        first = other.evaluate("window.ism.recentStats[0]")
+        shared = {**stats["settings"], "view": stats["settings"].get("view", "final")}  # a default is left out
+        for key in ("camera", "lights", "objects", "vpl_count", "width", "view", "exposure"):
+            assert restored["settings"].get(key, "final") == shared[key], key
+            assert first["settings"].get(key, "final") == shared[key], f"the first frame is the shared view: {key}"
+        assert first["frame_id"] == 1 and other.url == url, "no default frame first, and the URL stays"
         assert other.eval_on_selector("#vpl_count", "e => e.value") == "5"  # the panel shows them too
+        assert other.eval_on_selector("#exposure", "e => e.value") == "1"
         other.wait_for_function(f"Number(document.getElementById('view').dataset.frameId) >= {restored['frame_id']}")
         assert canvas_pixels(other) == pixels  # the same frame, bit for bit
     finally:
@@ -438,6 +475,8 @@ def test_switching_to_sponza_sets_the_light_controls_and_nudging_them_keeps_it_l
     page.wait_for_function(f"Math.abs(Number(document.getElementById('intensity').value) - "
                            f"Math.log10({light['intensity'][0]})) < 0.05")
     assert page.eval_on_selector("#cutoff", "e => Number(e.value)") == light["cutoff_deg"]
+    # The slider says the value in force (300 W/sr), not its position rounded to a step (316).
+    page.wait_for_function(f"document.getElementById('intensity_out').textContent === '{light['intensity'][0]:g}'")
     lit = sum(canvas_pixels(page)[0::4])
     for slider in ("cutoff", "beam", "intensity"):
         page.focus(f"#{slider}")
@@ -457,7 +496,11 @@ def test_switching_scenes_sets_the_scene_exposure(page):
 
     requires_scene("sibenik/sibenik.obj")
     page.evaluate("window.scrollTo(0, 0)")
+    assert page.eval_on_selector("#scene", "e => e.selectedOptions[0].textContent") == "Cornell box"
     page.select_option("#scene", "sibenik/sibenik.obj")
+    # Loading a scene says so (the first time it takes seconds here).
+    page.wait_for_function("document.getElementById('busy_text').textContent.includes('loading Sibenik (OBJ)')",
+                           timeout=10000)
     stats = wait_for_stats(page, "s => s.settings.scene === 'sibenik/sibenik.obj' && !s.preview", timeout_ms=60000)
     assert stats["settings"]["exposure"] == 1.5  # the scene's own (renderer/scene.py's preset)
     page.wait_for_function("document.getElementById('exposure').value === '1.5'")
@@ -465,3 +508,200 @@ def test_switching_scenes_sets_the_scene_exposure(page):
     stats = wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
     assert stats["settings"]["exposure"] == 0.0
     page.wait_for_function("document.getElementById('exposure').value === '0'")
+
+
+# -- issue 21: the page tells the truth ---------------------------------------------------------------
+def send_controls(page, controls: str) -> None:
+    page.evaluate(f"window.ism.socket.send(JSON.stringify({controls}))")
+
+
+def test_a_refused_control_goes_back_to_the_value_in_force_and_says_why(page):
+    page.select_option("#viewmode", "final")
+    wait_for_stats(page, "s => !s.preview && s.settings.view === 'final'")
+    # The View select offers only the method's own views (ir.depth is ir's, not ism's) ...
+    views = page.eval_on_selector_all("#viewmode option", "options => options.map(o => o.value)")
+    assert "ir.depth" not in views and "ism.filled" in views
+    # ... and a view asked for anyway is refused: the select shows what the frame uses, the message says
+    # why, and nothing waits for a frame that will not come.
+    page.eval_on_selector("#viewmode", "e => { e.add(new Option('ir.depth', 'ir.depth')); e.value = 'ir.depth'; "
+                                       "e.dispatchEvent(new Event('change')); }")
+    page.wait_for_function("!document.getElementById('error').hidden", timeout=10000)
+    assert "Not applied" in page.inner_text("#error") and page.evaluate("window.ism.lastError.field") == "view"
+    page.wait_for_function("document.getElementById('viewmode').value === 'final'", timeout=5000)
+    assert page.evaluate("window.ism.client.waiting") is False
+    page.wait_for_timeout(500)
+    assert page.is_hidden("#busy"), "no 'rendering…' for a refused control"
+    # A refused slider goes back too (a zoom of 0 is refused whatever the view).
+    page.eval_on_selector("#vpl_count", "e => { e.value = 3; e.dispatchEvent(new Event('input')); }")
+    send_controls(page, "{zoom: 0}")
+    page.wait_for_function("window.ism.lastError.field === 'zoom'", timeout=10000)
+    wait_for_stats(page, "s => !s.preview && s.settings.vpl_count === 8")
+    assert page.eval_on_selector("#vpl_count", "e => e.value") == "3"
+    page.click("#error_close")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")
+def test_the_path_tracer_renders_within_the_path_budget_and_counts_its_spp(page):
+    # 256 x 256 x 4096 spp is over this server's 2^26 paths: the frame is made smaller, not refused,
+    # the Method select keeps saying reference and the overlay says spp and the size.
+    send_controls(page, "{reference_spp: 4096}")
+    page.select_option("#method", "reference")
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.method === 'reference' && s.samples >= 16",
+                           timeout_ms=120000)
+    assert stats["width"] * stats["height"] * 4096 <= 2**26 < 256 * 256 * 4096 and stats["max_samples"] == 4096
+    assert page.eval_on_selector("#method", "e => e.value") == "reference"
+    fps = page.inner_text("#fps")
+    assert "spp" in fps and "VPLs" not in fps and "path budget" in fps, fps
+    assert "spp" in page.inner_text("#progress_text") and "/ 4096" in page.inner_text("#progress_text")
+    # Stop holds the accumulation where it is.
+    page.click("#progress_stop")
+    page.wait_for_timeout(3000)
+    held = page.evaluate("window.ism.lastStats.samples")
+    page.wait_for_timeout(2000)
+    assert page.evaluate("window.ism.lastStats.samples") == held
+    send_controls(page, "{reference_spp: 256}")
+    page.select_option("#method", "ism")
+    wait_for_stats(page, "s => !s.preview && s.settings.method === 'ism'")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")
+def test_measuring_is_a_job_with_progress_and_cancel(page):
+    import random
+
+    send_controls(page, f"{{seed: {random.randrange(1, 2**30)}, reference_spp: 64}}")  # not in the cache
+    wait_for_stats(page, "s => !s.preview && s.settings.reference_spp === 64")
+    page.click("#reference")
+    page.wait_for_selector("#job_reference", state="visible", timeout=30000)
+    assert page.is_disabled("#reference") and "measuring" in page.inner_text("#job_reference")
+    page.click("#job_reference_cancel")
+    page.wait_for_selector("#job_reference", state="detached", timeout=10000)
+    assert page.is_enabled("#reference")
+    send_controls(page, "{seed: 0, reference_spp: 256}")
+    wait_for_stats(page, "s => !s.preview && s.settings.seed === 0")
+
+
+def test_compared_halves_are_labelled_and_the_split_stays_on_the_frame(page):
+    page.select_option("#compare_mode", "rsm")
+    page.wait_for_function("window.ism.compare && window.ism.compare.frames > 0", timeout=30000)
+    page.wait_for_function("document.getElementById('label_compare').textContent.startsWith('rsm')")
+    assert page.inner_text("#label_main").startswith("ism")
+    split, frame = page.locator("#split").bounding_box(), page.locator("#view").bounding_box()
+    assert split["y"] >= frame["y"] - 1 and split["y"] + split["height"] <= frame["y"] + frame["height"] + 1
+    # The compared stream's refusals show like the main one's.
+    page.evaluate("window.ism.compare.client.send({vpl_count: 0})")
+    page.wait_for_function("document.getElementById('error_text').textContent.startsWith('Compared rsm')",
+                           timeout=10000)
+    page.select_option("#compare_mode", "")
+    assert not page.is_visible("#label_main")
+
+
+def test_the_frame_shows_the_lights_and_the_selected_object(page):
+    send_controls(page, "{scene: 'cornell_box'}")
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.camera.position[2] === -0.8")
+    # The spot's marker where the light projects (its camera: the stats'), the box of a picked object.
+    spot = page.evaluate("""() => {
+        const s = window.ism.lastStats, m = document.getElementById('marks');
+        const p = s.settings.lights[0].position, c = s.settings.camera;
+        const f = [0, 1, 2].map(i => c.target[i] - c.position[i]), d = [0, 1, 2].map(i => p[i] - c.position[i]);
+        const n = Math.hypot(...f), depth = d.reduce((a, v, i) => a + v * f[i], 0) / n;
+        const half = Math.tan(c.fov_y * Math.PI / 360);
+        const y = d[1] / (depth * half);  // the camera looks along +z with y up: up is world y
+        return { x: m.width / 2, y: (1 - y) / 2 * m.height, alpha: m.getContext('2d').getImageData(
+            m.width / 2, (1 - y) / 2 * m.height, 1, 1).data[3] };
+    }""")
+    assert spot["alpha"] > 0, spot
+    box = page.locator("#view").bounding_box()
+    started = page.evaluate("performance.now()")
+    page.mouse.click(box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5)
+    page.wait_for_function("window.ism.picked === 'tall_block'", timeout=10000)
+    print(f"pick answered in {page.evaluate('performance.now()') - started:.0f} ms (click to picked)")
+    stats = wait_for_stats(page, "s => s.settings.object === 'tall_block' && s.outline")
+    teal = page.evaluate("""() => { const m = document.getElementById('marks');
+        const d = m.getContext('2d').getImageData(0, 0, m.width, m.height).data; let n = 0;
+        for (let i = 0; i < d.length; i += 4) if (d[i + 3] > 0 && d[i + 1] > 150 && d[i] < 150) n++; return n; }""")
+    assert teal > 50, "the selected object's outline is drawn"
+    # A new light goes where it lights the scene, away from the others, and does not wash it out.
+    before = sum(canvas_pixels(page)[0::4])
+    page.click("#light_add")
+    stats = wait_for_stats(page, "s => s.settings.lights.length === 2 && !s.preview")
+    spot, added = stats["settings"]["lights"]
+    assert math.dist(spot["position"], added["position"]) > 0.1
+    assert all(0 < v < 0.56 for v in added["position"]), "inside the box"
+    page.wait_for_timeout(300)
+    assert sum(canvas_pixels(page)[0::4]) < 1.5 * before
+    page.click("#light_remove")
+    wait_for_stats(page, "s => s.settings.lights.length === 1 && !s.preview")
+
+
+def test_the_overlay_is_compact_and_every_control_explains_itself(page):
+    wait_for_stats(page, "s => !s.preview")
+    overlay, frame = page.locator("#overlay").bounding_box(), page.locator("#view").bounding_box()
+    assert overlay["height"] * overlay["width"] <= 0.1 * frame["height"] * frame["width"], overlay
+    page.click("#overlay_more")
+    assert page.is_visible("#passlegend")
+    order = page.evaluate("[...document.querySelectorAll('#passlegend span')].map(s => s.textContent.split(' ')[0])")
+    page.select_option("#viewmode", "direct")
+    wait_for_stats(page, "s => !s.preview && s.settings.view === 'direct'")
+    page.select_option("#viewmode", "final")
+    wait_for_stats(page, "s => !s.preview && s.settings.view === 'final' && s.samples === s.max_samples")
+    again = page.evaluate("[...document.querySelectorAll('#passlegend span')].map(s => s.textContent.split(' ')[0])")
+    assert [name for name in again if name in order] == [name for name in order if name in again], (order, again)
+    page.click("#overlay_more")
+    untold = page.evaluate("""() => [...document.querySelectorAll('.panel input, .panel select, .panel button')]
+        .filter(e => !(e.title || (e.closest('label') && e.closest('label').title))).map(e => e.id)""")
+    assert untold == [], untold
+    assert page.eval_on_selector("#vpl_count", "e => e.closest('label').querySelector('.scale').textContent") == "log₂"
+    assert "virtual point lights" in page.eval_on_selector("#vpl_count", "e => e.title")
+    assert "Sibenik" in page.eval_on_selector_all("#scene option", "os => os.map(o => o.textContent).join()")
+
+
+def test_still_buffer_views_come_lossless_and_contrast_stretched(page):
+    page.select_option("#viewmode", "ism.filled")
+    wait_for_stats(page, "s => !s.preview && s.settings.view === 'ism.filled'")
+    page.wait_for_function("document.getElementById('view').dataset.format === '2'")  # PNG
+    page.wait_for_timeout(300)
+    reds = sorted(canvas_pixels(page)[0::4])
+    assert reds[int(0.99 * len(reds))] - reds[int(0.01 * len(reds))] > 200, "stretched over the range"
+    page.select_option("#viewmode", "final")
+    wait_for_stats(page, "s => !s.preview && s.settings.view === 'final'")
+    page.wait_for_function("document.getElementById('view').dataset.format === '1'")  # JPEG
+
+
+def test_the_desktop_frame_stays_in_view_while_the_panel_scrolls(page, server_url):
+    with another_page(page, server_url, viewport={"width": 1280, "height": 800}) as desktop:
+        wait_for_stats(desktop, "s => !s.preview")
+        assert desktop.evaluate("document.documentElement.scrollHeight <= innerHeight + 1"), "the page does not scroll"
+        desktop.locator("#object_reset").scroll_into_view_if_needed()
+        frame = desktop.locator("#view").bounding_box()
+        assert frame["y"] >= 0 and frame["y"] + frame["height"] <= 800 and frame["width"] >= 600, frame
+        assert desktop.locator("#object_reset").bounding_box()["y"] < 800
+        columns = desktop.eval_on_selector(".panel", "p => getComputedStyle(p).gridTemplateColumns.split(' ').length")
+        assert columns >= 2, "the panel uses the width the frame leaves"
+
+
+def test_a_phone_gets_touch_hints_big_targets_and_a_turn_scaled_to_its_frame(page, server_url):
+    with another_page(page, server_url, **PHONE) as phone:
+        start = wait_for_stats(phone, "s => !s.preview")
+        assert phone.is_visible(".hint .for-touch") and not phone.is_visible(".hint .for-mouse")
+        small = phone.evaluate("""() => [...document.querySelectorAll('.actions button, .panel select, summary')]
+            .filter(e => e.offsetParent && e.getBoundingClientRect().height < 44).map(e => e.id || e.textContent)""")
+        assert small == [], small
+        # A 90 px swipe on a ~370 px frame turns 150 * 90 / width degrees about the box's middle: the
+        # camera still faces the box.
+        width = phone.eval_on_selector("#view", "c => c.clientWidth")
+        box = phone.locator("#view").bounding_box()
+        cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        touch = phone.context.new_cdp_session(phone)  # a real touch: its pointer events come from the browser
+        touch.send("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": [{"x": cx, "y": cy}]})
+        for step in range(1, 10):
+            point = {"x": cx + 10 * step, "y": cy}
+            touch.send("Input.dispatchTouchEvent", {"type": "touchMove", "touchPoints": [point]})
+            phone.wait_for_timeout(20)
+        touch.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+        moved = wait_for_stats(phone, f"s => !s.preview && s.frame_id > {start['frame_id']} && "
+                                      f"s.settings.camera.position[0] !== {start['settings']['camera']['position'][0]}")
+        camera = moved["settings"]["camera"]
+        offset = [p - t for p, t in zip(camera["position"], camera["target"], strict=True)]
+        yaw = math.degrees(math.atan2(abs(offset[0]), -offset[2]))
+        assert yaw == pytest.approx(150 * 90 / width, abs=3), yaw
+        assert all(0 < t < 0.56 for t in camera["target"]), "the pivot is inside the box"

@@ -1,29 +1,47 @@
 // The REST calls of the page: the screenshot (POST /api/render) and the error view (POST /api/compare),
-// both for the current view.
+// both for the current view, as jobs that show their time and can be cancelled; a failure shows the
+// server's reason.
 import { $ } from "./dom.js";
-import { showError } from "./overlay.js";
+import { endJob, startJob } from "./jobs.js";
 import { settingsInForce, state } from "./store.js";
 
 // The request of the current view, for the REST endpoints: the settings in force, every light.
 export function currentRequest() {
-  const { quality, max_samples, light, light_index, lights, ...body } = settingsInForce();
+  const { quality, max_samples, light, light_index, lights, object, ...body } = settingsInForce();
   if (lights && lights.length > 1) body.lights = lights; else if (lights) body.light = lights[0];
   return body;
 }
 
-// POST a JSON body; the reply, or an Error with the server's first message.
-async function post(path, body) {
+// What a view is, for telling whether an image of it is still the current view: everything but how it
+// is shown (exposure, tone map, quality) and the selection.
+export function viewKey(settings) {
+  const { quality, exposure, tone_map, object, light_index, light, max_samples, ...view } = settings;
+  return JSON.stringify(view);
+}
+
+// The server's reason for a failed reply: FastAPI's detail (a string, or a list of errors with msg).
+async function reasonOf(reply) {
+  try {
+    const { detail } = await reply.json();
+    if (typeof detail === "string") return detail;
+    if (Array.isArray(detail) && detail[0]) return [detail[0].loc?.join("."), detail[0].msg].filter(Boolean).join(": ");
+  } catch { /* not JSON */ }
+  return `${reply.status} ${reply.statusText}`.trim();
+}
+
+// POST a JSON body; the reply, or an Error with the server's reason.
+async function post(path, body, signal = undefined) {
   const reply = await fetch(path, {
-    method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body),
+    method: "POST", headers: { "content-type": "application/json" }, body: JSON.stringify(body), signal,
   });
-  if (!reply.ok) throw new Error((await reply.json()).detail?.[0]?.msg || reply.status);
+  if (!reply.ok) throw new Error(await reasonOf(reply));
   return reply;
 }
 
 // The false-colour error image of `body`'s view against its reference (`image`: final, direct or
 // indirect), as an ImageBitmap.
-export async function fetchErrorView(body, image) {
-  const reply = await post(`/api/compare?image=${image}`, body);
+export async function fetchErrorView(body, image, signal) {
+  const reply = await post(`/api/compare?image=${image}`, body, signal);
   return createImageBitmap(await reply.blob());
 }
 
@@ -36,9 +54,12 @@ async function screenshot() {
   const stats = state.lastStats;
   const samples = Math.max(1, stats && !stats.preview ? stats.samples : 1);
   const body = { ...currentRequest(), format: "png", samples };
-  $("screenshot").disabled = true;
+  const abort = new AbortController();
+  startJob("screenshot", { label: `screenshot (${body.width}x${body.height}, ${samples} samples)`, trigger: "screenshot",
+    cancel: () => abort.abort() });
   try {
-    const blob = await (await post("/api/render", body)).blob();
+    const blob = await (await post("/api/render", body, abort.signal)).blob();
+    endJob("screenshot");
     state.lastScreenshot = { size: blob.size, type: blob.type, samples: body.samples, width: body.width };
     const link = document.createElement("a");
     link.href = URL.createObjectURL(blob);
@@ -46,8 +67,6 @@ async function screenshot() {
     link.click();
     setTimeout(() => URL.revokeObjectURL(link.href), 1000);
   } catch (error) {
-    showError(`screenshot: ${error.message}`);
-  } finally {
-    $("screenshot").disabled = false;
+    endJob("screenshot", abort.signal.aborted ? null : error.message);
   }
 }

@@ -1,11 +1,18 @@
 // Compare mode: a second stream of another method on the same view, drawn over the first behind a
-// split the user drags, or the false-colour error view against the path-traced reference.
-import { currentRequest, fetchErrorView } from "./api.js";
+// split the user drags, each half labelled with its method; or the false-colour error view against the
+// path-traced reference (a job with Cancel; marked stale, with Recompute, once the view changes). The
+// compared stream's refusals are shown like the main one's; one before its first frame closes it.
+import { currentRequest, fetchErrorView, viewKey } from "./api.js";
 import { StreamClient, drawFrame } from "./connection.js";
 import { $ } from "./dom.js";
+import { endJob, startJob } from "./jobs.js";
 import { showError } from "./overlay.js";
 import { onFlush } from "./send.js";
-import { settingsInForce, state } from "./store.js";
+import { setting, settingsInForce, state } from "./store.js";
+
+const LEFT_OUT = ["method", "reference"];  // the compared stream keeps its method and measures nothing
+let errorFor = null;  // the view (viewKey) the error view shows
+let errorAbort = null;  // stops the error view's request
 
 let split = 0.5;  // where the compared layer starts, a fraction of the width
 let splitting = false;
@@ -23,12 +30,29 @@ export function setup() {
     setSplit((event.clientX - box.left) / box.width);
   });
   handle.addEventListener("pointerup", () => { splitting = false; });
+  $("stale_recompute").addEventListener("click", () => setCompareMode("error"));
 }
+
+export const on = {
+  stats(stats) {
+    if (stats.preview) return;
+    showLabels();
+    const stale = errorFor !== null && viewKey(stats.settings) !== errorFor;
+    $("compare").classList.toggle("stale", stale);
+    $("stale").hidden = !stale;
+    if (stale) $("stale_text").textContent = "The error view is of an earlier view.";
+  },
+};
 
 // "" shows nothing, "error" the error view, a method's name that method beside the main stream's.
 export function setCompareMode(mode) {
   $("errorbar").hidden = true;
   $("compare").dataset.errorView = "";
+  $("compare").classList.remove("stale");
+  $("stale").hidden = true;
+  errorFor = null;
+  errorAbort?.abort();
+  endJob("errorview");
   closeCompare();
   if (!mode) showLayer(false);
   else if (mode === "error") showErrorView();
@@ -39,7 +63,9 @@ export function setCompareMode(mode) {
 function mirror(controls) {
   const other = state.compare;
   if (!other || !other.client.isOpen) return;
-  const { method, ...mirrored } = controls;
+  const mirrored = Object.fromEntries(Object.entries(controls).filter(([key]) => !LEFT_OUT.includes(key)));
+  const views = (state.hello && state.hello.method_views[other.method]) || [];
+  if ("view" in mirrored && !views.includes(mirrored.view)) delete mirrored.view;  // not a view it has
   if (Object.keys(mirrored).length) other.client.send(mirrored);
 }
 
@@ -49,12 +75,17 @@ function openCompare(method) {
   Object.defineProperty(other, "socket", { get: () => other.client.socket });
   other.client = new StreamClient({
     onOpen() {  // the same view as the main stream, with the compared method
-      const { scene, camera, light, quality, ...fields } = settingsInForce();
-      other.client.send({ ...(scene ? { scene } : {}), ...fields, method });
+      const { scene, camera, light, quality, view, ...fields } = settingsInForce();
+      const views = (state.hello && state.hello.method_views[method]) || [];
+      other.client.send({ ...(scene ? { scene } : {}), ...fields, method, view: views.includes(view) ? view : "final" });
       if (camera || light) other.client.send({ camera, light });
     },
     onMessage(message) {
-      if (message.type === "stats") other.lastStats = message;
+      if (message.type === "stats") { other.lastStats = message; showLabels(); }
+      if (message.type === "error") {
+        showError(`Compared ${method}: not applied: ${message.message}`);
+        if (!other.frames) { $("compare_mode").value = ""; setCompareMode(""); }
+      }
     },
     async onFrame(frame) {
       await drawFrame(target, frame);
@@ -76,6 +107,22 @@ function showLayer(visible) {
   $("compare").hidden = !visible;
   $("split").hidden = !visible;
   setSplit(split);
+  showLabels();
+}
+
+// Each half says what it shows: the main stream's method on the left, the compared one (or the error
+// view) on the right, with the frame size where the path budget made it smaller.
+function showLabels() {
+  const shown = !$("compare").hidden;
+  $("label_main").hidden = $("label_compare").hidden = !shown;
+  if (!shown) return;
+  const describe = (stats) => {
+    if (!stats) return "…";
+    const { width, height, settings } = stats;
+    return `${setting(settings, "method")}${width !== settings.width ? ` (${width}x${height})` : ""}`;
+  };
+  $("label_main").textContent = describe(state.lastStats);
+  $("label_compare").textContent = state.compare ? describe(state.compare.lastStats) : "error vs the reference";
 }
 
 function setSplit(fraction) {
@@ -83,6 +130,7 @@ function setSplit(fraction) {
   const percent = `${(100 * split).toFixed(1)}%`;
   $("compare").style.clipPath = `inset(0 0 0 ${percent})`;
   $("split").style.left = percent;
+  $("split").parentElement.style.setProperty("--split", percent);
 }
 
 // The views a path-traced reference has (final, direct, indirect): the error view compares one of them.
@@ -94,17 +142,29 @@ function referenceViews() {
 // The false-colour error of the current view against its reference, from POST /api/compare.
 async function showErrorView() {
   const body = currentRequest();
+  const key = viewKey(settingsInForce());
   const image = referenceViews().includes(body.view) ? body.view : "final";
   body.view = "final";
   body.samples = settingsInForce().max_samples || 1;
-  $("errorbar").hidden = false;
+  const abort = new AbortController();
+  errorAbort = abort;
+  startJob("errorview", { label: "error view against the reference", cancel: () => {
+    abort.abort();
+    $("compare_mode").value = "";
+    setCompareMode("");
+  } });
+  showLayer(false);  // nothing old under the colour bar meanwhile
   let bitmap;
   try {
-    bitmap = await fetchErrorView(body, image);
+    bitmap = await fetchErrorView(body, image, abort.signal);
   } catch (error) {
-    showError(`error view: ${error.message}`);
+    endJob("errorview", abort.signal.aborted ? null : error.message);
     return;
   }
+  endJob("errorview");
+  if (abort.signal.aborted) return;  // the user moved on meanwhile
+  errorFor = key;
+  $("errorbar").hidden = false;
   const target = $("compare");
   target.width = bitmap.width;
   target.height = bitmap.height;

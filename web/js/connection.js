@@ -1,13 +1,16 @@
 // One client of /api/stream, used by the main stream and the compared one: it opens the socket,
-// decodes the binary frames, parses the JSON messages and, when asked, reconnects after a close.
+// decodes the binary frames, parses the JSON messages and, when asked, reconnects after a close. It
+// counts the control messages it sent and those the server's replies say they follow (`messages`), so
+// the page knows whether what it asked for has been answered (a frame, a refusal, a cancel).
 
 // server/stream/protocol.py's frame header, little-endian "<4sIHHBBHf": magic "ISMF", frame id u32, width
-// u16, height u16, format u8 (1 = JPEG), flags u8 (bit 0: preview), reserved u16, render ms f32;
-// the JPEG bytes follow.
+// u16, height u16, format u8 (1 = JPEG, 2 = PNG), flags u8 (bit 0: preview), reserved u16, render ms
+// f32; the image bytes follow.
 export const HEADER_BYTES = 20;
 const MAGIC = "ISMF";
 const FLAG_PREVIEW = 1;
-const IMAGE_TYPES = { 1: "image/jpeg" };
+const IMAGE_TYPES = { 1: "image/jpeg", 2: "image/png" };
+const ANSWERS = new Set(["stats", "error", "cancelled"]);  // the replies that answer the controls sent
 
 // The header's fields and the image bytes of a binary frame message, or null if it is not a frame.
 export function decodeFrame(buffer) {
@@ -33,8 +36,9 @@ export async function drawFrame(target, frame) {
   bitmap.close();
 }
 
+// hold=1: the server renders nothing before the first controls (the page sends its view first).
 export function streamUrl() {
-  return `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/stream`;
+  return `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/stream?hold=1`;
 }
 
 export class StreamClient {
@@ -46,15 +50,32 @@ export class StreamClient {
     this.socket = null;
     this.closed = false;
     this.retry = null;
+    this.resetCounts();
+  }
+
+  resetCounts() {
+    this.sent = 0;  // control messages sent on this connection
+    this.answered = 0;  // ... of which the server has answered (its replies' `messages`)
+    this.waitingSince = null;  // performance.now() of the oldest message not answered yet
+  }
+
+  // Some control message has no answer yet.
+  get waiting() {
+    return this.answered < this.sent;
   }
 
   open() {
     const socket = new WebSocket(streamUrl());
     socket.binaryType = "arraybuffer";
-    socket.onopen = () => this.onOpen();
+    socket.onopen = () => { this.resetCounts(); this.onOpen(); };
     socket.onmessage = (event) => {
       if (typeof event.data === "string") {
-        this.onMessage(JSON.parse(event.data));
+        const message = JSON.parse(event.data);
+        if (ANSWERS.has(message.type) && message.messages > this.answered) {
+          this.answered = Math.min(message.messages, this.sent);
+          this.waitingSince = this.waiting ? performance.now() : null;
+        }
+        this.onMessage(message);
       } else {
         const frame = decodeFrame(event.data);
         if (frame) this.onFrame(frame);
@@ -73,10 +94,12 @@ export class StreamClient {
     return this.socket !== null && this.socket.readyState === WebSocket.OPEN;
   }
 
-  // Send controls (an object, sent as JSON) if the socket is open; says whether it was.
+  // Send controls (an object, sent as JSON, or its text) if the socket is open; says whether it was.
   send(controls) {
     if (!this.isOpen) return false;
-    this.socket.send(JSON.stringify(controls));
+    this.socket.send(typeof controls === "string" ? controls : JSON.stringify(controls));
+    if (!this.waiting) this.waitingSince = performance.now();
+    this.sent += 1;
     return true;
   }
 

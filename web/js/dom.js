@@ -21,3 +21,17 @@ export function make(tag, attributes = {}, ...children) {
   element.append(...children);
   return element;
 }
+
+// A control's tooltip from the hello's field docs: every element with data-field="name" (and the
+// label around it) says what the field means, its unit and its range.
+export function describeFields(fields) {
+  for (const element of document.querySelectorAll("[data-field]")) {
+    const spec = fields && fields[element.dataset.field];
+    if (!spec) continue;
+    const range = spec.lo !== undefined && spec.hi !== undefined ? `; ${spec.lo} to ${spec.hi}` : "";
+    const text = `${spec.doc}${spec.unit ? ` (${spec.unit})` : ""}${range}`;
+    element.title = text;
+    const label = element.closest("label");
+    if (label) label.title = text;
+  }
+}

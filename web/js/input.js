@@ -1,11 +1,14 @@
 // The frame's gestures and the page's keys: drag to orbit (or what "Drag moves" picks), right- or
 // Ctrl-drag to pan, Shift-drag to aim the selected light, Alt-drag to move it, a click picks the
-// object under it, the wheel zooms; on a touch screen one finger drags, two pan and pinch-zoom.
+// object under it, the wheel zooms; on a touch screen one finger drags, two pan and pinch-zoom. An
+// orbit turns by a fixed angle per canvas width, so a swipe across a phone turns as far as one across a
+// desktop frame. A drag in "the object pressed on" mode first picks what is under the press: the
+// server answers picks in order, so the drag moves that object, never the one selected before.
 import { $ } from "./dom.js";
 import { accumulate, send, zoomBy } from "./send.js";
 
-const ORBIT_DEG_PER_PIXEL = 0.4;
-const AIM_DEG_PER_PIXEL = 0.3;
+const ORBIT_DEG_PER_WIDTH = 150;  // a drag across the whole frame turns the camera this far
+const AIM_DEG_PER_WIDTH = 110;
 const CLICK_PIXELS = 3;  // a press and release closer than this is a click, not a drag
 const ORBIT_KEYS = { ArrowLeft: [-5, 0], ArrowRight: [5, 0], ArrowUp: [0, -5], ArrowDown: [0, 5] };
 const ZOOM_KEY_FACTOR = 0.9;
@@ -44,6 +47,12 @@ function dragMode(event) {
   return { light: "light_move", object: "object_move" }[$("drag_mode").value] || "orbit";
 }
 
+// The event's point as fractions of the frame from its top left.
+function framePoint(event) {
+  const box = canvas.getBoundingClientRect();
+  return [(event.clientX - box.left) / box.width, (event.clientY - box.top) / box.height];
+}
+
 function startDrag(event) {
   canvas.focus({ preventScroll: true });  // the keys act on the frame, not on the last select used
   if (event.pointerType === "touch") {
@@ -53,6 +62,7 @@ function startDrag(event) {
   canvas.setPointerCapture(event.pointerId);
   if (touches.size >= 2) return;
   drag = { mode: dragMode(event), x: event.clientX, y: event.clientY, startX: event.clientX, startY: event.clientY };
+  if (drag.mode === "object_move") send({ pick: framePoint(event) });  // the object pressed on
   canvas.style.cursor = "grabbing";
 }
 
@@ -72,12 +82,10 @@ function moveDrag(event) {
   drag.x = event.clientX;
   drag.y = event.clientY;
   // Each mode is the control key it sends: a 2D delta the server turns into the motion.
-  if (drag.mode === "orbit") accumulate("orbit", [dx * ORBIT_DEG_PER_PIXEL, dy * ORBIT_DEG_PER_PIXEL]);
-  else if (drag.mode === "light_aim") accumulate("light_aim", [dx * AIM_DEG_PER_PIXEL, -dy * AIM_DEG_PER_PIXEL]);
-  else {
-    if (drag.mode === "object_move") send({ object: $("object_select").value });
-    accumulate(drag.mode, [dx / size, dy / size]);  // pan, light_move, object_move: fractions of the frame
-  }
+  const width = canvas.clientWidth || 512;
+  if (drag.mode === "orbit") accumulate("orbit", [dx, dy].map((d) => (d * ORBIT_DEG_PER_WIDTH) / width));
+  else if (drag.mode === "light_aim") accumulate("light_aim", [dx, -dy].map((d) => (d * AIM_DEG_PER_WIDTH) / width));
+  else accumulate(drag.mode, [dx / size, dy / size]);  // pan, light_move, object_move: fractions of the frame
 }
 
 function endDrag(event) {
@@ -87,11 +95,8 @@ function endDrag(event) {
     return;
   }
   if (!drag) return;
-  const box = canvas.getBoundingClientRect();
   const moved = Math.hypot(event.clientX - drag.startX, event.clientY - drag.startY);
-  if (event.type === "pointerup" && moved < CLICK_PIXELS) {  // a click, not a drag: pick the object there
-    send({ pick: [(event.clientX - box.left) / box.width, (event.clientY - box.top) / box.height] });
-  }
+  if (event.type === "pointerup" && moved < CLICK_PIXELS) send({ pick: framePoint(event) });  // a click: pick there
   drag = null;
   canvas.style.cursor = "grab";
   send({ interactive: false });

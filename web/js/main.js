@@ -1,22 +1,30 @@
 // The demo page's wiring: draws the frames of /api/stream on the canvas and routes the stream's
 // messages to the modules. Each <details data-panel="name"> section of index.html is run by
 // panels/name.js, which may export setup(), controls() (what a new stream starts with),
-// restore(settings) (a shared URL, a cancel) and `on`: handlers by message type (hello, stats, ...).
+// restore(settings) (the settings in force: a shared URL, a refusal, a cancel, a settled frame) and
+// `on`: handlers by message type (hello, stats, ...).
+//
+// The page state is the server's: whenever nothing the page sent is unanswered, the panels show the
+// settings of the last frame; a refused control is put back to the value in force, with the reason.
 import * as api from "./api.js";
 import * as compare from "./compare.js";
 import { StreamClient, drawFrame } from "./connection.js";
-import { $ } from "./dom.js";
+import { $, describeFields } from "./dom.js";
+import * as help from "./help.js";
 import * as input from "./input.js";
+import * as jobs from "./jobs.js";
+import * as marks from "./marks.js";
 import * as overlay from "./overlay.js";
-import { send } from "./send.js";
+import { send, settled } from "./send.js";
 import * as share from "./share.js";
-import { STATS_KEPT, state } from "./store.js";
+import { STATS_KEPT, isBufferView, setting, state } from "./store.js";
+import { stretchContrast } from "./stretch.js";
 
 const RECONNECT_MS = 1500;
 
 const sections = [...document.querySelectorAll("details[data-panel]")];
 const panels = await Promise.all(sections.map((section) => import(`./panels/${section.dataset.panel}.js`)));
-const modules = [overlay, share, api, compare, input, ...panels];
+const modules = [overlay, jobs, marks, share, api, compare, input, help, ...panels];
 
 // On a phone the panel sits below the frame: its sections start folded but the first, so the frame and
 // the actions stay in reach (each opens with a tap on its title).
@@ -35,24 +43,37 @@ function restore(settings) {
 }
 
 // A new stream (or the same after a reconnect) starts from the URL's view if it holds one, else from
-// the panels' settings.
+// the panels' settings: its first frame waits for these (the stream was opened with hold=1).
 function start() {
   const shared = share.sharedSettings();
   if (shared) {
-    send(shared);
     restore(shared);
+    const { light, ...controls } = shared;
+    send(controls);
   } else {
     send(Object.assign({}, ...panels.map((panel) => panel.controls?.() || {})));
   }
 }
 
+// A refusal in words: what was not applied and why; the controls go back to what is in force.
+function refuse(message) {
+  state.lastError = { field: message.field, message: message.message };
+  overlay.showError(`Not applied: ${message.message}. The controls show the settings in force.`);
+  if (message.settings) restore(message.settings);
+}
+
 const canvas = $("view");
+let drawn = Promise.resolve();  // the frames drawn so far
+const arrived = new Map();  // frame id -> frame waiting for its stats
 state.client = new StreamClient({
   reconnectMs: RECONNECT_MS,
   onOpen() { $("fps").textContent = "connected"; },
   onClose() { $("fps").textContent = "disconnected: retrying…"; },
   onMessage(message) {
-    if (message.type === "hello") state.hello = message;
+    if (message.type === "hello") {
+      state.hello = message;
+      describeFields(message.fields);
+    }
     if (message.type === "stats") {
       state.lastStats = message;
       state.recentStats.push(message);
@@ -60,13 +81,31 @@ state.client = new StreamClient({
     }
     dispatch(message);
     if (message.type === "hello") start();  // the selects are filled from the hello first
+    if (message.type === "error") refuse(message);
     if (message.type === "cancelled") restore(message.settings);
+    if (message.type === "stats" && !message.preview && settled()) restore(message.settings);
+    if (message.type === "stats") drawWith(message);
   },
-  async onFrame(frame) {
-    await drawFrame(canvas, frame);
-    state.frameAt = performance.now();
-    state.frames += 1;
-    canvas.dataset.frameId = String(frame.frameId);
-    canvas.dataset.frames = String(state.frames);
-  },
+  onFrame(frame) { arrived.set(frame.frameId, frame); },  // drawn when its stats (right behind it) say what it is
 }).open();
+
+// A frame is drawn once its stats came (they follow it at once): a still buffer view is then drawn
+// contrast-stretched. Frames draw in their order; one that fails to decode is skipped.
+function drawWith(stats) {
+  const frame = arrived.get(stats.frame_id);
+  for (const id of arrived.keys()) if (id <= stats.frame_id) arrived.delete(id);
+  if (!frame) return;
+  const stretch = !stats.preview && $("stretch").checked && isBufferView(setting(stats.settings, "view"));
+  drawn = drawn.then(() => drawFrame(canvas, frame)).then(() => {
+    if (stretch) stretchContrast(canvas.getContext("2d"));
+    showFrame(frame);
+  }, () => {});
+}
+
+function showFrame(frame) {
+  state.frameAt = performance.now();
+  state.frames += 1;
+  canvas.dataset.frameId = String(frame.frameId);
+  canvas.dataset.frames = String(state.frames);
+  canvas.dataset.format = String(frame.format);  // 1 JPEG, 2 PNG (a still buffer view)
+}

@@ -1,9 +1,11 @@
-// The overlay over the frame: the stats line, the frame-time graph, the per-pass bar and its legend,
-// the accumulation progress, the error against the reference, the view's legend, the "rendering…"
-// notice with its Cancel, and the error box.
+// The overlay over the frame, kept small: one line of numbers (what the method renders with: VPLs or
+// samples per pixel, and the frame's size when a path budget made it smaller), a thin per-pass bar,
+// and behind ▸ the per-pass legend (in a fixed order) and the frame-time graph; the accumulation
+// progress with its estimate and Stop, the "rendering… 1.2 s" notice with its Cancel, the error
+// against the reference, the view's legend (top right), and the error box.
 import { $ } from "./dom.js";
 import { send } from "./send.js";
-import { methodOf, state } from "./store.js";
+import { methodOf, setting, state } from "./store.js";
 
 // A colour per pass (a display choice of the page; a pass not listed is grey).
 const PASS_COLOURS = {
@@ -11,12 +13,21 @@ const PASS_COLOURS = {
   ism_splat: "#f28e2b", pullpush: "#e15759", indirect: "#76b7b2", blur: "#9c755f", compose: "#bab0ac",
   vpl_overlay: "#d37295", present: "#8cd17d", readback: "#666",
 };
-const SLOW_FRAME_MS = 300;  // a frame slower than this shows "rendering… 1.2 s" and a Cancel
+const SLOW_FRAME_MS = 300;  // controls unanswered this long show "rendering… 1.2 s" and a Cancel
+const ERROR_SHOWN_MS = 12000;
+const passOrder = [];  // every pass name in the order first seen: the legend keeps its order
+let accumulating = null;  // { key, started, startSamples } of the view accumulating
 
 export function setup() {
   $("overlay_toggle").addEventListener("click", toggleOverlay);
-  $("help_toggle").addEventListener("click", () => { $("help").hidden = !$("help").hidden; });
+  $("overlay_more").addEventListener("click", () => {
+    $("details").hidden = !$("details").hidden;
+    $("overlay_more").textContent = $("details").hidden ? "▸" : "▾";
+    $("overlay_more").setAttribute("aria-expanded", String(!$("details").hidden));
+  });
   $("cancel").addEventListener("click", () => send({ cancel: true }));  // the server answers "cancelled"
+  $("progress_stop").addEventListener("click", () => send({ cancel: true }));  // holds the accumulation
+  $("error_close").addEventListener("click", () => { $("error").hidden = true; });
   setInterval(showBusy, 100);
 }
 
@@ -25,57 +36,66 @@ export const on = {
     $("device").textContent = `Renderer: ${hello.device.renderer || "?"}`;
   },
   stats: showStats,
-  error(message) { showError(message.message); },
-  cancelled() {
-    state.sentAt = null;
-    $("busy").hidden = true;
-  },
+  cancelled() { $("busy").hidden = true; $("progress").hidden = true; },
 };
 
 export function showError(message) {
-  const box = $("error");
-  box.textContent = message;
-  box.hidden = false;
+  $("error_text").textContent = message;
+  $("error").hidden = false;
   clearTimeout(showError.timer);
-  showError.timer = setTimeout(() => { box.hidden = true; }, 4000);
+  showError.timer = setTimeout(() => { $("error").hidden = true; }, ERROR_SHOWN_MS);
 }
 
 function toggleOverlay() {
-  const overlay = $("overlay");
-  overlay.hidden = !overlay.hidden;
-  $("overlay_toggle").textContent = overlay.hidden ? "Show overlay" : "Hide overlay";
+  const hidden = !$("overlay").hidden;
+  for (const id of ["overlay", "marks", "legend"]) $(id).hidden = hidden;
+  $("overlay_toggle").textContent = hidden ? "Show overlay" : "Hide overlay";
 }
 
-// "rendering… 1.2 s" while the controls sent last have no frame yet, once that takes a while.
+// "rendering… 1.2 s" (or "loading Sibenik… 1.2 s") while controls sent have no answer, once that
+// takes a while.
 function showBusy() {
-  const waiting = state.sentAt != null && (state.frameAt == null || state.frameAt < state.sentAt);
-  const elapsed = waiting ? performance.now() - state.sentAt : 0;
+  const client = state.client;
+  const waiting = client && client.waiting && client.waitingSince !== null;
+  const elapsed = waiting ? performance.now() - client.waitingSince : 0;
   $("busy").hidden = elapsed < SLOW_FRAME_MS;
-  if (elapsed >= SLOW_FRAME_MS) $("busy_text").textContent = `rendering… ${(elapsed / 1000).toFixed(1)} s`;
+  if (elapsed < SLOW_FRAME_MS) return;
+  const what = state.loading ? `loading ${state.loading}` : "rendering";
+  $("busy_text").textContent = `${what}… ${(elapsed / 1000).toFixed(1)} s`;
 }
 
 function showStats(stats) {
-  const latency = stats.latency_ms == null ? "" : ` · input→frame ${stats.latency_ms.toFixed(0)} ms`;
-  const kb = stats.bytes ? ` · ${(stats.bytes / 1024).toFixed(0)} KB` : "";
-  $("fps").textContent = `${stats.fps.toFixed(1)} fps · ${stats.render_ms.toFixed(0)} ms · ` +
-    `${stats.width}x${stats.height} · ${stats.vpl_count} VPLs${stats.preview ? " · preview" : ""}${latency}${kb}`;
+  const { settings } = stats;
+  if (stats.settings.scene && !stats.preview) state.loading = null;
+  const pathTraced = methodOf(setting(settings, "method"))?.kind === "path_traced";
+  const work = pathTraced ? `${stats.samples} spp` : `${stats.vpl_count} VPLs`;
+  const scaled = stats.width !== settings.width || stats.height !== settings.height;
+  const size = scaled && !stats.preview ? `${stats.width}x${stats.height} (path budget; of ${settings.width}x${settings.height})`
+    : `${stats.width}x${stats.height}`;
+  $("fps").textContent = `${stats.fps.toFixed(1)} fps · ${stats.render_ms.toFixed(0)} ms · ${size} · ${work}` +
+    `${stats.preview ? " · preview" : ""}`;
+  $("fps").title = [stats.latency_ms == null ? "" : `input to frame ${stats.latency_ms.toFixed(0)} ms`,
+    stats.bytes ? `${(stats.bytes / 1024).toFixed(0)} KB a frame` : ""].filter(Boolean).join(" · ");
   drawFrameTimes();
   showPasses(stats.passes);
   $("credits").textContent = stats.credits ? `Scene: ${stats.credits}` : "";
-  showProgress(stats);
+  showProgress(stats, pathTraced);
   showMetrics(stats);
-  const legends = (state.hello && state.hello.legends) || {};
-  $("legend").textContent = legends[stats.settings.view] || stats.settings.view;
+  const legend = ((state.hello && state.hello.legends) || {})[setting(settings, "view")] || "";
+  $("legend").textContent = legend;
+  $("legend").hidden = !legend || $("overlay").hidden;
 }
 
-// The per-pass bar (widths in proportion to the time) and its legend.
+// The per-pass bar (widths in proportion to the time) and its legend, in the order passes were first seen.
 function showPasses(passes) {
+  for (const name of Object.keys(passes)) if (!passOrder.includes(name)) passOrder.push(name);
   const total = Object.values(passes).reduce((a, b) => a + (b || 0), 0);
   const bar = $("passbar");
   const legend = $("passlegend");
   bar.replaceChildren();
   legend.replaceChildren();
-  for (const [name, ms] of Object.entries(passes)) {
+  for (const name of passOrder) {
+    const ms = passes[name];
     if (!ms) continue;
     const colour = PASS_COLOURS[name] || "#999";
     const span = document.createElement("span");
@@ -108,20 +128,34 @@ function drawFrameTimes() {
   context.fillText(`${slowest.toFixed(0)} ms`, 2, 9);
 }
 
-// "16 / 64 samples" while a still view accumulates (a path-traced method counts samples per pixel).
-function showProgress(stats) {
-  const pathTraced = methodOf(stats.settings.method)?.kind === "path_traced";
-  const target = pathTraced ? stats.settings.reference_spp : stats.max_samples;
+// "16 / 64 samples · 3.2 s, about 9 s left" while a still view accumulates (a path-traced method
+// counts samples per pixel: "spp"); Stop keeps what it has.
+function showProgress(stats, pathTraced) {
+  const target = stats.max_samples;
   const box = $("progress");
+  const done = stats.samples >= target;
   box.hidden = stats.preview || !target || target <= 1;
-  $("progress_text").textContent = `${stats.samples} / ${target} ${pathTraced ? "spp" : "samples"}`;
+  $("progress_stop").hidden = done;
+  const key = JSON.stringify({ ...stats.settings, max_samples: 0, quality: 0, exposure: 0, tone_map: 0 });
+  if (!accumulating || accumulating.key !== key || stats.samples < accumulating.startSamples) {
+    accumulating = { key, started: performance.now(), startSamples: stats.samples };
+  }
+  const elapsed = (performance.now() - accumulating.started) / 1000;
+  const gained = stats.samples - accumulating.startSamples;
+  let timing = "";
+  if (!done && elapsed > 0.3) {
+    timing = ` · ${elapsed.toFixed(1)} s`;
+    if (gained > 0) timing += `, about ${Math.ceil((elapsed * (target - stats.samples)) / gained)} s left`;
+  }
+  $("progress_text").textContent = `${stats.samples} / ${target} ${pathTraced ? "spp" : "samples"}${timing}`;
   $("progress_bar").style.width = `${Math.min(100, (100 * stats.samples) / Math.max(target, 1))}%`;
 }
 
 function showMetrics(stats) {
   const box = $("metrics");
   const m = stats.metrics;
-  box.hidden = !m;
+  box.hidden = !m && !(state.measured && !stats.preview);
+  if (!m) box.textContent = "no reference for this view: measure again for its error";
   if (m) {
     box.textContent = `vs Mitsuba ${stats.reference_spp} spp: rel RMSE ${m.rel_rmse.toFixed(3)} · 4x box ` +
       `${m.rel_rmse4.toFixed(3)} · mean ratio ${m.mean_ratio.toFixed(3)}`;

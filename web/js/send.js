@@ -1,7 +1,7 @@
 // Controls go to the server batched: whatever the page sets is merged into state.pending and sent
 // at most once per animation frame (the server merges what arrives while a frame renders: latest wins).
 import { $ } from "./dom.js";
-import { state } from "./store.js";
+import { sceneTitle, state } from "./store.js";
 
 const flushListeners = [];
 
@@ -37,10 +37,14 @@ function flush() {
   const controls = state.pending;
   if (Object.keys(controls).length === 0) return;
   state.client.send(controls);
-  // A pick alone renders nothing: the "rendering…" notice waits only for controls that make a frame.
-  if (!("pick" in controls && Object.keys(controls).length === 1)) state.sentAt = performance.now();
+  if (controls.scene) state.loading = sceneTitle(controls.scene);  // the busy notice names it
   state.pending = {};
   for (const listener of flushListeners) listener(controls);
+}
+
+// Nothing the page asked for is unanswered: the settings in force are what its controls should show.
+export function settled() {
+  return Object.keys(state.pending).length === 0 && state.client !== null && !state.client.waiting;
 }
 
 // Send controls() whenever the input (or select) `id` changes; show() first updates what it displays.

@@ -5,18 +5,21 @@ export const STATS_KEPT = 100;  // recent stats messages, newest last (the tests
 
 export const state = {
   client: null,  // the main stream's StreamClient (main.js)
-  get socket() { return this.client ? this.client.socket : null; },  // its WebSocket: tests send on it
+  // What tests and scripts send on: the main stream's client, so that what they send is counted too.
+  get socket() { return this.client ? { send: (text) => this.client.send(text) } : null; },
   pending: {},  // controls not sent yet (send.js), merged until the next animation frame
   scheduled: false,
-  sentAt: null,  // performance.now() of the last controls sent, for the "rendering…" notice
-  frameAt: null,  // ... and of the last frame drawn
+  loading: null,  // the title of the scene asked for, until a frame of it arrives (the busy notice says so)
+  frameAt: null,  // performance.now() of the last frame drawn
   frames: 0,  // frames drawn on the main canvas
   lastStats: null,  // the newest stats message of the main stream
   recentStats: [],  // the last STATS_KEPT of them
-  hello: null,  // the main stream's hello: scenes, views, methods, legends, light_types, limits, ...
+  hello: null,  // the main stream's hello: scenes, views, methods, legends, light_types, fields, limits, ...
   compare: null,  // the compared stream (compare.js): { client, socket, method, frames, lastStats }
   picked: undefined,  // the object the last click picked (panels/objects.js)
   lastScreenshot: undefined,  // what the last screenshot saved (api.js)
+  lastError: null,  // the last refusal or failure shown: { field, message }
+  measured: false,  // a reference was measured (panels/gi.js): a view without one says so
 };
 
 // The settings in force: those of the last frame shown.
@@ -24,9 +27,29 @@ export function settingsInForce() {
   return state.lastStats ? state.lastStats.settings : {};
 }
 
+// A setting of `settings`, or the request field's default where the client never set it (the stream
+// reports only what was set: no view means the final view).
+export function setting(settings, name) {
+  const value = settings ? settings[name] : undefined;
+  if (value !== undefined && value !== null) return value;
+  return state.hello && state.hello.fields && state.hello.fields[name] ? state.hello.fields[name].default : value;
+}
+
 // The method's descriptor from the hello ({ name, description, kind, views }).
 export function methodOf(name) {
   return ((state.hello && state.hello.methods) || []).find((method) => method.name === name);
+}
+
+// A buffer view shows data, not radiance: the views a path-traced method has are the radiance ones.
+export function isBufferView(view) {
+  const traced = ((state.hello && state.hello.methods) || []).find((method) => method.kind === "path_traced");
+  return Boolean(traced) && !traced.views.includes(view);
+}
+
+// A scene's name for people, from the hello.
+export function sceneTitle(name) {
+  const scene = ((state.hello && state.hello.scenes) || []).find((s) => s.name === name);
+  return scene ? scene.title : name;
 }
 
 window.ism = state;

@@ -1,9 +1,12 @@
 // The "Global illumination" panel: compare with another method or the error view, measure against
-// the reference, the samples a still view accumulates, the bounces, and the VPL and ISM settings.
-// The sliders are exponents: 2^n VPLs, 10^x points, 2^n points per ISM, 2^n samples.
+// the reference (a job with its estimate and Cancel, until the stream says it is ready or failed), the
+// samples a still view accumulates, the bounces, and the VPL and ISM settings.
+// The sliders are exponents (marked log₂ / log₁₀): 2^n VPLs, 10^x points, 2^n points per ISM, 2^n samples.
 import { setCompareMode } from "../compare.js";
 import { $, make } from "../dom.js";
+import { endJob, startJob } from "../jobs.js";
 import { bind, send } from "../send.js";
+import { state } from "../store.js";
 
 const vplCount = () => 2 ** Number($("vpl_count").value);
 const pointCount = () => Math.round(10 ** Number($("point_count").value) / 1000) * 1000;
@@ -12,7 +15,7 @@ const maxSamples = () => 2 ** Number($("max_samples").value);
 
 export function setup() {
   $("compare_mode").addEventListener("change", () => setCompareMode($("compare_mode").value));
-  $("reference").addEventListener("click", () => send({ reference: true }));
+  $("reference").addEventListener("click", () => send({ reference: true, interactive: false }));
   bind("max_samples", () => ({ max_samples: maxSamples() }), showOutputs);
   bind("bounces", () => ({ bounces: Number($("bounces").value) }));
   bind("vpl_count", () => ({ vpl_count: vplCount() }), showOutputs);
@@ -47,6 +50,16 @@ export function restore(settings) {
 }
 
 export const on = {
+  started(message) {  // the stream path-traces the view for the metrics: tens of seconds
+    if (message.job !== "reference") return;
+    startJob("reference", { label: `measuring against the reference (${message.width}x${message.height}, ` +
+      `${message.reference_spp} spp)`, trigger: "reference", estimateS: message.estimate_s,
+    cancel: () => send({ reference: false }) });
+  },
+  reference(message) {
+    endJob("reference", message.status === "failed" ? message.message : null);
+    if (message.status === "ready") state.measured = true;  // later views without one say so
+  },
   hello(hello) {
     // Every method can be compared with: its options go between "nothing" and the error view.
     const select = $("compare_mode");

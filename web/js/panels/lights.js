@@ -1,11 +1,12 @@
 // The "Lights" panel: select, add (up to 8), remove and retype lights, and a slider for each field of
 // the selected light's type that the hello's light_types schema gives a slider (intensity, cone, ...).
 // Each slider sends only its own field, so the rest of the light stays as it is. Position, target and
-// direction have no slider: drags set them (input.js's light_move and light_aim).
+// direction have no slider: drags set them (input.js's light_move and light_aim); the frame shows
+// where each light is (marks.js). A slider's number is the value in force, not its rounded position.
 import { $, fillSelect, make } from "../dom.js";
 import { showError } from "../overlay.js";
 import { bind, send } from "../send.js";
-import { state } from "../store.js";
+import { settingsInForce, state } from "../store.js";
 
 const MAX_LIGHTS = 8;
 const SLIDER_STEPS = 160;  // a slider without a step in the schema moves in this many steps
@@ -34,16 +35,35 @@ export const on = {
   stats(stats) { syncLights(stats.settings); },
 };
 
+// The settings in force: the controls are rebuilt where the lights changed in kind, else their values set.
 export function restore(settings) {
-  if (settings.lights) syncLights(settings, true);
+  if (!settings.lights && !settings.light) return;
+  syncLights(settings);
+  for (const [name, slider] of Object.entries(sliders)) slider.set(light[name]);
 }
 
-// A new point light where the selected light is (or above the scene's centre for a sun).
+// A new point light that lights the scene without hiding another: halfway from the selected light to
+// what it aims at (a point light: towards the camera's target; a sun: above that target), moved aside
+// from any light already near there, at a quarter of the selected light's intensity.
 function addLight() {
   const next = lights.map((l) => ({ ...l }));
   if (next.length >= MAX_LIGHTS) { showError(`at most ${MAX_LIGHTS} lights`); return; }
-  const base = light && light.position ? { position: light.position, intensity: light.intensity || [1, 1, 1] } : {};
-  next.push({ type: "point", ...base });
+  const camera = settingsInForce().camera || state.hello.settings.camera;
+  const lerp = (a, b, t) => a.map((v, i) => v + t * (b[i] - v));
+  const reach = Math.hypot(...camera.target.map((v, i) => v - camera.position[i]));
+  let position;
+  if (light.position) position = lerp(light.position, light.target || camera.target, 0.5);
+  else position = camera.target.map((v, i) => v + (i === 1 ? 0.3 * reach : 0));
+  const forward = camera.target.map((v, i) => v - camera.position[i]);
+  const right = [-forward[2], 0, forward[0]].map((v) => v / Math.max(Math.hypot(forward[0], forward[2]), 1e-9));
+  for (let tries = 0; tries < MAX_LIGHTS; tries += 1) {  // aside from the lights near there
+    const near = next.some((l) => l.position && Math.hypot(...l.position.map((v, i) => v - position[i])) < 0.1 * reach);
+    if (!near) break;
+    position = position.map((v, i) => v + 0.15 * reach * right[i]);
+  }
+  const peak = Math.max(...(light.intensity || light.irradiance || [1, 1, 1]));
+  const intensity = Number((0.25 * (light.intensity ? peak : peak * reach * reach)).toPrecision(3));
+  next.push({ type: "point", position: position.map((v) => Number(v.toFixed(4))), intensity: [intensity, intensity, intensity] });
   signature = null;
   send({ lights: next, light_index: next.length - 1, interactive: false });
 }
@@ -88,7 +108,8 @@ function buildSliders(shown) {
 function labelOf(name, field) {
   const words = name.replace(/_deg$/, "").replaceAll("_", " ");
   const text = words.charAt(0).toUpperCase() + words.slice(1);
-  return field.unit ? `${text} (${field.unit})` : text;
+  const label = make("span", { id: `${PAGE_IDS[name] || name}_label` }, field.unit ? `${text} (${field.unit})` : text);
+  return field.slider.scale === "log" ? [label, " ", make("span", { class: "scale" }, "log₁₀")] : [label];
 }
 
 // A range input for one field. Its position maps to the value linearly or in decades; a vec3 field
@@ -103,10 +124,12 @@ function makeSlider(name, field) {
   const [lo, hi] = [toPosition(min), toPosition(max)];
   const input = make("input", { id, type: "range", min: lo, max: hi, step: step || (hi - lo) / SLIDER_STEPS });
   const output = make("output", { id: `${id}_out` });
-  const row = make("label", { title: field.doc || "" }, make("span", { id: `${id}_label` }, labelOf(name, field)),
-    " ", output, input);
+  const unit = field.unit ? ` ${field.unit}` : "";
+  const range = `${min} to ${max}${unit}${log ? ", logarithmic" : ""}`;
+  const head = make("span", { class: "head" }, ...labelOf(name, field), " ", output);
+  const row = make("label", { title: `${field.doc || name} (${range})` }, head, input);
   const value = () => fromPosition(Number(input.value));
-  const show = () => { output.textContent = value(); };
+  const show = (shown = value()) => { output.textContent = Number(Number(shown).toPrecision(4)); };
   const controls = () => {
     if (field.kind !== "vec3") return { light: withBounds({ [name]: value() }) };
     const current = light[name] || [1, 1, 1];
@@ -116,8 +139,9 @@ function makeSlider(name, field) {
   input.addEventListener("input", () => { show(); send(controls()); });
   const set = (current) => {
     if (current === undefined || current === null) return;
-    input.value = toPosition(field.kind === "vec3" ? Math.max(...current) : current);
-    show();
+    const shown = field.kind === "vec3" ? Math.max(...current) : current;
+    input.value = toPosition(shown);
+    show(shown);  // the value in force, not the slider's rounded position
   };
   return { row, set, field, value };
 }

@@ -1,9 +1,11 @@
-// The "Objects" panel: the selected object (a click on the frame picks the one under the mouse), its
-// turn about the vertical and "Put back". Dragging it along the floor is input.js's object_move.
+// The "Objects" panel: the selected object (the stream's `object`: a click on the frame picks the one
+// under the mouse, the select chooses one; the frame outlines it), its turn about the vertical and "Put
+// back". Dragging it along the floor is input.js's object_move.
 import { $, fillSelect } from "../dom.js";
 import { bind, send } from "../send.js";
 import { settingsInForce, state } from "../store.js";
 
+const NONE = "";  // the select's value for no object selected
 let objectNames = null;  // the scene's movable objects, as last listed
 let turning = false;  // the turn slider is held: frames do not move it back
 
@@ -16,9 +18,9 @@ export function setup() {
     ...transformOf(selected()), rotate_deg: [0, Number($("object_turn").value), 0] } } }), showOutputs);
   $("object_turn").addEventListener("pointerdown", () => { turning = true; });
   $("object_turn").addEventListener("pointerup", () => { turning = false; });
-  $("object_select").addEventListener("change", () => syncObjects(state.lastStats?.scene_objects));
+  bind("object_select", () => ({ object: selected() || null }), () => showSelected(selected()));
   $("object_reset").addEventListener("click", () => send({ objects: { [selected()]: {} }, interactive: false }));
-  showOutputs();
+  showSelected(NONE);
 }
 
 function showOutputs() {
@@ -26,25 +28,37 @@ function showOutputs() {
 }
 
 export const on = {
-  hello(hello) { syncObjects(hello.scene_objects, hello.settings.objects); },
-  stats(stats) { syncObjects(stats.scene_objects, stats.settings.objects); },
-  picked(message) {  // the object under a click (ray cast on the server)
+  hello(hello) { syncObjects(hello.scene_objects, hello.settings); },
+  stats(stats) { syncObjects(stats.scene_objects, null); },
+  picked(message) {  // the object under a click, now the selected one (a ray cast on the server)
     state.picked = message.object;
-    if (!message.object) return;
-    $("object_select").value = message.object;
-    syncObjects(state.lastStats?.scene_objects);
-    $("picked").textContent = `selected: ${message.object}`;
+    showSelected(message.object || NONE);
   },
 };
 
-function syncObjects(names, objects = settingsInForce().objects) {
-  if (!names) return;
-  const key = names.join("|");
-  if (key !== objectNames) {
-    objectNames = key;
-    fillSelect($("object_select"), names, names.includes("tall_block") ? "tall_block" : names[0]);
+export function restore(settings) {
+  if ("object" in settings) syncObjects(null, settings);
+}
+
+// The select lists the scene's objects (and "none"); with `settings`, it shows their selection and turn.
+function syncObjects(names, settings) {
+  if (names) {
+    const key = names.join("|");
+    if (key !== objectNames) {
+      objectNames = key;
+      fillSelect($("object_select"), [[NONE, "— none: click the frame —"], ...names], selected());
+    }
   }
-  const transform = (objects || {})[selected()] || {};
+  if (settings) showSelected(settings.object || NONE, settings.objects);
+}
+
+function showSelected(name, objects = settingsInForce().objects) {
+  if ([...$("object_select").options].some((o) => o.value === name)) $("object_select").value = name;
+  const none = !selected();
+  $("object_turn").disabled = none;
+  $("object_reset").disabled = none;
+  $("picked").textContent = none ? "click the frame to pick one" : `selected: ${name}`;
+  const transform = (objects || {})[name] || {};
   if (!turning) $("object_turn").value = (transform.rotate_deg || [0, 0, 0])[1];
   showOutputs();
 }

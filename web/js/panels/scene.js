@@ -1,18 +1,22 @@
-// The "Scene and view" panel: the scene, the method, the view (and the GI checkbox, which picks the
-// final or the direct view), the frame's resolution, what a drag moves, and the exposure.
+// The "Scene and view" panel: the scene (by its title; its credits in the tooltip), the method, the
+// view (only the method's own views; and the GI checkbox, which picks the final or the direct view), the
+// frame's resolution, what a drag moves, and the exposure.
 import { $, fillSelect } from "../dom.js";
 import { bind, send } from "../send.js";
-import { methodOf, state } from "../store.js";
+import { methodOf, setting, state } from "../store.js";
 
 let fitMaxSide = 512;  // the largest side "Fit" asks for (the server's, from the hello)
-let sentSide = null;  // the side last asked for
-let syncedScene = null;  // the scene whose exposure the slider shows
+let sentSide = null;  // the side Fit last asked for
 
 export function setup() {
   bind("scene", () => ({ scene: $("scene").value }));
-  bind("method", () => ({ method: $("method").value }), showMethod);
-  bind("viewmode", () => ({ view: $("viewmode").value }));
-  bind("resolution", () => { sentSide = frameSide(); return { width: sentSide, height: sentSide }; });
+  bind("method", () => {
+    // A view the new method does not have would be refused: its final view instead.
+    const views = viewsOf($("method").value);
+    return views.includes($("viewmode").value) ? { method: $("method").value } : { method: $("method").value, view: "final" };
+  }, () => { showMethod(); showViews($("method").value); });
+  bind("viewmode", () => ({ view: $("viewmode").value }), () => { $("gi").checked = $("viewmode").value !== "direct"; });
+  bind("resolution", () => { const side = frameSide(); sentSide = side; return { width: side, height: side }; });
   bind("exposure", () => ({ exposure: Number($("exposure").value) }), showOutputs);
   $("gi").addEventListener("change", () => {
     const view = $("gi").checked ? "final" : "direct";
@@ -27,7 +31,7 @@ export function setup() {
 }
 
 function showOutputs() {
-  $("exposure_out").textContent = $("exposure").value;
+  $("exposure_out").textContent = `${Number($("exposure").value) > 0 ? "+" : ""}${$("exposure").value}`;
 }
 
 // The selected method's description from the catalogue, under its select.
@@ -36,48 +40,61 @@ function showMethod() {
   $("method_description").textContent = method ? method.description : "";
 }
 
-// What a new stream starts with (not the exposure: the scene's own applies).
-export function controls() {
-  sentSide = frameSide();
-  return { width: sentSide, height: sentSide, method: $("method").value };
+function viewsOf(method) {
+  return (state.hello && state.hello.method_views[method]) || [];
 }
 
-// The panel from settings (a shared URL, a cancel's return to the last frame).
+// The view select holds the views of `method` (the hello's method_views), keeping the one shown.
+function showViews(method) {
+  const current = $("viewmode").value || "final";
+  const views = viewsOf(method);
+  fillSelect($("viewmode"), views, views.includes(current) ? current : "final");
+}
+
+// What a new stream starts with (not the exposure: the scene's own applies).
+export function controls() {
+  const side = frameSide();
+  if ($("resolution").value === "fit") sentSide = side;
+  return { width: side, height: side, method: $("method").value };
+}
+
+// The panel from the settings in force (a shared URL, a refusal, a cancel, a settled frame).
 export function restore(settings) {
-  const fits = $("resolution").value === "fit" && settings.width === frameSide();
+  const fits = $("resolution").value === "fit" && settings.width === (sentSide ?? frameSide());
   if (settings.width && !fits) {
-    // A shared view keeps its size (the same frame bit for bit): a fixed choice, added if missing.
+    // A size Fit did not ask for (a shared view keeps its size: the same frame bit for bit): a fixed choice.
     const value = String(settings.width);
-    const options = [...$("resolution").options];
-    if (!options.some((o) => o.value === value)) $("resolution").add(new Option(`${value}²`, value));
+    if (![...$("resolution").options].some((o) => o.value === value)) $("resolution").add(new Option(`${value}²`, value));
     $("resolution").value = value;
   }
   for (const [id, key] of [["method", "method"], ["exposure", "exposure"], ["scene", "scene"]]) {
-    if (settings[key] !== undefined && settings[key] !== null) $(id).value = settings[key];
+    const value = setting(settings, key);
+    if (value !== undefined && value !== null) $(id).value = value;
   }
   showMethod();
-  if (settings.view) {
-    $("viewmode").value = settings.view;
-    $("gi").checked = settings.view !== "direct";
+  showViews($("method").value);
+  const view = setting(settings, "view");
+  if (view) {
+    $("viewmode").value = view;
+    $("gi").checked = view !== "direct";
   }
   showOutputs();
 }
 
 export const on = {
   hello(hello) {
-    fillSelect($("scene"), hello.scenes.map((s) => s.name), hello.settings.scene);
-    fillSelect($("method"), hello.methods.map((m) => m.name), hello.settings.method);
+    const scenes = hello.scenes.map((s) => [s.name, s.title || s.name]);
+    fillSelect($("scene"), scenes, hello.settings.scene);
+    for (const option of $("scene").options) {
+      const scene = hello.scenes.find((s) => s.name === option.value);
+      option.title = [scene.name, scene.credits].filter(Boolean).join(" · ");
+    }
+    fillSelect($("method"), hello.methods.map((m) => m.name), hello.settings.method || hello.methods[0].name);
+    for (const option of $("method").options) option.title = methodOf(option.value)?.description || "";
     showMethod();
-    fillSelect($("viewmode"), hello.views, "final");
+    showViews($("method").value);
     if (hello.limits?.fit_max_side) fitMaxSide = hello.limits.fit_max_side;
     sendFitSide();
-  },
-  stats(stats) {
-    if (stats.settings.scene !== syncedScene) {  // a new scene starts with its own exposure (server-set)
-      syncedScene = stats.settings.scene;
-      $("exposure").value = stats.settings.exposure;
-      showOutputs();
-    }
   },
 };
 
