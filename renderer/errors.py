@@ -21,5 +21,14 @@ class RequestError(ValueError):
         self.reason = message
 
 
+class NonFiniteImage(RuntimeError):
+    """A frame came out with NaN or infinite values: refused, never shown (a renderer fault, not bad input)."""
+
+    def __init__(self, view: str, fraction: float) -> None:
+        super().__init__(f"the {view} view had non-finite values in {fraction:.1%} of its pixels; the frame was "
+                         "refused (a renderer fault: please report the request)")
+        self.fraction = fraction
+
+
 class RenderCancelled(RuntimeError):
     """A render was stopped between passes because its result is no longer wanted."""

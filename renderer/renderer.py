@@ -26,6 +26,7 @@ from renderer.core.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
 from renderer.core.records import unpack_vpls
 from renderer.core.shaders import ShaderLibrary
 from renderer.display import to_display
+from renderer.errors import NonFiniteImage
 from renderer.methods import method
 from renderer.passes.present import OUTPUT_SLOTS
 from renderer.request import RenderRequest, RequestError
@@ -76,6 +77,11 @@ class Accumulation:
     total: np.ndarray | None = None
     count: int = 0
     first_display: np.ndarray | None = None  # sample 0's GPU display image, for a 1-sample result
+    refused: int = 0  # samples left out for non-finite values (each sample index is used once)
+
+    @property
+    def next_sample(self) -> int:
+        return self.count + self.refused
 
     def add(self, linear: np.ndarray, display: np.ndarray) -> None:
         if self.total is None:
@@ -88,6 +94,12 @@ class Accumulation:
     def mean(self) -> np.ndarray:
         assert self.total is not None
         return self.total / np.float32(self.count)
+
+
+def non_finite_fraction(image: np.ndarray) -> float:
+    """The fraction of an image's pixels with a NaN or infinite channel (0.0 for a clean image)."""
+    finite = np.isfinite(image)
+    return 0.0 if finite.all() else float(1.0 - finite.all(axis=-1).mean())
 
 
 SOFTWARE_RASTERISERS = ("llvmpipe", "softpipe", "swrast")
@@ -228,8 +240,14 @@ class Renderer:
         vpls = self.coherent_vpls(history, request)
         if request.samples == 1 and accumulation is None:
             frame = self._run_frame(build_frame(request, scene_gpu, vpl_history=vpls), should_stop)
-            images = self._timed_readback(read_linear)
+            images = self._timed_readback(True)  # the linear image too: nothing non-finite is shown
             timings = self.timer.collect([*frame.ran, "readback"])
+            fraction = non_finite_fraction(images["linear"])
+            if fraction:
+                log.error("refused a frame with non-finite values (%.1f%% of pixels): %s", 100 * fraction, request)
+                raise NonFiniteImage(request.view, fraction)
+            if not read_linear:
+                images.pop("linear")
             return self._result(frame.frame, images["display"], images.get("linear"), timings, frame.ran, 1, start)
         state = self._accumulation(accumulation, request)
         fresh_first = state.count == 0
@@ -238,23 +256,36 @@ class Renderer:
         last: Frame | None = None
         while state.count < request.samples:
             # Sample 0 may update a stream's persisting VPLs; later samples draw fresh, rotated sets.
-            step = self._run_frame(build_frame(request, scene_gpu, state.count,
-                                               vpl_history=vpls if state.count == 0 else None), should_stop)
+            sample = state.next_sample
+            step = self._run_frame(build_frame(request, scene_gpu, sample,
+                                               vpl_history=vpls if sample == 0 else None), should_stop)
             last = step.frame
             images = self._timed_readback(True)
             for name, ms in self.timer.collect([*step.ran, "readback"]).passes.items():
                 passes[name] = passes.get(name, 0.0) + ms
             ran += [name for name in step.ran if name not in ran]
-            state.add(images["linear"], images["display"])
+            fraction = non_finite_fraction(images["linear"])
+            if not fraction:
+                state.add(images["linear"], images["display"])
+                continue
+            # One bad sample must not poison a still view: it is left out (and said once per view).
+            if state.refused == 0:
+                log.error("left out sample %d with non-finite values (%.1f%% of pixels): %s", sample,
+                          100 * fraction, request)
+            state.refused += 1
+            if state.refused > request.samples:
+                raise NonFiniteImage(request.view, fraction)
         mean = state.mean()
         if last is None:  # nothing new: the kept mean of this key already has the samples asked for
-            last = build_frame(request, scene_gpu, state.count - 1)
+            last = build_frame(request, scene_gpu, state.next_sample - 1)
         radiance = self.pipeline_for(last.layout).views[request.view].view == "radiance"
         # A 1-sample mean just rendered keeps the GPU's own display image (bit-equal to a plain render).
         display = state.first_display if state.count == 1 and fresh_first else to_display(
             mean, radiance, request.exposure, request.tone_map)
-        return self._result(last, display, mean if read_linear else None, PassTimings(passes), ran, state.count,
-                            start)
+        result = self._result(last, display, mean if read_linear else None, PassTimings(passes), ran, state.count,
+                              start)
+        result.info["refused_samples"] = state.refused
+        return result
 
     def coherent_vpls(self, key: str | None, request: RenderRequest) -> CoherentVpls | None:
         """The persisting VPL set of history `key` (renderer/core/coherence.py), new when the request's

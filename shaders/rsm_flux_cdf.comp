@@ -1,8 +1,8 @@
 // Running sums of the RSM's flux along the Morton curve: cdf[m] = sum over texels 0..m of
 // (rgb flux, luminance of the flux), the inverse-CDF table of equal-flux VPL strata (vpl_equal_flux.comp).
 // One work group: the curve is cut into CHUNKS contiguous chunks, each invocation sums CHUNKS / THREADS
-// of them, invocation 0 scans the chunk sums, then each invocation writes its chunks' running sums from
-// each chunk's offset. The chunks, not the invocations, fix the order of the additions: the group size
+// of them, invocation 0 scans the chunk sums, then each invocation writes its chunks' running sums plus
+// each chunk's offset (equal runs of zero flux stay equal across chunk boundaries). The chunks, not the invocations, fix the order of the additions: the group size
 // can change without changing a bit of the table. 512 invocations: half of what GL guarantees (1024,
 // also NVIDIA's limit), so the group launches whatever registers the compiler gives it.
 #include "common.glsl"
@@ -54,10 +54,14 @@ void main() {
         uint c = thread + k * THREADS;
         uint first = min(c * chunk, texels);
         uint end = min(first + chunk, texels);
-        vec4 running = chunkOffsets[c];
+        // offset + (the chunk's own running sum from 0), not offset + a + b + ...: the chunk's last
+        // entry is then exactly the next chunk's offset, so a texel without flux never reads as lit
+        // (the equal-flux search would put a VPL on it: no geometry, a NaN normal).
+        vec4 offset = chunkOffsets[c];
+        vec4 running = vec4(0.0);
         for (uint m = first; m < end; ++m) {
             running += fluxAndLuminance(m);
-            cdf[m] = running;
+            cdf[m] = offset + running;
         }
     }
 }

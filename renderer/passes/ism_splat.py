@@ -44,9 +44,9 @@ class IsmSplatPass(RenderPass):
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
-        self.shader = gpu.shaders.compute("ism_splat.comp", {"MAX_SPLAT_RADIUS": MAX_SPLAT_RADIUS})
-        self.list_shader = gpu.shaders.compute("ism_splat.comp", {"MAX_SPLAT_RADIUS": MAX_SPLAT_RADIUS,
-                                                                  "TILE_LIST": 1})
+        # TILE_LIST given either way: an undefined name in #if is an error in GLSL (NVIDIA's compiler says so).
+        self.shader, self.list_shader = (gpu.shaders.compute("ism_splat.comp", {
+            "MAX_SPLAT_RADIUS": MAX_SPLAT_RADIUS, "TILE_LIST": listed}) for listed in (0, 1))
         self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.layout = layout
         self.atlas_owner: tuple[int, object] | None = None  # whose VPLs' tiles the atlas holds
