@@ -498,9 +498,10 @@ def test_switching_scenes_sets_the_scene_exposure(page):
     page.evaluate("window.scrollTo(0, 0)")
     assert page.eval_on_selector("#scene", "e => e.selectedOptions[0].textContent") == "Cornell box"
     page.select_option("#scene", "sibenik/sibenik.obj")
-    # Loading a scene says so (the first time it takes seconds here).
-    page.wait_for_function("document.getElementById('busy_text').textContent.includes('loading Sibenik (OBJ)')",
-                           timeout=10000)
+    # Loading a scene says so (the first time it takes seconds here), by the scene's title.
+    page.wait_for_function("window.ism.loading === 'Sibenik (OBJ)'", timeout=5000)
+    page.wait_for_function("document.getElementById('busy').hidden || "
+                           "document.getElementById('busy_text').textContent.includes('loading Sibenik (OBJ)')")
     stats = wait_for_stats(page, "s => s.settings.scene === 'sibenik/sibenik.obj' && !s.preview", timeout_ms=60000)
     assert stats["settings"]["exposure"] == 1.5  # the scene's own (renderer/scene.py's preset)
     page.wait_for_function("document.getElementById('exposure').value === '1.5'")

@@ -165,6 +165,7 @@ def test_the_hello_carries_the_catalogues_the_page_builds_from():
                                      Settings(max_reference_paths=2**26), START.settings(), []))
     assert hello["limits"]["max_reference_paths"] == 2**26 and hello["limits"]["fit_max_side"] == 640
     assert hello["scenes"][0]["title"] == "Sibenik (OBJ)"
+    assert "gbuffer.normal" in hello["camera_views"] and "ism.filled" not in hello["camera_views"]
     assert "virtual point lights" in hello["fields"]["vpl_count"]["doc"] and hello["fields"]["vpl_count"]["hi"] == 4096
     assert {m["name"]: m["kind"] for m in hello["methods"]}["reference"] == "path_traced"
     assert hello["method_views"]["reference"] == ["final", "indirect", "direct"]

@@ -22,7 +22,8 @@ from fastapi import WebSocket, WebSocketDisconnect
 
 from renderer.errors import RequestError
 from renderer.lights import light_schema
-from renderer.methods import describe_methods, view_legends
+from renderer.methods import RADIANCE_VIEWS, describe_methods, view_legends
+from renderer.methods.catalog import OVERLAY_VIEWS, SHARED_BUFFERS
 from renderer.request import FIELDS
 
 if TYPE_CHECKING:
@@ -36,6 +37,9 @@ FORMAT_JPEG = 1
 FORMAT_PNG = 2
 PNG_SIGNATURE = b"\x89PNG"
 # The server's bounds a page can keep within before asking (the hello's limits; server/cost.py).
+# The views drawn through the stream's camera (the radiance, the G-buffer's, the VPL overlay): the page
+# draws its light and object marks over these, not over a light's maps or the ISM atlas.
+CAMERA_VIEWS = (*RADIANCE_VIEWS, *(view for view in SHARED_BUFFERS if view.startswith("gbuffer.")), *OVERLAY_VIEWS)
 LIMITS = ("fit_max_side", "max_pixels", "max_reference_paths", "max_gather", "max_splats", "max_sample_pixels",
           "max_gpu_bytes")
 FLAG_PREVIEW = 1
@@ -111,8 +115,9 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
                   settings: dict[str, Any], scene_objects: list[str]) -> str:
     """``hello``, once: the scenes (with a title for people), the views and each method's, the method
     catalogue, the views' legends, the light types' schema and the request fields' docs (the page
-    builds its choices, legends, sliders and tooltips from them), the device, the server's limits (the
-    page keeps within them), the settings in force and the scene's objects."""
+    builds its choices, legends, sliders and tooltips from them), the views drawn through the camera
+    (``camera_views``: the page's marks go over those), the device, the server's limits (the page keeps
+    within them), the settings in force and the scene's objects."""
     methods = describe_methods()
     return encode_message(
         "hello", scenes=[{**scene, "title": scene_title(scene)} for scene in scenes], device=device,
@@ -121,6 +126,7 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
         method_views={m["name"]: m["views"] for m in methods},
         methods=methods, legends=view_legends(), light_types=light_schema(),
         fields={name: {**spec.schema(), "default": spec.default} for name, spec in FIELDS.items()},
+        camera_views=list(CAMERA_VIEWS),
     )
 
 

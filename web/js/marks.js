@@ -4,7 +4,7 @@
 // object's box as drawn (the stream's `outline`, from its geometry). The projection is the renderer's:
 // a look-at camera and a perspective of fov_y over the frame's aspect.
 import { $ } from "./dom.js";
-import { state } from "./store.js";
+import { setting, state } from "./store.js";
 
 const CONE_SEGMENTS = 32;
 const CONE_AT = 0.25;  // where along a spot's axis its cone's edge is drawn
@@ -57,6 +57,7 @@ function draw(stats) {
   context.clearRect(0, 0, width, height);
   if (!stats || !stats.settings.camera || !width) return;
   const { settings } = stats;
+  if (!(state.hello?.camera_views || []).includes(setting(settings, "view"))) return;  // a light's map, an atlas
   const project = projector(settings.camera, width, height);
   const px = width / 400;  // line widths and sizes follow the canvas
   context.lineWidth = Math.max(1, px);

@@ -22,6 +22,7 @@ export function setup() {
   $("overlay_toggle").addEventListener("click", toggleOverlay);
   $("overlay_more").addEventListener("click", () => {
     $("details").hidden = !$("details").hidden;
+    $("overlay").classList.toggle("expanded", !$("details").hidden);
     $("overlay_more").textContent = $("details").hidden ? "▸" : "▾";
     $("overlay_more").setAttribute("aria-expanded", String(!$("details").hidden));
   });
@@ -48,7 +49,7 @@ export function showError(message) {
 
 function toggleOverlay() {
   const hidden = !$("overlay").hidden;
-  for (const id of ["overlay", "marks", "legend"]) $(id).hidden = hidden;
+  for (const id of ["overlay", "marks"]) $(id).hidden = hidden;
   $("overlay_toggle").textContent = hidden ? "Show overlay" : "Hide overlay";
 }
 
@@ -80,10 +81,10 @@ function showStats(stats) {
   showPasses(stats.passes);
   $("credits").textContent = stats.credits ? `Scene: ${stats.credits}` : "";
   showProgress(stats, pathTraced);
-  showMetrics(stats);
+  showMetrics(stats, pathTraced);
   const legend = ((state.hello && state.hello.legends) || {})[setting(settings, "view")] || "";
   $("legend").textContent = legend;
-  $("legend").hidden = !legend || $("overlay").hidden;
+  $("legend").hidden = !legend;
 }
 
 // The per-pass bar (widths in proportion to the time) and its legend, in the order passes were first seen.
@@ -151,10 +152,10 @@ function showProgress(stats, pathTraced) {
   $("progress_bar").style.width = `${Math.min(100, (100 * stats.samples) / Math.max(target, 1))}%`;
 }
 
-function showMetrics(stats) {
+function showMetrics(stats, pathTraced) {
   const box = $("metrics");
   const m = stats.metrics;
-  box.hidden = !m && !(state.measured && !stats.preview);
+  box.hidden = !m && !(state.measured && !stats.preview && !pathTraced);
   if (!m) box.textContent = "no reference for this view: measure again for its error";
   if (m) {
     box.textContent = `vs Mitsuba ${stats.reference_spp} spp: rel RMSE ${m.rel_rmse.toFixed(3)} · 4x box ` +

@@ -2,9 +2,10 @@
 // largest channel) mapped linearly from the frame's 1st to its 99th percentile onto 0..255, all its
 // channels scaled alike, so hues stay (an ISM atlas's dark red holes stay red) while a depth atlas whose
 // values sit in a narrow band (the filled ISMs) or a dim flux buffer shows its structure. The order of
-// values, and so the legend's reading, stays; a frame already spanning the range is left as it is.
+// values, and so the legend's reading, stays; a frame of enough contrast already is left as it is.
 const LOW = 0.01;
 const HIGH = 0.99;
+const ENOUGH = 160;  // a frame whose values already span this much is left alone (the VPL overlay's dots)
 
 export function stretchContrast(context) {
   const { width, height } = context.canvas;
@@ -15,7 +16,7 @@ export function stretchContrast(context) {
   for (let i = 0; i < data.length; i += 4) histogram[Math.max(data[i], data[i + 1], data[i + 2])] += 1;
   const pixels = width * height;
   const [lo, hi] = [percentile(histogram, pixels * LOW), percentile(histogram, pixels * HIGH)];
-  if (hi - lo < 2 || (lo === 0 && hi === 255)) return;
+  if (hi - lo < 2 || hi - lo > ENOUGH) return;
   const gain = new Float32Array(256);  // value -> the factor its pixel's channels are scaled by
   for (let v = 1; v < 256; v += 1) gain[v] = Math.min(Math.max((v - lo) / (hi - lo), 0), 1) * 255 / v;
   for (let i = 0; i < data.length; i += 4) {
