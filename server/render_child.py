@@ -150,10 +150,11 @@ def _scene_defaults(renderer: Any, source: str, load_s: float) -> dict[str, Any]
 
 
 def _render(conn: Connection, renderer: Any, cancel: CancelInbox, job_id: int, args: Any) -> None:
-    request, output, accumulation = args
+    request, output, accumulation, history = args
     reference = _reference_of(request) if accumulation is not None else None
     result = renderer.render(request, read_linear=output.format == "npy" or reference is not None,
-                             should_stop=lambda: cancel.stopped(job_id), accumulation=accumulation)
+                             should_stop=lambda: cancel.stopped(job_id), accumulation=accumulation,
+                             history=history)
     if reference is not None:
         from renderer.metrics import compare
 

@@ -133,10 +133,11 @@ class RenderWorker:
 
     # -- submission (any thread) --------------------------------------------------------------------
     def submit(self, key: str, request: RenderRequest, output: Output, rest: bool = False,
-               accumulate: bool = False) -> Future:
+               accumulate: bool = False, history: str | None = None) -> Future:
         """Render `request` for source `key`; the future gives a :class:`~server.render_process.Rendered`.
-        With `accumulate`, the render process continues the key's running mean of the same view."""
-        return self._enqueue(RenderJob(key, "render", (request, output, key if accumulate else None)), rest)
+        With `accumulate`, the render process continues the key's running mean of the same view; with
+        `history`, its first sample updates that persisting VPL set (a stream's: renderer/core/coherence.py)."""
+        return self._enqueue(RenderJob(key, "render", (request, output, key if accumulate else None, history)), rest)
 
     def call(self, key: str, command: str, *args: Any, deadline_s: float | None = None,
              bounded: bool = False) -> Future:

@@ -239,8 +239,12 @@ class StreamSession:
                                                                   None if preview else self.accumulation))
         else:  # a still buffer view goes lossless (its values are data, not a picture)
             lossless = not preview and request.view not in RADIANCE_VIEWS
+            # The stream's VPLs persist from frame to frame (a preview set and a full-quality one), so a light
+            # drag moves them smoothly and re-splats only the ISMs of the VPLs that changed.
+            history = f"{self.key}/{'preview' if preview else 'full'}"
             future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("png" if lossless else "jpeg",
-                                                                                      quality), accumulate=not preview))
+                                                                                      quality), accumulate=not preview,
+                                                            history=history))
         # A frame whose client left is never delivered: mark its outcome as seen, so asyncio does not log it.
         future.add_done_callback(lambda f: f.cancelled() or f.exception())
         return PendingFrame(future, self.frame_id, preview, control_time, request, self.controls, self.messages)
