@@ -82,7 +82,8 @@ class References:
         if self.worker is None:
             return None
         status = self.worker.status()
-        return {key: status[key] for key in ("status", "waiting", "running_s", "render_process")}
+        return {"status": status["status"], "waiting": status["waiting"], "running_s": status["running_s"],
+                "process": status["render_process"]}
 
     def abort(self) -> None:
         if self.worker is not None:

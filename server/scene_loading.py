@@ -72,7 +72,7 @@ class SceneLoads:
         task = self.loading.get(source)
         if task is None:
             task = self.loading[source] = asyncio.ensure_future(self._load(worker, source))
-            task.add_done_callback(lambda _: self.loading.pop(source, None))
+            task.add_done_callback(lambda done: self._loaded(source, done))
         return await asyncio.shield(task)  # a caller that leaves does not stop the load: it is kept
 
     async def _load(self, worker: RenderWorker, source: str) -> dict[str, Any]:
@@ -98,6 +98,11 @@ class SceneLoads:
         self.defaults[source] = defaults
         self.failures.pop(source, None)
         return defaults
+
+    def _loaded(self, source: str, task: asyncio.Future) -> None:
+        self.loading.pop(source, None)
+        if not task.cancelled():
+            task.exception()  # seen here: every caller may have left meanwhile
 
     def _remember(self, source: str, signature: tuple[int, int] | None, error: RequestError) -> RequestError:
         log.info("scene %s failed to load: %s", Path(source).name, error.reason)

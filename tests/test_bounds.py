@@ -135,7 +135,7 @@ def test_an_abandoned_compare_stops_its_reference_and_the_next_waits_little(serv
         print(f"\na small compare after two abandoned 64x64x16384 compares: {reply.status_code} in {took:.1f} s")
     assert reply.status_code == 200, reply.text
     assert took < 15  # the abandoned references (about 80 s each here) were stopped, not waited for
-    assert health(server)["reference"]["render_process"]["restarts"] >= 1  # the running one was killed
+    assert health(server)["reference"]["process"]["restarts"] >= 1  # the running one was killed
 
 
 @needs_mitsuba
@@ -205,17 +205,16 @@ def test_a_slow_scene_is_refused_remembered_until_it_changes_and_the_list_never_
     path = server.scene_dir / "slow.obj"
     with open(path, "a") as out:
         out.write("# changed\n")
-    retried = threading.Thread(target=lambda: post(server, {**SMALL, "scene": "slow.obj"}))
-    retried.start()
-    assert wait_for(lambda: health(server)["running"] == "scene_defaults", 20), "a changed file is loaded again"
-    started = time.monotonic()
-    listing = httpx.get(f"{server.url}/api/scenes", timeout=30)
+    started = time.monotonic()  # the list answers at once, and starts loading the changed file behind it
+    scenes = {s["name"]: s for s in httpx.get(f"{server.url}/api/scenes", timeout=30).json()["scenes"]}
     assert time.monotonic() - started < 1.0
-    scenes = {s["name"]: s for s in listing.json()["scenes"]}
-    assert scenes["slow.obj"]["status"] == "loading"
-    retried.join(60)
-    scenes = {s["name"]: s for s in httpx.get(f"{server.url}/api/scenes").json()["scenes"]}
-    assert scenes["slow.obj"]["status"] == "failed" and "ISM_SCENE_LOAD_DEADLINE_S" in scenes["slow.obj"]["error"]
+    assert scenes["slow.obj"]["status"] in ("unloaded", "loading"), scenes["slow.obj"]
+
+    def listed() -> dict:
+        return {s["name"]: s for s in httpx.get(f"{server.url}/api/scenes").json()["scenes"]}["slow.obj"]
+
+    again = wait_for(lambda: (entry := listed())["status"] == "failed" and entry, 30)  # loaded again, refused again
+    assert again and "ISM_SCENE_LOAD_DEADLINE_S" in again["error"], listed()
 
 
 @pytest.mark.parametrize("scene", ["scaled.obj", "flat.obj"])

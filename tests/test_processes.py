@@ -68,8 +68,9 @@ def test_a_render_process_that_dies_while_idle_is_back_by_itself(capsys):
         assert back["render_process"]["restarts"] == restarts + 1
         assert took < 15
         # A process that keeps dying is started again with a growing wait, and serves once it stays.
-        os.kill(back["render_process"]["pid"], signal.SIGKILL)
-        assert wait_for(lambda: health(server)["status"] == "ok", 30)
+        second = back["render_process"]["pid"]
+        os.kill(second, signal.SIGKILL)
+        assert wait_for(lambda: (h := health(server))["status"] == "ok" and h["render_process"]["pid"] != second, 30)
         assert httpx.post(f"{server.url}/api/render", json=SMALL, timeout=60).status_code == 200
     finally:
         server.stop()
