@@ -31,6 +31,8 @@ def main() -> None:
     parser = stream_parser(size=512, vpls=256, seconds=15.0)
     parser.add_argument("--latency-samples", type=int, default=8)
     parser.add_argument("--scene", help="a scene name as GET /api/scenes lists it (default: the server's)")
+    parser.add_argument("--drag", choices=("orbit", "light"), default="orbit",
+                        help="what the drag moves: the camera (orbit) or the light (light_move, persisting VPLs)")
     args = parser.parse_args()
     with connect(args.url, max_size=None) as ws:
         json.loads(ws.recv())  # hello
@@ -46,7 +48,8 @@ def main() -> None:
         start, count, previews, drag_latencies = time.perf_counter(), 0, 0, []
         while time.perf_counter() - start < args.seconds:
             sent = time.perf_counter()
-            ws.send(json.dumps({"orbit": [0.5, 0], "interactive": True}))
+            drag = {"orbit": [0.5, 0]} if args.drag == "orbit" else {"light_move": [0.002, 0]}
+            ws.send(json.dumps({**drag, "interactive": True}))
             stats, arrived = next_frame(ws)
             drag_latencies.append((arrived - sent) * 1e3)
             count += 1
@@ -78,7 +81,7 @@ def main() -> None:
             orbit_latencies.append((arrived - sent) * 1e3)
             orbit_ms.append(stats["render_ms"])
         print(json.dumps({
-            "size": args.size, "vpl_count": args.vpls,
+            "size": args.size, "vpl_count": args.vpls, "drag": args.drag,
             "scene": stats["settings"]["scene"],
             "fps_while_dragging": round(dragging_fps, 2), "preview_share": round(previews / max(count, 1), 2),
             "drag_control_to_frame_ms_median": round(statistics.median(drag_latencies), 1),

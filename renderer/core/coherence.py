@@ -43,6 +43,8 @@ SPARSE_RATIO = 2.0  # a cell over this multiple of the mean flux is too sparse: 
 STALE_FRACTION = 0.25  # with more dark VPLs than this (a light moved far since), the set starts afresh
 NORMAL_WEIGHT = 0.05  # of the scene diagonal: how far a texel is from a VPL whose normal differs by 1
 CELL_NEIGHBOURS = 5  # a texel's flux is shared among its nearest VPLs but the last of these
+CELL_BLOCK = 2  # texels a side of the blocks the cells are made of ...
+CELL_BLOCK_TEXELS_PER_VPL = 1024  # ... where the RSM has this many texels per VPL (previews: 64 VPLs)
 FADE_FRAMES = 4  # a new VPL's cell grows to its full size over this many frames (no sudden light)
 FADE_START = 4.0  # a new VPL's distances count this many times over in its first frame
 
@@ -98,7 +100,7 @@ class CoherentVpls:
         rng = np.random.default_rng([self.seed, self.step])
         self.step += 1
         old_alive, old_positions = self.alive.copy(), self.positions.copy()
-        texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal)
+        texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal, self.vpl_count)
         cells: _Cells | None = None
         fresh = False
         if len(texels.flux) == 0:
@@ -162,7 +164,7 @@ class CoherentVpls:
         live = np.flatnonzero(self.alive)
         k = min(CELL_NEIGHBOURS, len(live))
         distances, nearest = cKDTree(self._features(live, texels.normal_weight)).query(
-            texels.features, k=k, workers=-1)
+            texels.features, k=k, workers=1)
         distances, nearest = distances.reshape(len(texels.flux), k), nearest.reshape(len(texels.flux), k)
         if k == 1:
             return _Cells(live[nearest], np.ones_like(distances))
@@ -198,8 +200,8 @@ class CoherentVpls:
                               dtype=np.int64)
         chosen = np.minimum(chosen, len(texels.flux) - 1)
         self.alive[slots] = True
-        self.positions[slots] = texels.position[chosen]
-        normals = texels.normal[chosen]
+        self.positions[slots] = texels.anchor_position[chosen]
+        normals = texels.anchor_normal[chosen]
         self.normals[slots] = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
 
 
@@ -232,11 +234,39 @@ class _Texels:
     luminance: np.ndarray
     normal_weight: float
     features: np.ndarray
+    anchor_position: np.ndarray  # where a new VPL in that block goes: a texel's own surface point
+    anchor_normal: np.ndarray
 
 
-def _lit_texels(rsm: RsmTiles, normal_weight: float) -> _Texels:
-    luminance = rsm.luminance
+def _lit_texels(rsm: RsmTiles, normal_weight: float, vpl_count: int) -> _Texels:
+    """The lit texels, in CELL_BLOCK x CELL_BLOCK blocks where there are many texels per VPL: each
+    block's flux summed (every texel's flux is still counted once) at the flux-weighted mean of its
+    position and normal, a quarter of the nearest-VPL queries. Measured: a finer grain flickers less
+    (Cornell 256x256, 1024 VPLs: 0.009 with every texel, 0.020 in blocks), so only few VPLs (the
+    previews' 64) get blocks, whose cells are wide."""
+    flux, position, normal = rsm.flux, rsm.position, rsm.normal
+    views, size = flux.shape[:2]
+    block = CELL_BLOCK if views * size * size >= CELL_BLOCK_TEXELS_PER_VPL * vpl_count else 1
+    luminance = flux @ LUMINANCE
+    anchor_position, anchor_normal = position, normal
+    if block > 1:
+        def blocks(a: np.ndarray) -> np.ndarray:  # (V, S, S, C) -> (V, S / b, S / b, b * b, C)
+            shaped = a.reshape(views, size // block, block, size // block, block, -1).swapaxes(2, 3)
+            return shaped.reshape(views, size // block, size // block, block * block, -1)
+
+        def summed(a: np.ndarray) -> np.ndarray:
+            return blocks(a).sum(axis=3)
+        # New VPLs go on a real surface point: each block's brightest texel.
+        brightest = blocks(luminance[..., None])[..., 0].argmax(axis=3)[..., None, None]
+        anchor_position = np.take_along_axis(blocks(position), brightest, axis=3)[..., 0, :]
+        anchor_normal = np.take_along_axis(blocks(normal), brightest, axis=3)[..., 0, :]
+        weight = luminance[..., None]
+        position = summed(position * weight) / np.maximum(summed(weight), 1e-300)
+        normal = summed(normal * weight)
+        normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-300)
+        flux = summed(flux)
+        luminance = flux @ LUMINANCE
     lit = luminance > 0
-    position, normal = rsm.position[lit], rsm.normal[lit]
-    return _Texels(position, normal, rsm.flux[lit], luminance[lit], normal_weight,
-                   np.c_[position, normal_weight * normal])
+    position, normal = position[lit], normal[lit]
+    return _Texels(position, normal, flux[lit], luminance[lit], normal_weight, np.c_[position, normal_weight * normal],
+                   anchor_position[lit], anchor_normal[lit])
