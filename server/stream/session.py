@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import logging
+import math
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -196,6 +197,12 @@ class StreamSession:
             data["width"] = max(16, int(data.get("width", 512)) // divisor)
             data["height"] = max(16, int(data.get("height", 512)) // divisor)
             data["vpl_count"] = min(int(data.get("vpl_count", 256)), self.settings.preview_vpl_count)
+            # The light's maps shrink with the frame: a light drag reruns them every frame, and in the big
+            # scenes they were most of a preview's time (Sibenik: shadow 24 + RSM 36 of 114 ms).
+            for key in ("shadow_map_size", "rsm_size"):
+                size = int(data.get(key) or FIELDS[key].default)
+                least = max(int(FIELDS[key].lo or 1), 1 << math.isqrt(data["vpl_count"] - 1).bit_length())
+                data[key] = max(least, 1 << (max(size // divisor, 1).bit_length() - 1))  # a power of two
         return build_request(self.state, data)
 
     @property
