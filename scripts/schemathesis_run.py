@@ -56,7 +56,7 @@ def start_server(log, cache: str) -> tuple[subprocess.Popen, str]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seconds", type=float, help="time budget of the run (schemathesis --max-time)")
+    parser.add_argument("--seconds", type=int, help="time budget of the run (schemathesis --max-time)")
     parser.add_argument("--max-examples", type=int, default=None, help="examples per operation")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
