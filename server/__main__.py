@@ -11,7 +11,7 @@ import uvicorn
 from server.app import create_app
 from server.settings import Settings
 from server.state import AppState
-from server.ws_protocol import StreamProtocol
+from server.ws_protocol import stream_protocol
 
 SHUTDOWN_GRACE_S = 3  # in-flight requests get this long after SIGTERM; renders are stopped at once
 
@@ -31,7 +31,7 @@ def main() -> None:
     # closed within ISM_STREAM_READ_TIMEOUT_S (server/ws_protocol.py).
     ping_s = settings.stream_read_timeout_s / 2
     config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="info",
-                            ws=StreamProtocol or "auto", ws_max_size=settings.max_body_bytes,
+                            ws=stream_protocol() or "auto", ws_max_size=settings.max_body_bytes,
                             ws_ping_interval=ping_s, ws_ping_timeout=ping_s, timeout_graceful_shutdown=SHUTDOWN_GRACE_S)
     state: AppState = app.state.ism
     try:

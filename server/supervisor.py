@@ -52,8 +52,10 @@ class Supervisor:
         """Start `target(*args)` in a child of its own process group; returns the process."""
         process = self._mp.Process(target=child_entry, args=(target, os.getpid(), *args), name=name, daemon=True)
         process.start()
+        pid = process.pid
+        assert pid is not None, "a started process has a pid"
         with contextlib.suppress(OSError):  # the child does it too; whichever is first
-            os.setpgid(process.pid, process.pid)
+            os.setpgid(pid, pid)
         with self._lock:
             self._children.add(process)
         return process

@@ -11,22 +11,25 @@ answers the stream owes its clients that happen below the application:
 
 from __future__ import annotations
 
+from typing import Any
+
 from websockets.exceptions import PayloadTooBig
 from websockets.frames import Frame, Opcode
 
 from server.stream.protocol import error_message
 
-try:
-    from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
-except ImportError:  # an older uvicorn: its default protocol, without these two answers
-    WebSocketsSansIOProtocol = None
-
 ABORT_GRACE_S = 2.0  # after the 1008 close, how long a client with full buffers gets before the drop
 
 
-if WebSocketsSansIOProtocol is not None:
+def stream_protocol() -> Any:
+    """The protocol class for uvicorn.Config(ws=...); None with a uvicorn too old to have websockets'
+    sans-I/O protocol (its default protocol then, without these two answers)."""
+    try:
+        from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
+    except ImportError:
+        return None
 
-    class StreamProtocol(WebSocketsSansIOProtocol):  # type: ignore[misc, valid-type]
+    class StreamProtocol(WebSocketsSansIOProtocol):
         def handle_parser_exception(self) -> None:
             if isinstance(self.conn.parser_exc, PayloadTooBig) and self.handshake_complete and not self.close_sent:
                 text = error_message("message", f"longer than this server's {self.config.ws_max_size} bytes: the "
@@ -45,5 +48,5 @@ if WebSocketsSansIOProtocol is not None:
             self.close_sent = True
             self.transport.close()  # once what is buffered is sent; if the client never reads, dropped:
             self.loop.call_later(ABORT_GRACE_S, self.transport.abort)
-else:  # pragma: no cover
-    StreamProtocol = None
+
+    return StreamProtocol

@@ -49,7 +49,9 @@ def _mtl_statements(folder: Path, libraries: list[str]) -> Iterator[tuple[Path, 
     """(the library's path, a statement's words) of the OBJ's material libraries inside its folder."""
     for library in libraries:
         mtl = _inside(folder, library)
-        for raw in mtl.read_text(errors="replace").splitlines() if mtl is not None else []:
+        if mtl is None:
+            continue
+        for raw in mtl.read_text(errors="replace").splitlines():
             parts = raw.split("#")[0].split()
             if len(parts) >= 2:
                 yield mtl, parts
