@@ -2,9 +2,11 @@
 exposure, objects), the loads in flight (one per scene, however many ask), and the scenes that failed.
 
 A scene loads in the render process under its bounds (renderer/scenes/loaders.py: file size, declared
-counts, textures; server/render_child.py: the load deadline). A failure is remembered with its answer
-(422 naming the scene, or 503 with the reason when the render process died loading it) until the
-scene's file changes, so a bad file holds the renderer once, not on every request. ``GET /api/scenes``
+counts, textures; server/render_child.py: the load deadline). A file's failure is remembered with its
+answer (422 naming the scene) until the file changes, so a bad file holds the renderer once, not on
+every request. A render process that dies while loading a file is answered 503 with the reason, and
+remembered the second time in a row (once may be anything: a kill, another job's fault); a built-in
+scene is code, not a file, and is never remembered as failed. ``GET /api/scenes``
 never waits on a load: it shows what is known and starts loading the rest in the background, one
 scene at a time.
 """
@@ -57,6 +59,7 @@ class SceneLoads:
         self.load_deadline_s = load_deadline_s
         self.defaults: dict[str, dict[str, Any]] = {}
         self.failures: dict[str, Failure] = {}
+        self.crashes: dict[str, int] = {}  # render processes that died loading the scene, in a row
         self.loading: dict[str, asyncio.Future] = {}
         self._scan: asyncio.Task | None = None
         self._to_scan: list[str] = []
@@ -92,11 +95,13 @@ class SceneLoads:
         except RenderStopped:
             raise  # the server is stopping, or the load was cancelled: nothing learnt about the file
         except RenderProcessError:
-            raise self._remember(source, signature, SceneUnavailable(
-                "scene", f"the render process died while loading {name} (it may need more memory than "
-                         "this server has)")) from None
+            self.crashes[source] = self.crashes.get(source, 0) + 1
+            error = SceneUnavailable("scene", f"the render process died while loading {name} (it may need more "
+                                              "memory than this server has)")
+            raise (self._remember(source, signature, error) if self.crashes[source] >= 2 else error) from None
         self.defaults[source] = defaults
         self.failures.pop(source, None)
+        self.crashes.pop(source, None)
         return defaults
 
     def _loaded(self, source: str, task: asyncio.Future) -> None:
@@ -106,7 +111,8 @@ class SceneLoads:
 
     def _remember(self, source: str, signature: tuple[int, int] | None, error: RequestError) -> RequestError:
         log.info("scene %s failed to load: %s", Path(source).name, error.reason)
-        self.failures[source] = Failure(signature, error)
+        if signature is not None:  # a file (a built-in scene has none)
+            self.failures[source] = Failure(signature, error)
         return error
 
     def describe(self, source: str) -> dict[str, Any]:

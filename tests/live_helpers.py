@@ -1,4 +1,5 @@
-"""What the tests against a live server (conftest.LiveServer) share: its health, and waiting for a state."""
+"""What the tests against a live server (conftest.LiveServer) share: its health, waiting for a state,
+and a scene file that takes a while to load."""
 
 from __future__ import annotations
 
@@ -21,3 +22,13 @@ def wait_for(predicate: Callable[[], Any], timeout: float, step: float = 0.1) ->
     while not (value := predicate()) and time.monotonic() < deadline:
         time.sleep(step)
     return value
+
+
+def write_random_obj(path: Any, triangles: int, seed: int = 0) -> None:
+    """An OBJ of `triangles` random triangles in the unit cube (200000 take about 2.5 s to load here)."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    with open(path, "w") as out:
+        np.savetxt(out, rng.random((3 * triangles, 3)), fmt="v %.4f %.4f %.4f")
+        np.savetxt(out, np.arange(1, 3 * triangles + 1).reshape(-1, 3), fmt="f %d %d %d")

@@ -15,7 +15,7 @@ import time
 import httpx
 import pytest
 from conftest import LiveServer
-from live_helpers import health, wait_for
+from live_helpers import health, wait_for, write_random_obj
 from websockets.sync.client import connect
 
 from renderer.errors import quote
@@ -39,7 +39,6 @@ def write_obj(path, vertices, faces, header: str = "") -> None:
 
 
 def write_scenes(folder) -> None:
-    import numpy as np
     from PIL import Image
 
     s = 2000.0  # a box of 2 km: its derived light would be over the intensity bound
@@ -61,10 +60,7 @@ def write_scenes(folder) -> None:
         "bufferViews": [{"buffer": 0, "byteLength": 36}], "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
         "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}],
         "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}]}))
-    rng = np.random.default_rng(0)  # 200000 random triangles: about 2.5 s to parse here, over LOAD_DEADLINE_S
-    with open(folder / "slow.obj", "w") as out:
-        np.savetxt(out, rng.random((600_000, 3)), fmt="v %.4f %.4f %.4f")
-        np.savetxt(out, np.arange(1, 600_001).reshape(-1, 3), fmt="f %d %d %d")
+    write_random_obj(folder / "slow.obj", 200_000)  # about 2.5 s to parse here, over LOAD_DEADLINE_S
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import time
 import httpx
 import pytest
 from conftest import LiveServer
-from live_helpers import health, wait_for
+from live_helpers import health, wait_for, write_random_obj
 
 from server.reference_jobs import reference_available
 
@@ -71,6 +71,35 @@ def test_a_render_process_that_dies_while_idle_is_back_by_itself(capsys):
         second = back["render_process"]["pid"]
         os.kill(second, signal.SIGKILL)
         assert wait_for(lambda: (h := health(server))["status"] == "ok" and h["render_process"]["pid"] != second, 30)
+        assert httpx.post(f"{server.url}/api/render", json=SMALL, timeout=60).status_code == 200
+    finally:
+        server.stop()
+
+
+def test_a_render_process_that_dies_loading_a_file_gets_503_and_is_remembered_the_second_time(tmp_path):
+    write_random_obj(tmp_path / "heavy.obj", 200_000)
+    server = LiveServer(scene_dirs=json.dumps([str(tmp_path)]))
+    try:
+        assert wait_for(lambda: httpx.get(f"{server.url}/api/scenes").json()["scenes"][0]["status"] == "ready", 30)
+        replies: list = []  # (the Cornell box's own load is done: the load running below is the file's)
+
+        def load() -> None:
+            replies.append(httpx.post(f"{server.url}/api/render", json={**SMALL, "scene": "heavy.obj"}, timeout=60))
+
+        for _ in range(2):  # the render process dies while it loads the file (as if out of memory), twice
+            pid = wait_for(lambda: (h := health(server))["status"] == "ok" and h["render_process"]["pid"], 30)
+            loading = threading.Thread(target=load)
+            loading.start()
+            assert wait_for(lambda: health(server)["running"] == "scene_defaults", 30, step=0.02)
+            os.kill(pid, signal.SIGKILL)
+            loading.join(60)
+            reply = replies.pop()
+            assert reply.status_code == 503 and reply.json()["detail"][0]["loc"] == ["scene"], reply.text
+            assert "died while loading heavy.obj" in reply.json()["detail"][0]["msg"]
+        started = time.monotonic()
+        again = httpx.post(f"{server.url}/api/render", json={**SMALL, "scene": "heavy.obj"}, timeout=60)
+        assert again.status_code == 503 and time.monotonic() - started < 1.0  # remembered: not loaded a third time
+        assert wait_for(lambda: health(server)["status"] == "ok", 30)
         assert httpx.post(f"{server.url}/api/render", json=SMALL, timeout=60).status_code == 200
     finally:
         server.stop()
