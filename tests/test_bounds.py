@@ -87,8 +87,9 @@ def reference_running(server) -> bool:
 
 
 def reference_idle(server) -> bool:
+    """No reference runs (none has started yet, or the process is up with nothing running)."""
     reference = health(server).get("reference")
-    return reference is not None and reference["status"] == "ok" and reference["running_s"] is None
+    return reference is None or (reference["status"] == "ok" and reference["running_s"] is None)
 
 
 def field_of(reply: httpx.Response) -> list:
@@ -132,6 +133,16 @@ def test_an_abandoned_compare_stops_its_reference_and_the_next_waits_little(serv
     assert reply.status_code == 200, reply.text
     assert took < 15  # the abandoned references (about 80 s each here) were stopped, not waited for
     assert health(server)["reference"]["process"]["restarts"] >= 1  # the running one was killed
+
+
+@needs_mitsuba
+def test_a_stream_that_ends_stops_the_reference_it_asked_for(server):
+    assert wait_for(lambda: reference_idle(server), 30)
+    with connect(server.ws_url) as ws:  # the page's "Measure against the reference": 512x512 at 256 spp
+        assert json.loads(ws.recv(timeout=60))["type"] == "hello"
+        ws.send(json.dumps({"reference": True, "seed": 5}))
+        assert wait_for(lambda: reference_running(server), 60), health(server)
+    assert wait_for(lambda: reference_idle(server), 15), "the measurement went on after its stream ended"
 
 
 @needs_mitsuba

@@ -239,6 +239,12 @@ def test_request_types_are_strict(server, body, location):
     assert reply.json()["detail"][0]["loc"] == location
 
 
+def test_the_scene_field_lists_the_catalogue(server):
+    schema = httpx.get(f"{server.url}/openapi.json").json()["components"]["schemas"]["RenderRequest"]
+    scenes = httpx.get(f"{server.url}/api/scenes").json()["scenes"]
+    assert schema["properties"]["scene"]["enum"] == [s["name"] for s in scenes]
+
+
 def test_numbers_are_still_numbers(server):
     body = {**SMALL, "exposure": 1, "width": 32.0, "points_per_ism": None, "camera": {"fov_y": 45}}
     assert httpx.post(f"{server.url}/api/render", json=body, timeout=60).status_code == 200
