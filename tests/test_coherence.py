@@ -123,3 +123,13 @@ def test_a_request_without_history_ignores_the_persisting_sets(renderer):
     before = renderer.render(request).linear
     renderer.render(request, history="other")
     assert np.array_equal(renderer.render(request).linear, before)
+
+
+def test_a_historys_first_frame_is_the_frame_without_history(renderer):
+    """A fresh stream or a shared URL renders exactly as a request without history (from its seed),
+    and stays so while its lights do not move (a camera move, a setting)."""
+    request = parse_request({**SMALL, "seed": 3, "view": "indirect"})
+    plain = renderer.render(request).linear
+    assert np.array_equal(renderer.render(request, history="first").linear, plain)
+    renderer.render(request.with_overrides(samples=4), accumulation="first-mean", history="first")
+    assert np.array_equal(renderer.render(request, history="first").linear, plain)

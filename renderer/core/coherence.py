@@ -87,6 +87,10 @@ class CoherentVpls:
     splatted: list[int] | None = None  # the tiles the last splat made (None: all), for the pull-push
     step: int = 0
     last: dict[str, int] = field(default_factory=dict)  # the last update's counts, for the bench
+    records: np.ndarray | None = None  # the last frame's VPL records, and the lights they were made for
+    lights_key: object = None
+    adopted_flux: np.ndarray | None = None  # the fresh set's own flux, blended out over FADE_FRAMES frames
+    since_adopted: int = 0
 
     def __post_init__(self) -> None:
         self.positions = np.zeros((self.vpl_count, 3))
@@ -94,37 +98,63 @@ class CoherentVpls:
         self.alive = np.zeros(self.vpl_count, dtype=bool)
         self.age = np.zeros(self.vpl_count, dtype=np.int64)
 
-    def update(self, rsm: RsmTiles, diagonal: float) -> np.ndarray:
+    def adopt(self, records: np.ndarray) -> None:
+        """Start from a fresh set, (vpl_count, 12) float32 records as the VPL pass drew them: the
+        first frame of a history is the frame a request without history gives."""
+        self.alive = (records[:, 3] > 0) & np.isfinite(records).all(axis=1)
+        self.positions = records[:, 0:3].astype(np.float64)
+        self.normals = records[:, 4:7].astype(np.float64)
+        self.age = np.full(self.vpl_count, FADE_FRAMES, dtype=np.int64)  # nothing to fade in against
+        self.pending = set(range(self.vpl_count))
+        self.records = records.copy()
+        self.adopted_flux = np.where(self.alive[:, None], records[:, 8:11], 0.0).astype(np.float64)
+        self.since_adopted = 0
+        self.last = {"kept": 0, "changed": self.vpl_count, "empty": int((~self.alive).sum())}
+
+    def update(self, rsm: RsmTiles, diagonal: float) -> np.ndarray | None:
         """Keep, retire and add VPLs against this frame's RSM; (vpl_count, 12) float32 VPL records
-        {position (w = 1 for a VPL), normal, flux (W)}, as the VPL pass writes them."""
+        {position (w = 1 for a VPL), normal, flux (W)}, as the VPL pass writes them. None: the set has
+        no VPL yet, or so many went dark (the light moved far since) that it starts afresh (adopt)."""
         rng = np.random.default_rng([self.seed, self.step])
         self.step += 1
         old_alive, old_positions = self.alive.copy(), self.positions.copy()
         texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal, self.vpl_count)
+        if not self.alive.any():
+            return None
         cells: _Cells | None = None
-        fresh = False
         if len(texels.flux) == 0:
             self.alive[:] = False
         else:
-            cells = self._cells(texels) if self.alive.any() else None
-            cell = None if cells is None else cells.sum(texels.luminance, self.vpl_count)
-            fresh = cells is None or (self.alive & (cell <= 0.0)).sum() > STALE_FRACTION * self.vpl_count
-            if fresh:
-                self.alive[:] = False
-                self._place(np.arange(self.vpl_count), texels, rng, weights=None)
-            else:
-                self._replace(texels, cells.nearest, cell, rng)
+            cells = self._cells(texels)
+            cell = cells.sum(texels.luminance, self.vpl_count)
+            if (self.alive & (cell <= 0.0)).sum() > STALE_FRACTION * self.vpl_count:
+                return None
+            self._replace(texels, cells.nearest, cell, rng)
         moved = (self.alive != old_alive) | np.any(self.positions != old_positions, axis=1)
         self.pending |= set(np.flatnonzero(moved).tolist())
         self.age = np.where(moved, 0, self.age + 1)
-        if fresh:
-            self.age[:] = FADE_FRAMES  # a whole new set has nothing to fade in against
-        if len(texels.flux) and (cells is None or moved.any()):
+        if len(texels.flux) and moved.any():
             cells = self._cells(texels)
         flux = np.zeros((self.vpl_count, 3)) if cells is None else cells.sum(texels.flux, self.vpl_count)
         self.last = {"kept": int((old_alive & ~moved).sum()), "changed": int(moved.sum()),
                      "empty": int((~self.alive).sum())}
-        return self._records(flux)
+        self.records = self._records(self._blend_from_adopted(flux, moved))
+        return self.records
+
+    def _blend_from_adopted(self, flux: np.ndarray, moved: np.ndarray) -> np.ndarray:
+        """The cells' flux, blended in over FADE_FRAMES frames from the adopted fresh set's own (strata)
+        flux, so a drag's first frames do not jump from one to the other. The adopted flux of the VPLs
+        still in place is rescaled to the frame's total, so the blend conserves it too."""
+        if self.adopted_flux is None:
+            return flux
+        self.adopted_flux[moved] = 0.0
+        self.since_adopted += 1
+        kept = self.adopted_flux.sum(axis=0)
+        weight = min(1.0, self.since_adopted / FADE_FRAMES)
+        if weight >= 1.0 or not np.all(kept > 0):
+            self.adopted_flux = None
+            return flux
+        return (1.0 - weight) * self.adopted_flux * (flux.sum(axis=0) / kept) + weight * flux
 
     def take_pending(self) -> list[int]:
         """The slots to splat again, in order, and none pending after."""
@@ -187,17 +217,11 @@ class CoherentVpls:
 
     # -- placing new VPLs ---------------------------------------------------------------------------
     def _place(self, slots: np.ndarray, texels: _Texels, rng: np.random.Generator,
-               weights: list[np.ndarray] | None) -> None:
-        """Put new VPLs into `slots` on lit texels: with `weights`, one per weighting (a cell's
-        luminance) at a texel drawn in proportion to it; without, all of them by equal-luminance
-        strata over every lit texel (a fresh set)."""
-        if weights is None:
-            cdf = np.cumsum(texels.luminance)
-            strata = (np.arange(len(slots)) + rng.random(len(slots))) / len(slots) * cdf[-1]
-            chosen = np.searchsorted(cdf, strata, side="right")
-        else:
-            chosen = np.array([np.searchsorted(np.cumsum(w), rng.random() * w.sum(), side="right") for w in weights],
-                              dtype=np.int64)
+               weights: list[np.ndarray]) -> None:
+        """Put new VPLs into `slots` on lit texels, one per weighting (a cell's luminance) at a texel
+        drawn in proportion to it."""
+        chosen = np.array([np.searchsorted(np.cumsum(w), rng.random() * w.sum(), side="right") for w in weights],
+                          dtype=np.int64)
         chosen = np.minimum(chosen, len(texels.flux) - 1)
         self.alive[slots] = True
         self.positions[slots] = texels.anchor_position[chosen]

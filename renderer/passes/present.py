@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import moderngl
+import numpy as np
 
 from renderer.core.gl import bind_textures, set_uniforms
 from renderer.core.pipeline import VIEW_MAPPINGS, Gpu, Layout, RenderPass, Resources, Slot, view_slots
@@ -100,7 +101,8 @@ class PresentPass(FullscreenPass):
         return {
             "uMode": VIEW_MAPPINGS[mapping], "uExposure": 2.0**frame.exposure,
             "uToneMap": TONE_MAP_CODES[frame.tone_map], "uBoundsMin": scene.bounds[0],
-            "uBoundsSize": scene.bounds[1] - scene.bounds[0],
+            # A flat scene's box has no height: that axis maps to 0 across it, not 0 / 0 = NaN.
+            "uBoundsSize": np.maximum(scene.bounds[1] - scene.bounds[0], 1e-6 * max(scene.diagonal, 1e-30)),
             "uScale": 1.0 / axis_flux if mapping == "flux" else 1.0 / eye_range,
             "uShadowNearFar": (0.0, 0.0) if frame.light_views[0].orthographic else frame.light_views[0].depth_range,
         }

@@ -26,6 +26,7 @@ import numpy as np
 from renderer.core.coherence import RsmTiles
 from renderer.core.gl import bind_textures, set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.core.records import VPL_STRIDE_BYTES
 from renderer.core.sampling import splat_seed, vpl_rotation
 
 if TYPE_CHECKING:
@@ -87,13 +88,26 @@ class VplPass(RenderPass):
         self.ctx.memory_barrier()
 
     def update_history(self, frame: Frame, resources: Resources) -> None:
-        """The stream's persisting set against this frame's RSM (read back: the set lives on the CPU)."""
-        layout = self.layout
-        atlases = [np.frombuffer(resources.texture(name).read(), dtype=np.float32).reshape(
-            *layout.size_of("rsm")[::-1], 4) for name in ("rsm.position", "rsm.normal", "rsm.flux")]
-        rsm = RsmTiles.from_atlas(*atlases, frame.light_views, layout.rsm_size, layout.light_tiles_per_row)
-        assert frame.vpl_history is not None
-        records = frame.vpl_history.update(rsm, frame.scene.diagonal)
+        """The stream's persisting set against this frame's RSM (read back: the set lives on the CPU).
+        Its first frame, and a fresh start, are this pass's own fresh set (as a request without history
+        gets); a frame whose lights did not move since the set's last one reuses that frame's VPLs."""
+        history = frame.vpl_history
+        assert history is not None
+        lights = (frame.aspect("lights"), frame.scene_input_versions())
+        records = history.records if history.lights_key == lights else None
+        if records is None:
+            layout = self.layout
+            atlases = [np.frombuffer(resources.texture(name).read(), dtype=np.float32).reshape(
+                *layout.size_of("rsm")[::-1], 4) for name in ("rsm.position", "rsm.normal", "rsm.flux")]
+            rsm = RsmTiles.from_atlas(*atlases, frame.light_views, layout.rsm_size, layout.light_tiles_per_row)
+            records = history.update(rsm, frame.scene.diagonal)
+        history.lights_key = lights
+        if records is None:
+            self.draw_fresh(frame, resources)
+            self.ctx.memory_barrier()
+            fresh = resources.buffer("vpl.lights").read(size=VPL_STRIDE_BYTES * self.layout.vpl_count)
+            history.adopt(np.frombuffer(fresh, dtype=np.float32).reshape(-1, 12))
+            return
         resources.buffer("vpl.lights").write(records.tobytes())
 
     def draw_fresh(self, frame: Frame, resources: Resources) -> None:
