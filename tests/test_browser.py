@@ -442,13 +442,9 @@ def test_a_shared_url_restores_the_same_view_and_frame(page, server_url):
         assert other.eval_on_selector("#vpl_count", "e => e.value") == "5"  # the panel shows them too
         assert other.eval_on_selector("#exposure", "e => e.value") == "1"
         other.wait_for_function(f"Number(document.getElementById('view').dataset.frameId) >= {restored['frame_id']}")
-        # The same view, and nearly the same frame: since the stream's VPLs persist from frame to frame
-        # (issue 18), the first stream's frame carries its history (a fresh set adopted, then blended
-        # into its cells over four frames), which a fresh stream of the shared view starts without.
-        diffs = [abs(a - b) for a, b in zip(canvas_pixels(other), pixels, strict=True)]
-        print(f"shared frame: {sum(d > 0 for d in diffs) / len(diffs):.1%} of the values differ, "
-              f"mean {sum(diffs) / len(diffs):.2f}, max {max(diffs)} levels, {sum(d > 16 for d in diffs)} over 16")
-        assert sum(diffs) / len(diffs) < 1.0 and sum(d > 16 for d in diffs) < 0.002 * len(diffs)
+        # The same frame, bit for bit: a still view's frames draw fresh VPL sets (only a drag's previews
+        # keep the stream's persisting set), so whatever history led to the view does not show.
+        assert canvas_pixels(other) == pixels
     finally:
         context.close()
 

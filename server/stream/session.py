@@ -246,9 +246,11 @@ class StreamSession:
                                                                   None if preview else self.accumulation))
         else:  # a still buffer view goes lossless (its values are data, not a picture)
             lossless = not preview and request.view not in RADIANCE_VIEWS
-            # The stream's VPLs persist from frame to frame (a preview set and a full-quality one), so a light
-            # drag moves them smoothly and re-splats only the ISMs of the VPLs that changed.
-            history = f"{self.key}/{'preview' if preview else 'full'}"
+            # While the user drags, the stream's VPLs persist from frame to frame, so a light drag moves them
+            # smoothly and re-splats only the ISMs of the VPLs that changed. A full-quality frame draws a
+            # fresh set as a request without history does: a still view is the same frame whatever led to
+            # it (a shared URL restores it bit for bit).
+            history = f"{self.key}/preview" if preview else None
             future = asyncio.wrap_future(self.worker.submit(self.key, request, Output("png" if lossless else "jpeg",
                                                                                       quality), accumulate=not preview,
                                                             history=history))
