@@ -7,8 +7,9 @@ intensity in W/sr, linear falloff in the angle between ``beam_width`` and ``cuto
 method's own). The ``path`` integrator with ``max_depth`` 2 gives the direct light and 3 direct plus
 one bounce; ``indirect`` is their difference. Emitters are hidden (a spot is a delta light anyway).
 
-It never runs on a GL thread: callers use :class:`ReferencePool` (a process pool), and results are
-cached on disk keyed by the request. The variant is the first of ``cuda_ad_rgb`` (a GPU), ``llvm_ad_rgb``
+It never runs on a GL thread: the server path traces in a reference process of its own (server/
+render_child.py, behind the worker's queue and deadline), and results are cached on disk keyed by
+the request. The variant is the first of ``cuda_ad_rgb`` (a GPU), ``llvm_ad_rgb``
 and ``scalar_rgb`` that renders a test scene in a child process: on these machines ``llvm_ad_rgb``
 once aborted the whole process with "LLVM ERROR: Cannot select fminimum", so it is probed apart.
 """
@@ -22,15 +23,12 @@ import os
 import subprocess
 import sys
 import tempfile
-from concurrent.futures import Future, ProcessPoolExecutor
 from functools import cache
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from renderer.errors import RequestError
 from renderer.request import RenderRequest
 from renderer.scenes import Scene, load_scene
 from renderer.scenes.objects import moved_geometry, object_centres, resolve_objects
@@ -257,19 +255,3 @@ def find_cached(request: RenderRequest, cache_dir: Path | None = CACHE_DIR) -> d
         return None
     with np.load(path) as data:
         return {name: data[name] for name in data.files}
-
-
-class ReferencePool:
-    """Reference renders in worker processes (spawned: no GL context, no inherited locks)."""
-
-    def __init__(self, workers: int = 1, cache_dir: Path | None = CACHE_DIR) -> None:
-        self.cache_dir = cache_dir
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
-
-    def submit(self, request: RenderRequest, scene: Scene | None = None) -> Future:
-        if request.width * request.height * request.reference_spp > 2**34:
-            raise RequestError("reference_spp", "width x height x reference_spp must be <= 2^34")
-        return self._pool.submit(cached_components, request, scene, self.cache_dir)
-
-    def shutdown(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)

@@ -234,8 +234,8 @@ class Renderer:
         """
         start = time.perf_counter()
         if method(request.method).path_traced:
-            raise RequestError("method", "the reference is path-traced by Mitsuba 3 in a process pool "
-                                         "(renderer.reference.ReferencePool), not on the GL context")
+            raise RequestError("method", "the reference is path-traced by Mitsuba 3 in a reference "
+                                         "process (server/render_child.py), not on the GL context")
         scene_gpu = self.scene_gpu(request)
         vpls = self.coherent_vpls(history, request)
         if request.samples == 1 and accumulation is None:

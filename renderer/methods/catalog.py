@@ -2,7 +2,7 @@
 
 Request validation, pricing, the renderer, the diagnostics and the stream's hello ask a method's
 descriptor, never its name: its kind (``raster``, a GL pass list; ``path_traced``, Mitsuba 3 in a
-process pool), its views, its visibility facts and a lazily imported pass builder, so that
+reference process), its views, its visibility facts and a lazily imported pass builder, so that
 ``import renderer.request`` needs no GL. A new method is a descriptor here (and, for a raster method,
 its difference from the shared GI pass list in renderer/methods/raster.py).
 """
