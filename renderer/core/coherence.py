@@ -185,7 +185,7 @@ class CoherentVpls:
 
     # -- cells ----------------------------------------------------------------------------------------
     def _features(self, slots: np.ndarray, weight: float) -> np.ndarray:
-        return np.c_[self.positions[slots], weight * self.normals[slots]]
+        return features(self.positions[slots], self.normals[slots], weight)
 
     def _cells(self, texels: _Texels) -> _Cells:
         """Each lit texel's share of the live VPLs nearest to its surface point (in position and normal):
@@ -262,6 +262,11 @@ class _Texels:
     anchor_normal: np.ndarray
 
 
+def features(position: np.ndarray, normal: np.ndarray, normal_weight: float) -> np.ndarray:
+    """(N, 6) points the cells are made in: position, and the normal times `normal_weight` metres."""
+    return np.c_[position, normal_weight * normal]
+
+
 def _lit_texels(rsm: RsmTiles, normal_weight: float, vpl_count: int) -> _Texels:
     """The lit texels, in CELL_BLOCK x CELL_BLOCK blocks where there are many texels per VPL: each
     block's flux summed (every texel's flux is still counted once) at the flux-weighted mean of its
@@ -292,5 +297,5 @@ def _lit_texels(rsm: RsmTiles, normal_weight: float, vpl_count: int) -> _Texels:
         luminance = flux @ LUMINANCE
     lit = luminance > 0
     position, normal = position[lit], normal[lit]
-    return _Texels(position, normal, flux[lit], luminance[lit], normal_weight, np.c_[position, normal_weight * normal],
-                   anchor_position[lit], anchor_normal[lit])
+    return _Texels(position, normal, flux[lit], luminance[lit], normal_weight,
+                   features(position, normal, normal_weight), anchor_position[lit], anchor_normal[lit])

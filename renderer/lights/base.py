@@ -39,18 +39,6 @@ class LightView:
     tan_half_fov: float = 1.0
     extent: tuple[float, float] = (0.0, 0.0)
     depth_range: tuple[float, float] = (0.0, 1.0)  # near and far, metres (perspective views)
-    eye: tuple[float, float, float] = (0.0, 0.0, 0.0)  # where a perspective view looks from
-    forward: tuple[float, float, float] = (0.0, 0.0, -1.0)  # the direction an orthographic view looks
-
-    def to_light(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 3) points -> their distances along the light's rays (from the eye, or along the
-        orthographic view's axis) and the unit directions toward the light."""
-        if self.orthographic:
-            forward = np.asarray(self.forward, dtype=np.float64)
-            return points @ forward, np.broadcast_to(-forward, points.shape)
-        offset = np.asarray(self.eye, dtype=np.float64) - points
-        distance = np.linalg.norm(offset, axis=1)
-        return distance, offset / np.maximum(distance, 1e-30)[:, None]
 
 
 class LightType:
@@ -118,7 +106,7 @@ def perspective_view(light: int, position: np.ndarray, forward: np.ndarray, up: 
     near, far = near_far(position, bounds)
     view_projection = perspective(fov_deg, 1.0, near, far) @ look_at(position, position + forward, up)
     return LightView(light, view_projection, tan_half_fov=math.tan(math.radians(fov_deg) / 2.0),
-                     depth_range=(near, far), eye=tuple(float(c) for c in position))  # type: ignore[arg-type]
+                     depth_range=(near, far))
 
 
 def shifted(fields: dict[str, Any], keys: tuple[str, ...], shift: np.ndarray) -> dict[str, Any]:

@@ -66,7 +66,7 @@ class DirectionalLight(LightType):
         low, high = low - pad, high + pad
         projection = orthographic(low[0], high[0], low[1], high[1], -high[2], -low[2])
         return [LightView(index, projection @ view, orthographic=True,
-                          extent=(float(high[0] - low[0]), float(high[1] - low[1])), forward=as_tuple(forward))]
+                          extent=(float(high[0] - low[0]), float(high[1] - low[1])))]
 
     def record(self) -> dict[str, Any]:
         return {"type": DIRECTIONAL, "position": (0.0, 0.0, 0.0), "axis": tuple(self.unit_direction.tolist()),
