@@ -21,6 +21,10 @@ fi
 if [ "${1:-}" = "--dev" ] && ! command -v chromium >/dev/null 2>&1; then
     missing+=(chromium)
 fi
+# The replicas test runs Debian's HAProxy in front of three servers.
+if [ "${1:-}" = "--dev" ] && ! command -v haproxy >/dev/null 2>&1; then
+    missing+=(haproxy)
+fi
 # The README's curl examples run as tests.
 if [ "${1:-}" = "--dev" ] && ! command -v curl >/dev/null 2>&1; then
     missing+=(curl)
