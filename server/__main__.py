@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
+import threading
+import time
 from types import FrameType
 
 import uvicorn
@@ -13,7 +16,8 @@ from server.settings import Settings
 from server.state import AppState
 from server.ws_protocol import stream_protocol
 
-SHUTDOWN_GRACE_S = 3  # in-flight requests get this long after SIGTERM; renders are stopped at once
+SHUTDOWN_GRACE_S = 3  # in-flight requests get this long once the server stops; renders are stopped at once
+DRAIN_POLL_S = 0.1
 
 
 def main() -> None:
@@ -42,16 +46,39 @@ def main() -> None:
 
 
 class StoppingServer(uvicorn.Server):
-    """On SIGTERM or Ctrl-C, stop the renders first: waiting and running REST renders answer 503 at
-    once, so the graceful shutdown does not wait for a long render; streams close with 1012."""
+    """SIGTERM drains first (a balancer's or Kubernetes' stop): /api/ready answers 503, new streams are
+    refused, each open stream is closed with 1012 after the frame it has in flight (its page reconnects,
+    to another replica), REST renders are still served; once no stream is left, or after ISM_DRAIN_S,
+    the server stops. Ctrl-C, a second signal, or a drain with no stream open stop at once: the renders
+    first (waiting and running REST renders answer 503, so the graceful shutdown does not wait for a
+    long render), streams close with 1012."""
 
     def __init__(self, config: uvicorn.Config, state: AppState) -> None:
         super().__init__(config)
         self.ism_state = state
+        self.drain_started = False
 
     def handle_exit(self, sig: int, frame: FrameType | None) -> None:
-        if self.ism_state.worker is not None:
-            self.ism_state.worker.abort()
+        state = self.ism_state
+        if sig == signal.SIGTERM and not self.drain_started and state.settings.drain_s > 0 and state.stream_count:
+            self.drain_started = True
+            logging.getLogger(__name__).info("SIGTERM: draining %d stream(s), at most %g s", state.stream_count,
+                                             state.settings.drain_s)
+            state.drain()
+            threading.Thread(target=self._stop_when_drained, args=(sig, frame), name="drain", daemon=True).start()
+            return
+        self._stop(sig, frame)
+
+    def _stop_when_drained(self, sig: int, frame: FrameType | None) -> None:
+        deadline = time.monotonic() + self.ism_state.settings.drain_s
+        while self.ism_state.stream_count and time.monotonic() < deadline and not self.should_exit:
+            time.sleep(DRAIN_POLL_S)
+        self._stop(sig, frame)
+
+    def _stop(self, sig: int, frame: FrameType | None) -> None:
+        self.ism_state.drain()
+        if self.ism_state.pool is not None:
+            self.ism_state.pool.abort()
         if self.ism_state.references is not None:
             self.ism_state.references.abort()
         super().handle_exit(sig, frame)

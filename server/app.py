@@ -20,9 +20,12 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from renderer.errors import MAX_QUOTED, RequestError
 from renderer.scenes import BUILTIN_SCENES
+from server.metrics import Metrics
 from server.reference_jobs import References
+from server.render_pool import RenderPool
 from server.render_process import RenderProcess, RenderProcessError, RenderStopped
 from server.routes import compare as compare_routes
+from server.routes import health as health_routes
 from server.routes import render as render_routes
 from server.routes import stream as stream_routes
 from server.scene_loading import SceneLoads
@@ -37,27 +40,27 @@ WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 MAX_ERRORS = 10  # items of a 422 reply
 
 
-def create_app(settings: Settings | None = None, worker: RenderWorker | None = None) -> FastAPI:
-    """The demo application. `worker` replaces the render worker (tests); it is started and stopped
-    by the app's lifespan like the default one."""
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The demo application."""
     settings = settings or Settings()
     supervisor = Supervisor()
     references = References(settings, supervisor)
     scene_loads = SceneLoads(settings.scene_load_deadline_s)
     state = AppState(settings=settings, scenes=SceneCatalogue(settings.scene_dirs), supervisor=supervisor,
-                     references=references, scene_loads=scene_loads)
+                     references=references, scene_loads=scene_loads, metrics=Metrics())
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        process = RenderProcess(settings.timing, args=(settings.timing, settings.scene_limits), supervisor=supervisor)
-        render_worker = worker or RenderWorker(timing=settings.timing, rest_limit=settings.rest_queue,
-                                               deadline_s=settings.render_deadline_s,
-                                               stale_after_ms=settings.stale_after_ms, process=process)
-        state.worker = render_worker
-        state.shutdown = asyncio.Event()
+        pool = render_pool(settings, supervisor)
+        for render_worker in pool:
+            render_worker.metrics = state.metrics
+        state.pool = pool
+        state.shutdown, state.draining, state.loop = asyncio.Event(), asyncio.Event(), asyncio.get_running_loop()
         try:
-            await asyncio.to_thread(render_worker.start)  # the render process takes a few seconds to start
-            log.info("render worker on %s", render_worker.device.get("renderer"))
+            await asyncio.to_thread(pool.start)  # a render process takes a few seconds to start
+            for row in pool.status():
+                log.info("render process %d on %s", row["index"], row["device"].get("renderer"))
+            render_worker = pool.primary
             # The built-in scenes and the default one, known before anyone asks (GET /api/scenes lists them).
             defaults = [*BUILTIN_SCENES, state.scenes.entries[settings.default_scene].source] \
                 if settings.default_scene in state.scenes.entries else list(BUILTIN_SCENES)
@@ -66,7 +69,7 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
         finally:
             state.shutdown.set()
             references.abort()
-            await asyncio.to_thread(render_worker.stop)
+            await asyncio.to_thread(pool.stop)
             await asyncio.to_thread(references.stop)
             await asyncio.to_thread(supervisor.stop)  # whatever child is left: terminated and reaped
 
@@ -76,6 +79,7 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
 
     @app.exception_handler(RequestError)
     async def request_error(_: Request, exc: RequestError) -> JSONResponse:
+        state.metrics.refused(exc.field)  # type: ignore[union-attr]
         # The message as the project built it: no path in it, and nothing of the client's rewritten (a
         # guessed path must get the answer any unknown name gets).
         return JSONResponse(status_code=getattr(exc, "status", 422), content={"detail": [
@@ -86,6 +90,8 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
     @app.exception_handler(RenderProcessError)
     async def render_stopped(_: Request, exc: Exception) -> JSONResponse:
         # Work the server could not do (a full queue, the deadline, a dead render process, shutdown): 503.
+        if isinstance(exc, QueueFull):
+            state.metrics.refused("queue")  # type: ignore[union-attr]
         prefix = "" if isinstance(exc, QueueFull) else "render stopped: "
         return JSONResponse(status_code=503, content={"detail": prefix + str(exc)})
 
@@ -94,12 +100,16 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
         # Names and messages only, cut short: a reply never echoes a client's (possibly huge) input.
         detail = [{"loc": [str(p)[:MAX_QUOTED] for p in e["loc"] if p != "body"], "msg": str(e["msg"])[:200],
                    "type": str(e["type"])} for e in exc.errors()[:MAX_ERRORS]]
+        for item in detail[:1]:
+            state.metrics.refused(".".join(item["loc"]) or None)  # type: ignore[union-attr]
         return JSONResponse(status_code=422, content={"detail": detail})
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(ReplicaHeader, name=settings.replica)
     # Outermost: a request for another host name (DNS rebinding) gets 400 before anything reads it.
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.trusted_hosts, www_redirect=False)
     app.include_router(render_routes.router)
+    app.include_router(health_routes.router)
     app.include_router(compare_routes.router)
     app.include_router(stream_routes.router)
 
@@ -112,6 +122,17 @@ def create_app(settings: Settings | None = None, worker: RenderWorker | None = N
     return app
 
 
+def render_pool(settings: Settings, supervisor: Supervisor) -> RenderPool:
+    """One worker and render process per entry of ISM_RENDER_DEVICES (default: one, device chosen)."""
+    devices: list[int | None] = list(settings.render_devices) if settings.render_devices else [None]
+    workers = [RenderWorker(timing=settings.timing, rest_limit=settings.rest_queue,
+                            deadline_s=settings.render_deadline_s, stale_after_ms=settings.stale_after_ms,
+                            process=RenderProcess(settings.timing, supervisor=supervisor,
+                                                  args=(settings.timing, settings.scene_limits, device)))
+               for device in devices]
+    return RenderPool(workers, devices)
+
+
 def openapi_with_scenes(app: FastAPI, names: list[str]) -> dict[str, Any]:
     """The OpenAPI document, its request's ``scene`` listing this server's catalogue (an enum)."""
     if app.openapi_schema is None:
@@ -122,6 +143,28 @@ def openapi_with_scenes(app: FastAPI, names: list[str]) -> dict[str, Any]:
                 scene["enum"] = names
         app.openapi_schema = schema
     return app.openapi_schema
+
+
+class ReplicaHeader:
+    """ASGI middleware: every HTTP answer names the replica that gave it (``X-ISM-Replica``), so a
+    client behind a balancer, and its tests, can tell where it landed."""
+
+    def __init__(self, app: Callable[..., Awaitable[None]], name: str) -> None:
+        self.app = app
+        self.header = (b"x-ism-replica", name.encode("latin-1", "replace"))
+
+    async def __call__(self, scope: dict[str, Any], receive: Callable[[], Awaitable[dict[str, Any]]],
+                       send: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def named(message: dict[str, Any]) -> None:
+            if message["type"] == "http.response.start":
+                message = {**message, "headers": [*message.get("headers", []), self.header]}
+            await send(message)
+
+        await self.app(scope, receive, named)
 
 
 class BodyLimit:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import multiprocessing.connection
+import os
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -103,9 +104,14 @@ def _test_command(conn: Connection, cancel: CancelInbox, job_id: int, command: s
 
 
 # -- the render process -----------------------------------------------------------------------------
-def render_main(conn: Connection, cancel_conn: Connection, timing: str, limits: Any) -> None:
-    """The render process: build the renderer, then serve jobs until the pipe closes."""
+def render_main(conn: Connection, cancel_conn: Connection, timing: str, limits: Any,
+                device_index: int | None = None) -> None:
+    """The render process: build the renderer (on EGL device `device_index`, else the one
+    renderer/core/gl.py chooses), then serve jobs until the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the web process's to handle
+    if device_index is not None:  # this process's own device (ISM_RENDER_DEVICES): gl.py reads it
+        os.environ["ISM_EGL_DEVICE"] = str(device_index)
+        os.environ.pop("GLCONTEXT_DEVICE_INDEX", None)
     try:
         from renderer.renderer import Renderer
         from renderer.scenes.model import set_scene_limits

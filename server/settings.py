@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import socket
 from pathlib import Path
+from typing import Annotated
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -20,6 +22,7 @@ def default_scene_dirs() -> list[Path]:
 
 
 _LIMITS = SceneLimits()
+DeviceIndex = Annotated[int, Field(ge=0, le=63)]
 
 
 class Settings(BaseSettings):
@@ -46,6 +49,15 @@ class Settings(BaseSettings):
     max_samples: int = Field(64, ge=1, le=1024, description="samples a still stream view accumulates to")
     idle_refine_ms: float = Field(120.0, ge=0, description="quiet time before the full-quality frame")
     timing: str = Field("auto", pattern="^(auto|query|finish)$")
+    # Past one machine: several render processes, a name behind a balancer, a drain on SIGTERM.
+    render_devices: list[DeviceIndex] | None = Field(
+        None, min_length=1, max_length=16, description="EGL device indices, one render process each (e.g. [0, 1]; "
+        "an index twice shares a device); default: one process on the device ISM_EGL_DEVICE names or the first "
+        "GPU found")
+    replica_name: str | None = Field(None, max_length=200, description="this server's name in /api/health, the "
+                                     "X-ISM-Replica header and the stream's hello; default host name:port")
+    drain_s: float = Field(10.0, ge=0, le=3600, description="after SIGTERM, how long open streams may run on "
+                           "(new ones are refused, /api/ready says 503) before the server stops")
     # Bounds on what one request may cost, so no request can hold the renderer for long.
     render_deadline_s: float = Field(60.0, gt=0, description="a render still running after this is stopped")
     stale_after_ms: float = Field(250.0, ge=0, description="a stream frame running this long is cancelled by "
@@ -86,6 +98,10 @@ class Settings(BaseSettings):
         if self.allowed_hosts is not None:
             return self.allowed_hosts
         return list(dict.fromkeys([self.host, *LOOPBACK_HOSTS]))
+
+    @property
+    def replica(self) -> str:
+        return self.replica_name or f"{socket.gethostname()}:{self.port}"
 
     @property
     def scene_limits(self) -> SceneLimits:

@@ -28,6 +28,7 @@ import numpy as np
 
 from renderer.request import RenderRequest
 from server.encode import encode_jpeg
+from server.metrics import Metrics
 from server.render_process import Output, Rendered, RenderProcess, RenderProcessError, RenderStopped
 from server.supervisor import Backoff
 
@@ -53,6 +54,18 @@ class RenderJob:
     deadline_s: float | None = None  # its own, instead of the worker's
 
 
+def job_kind(job: RenderJob) -> str:
+    """What /metrics counts a job as: ``stream`` and ``preview`` frames (a preview keeps the stream's
+    persisting VPLs), ``rest`` renders, or the job's command (``pick``, ``reference``, ...)."""
+    if job.command != "render":
+        return job.command
+    source = job.key.split(":")[0]
+    if source == "ws":
+        history = job.args[3] if len(job.args) > 3 else None
+        return "preview" if history is not None and str(history).endswith("/preview") else "stream"
+    return source
+
+
 class RenderWorker:
     """Schedules jobs onto the render process; see the module docstring."""
 
@@ -76,6 +89,7 @@ class RenderWorker:
         self._encoder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="frame-encoder")
         self.frames_rendered = 0
         self.failures = 0
+        self.metrics: Metrics | None = None  # counts renders for /metrics when set (server/metrics.py)
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def start(self) -> None:
@@ -192,6 +206,11 @@ class RenderWorker:
         with self._condition:
             return len(self._pending)
 
+    @property
+    def busy(self) -> bool:
+        """A job is running."""
+        return self._running is not None
+
     # -- the scheduling thread ----------------------------------------------------------------------
     @staticmethod
     def _encode(job: RenderJob, rendered: Rendered) -> None:
@@ -250,6 +269,8 @@ class RenderWorker:
             try:
                 value = self.process.run(job.command, job.args, deadline_s, stopping=lambda: self._stopping)
                 self.frames_rendered += job.command == "render"
+                if self.metrics is not None and isinstance(value, Rendered):
+                    self.metrics.rendered(job_kind(job), job.args[0].method, value.render_ms / 1e3)
                 if isinstance(value, Rendered) and value.raw:
                     self._encoder.submit(self._encode, job, value)
                 else:
@@ -258,9 +279,13 @@ class RenderWorker:
                 job.future.set_exception(WorkerStopping(str(exc)) if self._stopping else exc)
             except RenderProcessError as exc:
                 self.failures += 1
+                if self.metrics is not None:
+                    self.metrics.failed(job_kind(job))
                 log.warning("render job for %s failed: %s", job.key, exc)
                 job.future.set_exception(exc)
             except Exception as exc:  # a bad request must not stop the worker
+                if self.metrics is not None:
+                    self.metrics.failed(job_kind(job))
                 log.info("render failed for %s: %s", job.key, exc)
                 job.future.set_exception(exc)
             finally:

@@ -1,4 +1,4 @@
-"""REST: ``POST /api/render`` (PNG, JPEG or linear .npy), ``GET /api/scenes``, ``GET /api/health``."""
+"""REST: ``POST /api/render`` (PNG, JPEG or linear .npy), ``GET /api/scenes``."""
 
 from __future__ import annotations
 
@@ -78,10 +78,3 @@ async def scenes(state: AppState = Depends(get_state), worker: RenderWorker = De
     state.scene_loads.load_in_background(worker, sources)
     return {"default": state.settings.default_scene, "scenes": listing}
 
-
-@router.get("/health")
-async def health(state: AppState = Depends(get_state), worker: RenderWorker = Depends(get_worker)) -> dict[str, Any]:
-    """The server's state, answered from the web process alone (never waits on a render): the render
-    process, the reference process (``reference``; null before the first reference) and the streams."""
-    references = state.references.status() if state.references is not None else None
-    return {**worker.status(), "reference": references, "streams": state.stream_count}

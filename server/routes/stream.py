@@ -55,6 +55,8 @@ def origin_allowed(websocket: WebSocket, allowed: list[str]) -> bool:
 
 def refusal(state: AppState, address: str) -> str | None:
     """Why a new stream from `address` cannot be served now, or None."""
+    if state.is_draining:
+        return "server draining"
     if state.stream_count >= state.settings.max_clients:
         return "too many clients"
     if state.streams_by_address.get(address, 0) >= state.settings.max_clients_per_address:
@@ -73,20 +75,26 @@ async def stream(websocket: WebSocket) -> None:
     address = websocket.client.host if websocket.client is not None else ""
     reason = refusal(state, address)
     if reason is not None:
+        if state.metrics is not None:
+            state.metrics.refused("stream")
         await websocket.close(code=1013, reason=reason)
         return
     state.stream_count += 1
     state.streams_by_address[address] = state.streams_by_address.get(address, 0) + 1
-    session = StreamSession(websocket, state)
+    assert state.pool is not None, "the render processes start with the app's lifespan"
+    worker = state.pool.assign_stream()  # the stream stays on this render process
+    session = StreamSession(websocket, state, worker)
     try:
         await session.run()
     except WebSocketDisconnect:
         pass
-    except WorkerStopping:
-        await websocket.close(code=1012, reason="server restarting")
+    except WorkerStopping as exc:  # the server stops or drains: the page reconnects (to another replica)
+        await websocket.close(code=1012, reason="server draining" if state.is_draining else "server restarting")
+        log.info("stream closed: %s", exc)
     except RuntimeError as exc:  # sending on a socket that closed meanwhile
         log.info("stream ended: %s", exc)
     finally:
+        state.pool.release_stream(worker)
         state.stream_count -= 1
         state.streams_by_address[address] -= 1
         if not state.streams_by_address[address]:

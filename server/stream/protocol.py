@@ -117,7 +117,7 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
     catalogue, the views' legends, the light types' schema and the request fields' docs (the page
     builds its choices, legends, sliders and tooltips from them), the views drawn through the camera
     (``camera_views``: the page's marks go over those), the device, the server's limits (the page keeps
-    within them), the settings in force and the scene's objects."""
+    within them), the settings in force, the scene's objects and the replica serving the stream."""
     methods = describe_methods()
     return encode_message(
         "hello", scenes=[{**scene, "title": scene_title(scene)} for scene in scenes], device=device,
@@ -126,7 +126,7 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
         method_views={m["name"]: m["views"] for m in methods},
         methods=methods, legends=view_legends(), light_types=light_schema(),
         fields={name: {**spec.schema(), "default": spec.default} for name, spec in FIELDS.items()},
-        camera_views=list(CAMERA_VIEWS),
+        camera_views=list(CAMERA_VIEWS), replica=server.replica,
     )
 
 

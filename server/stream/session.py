@@ -29,7 +29,7 @@ from renderer.methods import DEFAULT_METHOD, RADIANCE_VIEWS
 from renderer.request import FIELDS, RenderRequest, RequestError
 from server.render_process import Output, RenderStopped
 from server.requests import build_request, scene_defaults
-from server.state import AppState, get_worker
+from server.state import AppState
 from server.stream import geometry
 from server.stream.accumulation import Accumulation
 from server.stream.controls import CONTROLS, Controls, display_only, moves
@@ -45,7 +45,7 @@ from server.stream.protocol import (
     stats_message,
 )
 from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, fit_paths, path_traced
-from server.worker import WorkerStopping
+from server.worker import RenderWorker, WorkerStopping
 
 log = logging.getLogger(__name__)
 _connection_ids = itertools.count(1)
@@ -67,10 +67,10 @@ class PendingFrame:
 class StreamSession:
     """One WebSocket client: its controls, its in-flight frame, its statistics."""
 
-    def __init__(self, websocket: WebSocket, state: AppState) -> None:
+    def __init__(self, websocket: WebSocket, state: AppState, worker: RenderWorker) -> None:
         self.ws = websocket
         self.state = state
-        self.worker = get_worker(websocket)
+        self.worker = worker  # its render process for its whole life (server/render_pool.py)
         self.settings = state.settings
         self.key = f"ws:{next(_connection_ids)}"
         self.controls = Controls(self.settings.default_scene, {
@@ -306,6 +306,8 @@ class StreamSession:
 
     def error(self, field: str | None, message: str) -> str:
         """An error reply: what was refused, and the settings still in force (the client shows them)."""
+        if self.state.metrics is not None:
+            self.state.metrics.refused(field)
         return error_message(field, message, messages=self.messages, settings=self.controls.settings())
 
     async def receive(self, text: str | None, in_flight: PendingFrame | None) -> None:
@@ -334,16 +336,21 @@ class StreamSession:
         await self.ws.send_text(hello_message(self.state.scenes.listing(), self.worker.device, self.settings,
                                               self.controls.settings(), defaults.get("objects", [])))
         receive: asyncio.Task = asyncio.create_task(receive_text(self.ws))
-        assert self.state.shutdown is not None
+        assert self.state.shutdown is not None and self.state.draining is not None
         shutdown = asyncio.create_task(self.state.shutdown.wait())
+        draining = asyncio.create_task(self.state.draining.wait())
         in_flight: PendingFrame | None = None
         try:
             while True:
+                if draining.done() and in_flight is None:  # its frame delivered: off to another replica
+                    raise WorkerStopping("the server is draining")
                 idle_ms = (time.perf_counter() - self.last_input) * 1e3
                 refine = self.last_was_preview and idle_ms >= self.settings.idle_refine_ms
                 if in_flight is None and (self.dirty or refine or self.accumulating):
                     in_flight = self.submit()
                 waiting: set[asyncio.Future] = {receive, shutdown}
+                if not draining.done():
+                    waiting.add(draining)
                 if self.view_reference.task is not None:
                     waiting.add(self.view_reference.task)
                 if in_flight is not None:
@@ -366,4 +373,5 @@ class StreamSession:
         finally:
             receive.cancel()
             shutdown.cancel()
+            draining.cancel()
             self.worker.cancel(self.key)
