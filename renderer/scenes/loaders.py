@@ -1,5 +1,7 @@
 """Scene files: any OBJ+MTL or glTF/GLB file loads through trimesh, with ``Kd`` / ``baseColorFactor``
-and the diffuse / base-colour texture, by path or by name in the scene folders.
+and the diffuse / base-colour texture, by path or by name in the scene folders. The objects a request
+moves are a glTF's nodes and an OBJ's ``o`` / ``g`` groups (else its materials: renderer/scenes/obj_groups.py),
+by safe, unique names.
 
 A file is checked before it is parsed (:func:`check_scene_file`: its size, the vertices and triangles
 it declares, its textures' dimensions, no reference outside its folder), and whatever goes wrong while
@@ -13,8 +15,7 @@ import io
 import json
 import os
 import struct
-from collections.abc import Iterator
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ from renderer.scenes.model import (
     make_scene,
     scene_limits,
 )
+from renderer.scenes.obj_groups import ObjSummary, chosen_groups, group_names, safe_names, scan_obj, tag_of, tagged_text
 from renderer.scenes.presets import SCENE_PRESETS, derived_view
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -135,42 +137,67 @@ def load_failure(path: Path, exc: BaseException) -> RequestError:
     return RequestError("scene", f"could not load {path.name}: {why}")
 
 
+def _load_trimesh(path: Path, obj: ObjSummary | None) -> tuple[Any, Callable[[str], int], list[str]]:
+    """The file through trimesh, a loaded part's object index from its geometry name, the names of
+    those objects (empty: the parts' material names); an OBJ's groups as in renderer/scenes/obj_groups.py."""
+    import trimesh
+
+    chosen = chosen_groups(obj) if obj is not None else None
+    if chosen is None or len(chosen[1]) == 1:  # trimesh's parts: per material (a glTF: per node)
+        names = group_names(chosen[1], path.stem) if chosen else []
+        return trimesh.load(str(path), force="scene", process=False), lambda _: 0, names
+    kind, groups = chosen
+    text = tagged_text(path.read_text(errors="replace"), kind, groups)
+    loaded = trimesh.load(io.BytesIO(text.encode()), file_type="obj", force="scene", process=False,
+                          resolver=trimesh.resolvers.FilePathResolver(str(path)), split_objects=True)
+
+    def object_of(geometry: str) -> int:
+        tag = tag_of(geometry)
+        if tag is None or not 0 <= tag < len(groups):
+            raise ValueError(f"an OBJ part without its group ({geometry[:40]})")
+        return tag
+
+    return loaded, object_of, group_names(groups, path.stem)
+
+
 def _load_checked(path: Path, obj: ObjSummary | None) -> Scene:
     import trimesh
 
-    obj_groups = obj.groups if obj is not None else []
-    # An OBJ with several o/g groups loads one part per group, so each group can move as an object;
-    # trimesh does not keep their names, so they are matched to the file's groups by order and
-    # triangle count (see _part_names). Otherwise parts are per material, as trimesh merges them.
-    split = len(obj_groups) > 1
-    loaded = trimesh.load(str(path), force="scene", process=False,
-                          **({"group_material": False, "split_object": True} if split else {}))
+    loaded, object_of, object_names = _load_trimesh(path, obj)
     exact_kd = _read_mtl_albedos(path, obj.libraries) if obj is not None else {}
     materials: list[Material] = []
     index_of: dict[tuple[str, int], int] = {}
-    parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, str]] = []
+    parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, str | int]] = []
     for node in loaded.graph.nodes_geometry:
         transform, geometry_name = loaded.graph[node]
         mesh = loaded.geometry[geometry_name]
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             continue
-        material = _material_of(mesh.visual, exact_kd)
-        key = (material.name, id(getattr(mesh.visual, "material", None)))
-        if key not in index_of:
+        material = getattr(mesh.visual, "material", None)
+        key = (str(getattr(material, "name", None) or "default"), id(material))
+        if key not in index_of:  # a material shared by several parts is converted (its texture too) once
             index_of[key] = len(materials)
-            materials.append(material)
+            materials.append(_material_of(mesh.visual, exact_kd))
         vertices = trimesh.transform_points(mesh.vertices, transform)
         normal_matrix = np.linalg.inv(transform[:3, :3]).T
         normals = mesh.vertex_normals @ normal_matrix.T
         uv = getattr(mesh.visual, "uv", None)
         uv = np.zeros((len(mesh.vertices), 2)) if uv is None or len(uv) != len(mesh.vertices) else uv
         faces = mesh.faces
-        parts.append((index_of[key], vertices[faces], normals[faces], np.asarray(uv)[faces], str(node)))
+        owner = object_of(geometry_name) if object_names else str(node) if obj is None else key[0]
+        parts.append((index_of[key], vertices[faces], normals[faces], np.asarray(uv)[faces], owner))
     if not parts:
         raise RequestError("scene", f"{path.name} holds no triangles")
-    names = _part_names(parts, obj_groups, split, obj is not None, path.stem, materials)
-    object_names = list(dict.fromkeys(names))
-    part_objects = [object_names.index(n) for n in names]
+    if not object_names:  # glTF nodes, or an OBJ's materials (one material: the file)
+        raw = [str(p[4]) for p in parts] if obj is None or len(index_of) > 1 else [path.stem] * len(parts)
+        distinct = list(dict.fromkeys(raw))
+        if obj is not None:  # an OBJ's materials in the order its faces first use them
+            rank = {name: i for i, name in enumerate(obj.materials)}
+            distinct.sort(key=lambda name: rank.get(name, len(rank)))
+        object_names = safe_names(distinct)
+        part_objects = [distinct.index(name) for name in raw]
+    else:
+        part_objects = [int(p[4]) for p in parts]
     order = sorted(range(len(parts)), key=lambda i: parts[i][0])  # stable: by material, then file order
     parts, part_objects = [parts[i] for i in order], [part_objects[i] for i in order]
     tris = np.concatenate([p[1] for p in parts])
@@ -200,17 +227,6 @@ def _check_geometry(path: Path, tris: np.ndarray) -> None:
 
 
 # -- before parsing: what the file declares -------------------------------------------------------
-@dataclass
-class ObjSummary:
-    """What an OBJ declares: its o/g groups that hold faces in file order (name, triangles after fan
-    triangulation), its material libraries, its vertices and triangles."""
-
-    groups: list[tuple[str, int]] = field(default_factory=list)
-    libraries: list[str] = field(default_factory=list)
-    vertices: int = 0
-    triangles: int = 0
-
-
 def check_scene_file(path: Path, limits: SceneLimits) -> ObjSummary | None:
     """Refuse a file over `limits` before it is parsed (RequestError naming ``scene``); an OBJ's summary."""
     size = path.stat().st_size
@@ -218,7 +234,7 @@ def check_scene_file(path: Path, limits: SceneLimits) -> ObjSummary | None:
         raise RequestError("scene", f"{path.name} is {size / 2**20:.0f} MiB; this server loads at most "
                                     f"{limits.max_bytes / 2**20:.0f} MiB (ISM_MAX_SCENE_BYTES)")
     if path.suffix.lower() == ".obj":
-        obj = _scan_obj(path, limits)
+        obj = scan_obj(path, limits)
         counts = (obj.vertices, obj.triangles)
         textures = _mtl_textures(path.parent, obj.libraries)
     else:
@@ -230,31 +246,6 @@ def check_scene_file(path: Path, limits: SceneLimits) -> ObjSummary | None:
     for name, source in textures:
         _check_texture(path.name, name, source, limits)
     return obj
-
-
-def _scan_obj(path: Path, limits: SceneLimits) -> ObjSummary:
-    """One pass over the OBJ's lines, stopped as soon as a count is over its bound."""
-    summary = ObjSummary()
-    name, triangles = path.stem, 0
-    with path.open(errors="replace") as lines:
-        for line in lines:
-            if line.startswith("v "):
-                summary.vertices += 1
-            elif line.startswith("f "):
-                count = max(len(line.split()) - 3, 0)
-                triangles += count
-                summary.triangles += count
-            elif line.startswith(("o ", "g ")):
-                if triangles:
-                    summary.groups.append((name, triangles))
-                name, triangles = line[2:].strip() or path.stem, 0
-            elif line.startswith("mtllib"):
-                summary.libraries += line.split()[1:2]
-            if summary.triangles > limits.max_triangles or summary.vertices > limits.max_vertices:
-                limits.check_counts(path.name, summary.vertices, summary.triangles)
-    if triangles:
-        summary.groups.append((name, triangles))
-    return summary
 
 
 def _mtl_textures(folder: Path, libraries: list[str]) -> list[tuple[str, Any]]:
@@ -352,20 +343,6 @@ def _check_texture(scene: str, name: str, source: Any, limits: SceneLimits) -> N
     except Exception:  # not an image PIL reads: trimesh skips it as well
         return
     limits.check_texture(scene, Path(name).name, *size)
-
-
-def _part_names(parts: list, obj_groups: list[tuple[str, int]], split: bool, is_obj: bool, stem: str,
-                materials: list[Material]) -> list[str]:
-    """Object names of the loaded parts: glTF node names; an OBJ's group names where the parts match
-    the file's groups one to one in order and triangle count; where they do not (a file whose groups
-    and materials interleave), its materials' names; a single-group OBJ is one object."""
-    if not is_obj:
-        return [p[4] for p in parts]
-    if not split:
-        return [stem] * len(parts)
-    if [len(p[1]) for p in parts] == [count for _, count in obj_groups]:
-        return [name for name, _ in obj_groups]
-    return [materials[p[0]].name for p in parts]
 
 
 def resolve_scene_path(name: str, base_dir: str | None = None) -> Path:
