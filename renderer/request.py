@@ -98,6 +98,8 @@ FIELDS: dict[str, Spec] = {
     "visibility_jitter": Spec("float", 0.0, "random offset of ISM lookups, texels", 0.0, 4.0),
     "rsm_size": Spec("int", 256, "reflective shadow map size (power of two)", 16, 1024, power_of_two=True),
     "shadow_map_size": Spec("int", 1024, "spot shadow map size (power of two)", 256, 4096, power_of_two=True),
+    "ism_tile": Spec("int", -1, "ISM atlas views (ism.raw, ism.filled): show only this VPL's tile, numbered row "
+                     "by row from the atlas' bottom left (the page's tile index); -1: the whole atlas", -1, 16383),
 }
 
 
@@ -138,6 +140,7 @@ class RenderRequest:
     visibility_jitter: float = _default("visibility_jitter")
     rsm_size: int = _default("rsm_size")
     shadow_map_size: int = _default("shadow_map_size")
+    ism_tile: int = _default("ism_tile")
     base_dir: str | None = field(default=None, compare=False)
 
     @property
@@ -307,6 +310,8 @@ def _check_combinations(request: RenderRequest) -> None:
         if columns * tile > MAX_ATLAS_SIDE:
             raise RequestError(name, f"{views} light views (a point light has 6) in tiles of {tile} make an atlas "
                                      f"{columns * tile} texels wide, over {MAX_ATLAS_SIDE}: use a smaller {name}")
+    if request.ism_tile >= total_vpls:
+        raise RequestError("ism_tile", f"must be < vpl_count * bounces ({total_vpls}), the atlas' tiles, or -1")
     method_views = method(request.method).views
     if request.view not in method_views:
         raise RequestError("view", f"{request.view} is not a view of method {request.method!r} "

@@ -18,6 +18,7 @@ uniform vec3 uBoundsMin;
 uniform vec3 uBoundsSize;
 uniform float uScale;       // depth / flux normalisation
 uniform vec2 uShadowNearFar;  // the first light view's, metres; (0, 0) for an orthographic one
+uniform vec4 uSourceRect;     // the part of sourceSlot shown, UV offset and size: all, or one ISM tile
 
 in vec2 vUV;
 layout(location = 0) out vec4 outLinear;
@@ -51,7 +52,14 @@ void main() {
     composedRadiance(ivec2(gl_FragCoord.xy), direct, indirect);
     vec4 s = vec4(direct + indirect, 1.0);
 #else
-    vec4 s = texture(sourceSlot, vUV);
+    vec4 s;
+    if (uSourceRect.z < 1.0 || uSourceRect.w < 1.0) {  // one tile, enlarged: its own texels, never its neighbours'
+        ivec2 size = textureSize(sourceSlot, 0);
+        vec2 texel = (uSourceRect.xy + vUV * uSourceRect.zw) * vec2(size);
+        s = texelFetch(sourceSlot, clamp(ivec2(floor(texel)), ivec2(0), size - 1), 0);
+    } else {
+        s = texture(sourceSlot, vUV);
+    }
 #endif
     vec3 value;
     if (uMode == 0) value = s.rgb;                                              // radiance

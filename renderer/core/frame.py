@@ -37,7 +37,7 @@ ASPECTS = {
     "seed": "the seed of the VPL pattern and of each ISM's point subset, and the accumulated sample",
     "gather": "r_min, ism_bias, visibility_jitter and the interleave factor",
     "display": "exposure and tone map",
-    "view": "the requested view",
+    "view": "the requested view (and an ISM atlas view's one tile)",
     "vpl_history": "the stream's persisting VPL set, if the frame has one (renderer/core/coherence.py)",
 }
 
@@ -61,6 +61,7 @@ class Frame:
     visibility_jitter: float
     exposure: float
     tone_map: str
+    ism_tile: int = -1  # an atlas view's one tile (-1: the whole atlas)
     sample: int = 0  # the accumulated sample this frame is (renderer/core/sampling.py)
     jitter: tuple[float, float] = (0.0, 0.0)
     vpl_history: CoherentVpls | None = field(default=None, compare=False)  # a stream's persisting VPLs
@@ -128,7 +129,7 @@ class Frame:
         if name == "display":
             return (self.exposure, self.tone_map)
         if name == "view":
-            return self.view
+            return (self.view, self.ism_tile)
         if name == "vpl_history":
             return None if self.vpl_history is None else id(self.vpl_history)
         raise KeyError(f"unknown frame aspect {name!r} (known: {', '.join(ASPECTS)})")
@@ -169,7 +170,7 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0,
         ism_bias=request.ism_bias if request.ism_bias is not None else (
             method(request.method).bias_fraction * diagonal),
         interleave=gather_interleave(request), visibility_jitter=request.visibility_jitter, exposure=request.exposure,
-        tone_map=request.tone_map, sample=sample, jitter=jitter, vpl_history=vpl_history,
+        tone_map=request.tone_map, ism_tile=request.ism_tile, sample=sample, jitter=jitter, vpl_history=vpl_history,
     )
 
 

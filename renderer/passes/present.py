@@ -105,7 +105,19 @@ class PresentPass(FullscreenPass):
             "uBoundsSize": np.maximum(scene.bounds[1] - scene.bounds[0], 1e-6 * max(scene.diagonal, 1e-30)),
             "uScale": 1.0 / axis_flux if mapping == "flux" else 1.0 / eye_range,
             "uShadowNearFar": (0.0, 0.0) if frame.light_views[0].orthographic else frame.light_views[0].depth_range,
+            "uSourceRect": self.source_rect(frame),
         }
+
+    def source_rect(self, frame: Frame) -> tuple[float, float, float, float]:
+        """The part of the view's texture shown, in UV (offset, size): an ISM atlas view's one tile when
+        the request names it (``ism_tile``; tiles as common.glsl's atlasTileOrigin lays them), else all."""
+        if frame.ism_tile < 0 or not frame.view.startswith("ism."):
+            return (0.0, 0.0, 1.0, 1.0)
+        layout = frame.layout
+        columns, (width, height) = layout.tiles_per_row, layout.atlas_size
+        column, row = frame.ism_tile % columns, frame.ism_tile // columns
+        size = layout.ism_size
+        return (column * size / width, row * size / height, size / width, size / height)
 
     def release(self) -> None:
         super().release()

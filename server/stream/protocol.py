@@ -142,7 +142,8 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
         "stats", frame_id=frame_id, preview=preview, render_ms=round(rendered.render_ms, 2),
         passes=round_passes(rendered.passes), ran=rendered.ran, fps=round(fps, 2), latency_ms=latency_ms,
         bytes=len(rendered.data), width=request.width, height=request.height, vpl_count=request.vpl_count,
-        samples=info.get("samples", 1), max_samples=max_samples, metrics=info.get("metrics"),
+        bounces=request.bounces, ism_tile=request.ism_tile, samples=info.get("samples", 1), max_samples=max_samples,
+        metrics=info.get("metrics"),
         reference_spp=info.get("reference_spp"), credits=info.get("credits", ""),
         scene_objects=info.get("objects", []), settings=settings, **fields,
     )

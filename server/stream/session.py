@@ -203,6 +203,9 @@ class StreamSession:
                 size = int(data.get(key) or FIELDS[key].default)
                 least = max(int(FIELDS[key].lo or 1), 1 << math.isqrt(data["vpl_count"] - 1).bit_length())
                 data[key] = max(least, 1 << (max(size // divisor, 1).bit_length() - 1))  # a power of two
+        tiles = int(data.get("vpl_count") or FIELDS["vpl_count"].default) * int(data.get("bounces") or 1)
+        if int(data.get("ism_tile", -1)) >= tiles:
+            data.pop("ism_tile")  # a tile the atlas no longer has (fewer VPLs, a preview): the whole atlas
         return build_request(self.state, data)
 
     @property

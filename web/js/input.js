@@ -4,8 +4,10 @@
 // orbit turns by a fixed angle per canvas width, so a swipe across a phone turns as far as one across a
 // desktop frame. A drag in "the object pressed on" mode first picks what is under the press: the
 // server answers picks in order, so the drag moves that object, never the one selected before.
+import { atlasClick } from "./atlas.js";
 import { $ } from "./dom.js";
 import { accumulate, send, zoomBy } from "./send.js";
+import { state } from "./store.js";
 
 const ORBIT_DEG_PER_WIDTH = 150;  // a drag across the whole frame turns the camera this far
 const AIM_DEG_PER_WIDTH = 110;
@@ -96,7 +98,9 @@ function endDrag(event) {
   }
   if (!drag) return;
   const moved = Math.hypot(event.clientX - drag.startX, event.clientY - drag.startY);
-  if (event.type === "pointerup" && moved < CLICK_PIXELS) send({ pick: framePoint(event) });  // a click: pick there
+  if (event.type === "pointerup" && moved < CLICK_PIXELS) {  // a click: zoom an atlas' tile, else pick there
+    send(atlasClick(state.lastStats, framePoint(event)) || { pick: framePoint(event) });
+  }
   drag = null;
   canvas.style.cursor = "grab";
   send({ interactive: false });

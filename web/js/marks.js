@@ -2,7 +2,9 @@
 // position, axis and cone at its target; a point light's position; a sun's direction, as an arrow onto
 // the camera's target), numbered as in the Lights panel, the selected one ringed; and the selected
 // object's box as drawn (the stream's `outline`, from its geometry). The projection is the renderer's:
-// a look-at camera and a perspective of fov_y over the frame's aspect.
+// a look-at camera and a perspective of fov_y over the frame's aspect. Over an ISM atlas view, its tile
+// index instead (atlas.js).
+import { drawAtlas } from "./atlas.js";
 import { $ } from "./dom.js";
 import { setting, state } from "./store.js";
 
@@ -57,6 +59,7 @@ function draw(stats) {
   context.clearRect(0, 0, width, height);
   if (!stats || !stats.settings.camera || !width) return;
   const { settings } = stats;
+  if (drawAtlas(context, stats, width, height)) return;
   if (!(state.hello?.camera_views || []).includes(setting(settings, "view"))) return;  // a light's map, an atlas
   const project = projector(settings.camera, width, height);
   const px = width / 400;  // line widths and sizes follow the canvas
