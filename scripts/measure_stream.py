@@ -1,5 +1,5 @@
 """Measure what a browser gets from a running server: frames per second delivered over the WebSocket
-and the time from a control message to the first frame that reflects it.
+the time from a control message to the first frame that reflects it, and a click's time to its pick.
 
     python -m server &            # or scripts/demo.sh
     python scripts/measure_stream.py --url ws://127.0.0.1:8000/api/stream --size 512 --vpls 256
@@ -80,6 +80,14 @@ def main() -> None:
                     break
             orbit_latencies.append((arrived - sent) * 1e3)
             orbit_ms.append(stats["render_ms"])
+        # Picks while the still view accumulates: a click's time to its "picked" answer.
+        pick_ms = []
+        for i in range(args.latency_samples):
+            sent = time.perf_counter()
+            ws.send(json.dumps({"pick": [0.2 + 0.6 * ((i * 7) % 10) / 10, 0.2 + 0.6 * ((i * 3) % 10) / 10]}))
+            while not (isinstance(m := ws.recv(), str) and json.loads(m)["type"] == "picked"):
+                pass
+            pick_ms.append((time.perf_counter() - sent) * 1e3)
         print(json.dumps({
             "size": args.size, "vpl_count": args.vpls, "drag": args.drag,
             "scene": stats["settings"]["scene"],
@@ -93,6 +101,7 @@ def main() -> None:
             "orbit_control_to_frame_ms_median": round(statistics.median(orbit_latencies), 1),
             "orbit_render_ms_median": round(statistics.median(orbit_ms), 1),
             "orbit_passes_run": stats.get("ran"),
+            "pick_ms_median": round(statistics.median(pick_ms), 1), "pick_ms_max": round(max(pick_ms), 1),
         }, indent=1))
 
 
