@@ -2,6 +2,12 @@
 // decodes the binary frames, parses the JSON messages and, when asked, reconnects after a close. It
 // counts the control messages it sent and those the server's replies say they follow (`messages`), so
 // the page knows whether what it asked for has been answered (a frame, a refusal, a cancel).
+//
+// Reconnecting: a replica that is killed, drained (1012), full or draining when asked (1013) or that
+// drops the connection (1006) costs a reconnect, with exponential backoff and jitter so that the pages
+// of a replica gone away do not all knock at once: the first retry within `firstMs`, then doubling up
+// to `maxMs`, back to the first once a frame arrives. Behind the balancer the retry lands on another
+// replica (the page's view comes back from its URL: main.js).
 
 // server/stream/protocol.py's frame header, little-endian "<4sIHHBBHf": magic "ISMF", frame id u32, width
 // u16, height u16, format u8 (1 = JPEG, 2 = PNG), flags u8 (bit 0: preview), reserved u16, render ms
@@ -41,15 +47,23 @@ export function streamUrl() {
   return `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/api/stream?hold=1`;
 }
 
+// The wait before reconnect attempt `failures` (0 first): half fixed, half random.
+export function backoffMs(failures, { firstMs = 250, maxMs = 4000 } = {}) {
+  const ceiling = Math.min(maxMs, firstMs * 2 ** failures);
+  return ceiling / 2 + Math.random() * (ceiling / 2);
+}
+
 export class StreamClient {
   // handlers: onOpen(), onMessage(message) for each JSON message, onFrame(frame) for each decoded
-  // frame, onClose(); reconnectMs: open again that long after the server closed it (null: never).
+  // frame, onClose(event, retryMs) when the server or the network closed it (retryMs: when it opens
+  // again, null: never); reconnect: { firstMs, maxMs } (backoffMs), or null: no reconnect.
   constructor({ onOpen = () => {}, onMessage = () => {}, onFrame = () => {}, onClose = () => {},
-    reconnectMs = null } = {}) {
-    Object.assign(this, { onOpen, onMessage, onFrame, onClose, reconnectMs });
+    reconnect = null } = {}) {
+    Object.assign(this, { onOpen, onMessage, onFrame, onClose, reconnect });
     this.socket = null;
     this.closed = false;
     this.retry = null;
+    this.failures = 0;  // closes since the last frame
     this.resetCounts();
   }
 
@@ -78,13 +92,18 @@ export class StreamClient {
         this.onMessage(message);
       } else {
         const frame = decodeFrame(event.data);
-        if (frame) this.onFrame(frame);
+        if (frame) {
+          this.failures = 0;
+          this.onFrame(frame);
+        }
       }
     };
-    socket.onclose = () => {
+    socket.onclose = (event) => {
       if (this.closed || this.socket !== socket) return;
-      this.onClose();
-      if (this.reconnectMs !== null) this.retry = setTimeout(() => this.open(), this.reconnectMs);
+      const retryMs = this.reconnect ? backoffMs(this.failures, this.reconnect) : null;
+      this.failures += 1;
+      this.onClose(event, retryMs);
+      if (retryMs !== null) this.retry = setTimeout(() => this.open(), retryMs);
     };
     this.socket = socket;
     return this;

@@ -20,7 +20,9 @@ import * as share from "./share.js";
 import { STATS_KEPT, isBufferView, setting, state } from "./store.js";
 import { stretchContrast } from "./stretch.js";
 
-const RECONNECT_MS = 1500;
+const RECONNECT = { firstMs: 250, maxMs: 4000 };  // connection.js's backoff
+const CLOSES = { 1001: "the server went away", 1006: "the connection dropped", 1012: "the server is restarting",
+  1013: "the server is busy or draining" };
 
 const sections = [...document.querySelectorAll("details[data-panel]")];
 const panels = await Promise.all(sections.map((section) => import(`./panels/${section.dataset.panel}.js`)));
@@ -42,8 +44,20 @@ function restore(settings) {
   for (const panel of panels) panel.restore?.(settings);
 }
 
-// A new stream (or the same after a reconnect) starts from the URL's view if it holds one, else from
-// the panels' settings: its first frame waits for these (the stream was opened with hold=1).
+// A stream closed by the server or the network: say so until the next stream's hello (the attempts are
+// counted on the notice).
+function showReconnecting(event) {
+  const notice = $("reconnecting");
+  notice.hidden = false;
+  notice.dataset.closes = String(Number(notice.dataset.closes || 0) + 1);
+  notice.dataset.code = String(event.code);
+  notice.title = CLOSES[event.code] || `the stream closed (${event.code})`;
+  $("fps").textContent = "disconnected: reconnecting…";
+}
+
+// A new stream (or the same after a reconnect, maybe on another replica) starts from the URL's view if
+// it holds one, else from the panels' settings: its first frame waits for these (the stream was opened
+// with hold=1), so a reconnect shows the view the page had.
 function start() {
   const shared = share.sharedSettings();
   if (shared) {
@@ -66,12 +80,13 @@ const canvas = $("view");
 let drawn = Promise.resolve();  // the frames drawn so far
 const arrived = new Map();  // frame id -> frame waiting for its stats
 state.client = new StreamClient({
-  reconnectMs: RECONNECT_MS,
-  onOpen() { $("fps").textContent = "connected"; },
-  onClose() { $("fps").textContent = "disconnected: retrying…"; },
+  reconnect: RECONNECT,
+  onOpen() { $("fps").textContent = "connected"; arrived.clear(); },
+  onClose: showReconnecting,
   onMessage(message) {
     if (message.type === "hello") {
       state.hello = message;
+      $("reconnecting").hidden = true;
       describeFields(message.fields);
     }
     if (message.type === "stats") {
