@@ -12,6 +12,13 @@ render_child.py, behind the worker's queue and deadline), and results are cached
 the request. The variant is the first of ``cuda_ad_rgb`` (a GPU), ``llvm_ad_rgb``
 and ``scalar_rgb`` that renders a test scene in a child process: on these machines ``llvm_ad_rgb``
 once aborted the whole process with "LLVM ERROR: Cannot select fminimum", so it is probed apart.
+
+The split reference (:func:`split_components`, through the disk cache :func:`cached_split`) renders
+``reference_spp`` as chunks of fewer samples with distinct, deterministic seeds (chunk i: ``seed +
+SEED_STRIDE * i``) and averages them weighted by their spp: each chunk is an unbiased estimate, so the
+mean is equal in expectation to one run of all the samples (not bit-equal: other random numbers). The
+chunks run on a Dask client's workers when one is given (renderer/tools/cluster.py), else one after the
+other here; one chunk is exactly :func:`render_components` (or :func:`render_final`).
 """
 
 from __future__ import annotations
@@ -23,14 +30,15 @@ import os
 import subprocess
 import sys
 import tempfile
-from functools import cache
+from collections.abc import Sequence
+from functools import cache, lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from renderer.request import RenderRequest
-from renderer.scenes import Scene, load_scene
+from renderer.request import RenderRequest, parse_request
+from renderer.scenes import BUILTIN_SCENES, Scene, load_scene, resolve_scene_path
 from renderer.scenes.objects import moved_geometry, object_centres, resolve_objects
 
 log = logging.getLogger(__name__)
@@ -255,3 +263,105 @@ def find_cached(request: RenderRequest, cache_dir: Path | None = CACHE_DIR) -> d
         return None
     with np.load(path) as data:
         return {name: data[name] for name in data.files}
+
+
+# -- the split reference: spp chunks with distinct seeds, averaged -----------------------------------
+MAX_CHUNKS = 1024
+# Chunk i renders with seed + SEED_STRIDE * i. In the scalar variants Mitsuba seeds pixel p of block b
+# with seed * P + b * B + p (P the film's pixels, B a block's): fewer than 4P numbers per seed, so seeds
+# 4 apart never share a pixel's random sequence; the JIT variants hash the seed with the sample index.
+# Chunk 0 keeps the request's seed: one chunk is the one run, bit for bit.
+SEED_STRIDE = 4
+
+
+def split_plan(spp: int, seed: int, chunks: int) -> list[tuple[int, int]]:
+    """(spp, seed) of each chunk: `spp` split as evenly as it goes into min(chunks, spp) chunks."""
+    if not 1 <= chunks <= MAX_CHUNKS:
+        raise ValueError(f"chunks must be 1 to {MAX_CHUNKS}, not {chunks}")
+    count = min(chunks, spp)
+    share, extra = divmod(spp, count)
+    return [(share + (i < extra), seed + SEED_STRIDE * i) for i in range(count)]
+
+
+@lru_cache(maxsize=2)
+def _chunk_scene(name: str, base_dir: str | None, stamp: str) -> Scene:
+    """A worker's loaded scene, kept for its next chunks (`stamp`: the file's size and time, so an
+    edited file is loaded again)."""
+    return load_scene(name, base_dir)
+
+
+def _scene_stamp(name: str, base_dir: str | None) -> str:
+    if name in BUILTIN_SCENES:
+        return "builtin"
+    stat = resolve_scene_path(name, base_dir).stat()
+    return f"{stat.st_size}:{stat.st_mtime_ns}"
+
+
+def render_chunk(data: dict[str, Any], base_dir: str | None, spp: int, seed: int, final_only: bool = False,
+                 scene: Scene | None = None) -> dict[str, np.ndarray]:
+    """One chunk of a split reference: the request (as plain JSON data, parsed here) at `spp` samples and
+    `seed`. Runs wherever it is sent (a Dask worker, or this process); its arguments and result are
+    plain data. ``final`` only, or ``direct``, ``final`` and ``indirect``, (H, W, 3) float32."""
+    request = parse_request({**data, "reference_spp": spp, "seed": seed}, base_dir=base_dir)
+    if scene is None:
+        scene = _chunk_scene(request.scene, request.base_dir, _scene_stamp(request.scene, request.base_dir))
+    if final_only:
+        return {"final": render_final(request, scene)}
+    return render_components(request, scene)
+
+
+def average_chunks(parts: Sequence[dict[str, np.ndarray]], spps: Sequence[int]) -> dict[str, np.ndarray]:
+    """The spp-weighted mean of the chunks' images (float64 sums in chunk order, float32 out)."""
+    if len(parts) == 1:
+        return dict(parts[0])
+    means = {}
+    for name in parts[0]:
+        total = np.zeros(parts[0][name].shape, dtype=np.float64)
+        for part, spp in zip(parts, spps, strict=True):
+            total += spp * part[name].astype(np.float64)
+        means[name] = (total / float(sum(spps))).astype(np.float32)
+    return means
+
+
+def split_components(request: RenderRequest, chunks: int, client: Any = None, scene: Scene | None = None,
+                     final_only: bool = False) -> dict[str, np.ndarray]:
+    """:func:`render_components` (or with `final_only`, :func:`render_final`) as `chunks` chunks of
+    ``reference_spp`` with distinct seeds (:func:`split_plan`), averaged: equal in expectation to one run.
+
+    With a Dask `client` the chunks are submitted to its workers (each renders with its own Mitsuba),
+    else rendered here one after the other. The mean is made here in chunk order, so it is the same
+    image however the chunks were scheduled."""
+    plan = split_plan(request.reference_spp, request.seed, chunks)
+    data = request.to_dict()
+    if client is None:
+        parts = [render_chunk(data, request.base_dir, spp, seed, final_only, scene) for spp, seed in plan]
+    else:
+        futures = [client.submit(render_chunk, data, request.base_dir, spp, seed, final_only, scene)
+                   for spp, seed in plan]
+        parts = client.gather(futures)
+    return average_chunks(parts, [spp for spp, _ in plan])
+
+
+def cached_split(request: RenderRequest, chunks: int, client: Any = None, cache_dir: Path | None = CACHE_DIR,
+                 final_only: bool = False) -> dict[str, np.ndarray]:
+    """:func:`split_components` through the disk cache. One chunk is the one run, so it shares
+    :func:`cached_components`' (and :func:`cached_final`'s) files; more chunks have files of their own."""
+    count = len(split_plan(request.reference_spp, request.seed, chunks))
+    if count == 1:
+        return {"final": cached_final(request, cache_dir)} if final_only else cached_components(request, None,
+                                                                                                cache_dir)
+    key = f"{cache_key(request)}-split{count}"
+    paths = [cache_dir / f"{key}.npz"] if cache_dir is not None else []
+    if final_only and cache_dir is not None:
+        paths.insert(0, cache_dir / f"{key}-final.npz")
+    for path in paths:
+        if path.is_file():
+            with np.load(path) as data:
+                return {name: data[name] for name in (("final",) if final_only else data.files)}
+    images = split_components(request, chunks, client, final_only=final_only)
+    if paths:
+        paths[0].parent.mkdir(parents=True, exist_ok=True)
+        temporary = paths[0].with_suffix(".tmp.npz")
+        np.savez_compressed(temporary, **images)
+        temporary.replace(paths[0])
+    return images
