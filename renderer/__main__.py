@@ -1,4 +1,5 @@
-"""Command line: ``python -m renderer render REQUEST.json -o out.png`` (or ``-o out.npy``).
+"""Command line: ``python -m renderer render REQUEST.json -o out.png`` (or ``-o out.npy``), and
+``python -m renderer sweep SWEEP.json -o DIR`` (renderer/tools/sweep.py).
 
 ``.png`` writes the display image (exposure, tone map, sRGB); ``.npy`` writes linear float32 (H, W, 3)
 radiance with row 0 at the top, for comparison with a path tracer. Flags override request fields.
@@ -15,6 +16,7 @@ import numpy as np
 
 from renderer.layout import points_per_ism_of
 from renderer.request import FIELDS, VIEWS, RequestError, describe_fields, load_request, parse_request
+from renderer.tools.sweep import add_sweep_arguments, run_sweep_command
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,6 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="per-pass times from GL timer queries or from glFinish around each pass (auto: "
                              "finish on llvmpipe, whose queries misattribute compute work)")
     commands.add_parser("fields", help="print the request fields, defaults and ranges (markdown)")
+    add_sweep_arguments(commands.add_parser(
+        "sweep", help="render every combination of a grid of request fields, here or on Dask (docs/sweep.md)"))
     return parser
 
 
@@ -51,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "fields":
         print(describe_fields())
         return 0
+    if args.command == "sweep":
+        return run_sweep_command(args)
     output = Path(args.output)
     if output.suffix.lower() not in (".png", ".npy"):
         print(f"error: output must end in .png or .npy, not {output.name!r}", file=sys.stderr)
