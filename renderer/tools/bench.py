@@ -13,6 +13,7 @@ default), ``camera`` (an orbiting camera: the light passes are reused) or ``none
 Writes a markdown table and a PNG plot beside the thesis' numbers.
 
     python -m renderer.tools.bench --convergence --size 256   # error against time: ism, ir, Mitsuba 3
+    python -m renderer.tools.bench --convergence --workers 4  # its reference split over a local Dask cluster
     python -m renderer.tools.bench --passes --scene cornell_box --vpls 1024   # per-pass throughput vs ceilings
 """
 
@@ -194,6 +195,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--size", type=int, action="append", help="--convergence image size(s) (default 256)")
     parser.add_argument("--reference-spp", type=int, default=4096, help="--convergence reference spp")
     parser.add_argument("--no-ir", action="store_true", help="--convergence without the ir method")
+    cluster = parser.add_mutually_exclusive_group()
+    cluster.add_argument("--workers", type=int, default=0,
+                         help="--convergence: split its reference over a local Dask cluster of N workers")
+    cluster.add_argument("--scheduler", help="--convergence: split its reference over an existing Dask scheduler")
+    parser.add_argument("--reference-chunks", type=int, default=None,
+                        help="--convergence: the reference's spp chunks (default: 8 on a cluster, else 1: one run)")
     parser.add_argument("--temporal", action="store_true",
                         help="a light sliding along a path: flicker, frame-to-frame change, mean jumps and frame "
                              "times with fresh and with persisting VPLs (see renderer/tools/temporal.py)")
@@ -208,6 +215,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def convergence(renderer: Any, args: argparse.Namespace) -> int:
+    from renderer.tools.cluster import open_client
+    from renderer.tools.convergence import run
+
+    on_cluster = args.workers > 0 or args.scheduler is not None
+    chunks = args.reference_chunks or (8 if on_cluster else 1)
+    if args.workers < 0 or not 1 <= chunks <= 1024:
+        print("error: --workers must be >= 0 and --reference-chunks 1 to 1024", file=sys.stderr)
+        return 2
+    with open_client(args.workers, args.scheduler) as client:
+        for scene_name in args.scene or ["cornell_box"]:
+            scene = scene_argument(scene_name)
+            if scene is None:
+                print(f"skipping {scene_name}: not found under {SCENES_DIR}", file=sys.stderr)
+                continue
+            for size in args.size or [256]:
+                run(renderer, scene, size, tuple(args.vpls or (256, 1024)), args.reference_spp, args.out,
+                    with_ir=not args.no_ir, client=client, reference_chunks=chunks)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.frames < 1 or args.warmup < 0:
@@ -219,17 +247,7 @@ def main(argv: list[str] | None = None) -> int:
 
     renderer = Renderer(timing="auto")
     if args.convergence:
-        from renderer.tools.convergence import run
-
-        for scene_name in args.scene or ["cornell_box"]:
-            scene = scene_argument(scene_name)
-            if scene is None:
-                print(f"skipping {scene_name}: not found under {SCENES_DIR}", file=sys.stderr)
-                continue
-            for size in args.size or [256]:
-                run(renderer, scene, size, tuple(args.vpls or (256, 1024)), args.reference_spp, args.out,
-                    with_ir=not args.no_ir)
-        return 0
+        return convergence(renderer, args)
     device = renderer.device["renderer"]
     if args.temporal:
         from renderer.tools.temporal import temporal_rows, temporal_table

@@ -8,6 +8,12 @@ for each of the three metrics: at ISM's own 1-sample error, and (RMSE after the 
 (log-log interpolation along each curve; None where a curve does not reach that error). The box
 filter forgives a path tracer's noise, so the full-resolution RMSE and FLIP are the stricter
 comparisons. Writes JSON rows, a markdown table and a log-log PNG plot.
+
+With a Dask client (``bench --convergence --workers N`` or ``--scheduler ADDR``) the high-spp reference
+is split into ``--reference-chunks`` spp chunks with distinct seeds on the cluster's workers and averaged
+(renderer/reference.py: equal in expectation to one run). The timed rows stay on this process's
+renderer and Mitsuba: their wall times are the measurement, and rows run side by side on shared cores
+would slow each other down.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from renderer.metrics import compare
-from renderer.reference import cached_final, choose_variant, render_final
+from renderer.reference import cached_split, choose_variant, render_final
 from renderer.request import parse_request
 
 ISM_SAMPLES = (1, 2, 4, 8, 16, 32, 64)
@@ -147,11 +153,15 @@ def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
 
 
 def run(renderer: Any, scene: str, size: int, vpl_counts: tuple[int, ...], reference_spp: int, out: Path,
-        with_ir: bool = True) -> dict[str, Any]:
+        with_ir: bool = True, client: Any = None, reference_chunks: int = 1) -> dict[str, Any]:
     base = {"scene": scene, "width": size, "height": size, "point_count": 100_000}
-    print(f"reference: Mitsuba {reference_spp} spp at {size}x{size} (cached on disk once rendered)", flush=True)
+    split = f", {reference_chunks} chunks" + (" on the cluster" if client is not None else "")
+    print(f"reference: Mitsuba {reference_spp} spp at {size}x{size}{split if reference_chunks > 1 else ''} (cached on "
+          "disk once rendered)", flush=True)
     start = time.perf_counter()
-    reference = cached_final(parse_request({**base, "reference_spp": reference_spp}))
+    # One chunk is cached_final's one run; more are averaged (on the client's workers when there is one).
+    reference = cached_split(parse_request({**base, "reference_spp": reference_spp}), reference_chunks, client,
+                             final_only=True)["final"]
     print(f"reference ready in {time.perf_counter() - start:.1f} s", flush=True)
     rows: list[dict[str, Any]] = []
     for vpl_count in vpl_counts:
