@@ -1,21 +1,33 @@
 """``POST /api/compare``: a request's image against its path-traced reference, component by component.
 
 The body is a render request (method ism, ir or rsm). The reply gives, for ``final``, ``direct`` and
-``indirect``, the relative RMSE at full resolution and after a 4x box filter and the mean ratio
-(renderer/metrics.py), with the time each side took. ``?image=final`` (or direct, indirect) returns
-the false-colour error view of that component as a PNG instead (blue darker, red brighter than the
-reference, saturating at ``error_view_scale`` of its mean).
+``indirect``, the relative RMSE at full resolution and after a 4x box filter, the mean ratio and the
+HDR-FLIP mean (renderer/metrics.py), with the time each side took; a metric that is not defined (a
+black reference has no relative error) is null, never a non-finite number. ``?image=final`` (or
+direct, indirect) returns that component's error view as a PNG instead: the false-colour relative error
+(``error=relative``, the default: blue darker, red brighter than the reference, saturating at
+``error_view_scale`` of its mean) or the HDR-FLIP map (``error=flip``: FLIP's magma scale, black where a
+viewer sees no difference, light yellow where the most).
+
+HDR-FLIP runs in a short-lived process of its own (``python -m renderer.metrics``, at most
+FLIP_PROCESSES at once): flip-evaluator holds the interpreter lock for its whole run, which in this
+process would stall the event loop. It is killed when its client leaves or its time runs out.
 """
 
 from __future__ import annotations
 
 import asyncio
 import io
+import logging
+import math
+import os
+import sys
 import time
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from fastapi import APIRouter, Depends, Query, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import Response
 
 from renderer.methods import RADIANCE_VIEWS, method
@@ -32,6 +44,42 @@ from server.state import AppState, get_state, get_worker
 from server.worker import RenderWorker
 
 router = APIRouter(prefix="/api")
+log = logging.getLogger(__name__)
+FLIP_PROCESSES = 2  # HDR-FLIP processes at once (each uses a CPU core for about a second at 512x512)
+PROJECT_ROOT = Path(__file__).resolve().parents[2]  # where the renderer package is, for the child
+
+
+def finite(value: float) -> float | None:
+    """A metric for the reply: rounded, or None where it is not a finite number."""
+    return round(value, 5) if math.isfinite(value) else None
+
+
+async def flip_in_child(http: Request, pairs: dict[str, tuple[np.ndarray, np.ndarray]], maps: bool,
+                        deadline_s: float) -> dict[str, np.ndarray]:
+    """HDR-FLIP of each (image, reference) pair in a process of its own: ``flip.<name>`` means and, with
+    `maps`, ``map.<name>`` magma views (renderer.metrics.main). Cancelling the caller kills it."""
+    slots = getattr(http.app.state, "flip_slots", None)
+    if slots is None:
+        slots = http.app.state.flip_slots = asyncio.Semaphore(FLIP_PROCESSES)
+    arrays: dict[str, Any] = {f"{side}.{name}": array for name, pair in pairs.items()
+                              for side, array in zip(("image", "reference"), pair, strict=True)}
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    path = os.pathsep.join(filter(None, [str(PROJECT_ROOT), os.environ.get("PYTHONPATH")]))
+    async with slots:
+        child = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "renderer.metrics", *(["--maps"] if maps else []), stdin=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE, env={**os.environ, "PYTHONPATH": path})
+        try:
+            out, err = await asyncio.wait_for(child.communicate(buffer.getvalue()), deadline_s)
+        except BaseException:  # cancelled (the client left) or over its deadline
+            child.kill()
+            await child.wait()
+            raise
+    if child.returncode != 0:
+        raise RuntimeError(f"HDR-FLIP exited with {child.returncode}: {err.decode(errors='replace')[-300:]}")
+    with np.load(io.BytesIO(out), allow_pickle=False) as data:
+        return {key: data[key] for key in data.files}
 
 
 @router.post("/compare", responses={200: {"content": {"application/json": {}, "image/png": {}},
@@ -39,6 +87,8 @@ router = APIRouter(prefix="/api")
                                     **ERROR_REPLIES})
 async def compare_with_reference(
     body: RequestBody, http: Request, image: Literal["final", "direct", "indirect"] | None = Query(None),
+    error: Literal["relative", "flip"] = Query("relative", description=(
+        "the error view's measure (with image): the relative error's false colour, or the HDR-FLIP map")),
     state: AppState = Depends(get_state), worker: RenderWorker = Depends(get_worker),
 ) -> Any:
     """The request against its Mitsuba 3 reference (cached on disk once rendered)."""
@@ -64,12 +114,31 @@ async def compare_with_reference(
             return Response(status_code=499)  # the client went away: its reference is stopped
     finally:
         reference_task.cancel()  # a compare that failed or was left stops its reference (no-op when done)
-    if image is not None:
+    if image is not None and error == "relative":
         return Response(encode_png(error_view(ours[image], references[image])), media_type="image/png")
+    views = [image] if image is not None else list(RADIANCE_VIEWS)
+    flip_started = time.perf_counter()
+    try:
+        flip = await until_disconnected(http, flip_in_child(
+            http, {view: (ours[view], references[view]) for view in views}, image is not None,
+            state.settings.render_deadline_s))
+    except (RuntimeError, TimeoutError) as exc:
+        log.warning("HDR-FLIP failed: %s", exc)
+        if image is not None:
+            raise HTTPException(status_code=503, detail="the HDR-FLIP map could not be computed") from None
+        flip = {}
+    if flip is None:
+        return Response(status_code=499)
+    if image is not None:
+        return Response(encode_png(flip[f"map.{image}"]), media_type="image/png")
+    components = {}
+    for view in RADIANCE_VIEWS:
+        metrics: dict[str, float | None] = {k: finite(v) for k, v in compare(ours[view], references[view]).items()}
+        metrics["flip"] = finite(float(flip[f"flip.{view}"])) if f"flip.{view}" in flip else None
+        components[view] = metrics
     return {
         "method": request.method, "samples": request.samples, "vpl_count": request.vpl_count,
         "reference_spp": request.reference_spp, "width": request.width, "height": request.height,
-        "render_ms": round(rendered_ms, 1), "error_view_scale": ERROR_VIEW_SCALE,
-        "components": {view: {k: round(v, 5) for k, v in compare(ours[view], references[view]).items()}
-                       for view in RADIANCE_VIEWS},
+        "render_ms": round(rendered_ms, 1), "flip_ms": round((time.perf_counter() - flip_started) * 1e3, 1),
+        "error_view_scale": ERROR_VIEW_SCALE, "components": components,
     }
