@@ -38,10 +38,10 @@ async function post(path, body, signal = undefined) {
   return reply;
 }
 
-// The false-colour error image of `body`'s view against its reference (`image`: final, direct or
-// indirect), as an ImageBitmap.
-export async function fetchErrorView(body, image, signal) {
-  const reply = await post(`/api/compare?image=${image}`, body, signal);
+// The error image of `body`'s view against its reference (`image`: final, direct or indirect; `error`:
+// "relative", the false-colour relative error, or "flip", the HDR-FLIP map), as an ImageBitmap.
+export async function fetchErrorView(body, image, error, signal) {
+  const reply = await post(`/api/compare?image=${image}&error=${error}`, body, signal);
   return createImageBitmap(await reply.blob());
 }
 

@@ -1,7 +1,8 @@
 // Compare mode: a second stream of another method on the same view, drawn over the first behind a
-// split the user drags, each half labelled with its method; or the false-colour error view against the
-// path-traced reference (a job with Cancel; marked stale, with Recompute, once the view changes). The
-// compared stream's refusals are shown like the main one's; one before its first frame closes it.
+// split the user drags, each half labelled with its method; or an error view against the path-traced
+// reference, the false-colour relative error or the HDR-FLIP map, each with its colour bar (a job with
+// Cancel; marked stale, with Recompute, once the view changes). The compared stream's refusals are
+// shown like the main one's; one before its first frame closes it.
 import { currentRequest, fetchErrorView, viewKey } from "./api.js";
 import { StreamClient, drawFrame } from "./connection.js";
 import { $ } from "./dom.js";
@@ -13,6 +14,16 @@ import { setting, settingsInForce, state } from "./store.js";
 const LEFT_OUT = ["method", "reference"];  // the compared stream keeps its method and measures nothing
 let errorFor = null;  // the view (viewKey) the error view shows
 let errorAbort = null;  // stops the error view's request
+let errorMode = "error";  // the error view shown: "error" (relative) or "flip"
+// The error views: the measure /api/compare draws, the label and the colour bar (ends and gradient;
+// the relative one's is the page's style, FLIP's the magma scale of flip-evaluator).
+const ERROR_VIEWS = {
+  error: { measure: "relative", label: "error vs the reference", low: "darker −25%", high: "+25% brighter than Mitsuba",
+    gradient: "", title: "relative error of the luminance against the reference's mean" },
+  flip: { measure: "flip", label: "HDR-FLIP vs the reference", low: "FLIP 0 (alike)", high: "1 (most visible)",
+    gradient: "linear-gradient(to right, #000004, #3b0f70, #8c2981, #de4968, #fe9f6d, #fcfdbf)",
+    title: "HDR-FLIP (NVIDIA): per pixel, how visible the difference from the reference is when flipping between them" },
+};
 
 let split = 0.5;  // where the compared layer starts, a fraction of the width
 let splitting = false;
@@ -30,7 +41,7 @@ export function setup() {
     setSplit((event.clientX - box.left) / box.width);
   });
   handle.addEventListener("pointerup", () => { splitting = false; });
-  $("stale_recompute").addEventListener("click", () => setCompareMode("error"));
+  $("stale_recompute").addEventListener("click", () => setCompareMode(errorMode));
 }
 
 export const on = {
@@ -44,7 +55,7 @@ export const on = {
   },
 };
 
-// "" shows nothing, "error" the error view, a method's name that method beside the main stream's.
+// "" shows nothing, "error" / "flip" an error view, a method's name that method beside the main stream's.
 export function setCompareMode(mode) {
   $("errorbar").hidden = true;
   $("compare").dataset.errorView = "";
@@ -55,7 +66,7 @@ export function setCompareMode(mode) {
   endJob("errorview");
   closeCompare();
   if (!mode) showLayer(false);
-  else if (mode === "error") showErrorView();
+  else if (Object.hasOwn(ERROR_VIEWS, mode)) showErrorView(mode);
   else openCompare(mode);
 }
 
@@ -122,7 +133,7 @@ function showLabels() {
     return `${setting(settings, "method")}${width !== settings.width ? ` (${width}x${height})` : ""}`;
   };
   $("label_main").textContent = describe(state.lastStats);
-  $("label_compare").textContent = state.compare ? describe(state.compare.lastStats) : "error vs the reference";
+  $("label_compare").textContent = state.compare ? describe(state.compare.lastStats) : ERROR_VIEWS[errorMode].label;
 }
 
 function setSplit(fraction) {
@@ -139,8 +150,22 @@ function referenceViews() {
   return reference ? reference.views : [];
 }
 
-// The false-colour error of the current view against its reference, from POST /api/compare.
-async function showErrorView() {
+// The colour bar of an error view: its two ends and its gradient.
+function showErrorBar(view) {
+  const bar = $("errorbar");
+  const [low, high] = bar.querySelectorAll("span");
+  low.textContent = view.low;
+  high.textContent = view.high;
+  bar.querySelector("i").style.background = view.gradient;
+  bar.title = view.title;
+  bar.hidden = false;
+}
+
+// The error (`mode`: "error", relative, or "flip") of the current view against its reference, from
+// POST /api/compare.
+async function showErrorView(mode) {
+  errorMode = mode;
+  const view = ERROR_VIEWS[mode];
   const body = currentRequest();
   const key = viewKey(settingsInForce());
   const image = referenceViews().includes(body.view) ? body.view : "final";
@@ -148,7 +173,7 @@ async function showErrorView() {
   body.samples = settingsInForce().max_samples || 1;
   const abort = new AbortController();
   errorAbort = abort;
-  startJob("errorview", { label: "error view against the reference", cancel: () => {
+  startJob("errorview", { label: `${mode === "flip" ? "FLIP " : ""}error view against the reference`, cancel: () => {
     abort.abort();
     $("compare_mode").value = "";
     setCompareMode("");
@@ -156,7 +181,7 @@ async function showErrorView() {
   showLayer(false);  // nothing old under the colour bar meanwhile
   let bitmap;
   try {
-    bitmap = await fetchErrorView(body, image, abort.signal);
+    bitmap = await fetchErrorView(body, image, view.measure, abort.signal);
   } catch (error) {
     endJob("errorview", abort.signal.aborted ? null : error.message);
     return;
@@ -164,7 +189,7 @@ async function showErrorView() {
   endJob("errorview");
   if (abort.signal.aborted) return;  // the user moved on meanwhile
   errorFor = key;
-  $("errorbar").hidden = false;
+  showErrorBar(view);
   const target = $("compare");
   target.width = bitmap.width;
   target.height = bitmap.height;

@@ -157,8 +157,9 @@ function showMetrics(stats, pathTraced) {
   const m = stats.metrics;
   box.hidden = !m && !(state.measured && !stats.preview && !pathTraced);
   if (!m) box.textContent = "no reference for this view: measure again for its error";
-  if (m) {
-    box.textContent = `vs Mitsuba ${stats.reference_spp} spp: rel RMSE ${m.rel_rmse.toFixed(3)} · 4x box ` +
-      `${m.rel_rmse4.toFixed(3)} · mean ratio ${m.mean_ratio.toFixed(3)}`;
+  if (m) {  // HDR-FLIP beside the RMSE where the frame carries it; a metric without a value shows "–"
+    const value = (v) => (Number.isFinite(v) ? v.toFixed(3) : "–");
+    box.textContent = `vs Mitsuba ${stats.reference_spp} spp: rel RMSE ${value(m.rel_rmse)} · 4x box ` +
+      `${value(m.rel_rmse4)}${m.flip === undefined ? "" : ` · FLIP ${value(m.flip)}`} · mean ratio ${value(m.mean_ratio)}`;
   }
 }
