@@ -99,6 +99,15 @@ def test_objects_of_an_obj(tmp_path, body, objects):
     assert len(set(scene.object_ids.tolist())) == len(objects)  # each holds faces
 
 
+def test_group_lines_are_read_as_trimesh_reads_the_file(tmp_path):
+    """CRLF lines, a group name that is not ASCII, and a `usemtl` inside a group line of the kind not
+    used (trimesh would take it for a material switch: such lines are blanked before it reads them)."""
+    body = "o first\r\nusemtl a\r\nf 1 2 3\r\no sécond\r\ng usemtl b\r\nf 1 2 4\r\n"
+    scene = load_scene_file(write(tmp_path, "crlf.obj", body))
+    assert scene.object_names == ["first", "s_cond"]
+    assert [m.name for m in scene.materials] == ["a"]
+
+
 def test_names_are_safe_and_unique():
     assert safe_names(["__proto__", "", "a.b", "a_b", "a.b", "x" * 80, "x" * 80 + "y"]) == [
         "proto", "object", "a_b", "a_b_2", "a_b", "x" * 64, "x" * 62 + "_2"]

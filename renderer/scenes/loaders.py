@@ -147,9 +147,9 @@ def _load_trimesh(path: Path, obj: ObjSummary | None) -> tuple[Any, Callable[[st
         names = group_names(chosen[1], path.stem) if chosen else []
         return trimesh.load(str(path), force="scene", process=False), lambda _: 0, names
     kind, groups = chosen
-    text = tagged_text(path.read_text(errors="replace"), kind, groups)
-    loaded = trimesh.load(io.BytesIO(text.encode()), file_type="obj", force="scene", process=False,
-                          resolver=trimesh.resolvers.FilePathResolver(str(path)), split_objects=True)
+    tagged = io.BytesIO(tagged_text(path.read_bytes(), kind, groups))
+    loaded = trimesh.load(tagged, file_type="obj", force="scene", process=False, split_objects=True,
+                          resolver=trimesh.resolvers.FilePathResolver(str(path)))
 
     def object_of(geometry: str) -> int:
         tag = tag_of(geometry)

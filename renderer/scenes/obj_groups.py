@@ -15,7 +15,7 @@ A file whose faces all sit in one group is that one object. The objects are the 
 
 Names are made safe for a request's ``objects`` keys and the page's URL fragment (letters, digits,
 ``_`` and ``-``, at most 64 characters) and unique (``_2``, ``_3``, ... where two would read alike).
-trimesh keeps no group names, so the chosen groups are loaded from the file's text with each group line
+trimesh keeps no group names, so the chosen groups are loaded from the file's bytes with each group line
 rewritten to ``o <index>`` (:func:`tagged_text`): each loaded part's geometry name starts with its index.
 """
 
@@ -30,7 +30,7 @@ from renderer.scenes.model import SceneLimits
 GROUP_KINDS = ("o", "g")
 MAX_NAME = 64
 _UNSAFE = re.compile(r"[^A-Za-z0-9_-]+")
-_GROUP_LINE = re.compile(r"^([og])(?:[ \t\r][^\n]*)?$", re.MULTILINE)
+_GROUP_LINE = re.compile(rb"^([og])(?:[ \t\r][^\n]*)?$", re.MULTILINE)
 
 
 @dataclass
@@ -80,7 +80,7 @@ def scan_obj(path: Path, limits: SceneLimits) -> ObjSummary:
         targets.clear()
 
     since = 0
-    with path.open(errors="replace") as lines:
+    with path.open(encoding="utf-8", errors="replace") as lines:
         for line in lines:
             if line.startswith("v "):
                 summary.vertices += 1
@@ -137,20 +137,19 @@ def group_names(groups: list[ObjGroup], stem: str) -> list[str]:
     return safe_names([group.name if group.name is not None else stem for group in groups])
 
 
-def tagged_text(text: str, kind: str, groups: list[ObjGroup]) -> str:
-    """The OBJ's text with each `kind` line rewritten to ``o <index of its group>`` (the other kind's
-    lines commented out), and an ``o`` line for the faces before the first: trimesh, splitting at each
-    ``o``, then names every part it loads ``<index>`` or ``<index>_<material>``."""
+def tagged_text(data: bytes, kind: str, groups: list[ObjGroup]) -> bytes:
+    """The OBJ's bytes with each `kind` line rewritten to ``o <index of its group>`` (the other kind's
+    lines blanked), and an ``o`` line for the faces before the first: trimesh, splitting at each ``o``,
+    then names every part it loads ``<index>`` or ``<index>_<material>``."""
     index = {group.name: i for i, group in enumerate(groups)}
 
-    def rewrite(match: re.Match[str]) -> str:
-        line = match.group(0)
-        if match.group(1) != kind:
-            return "# " + line
-        parsed = _group_line(line)
-        return f"o {index.get(parsed[1] if parsed else None, len(groups))}"
+    def rewrite(match: re.Match[bytes]) -> bytes:
+        if match.group(1).decode() != kind:
+            return b""
+        parsed = _group_line(match.group(0).decode(errors="replace"))
+        return f"o {index.get(parsed[1] if parsed else None, len(groups))}".encode()
 
-    return f"o {index.get(None, len(groups))}\n" + _GROUP_LINE.sub(rewrite, text)
+    return f"o {index.get(None, len(groups))}\n".encode() + _GROUP_LINE.sub(rewrite, data)
 
 
 def tag_of(geometry_name: str) -> int | None:
