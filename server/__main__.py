@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import signal
 import threading
 import time
+from collections.abc import Iterator
 from types import FrameType
 
 import uvicorn
@@ -49,7 +51,7 @@ class StoppingServer(uvicorn.Server):
     """SIGTERM drains first (a balancer's or Kubernetes' stop): /api/ready answers 503, new streams are
     refused, each open stream is closed with 1012 after the frame it has in flight (its page reconnects,
     to another replica), REST renders are still served; once no stream is left, or after ISM_DRAIN_S,
-    the server stops. Ctrl-C, a second signal, or a drain with no stream open stop at once: the renders
+    the server stops (exit 0). Ctrl-C, a second signal, or a drain with no stream open stop at once: the renders
     first (waiting and running REST renders answer 503, so the graceful shutdown does not wait for a
     long render), streams close with 1012."""
 
@@ -68,6 +70,14 @@ class StoppingServer(uvicorn.Server):
             threading.Thread(target=self._stop_when_drained, args=(sig, frame), name="drain", daemon=True).start()
             return
         self._stop(sig, frame)
+
+    @contextlib.contextmanager
+    def capture_signals(self) -> Iterator[None]:
+        """uvicorn's, without raising the signal again once the server has stopped: a drained or stopped
+        server exits 0 after main()'s cleanup, instead of dying by SIGTERM before it."""
+        with super().capture_signals():
+            yield
+            self._captured_signals.clear()
 
     def _stop_when_drained(self, sig: int, frame: FrameType | None) -> None:
         deadline = time.monotonic() + self.ism_state.settings.drain_s

@@ -117,8 +117,7 @@ def test_sigterm_drains_streams_after_their_frame_then_exits():
                         delivered.append(json.loads(message)["width"])
             assert closed.value.rcvd.code == 1012 and "draining" in closed.value.rcvd.reason
             assert delivered == [640]  # the frame in flight, then nothing more
-        # uvicorn re-raises the signal it stopped on once it is done: the status says "stopped by SIGTERM".
-        assert server.process.wait(timeout=15) in (0, -signal.SIGTERM)
+        assert server.process.wait(timeout=15) == 0  # a clean stop, after main()'s cleanup
         took = time.monotonic() - started
         assert took < 15, took  # the stream closed: no waiting for the whole ISM_DRAIN_S
     finally:
