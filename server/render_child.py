@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import multiprocessing.connection
 import os
 import signal
@@ -162,9 +163,7 @@ def _render(conn: Connection, renderer: Any, cancel: CancelInbox, job_id: int, a
                              should_stop=lambda: cancel.stopped(job_id), accumulation=accumulation,
                              history=history)
     if reference is not None:
-        from renderer.metrics import compare
-
-        result.info["metrics"] = {k: round(v, 5) for k, v in compare(result.linear, reference).items()}
+        result.info["metrics"] = _metrics(result, reference, accumulation)
         result.info["reference_spp"] = request.reference_spp
     raw = output.format == "jpeg"  # encoded by the worker, overlapping the next frame
     data = result.display.tobytes() if raw else _encode(result, output)
@@ -175,6 +174,26 @@ def _render(conn: Connection, renderer: Any, cancel: CancelInbox, job_id: int, a
 
 _references: dict[str, Any] = {}
 KEPT_REFERENCES = 4
+_flips: dict[str, tuple[float, int]] = {}  # by accumulation: the last HDR-FLIP and its samples
+
+
+def _metrics(result: Any, reference: Any, accumulation: str) -> dict[str, float | None]:
+    """A measured frame's metrics against its reference. HDR-FLIP costs about half a second at 512x512
+    on a CPU, so it is taken at 1, 2, 4, 8, ... samples of a still view and carried, with the samples it
+    was taken at (``flip_samples``), by the frames in between. Non-finite values are null."""
+    from renderer.metrics import compare
+
+    samples = int(result.info.get("samples", 1))
+    fresh = samples & (samples - 1) == 0
+    metrics: dict[str, float | None] = dict(compare(result.linear, reference, with_flip=fresh))
+    if fresh:
+        _flips.pop(accumulation, None)
+        while len(_flips) >= KEPT_REFERENCES:
+            _flips.pop(next(iter(_flips)))
+        _flips[accumulation] = (float(metrics["flip"] or 0.0), samples)
+    if accumulation in _flips:
+        metrics["flip"], metrics["flip_samples"] = _flips[accumulation]
+    return {k: (round(v, 5) if v is not None and math.isfinite(v) else None) for k, v in metrics.items()}
 
 
 def _reference_of(request: Any) -> Any:

@@ -343,7 +343,8 @@ def test_the_stream_carries_metrics_once_a_reference_exists_and_streams_the_refe
             if message.get("text") and json.loads(message["text"])["type"] == "reference":
                 break
         _, stats = receive_until(ws, lambda s: s["metrics"] is not None)
-        assert set(stats["metrics"]) == {"rel_rmse", "rel_rmse4", "mean_ratio"} and stats["reference_spp"] == 16
+        assert set(stats["metrics"]) == {"rel_rmse", "rel_rmse4", "mean_ratio", "flip", "flip_samples"}
+        assert 0 < stats["metrics"]["flip"] < 1 and stats["reference_spp"] == 16
         ws.send_text(json.dumps({"method": "reference", "reference_spp": 32}))
         _, first = receive_until(ws, lambda s: s["settings"].get("method") == "reference" and not s["preview"])
         _, second = receive_until(ws, lambda s: s["samples"] == 32)

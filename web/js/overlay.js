@@ -159,7 +159,10 @@ function showMetrics(stats, pathTraced) {
   if (!m) box.textContent = "no reference for this view: measure again for its error";
   if (m) {  // HDR-FLIP beside the RMSE where the frame carries it; a metric without a value shows "–"
     const value = (v) => (Number.isFinite(v) ? v.toFixed(3) : "–");
+    // FLIP is taken at 1, 2, 4, ... samples (it costs about half a second): the samples it is of, if older.
+    const flipAt = m.flip_samples && m.flip_samples !== stats.samples ? ` (${m.flip_samples} spl)` : "";
+    const flip = m.flip === undefined ? "" : ` · FLIP ${value(m.flip)}${flipAt}`;
     box.textContent = `vs Mitsuba ${stats.reference_spp} spp: rel RMSE ${value(m.rel_rmse)} · 4x box ` +
-      `${value(m.rel_rmse4)}${m.flip === undefined ? "" : ` · FLIP ${value(m.flip)}`} · mean ratio ${value(m.mean_ratio)}`;
+      `${value(m.rel_rmse4)}${flip} · mean ratio ${value(m.mean_ratio)}`;
   }
 }
