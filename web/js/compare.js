@@ -85,6 +85,7 @@ function openCompare(method) {
   const other = { method, frames: 0, lastStats: null, client: null };
   Object.defineProperty(other, "socket", { get: () => other.client.socket });
   other.client = new StreamClient({
+    reconnect: { firstMs: 250, maxMs: 4000 },  // like the main stream's: a replica gone, it opens again
     onOpen() {  // the same view as the main stream, with the compared method
       const { scene, camera, light, quality, view, ...fields } = settingsInForce();
       const views = (state.hello && state.hello.method_views[method]) || [];
