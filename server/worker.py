@@ -211,6 +211,11 @@ class RenderWorker:
         """A job is running."""
         return self._running is not None
 
+    def running_for(self, key: str) -> bool:
+        """`key`'s job is the one running (not waiting)."""
+        running = self._running
+        return running is not None and running[0] == key
+
     # -- the scheduling thread ----------------------------------------------------------------------
     @staticmethod
     def _encode(job: RenderJob, rendered: Rendered) -> None:

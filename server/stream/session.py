@@ -203,9 +203,11 @@ class StreamSession:
                 size = int(data.get(key) or FIELDS[key].default)
                 least = max(int(FIELDS[key].lo or 1), 1 << math.isqrt(data["vpl_count"] - 1).bit_length())
                 data[key] = max(least, 1 << (max(size // divisor, 1).bit_length() - 1))  # a power of two
-        tiles = int(data.get("vpl_count") or FIELDS["vpl_count"].default) * int(data.get("bounces") or 1)
-        if int(data.get("ism_tile", -1)) >= tiles:
-            data.pop("ism_tile")  # a tile the atlas no longer has (fewer VPLs, a preview): the whole atlas
+        # A tile the atlas no longer has (fewer VPLs, a preview): the whole atlas. Bad values are the
+        # request's to refuse, naming their field.
+        vpls, bounces, tile = (data.get(key, FIELDS[key].default) for key in ("vpl_count", "bounces", "ism_tile"))
+        if all(type(v) is int for v in (vpls, bounces, tile)) and tile >= vpls * bounces:
+            data.pop("ism_tile")
         return build_request(self.state, data)
 
     @property
@@ -345,7 +347,9 @@ class StreamSession:
         in_flight: PendingFrame | None = None
         try:
             while True:
-                if draining.done() and in_flight is None:  # its frame delivered: off to another replica
+                # Draining: the frame that renders is delivered first; one still waiting is dropped (it could
+                # wait behind a long render). Then off to another replica.
+                if draining.done() and (in_flight is None or not self.worker.running_for(self.key)):
                     raise WorkerStopping("the server is draining")
                 idle_ms = (time.perf_counter() - self.last_input) * 1e3
                 refine = self.last_was_preview and idle_ms >= self.settings.idle_refine_ms
