@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import moderngl
+import numpy as np
 
 from renderer.core.gl import bind_textures, set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources
@@ -100,7 +101,12 @@ class SceneRasterPass(RenderPass):
         """One draw of the scene; light passes draw once per light view into their atlas tiles."""
         for program in (self.program, self.cutout_program):
             set_uniforms(program, **self.uniforms(frame))
-        frame.scene_gpu.draw(self.program, self.cutout_program)
+        frame.scene_gpu.draw(self.program, self.cutout_program, self.view(frame))
+
+    def view(self, frame: Frame) -> tuple[np.ndarray, np.ndarray] | None:
+        """The view-projection and eye this pass draws with, to cull and order the scene's chunks by
+        (renderer/scenes/chunks.py); None draws every triangle in material order."""
+        return None
 
 
 class LightAtlasPass(SceneRasterPass):

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from renderer.core.pipeline import Slot
 from renderer.passes.base import SceneRasterPass
 
@@ -30,3 +32,6 @@ class GBufferPass(SceneRasterPass):
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         return {"uViewProjection": frame.view_projection, "uEyePosition": tuple(frame.eye)}
+
+    def view(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        return frame.view_projection, frame.eye

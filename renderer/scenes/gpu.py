@@ -14,6 +14,7 @@ import numpy as np
 
 from renderer.core.gl import set_uniforms
 from renderer.scenes import Scene
+from renderer.scenes.chunks import DrawChunks
 from renderer.scenes.objects import ObjectTransform, moved_geometry, object_centres
 from renderer.scenes.points import PointCloud
 
@@ -88,6 +89,7 @@ class SceneGpu:
         self.anisotropy = 1.0 if "llvmpipe" in str(ctx.info["GL_RENDERER"]) else 8.0
         self.textures = [self._upload_texture(m.texture) for m in scene.materials]
         self.cutout = [m.texture is not None and int(m.texture[..., 3].min()) < 128 for m in scene.materials]
+        self.chunks = DrawChunks(scene.positions, self.ranges, self.cutout)
         self._vaos: dict[int, moderngl.VertexArray] = {}
         self.points: PointCloud | None = None
         self.points_seed: int | None = None
@@ -110,6 +112,7 @@ class SceneGpu:
         positions, normals = moved_geometry(self.scene, transforms, self._object_centres)
         self.vertex_buffer.write(self._vertex_bytes(positions, normals))
         self.positions = positions
+        self.chunks.set_positions(positions)
         flat = positions.reshape(-1, 3).astype(np.float64)
         self.bounds = np.stack([flat.min(axis=0), flat.max(axis=0)])
         self.object_transforms = dict(transforms)
@@ -144,22 +147,28 @@ class SceneGpu:
             )
         return self._vaos[key]
 
-    def draw(self, opaque: moderngl.Program, cutout: moderngl.Program) -> None:
+    def draw(self, opaque: moderngl.Program, cutout: moderngl.Program,
+             view: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Draw every material range with its albedo and texture: the opaque materials first with
         `opaque`, then those with cut-outs with `cutout` (the variant that discards). A shader that can
         discard turns off llvmpipe's early depth test for its whole draw, so every fragment of the
-        overdraw was shaded: Sibenik's 800x800 G-buffer took 83 ms, 17 ms of it geometry."""
-        for want_cutout, program in ((False, opaque), (True, cutout)):
-            vao = self.vertex_array(program)
-            for material_index, first, count in self.ranges:
-                if self.cutout[material_index] != want_cutout:
-                    continue
-                material = self.scene.materials[material_index]
-                set_uniforms(program, uAlbedo=tuple(material.albedo))
+        overdraw was shaded: Sibenik's 800x800 G-buffer took 83 ms, 17 ms of it geometry. With `view`
+        (a view-projection matrix and its eye), only the chunks in view, nearest first (chunks.py)."""
+        if view is None:
+            draws = [(self.cutout[m], m, first, count) for want in (False, True) for m, first, count in self.ranges
+                     if self.cutout[m] == want]
+        else:
+            draws = [(self.cutout[c.material], c.material, c.first, c.count) for c in self.chunks.ordered(*view)]
+        bound: tuple[bool, int] | None = None
+        for is_cutout, material_index, first, count in draws:
+            program = cutout if is_cutout else opaque
+            if bound != (is_cutout, material_index):  # a material's uniforms and texture once per run
+                set_uniforms(program, uAlbedo=tuple(self.scene.materials[material_index].albedo))
                 if "uAlbedoTexture" in program:
                     self.textures[material_index].use(ALBEDO_TEXTURE_UNIT)
                     program["uAlbedoTexture"].value = ALBEDO_TEXTURE_UNIT
-                vao.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
+                bound = (is_cutout, material_index)
+            self.vertex_array(program).render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
 
     def tessellated(self, program: moderngl.Program) -> tuple[moderngl.VertexArray, int]:
         """The scene's triangles split until every edge is under TESSELLATION_FRACTION of the diagonal

@@ -1,0 +1,41 @@
+"""The camera's draws in chunks (renderer/scenes/chunks.py): culled to the view and drawn nearest first,
+the G-buffer is the one of every triangle drawn in material order, up to ties of equal depth."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from renderer.passes.gbuffer import GBufferPass
+from renderer.request import parse_request
+from renderer.scenes.chunks import DrawChunks
+
+SIBENIK = "scenes/sibenik/sibenik.obj"
+
+
+def test_culled_and_ordered_draws_give_the_same_gbuffer(renderer, monkeypatch):
+    near = {"camera": {"position": [-17.5, -11.0, 0.0], "target": [0.0, -9.0, 0.0], "fov_y": 40.0}}
+    other = {"camera": {"position": [-16.0, -11.0, 0.5], "target": [0.0, -9.0, 0.0], "fov_y": 40.0}}
+    base = {"scene": SIBENIK, "width": 128, "height": 128, "vpl_count": 16, "view": "gbuffer.position"}
+    chunked = renderer.render(parse_request({**base, **near}), read_linear=True).linear
+    scene_gpu = renderer.scene(SIBENIK, None)
+    frame = renderer.last_frame
+    drawn = scene_gpu.chunks.ordered(frame.view_projection, frame.eye)
+    assert 0 < len(drawn) < len(scene_gpu.chunks.chunks), "a view that leaves some of the cathedral out"
+    renderer.render(parse_request({**base, **other}))  # the G-buffer reruns for the next camera
+    monkeypatch.setattr(GBufferPass, "view", lambda self, frame: None)  # every triangle, material order
+    everything = renderer.render(parse_request({**base, **near}), read_linear=True).linear
+    # The same up to ties of equal depth (coplanar triangles: measured 1 pixel of 16384, 7 micrometres).
+    differs = np.abs(chunked - everything).max(axis=2) > 0
+    assert differs.mean() < 1e-3 and float(np.abs(chunked - everything).max()) < 1e-3
+
+
+def test_chunks_behind_the_eye_are_culled_and_the_rest_come_nearest_first():
+    # Three unit triangles along -z at z = -2, -5, -9, one behind the eye at z = +3, one material each.
+    zs = [-5.0, 3.0, -9.0, -2.0]
+    positions = np.array([[[-0.5, -0.5, z], [0.5, -0.5, z], [0.0, 0.5, z]] for z in zs], dtype=np.float32)
+    chunks = DrawChunks(positions, [(i, i, 1) for i in range(4)], [False, False, True, False])
+    f, near, far = 1.0 / np.tan(np.radians(30.0)), 0.1, 100.0  # a camera at the origin looking down -z
+    depth = ((far + near) / (near - far), 2 * far * near / (near - far))
+    projection = np.array([[f, 0, 0, 0], [0, f, 0, 0], [0, 0, *depth], [0, 0, -1, 0]])
+    order = [c.material for c in chunks.ordered(projection, np.zeros(3))]
+    assert order == [3, 0, 2]  # the opaque ones nearest first, then the cut-out one; the one behind culled
