@@ -39,3 +39,27 @@ def test_chunks_behind_the_eye_are_culled_and_the_rest_come_nearest_first():
     projection = np.array([[f, 0, 0, 0], [0, f, 0, 0], [0, 0, *depth], [0, 0, -1, 0]])
     order = [c.material for c in chunks.ordered(projection, np.zeros(3))]
     assert order == [3, 0, 2]  # the opaque ones nearest first, then the cut-out one; the one behind culled
+
+
+def test_the_light_views_culled_and_ordered_are_the_same_maps(renderer, monkeypatch):
+    base = {"scene": SIBENIK, "width": 64, "height": 64, "vpl_count": 16, "rsm_size": 128, "shadow_map_size": 256}
+    spot = {"type": "spot", "position": [8.0, -6.0, 0.0], "target": [8.0, -13.5, 0.0], "cutoff_deg": 40.0,
+            "beam_deg": 30.0}
+    moved = {**spot, "position": [7.0, -6.0, 0.5]}
+    views = ("rsm.flux", "rsm.position", "shadow.depth")
+
+    def maps() -> list[np.ndarray]:  # each view after the same frames before it: the light moved, then back
+        shown = []
+        for view in views:
+            renderer.render(parse_request({**base, "lights": [moved], "view": view}))
+            shown.append(renderer.render(parse_request({**base, "lights": [spot], "view": view}),
+                                         read_linear=True).linear)
+        return shown
+
+    chunked = maps()
+    monkeypatch.setattr(DrawChunks, "ordered", lambda self, *view: list(self.chunks))  # all, in material order
+    everything = maps()
+    for view, a, b in zip(views, chunked, everything, strict=True):
+        # Ties of equal depth only: measured 0.5% of the position view's pixels differ, by 6e-8 (rounding).
+        d = np.abs(a - b).max(axis=2)
+        assert (d > 1e-5).mean() < 1e-3 and float(d.max()) < 1e-3, view

@@ -109,6 +109,13 @@ class SceneRasterPass(RenderPass):
         return None
 
 
+def near_centre(view_projection: np.ndarray) -> np.ndarray:
+    """The centre of a view's near plane in world space: the point its draws are ordered from (a
+    perspective view's eye, nearly; an orthographic one's has none)."""
+    point = np.linalg.solve(view_projection, np.array([0.0, 0.0, -1.0, 1.0]))
+    return point[:3] / point[3]
+
+
 class LightAtlasPass(SceneRasterPass):
     """A scene raster pass with one square tile per light view (renderer/lights/), row by row."""
 
@@ -128,7 +135,8 @@ class LightAtlasPass(SceneRasterPass):
             self.framebuffer.viewport = (*origin, tile, tile)
             for program in programs:
                 set_uniforms(program, **self.view_uniforms(frame, index, origin))
-            frame.scene_gpu.draw(*programs)
+            view_projection = frame.light_views[index].view_projection
+            frame.scene_gpu.draw(*programs, view=(view_projection, near_centre(view_projection)))
 
     def release(self) -> None:
         self.framebuffer.release()
