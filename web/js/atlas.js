@@ -5,7 +5,7 @@
 // renderer lays them (common.glsl's atlasTileOrigin): row by row from the atlas' bottom left.
 import { setting } from "./store.js";
 
-const MIN_LABEL_PIXELS = 22;  // a tile smaller than this on screen gets no index of its own
+const MIN_LABEL_PIXELS = 40;  // a tile smaller than this on screen gets no index of its own (of 400)
 
 export const isAtlasView = (view) => typeof view === "string" && view.startsWith("ism.");
 
@@ -37,11 +37,12 @@ export function atlasClick(stats, point) {
 export function drawAtlas(context, stats, width, height) {
   if (!isAtlasView(setting(stats.settings, "view"))) return false;
   const px = width / 400;
-  context.font = `${Math.round(11 * px)}px ui-monospace, monospace`;
+  context.font = `${Math.round(8 * px)}px ui-monospace, monospace`;
   context.textBaseline = "top";
   const { tiles, columns, rows } = atlasOf(stats);
   if ((stats.ism_tile ?? -1) >= 0) {
-    label(context, `VPL ${stats.ism_tile} of ${tiles} · click: the whole atlas`, 6 * px, 6 * px, px);
+    const text = `VPL ${stats.ism_tile} of ${tiles} · click: the whole atlas`;  // top right: the overlay is left
+    label(context, text, width - context.measureText(text).width - 8 * px, 8 * px, px);
     return true;
   }
   const [tileW, tileH] = [width / columns, height / rows];
@@ -64,7 +65,7 @@ export function drawAtlas(context, stats, width, height) {
 function label(context, text, x, y, px) {
   const w = context.measureText(text).width;
   context.fillStyle = "#000a";
-  context.fillRect(x - px, y - px, w + 2 * px, 13 * px);
+  context.fillRect(x - px, y - px, w + 2 * px, 10 * px);
   context.fillStyle = "#4fd";
   context.fillText(text, x, y);
 }
