@@ -45,7 +45,8 @@ NORMAL_WEIGHT = 0.05  # of the scene diagonal: how far a texel is from a VPL who
 CELL_NEIGHBOURS = 5  # a texel's flux is shared among its nearest VPLs but the last of these
 CELL_BLOCK = 2  # texels a side of the blocks the cells are made of ...
 CELL_BLOCK_TEXELS_PER_VPL = 1024  # ... where the RSM has this many texels per VPL (previews: 64 VPLs)
-FADE_FRAMES = 4  # a new VPL's cell grows to its full size over this many frames (no sudden light)
+FADE_FRAMES = 8  # a new VPL's cell grows to its full size over this many frames (no sudden light)
+FLUX_EASING = 0.5  # how far a kept VPL's flux moves toward this frame's each frame (1: at once)
 FADE_START = 4.0  # a new VPL's distances count this many times over in its first frame
 
 
@@ -91,6 +92,7 @@ class CoherentVpls:
     lights_key: object = None
     adopted_flux: np.ndarray | None = None  # the fresh set's own flux, blended out over FADE_FRAMES frames
     since_adopted: int = 0
+    previous_flux: np.ndarray | None = None  # the last frame's flux per VPL, eased (see _smoothed)
 
     def __post_init__(self) -> None:
         self.positions = np.zeros((self.vpl_count, 3))
@@ -138,8 +140,22 @@ class CoherentVpls:
         flux = np.zeros((self.vpl_count, 3)) if cells is None else cells.sum(texels.flux, self.vpl_count)
         self.last = {"kept": int((old_alive & ~moved).sum()), "changed": int(moved.sum()),
                      "empty": int((~self.alive).sum())}
-        self.records = self._records(self._blend_from_adopted(flux, moved))
+        self.records = self._records(self._blend_from_adopted(self._smoothed(flux, moved), moved))
         return self.records
+
+    def _smoothed(self, flux: np.ndarray, moved: np.ndarray) -> np.ndarray:
+        """Each kept VPL's flux eased toward this frame's (FLUX_EASING of the way), so a VPL near a wall
+        does not make the image's mean jump when its cell gains or loses a few texels; moved VPLs take
+        theirs at once. Rescaled to the frame's total per channel: the flux is still conserved."""
+        previous, self.previous_flux = self.previous_flux, flux
+        if previous is None or FLUX_EASING >= 1.0:
+            return flux
+        eased = np.where(moved[:, None], flux, FLUX_EASING * flux + (1.0 - FLUX_EASING) * previous)
+        total, eased_total = flux.sum(axis=0), eased.sum(axis=0)
+        if not np.all(eased_total > 0):
+            return flux
+        self.previous_flux = eased * (total / eased_total)
+        return self.previous_flux
 
     def _blend_from_adopted(self, flux: np.ndarray, moved: np.ndarray) -> np.ndarray:
         """The cells' flux, blended in over FADE_FRAMES frames from the adopted fresh set's own (strata)
