@@ -210,7 +210,7 @@ class CoherentVpls:
         live = np.flatnonzero(self.alive)
         k = min(CELL_NEIGHBOURS, len(live))
         distances, nearest = cKDTree(self._features(live, texels.normal_weight)).query(
-            texels.features, k=k, workers=1)
+            texels.features, k=k, workers=-1)  # both cores: the GPU waits on this update
         distances, nearest = distances.reshape(len(texels.flux), k), nearest.reshape(len(texels.flux), k)
         if k == 1:
             return _Cells(live[nearest], np.ones_like(distances))

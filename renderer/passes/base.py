@@ -136,6 +136,8 @@ class LightAtlasPass(SceneRasterPass):
             for program in programs:
                 set_uniforms(program, **self.view_uniforms(frame, index, origin))
             view_projection = frame.light_views[index].view_projection
+            # Nearest first here too: in material order, with fewer (merged) draws, a spot's RSM of Sibenik /
+            # Sponza took 24 / 29 ms against 15 / 19 (overdraw costs more than the draw calls).
             frame.scene_gpu.draw(*programs, view=(view_projection, near_centre(view_projection)))
 
     def release(self) -> None:

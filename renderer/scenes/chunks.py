@@ -48,9 +48,11 @@ class DrawChunks:
         high = positions.max(axis=1).astype(np.float64)
         self.low, self.high = np.minimum.reduceat(low, starts), np.maximum.reduceat(high, starts)
 
-    def ordered(self, view_projection: np.ndarray, eye: np.ndarray) -> list[Chunk]:
+    def ordered(self, view_projection: np.ndarray, eye: np.ndarray, nearest_first: bool = True) -> list[Chunk]:
         """The chunks that can be in view of `view_projection` ((4, 4), row-major, clip = M @ [p, 1]):
-        the opaque ones nearest first, then the cut-out ones nearest first."""
+        the opaque ones, then the cut-out ones, each nearest `eye` first (or in material order), with
+        chunks that follow each other in the buffer merged into one draw (a draw call costs about 40 us
+        on llvmpipe: hundreds per pass were a tenth of a light-drag preview)."""
         if not self.chunks:
             return []
         corners = np.stack([np.where(np.array([(i >> axis) & 1 for axis in range(3)], dtype=bool),
@@ -59,6 +61,19 @@ class DrawChunks:
         x, y, z, w = np.moveaxis(clip, 2, 0)
         outside = ((x < -w).all(1) | (x > w).all(1) | (y < -w).all(1) | (y > w).all(1) | (z < -w).all(1)
                    | (z > w).all(1))
-        nearest = np.linalg.norm(np.clip(eye, self.low, self.high) - eye, axis=1)  # 0 for a box around the eye
-        order = np.lexsort((nearest, self.cutout))
-        return [self.chunks[i] for i in order if not outside[i]]
+        if nearest_first:
+            nearest = np.linalg.norm(np.clip(eye, self.low, self.high) - eye, axis=1)  # 0: a box around the eye
+            order = np.lexsort((nearest, self.cutout))
+        else:
+            order = np.lexsort((np.arange(len(self.chunks)), self.cutout))
+        runs: list[Chunk] = []
+        for i in order:
+            if outside[i]:
+                continue
+            chunk = self.chunks[i]
+            last = runs[-1] if runs else None
+            if last is not None and last.material == chunk.material and last.first + last.count == chunk.first:
+                runs[-1] = Chunk(chunk.material, last.first, last.count + chunk.count)
+            else:
+                runs.append(chunk)
+        return runs
