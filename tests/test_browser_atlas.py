@@ -32,8 +32,9 @@ def test_a_click_on_an_atlas_tile_zooms_to_it_and_back(page):  # noqa: F811
     tiles = stats["vpl_count"] * stats["bounces"]
     columns = int((tiles - 1) ** 0.5) + 1
     rows = -(-tiles // columns)
-    # The tile in the second column of the middle row (the bottom rows lie under the overlay's lines).
-    row = rows // 2
+    # The tile in the second column of the bottom row, under the accumulation's progress line: the
+    # line lets the click through to the frame.
+    row = 0
     tile = row * columns + 1
     click_at(page, 1.5 / columns, 1 - (row + 0.5) / rows)
     stats = wait_for_stats(page, f"s => s.ism_tile === {tile} && !s.preview")
