@@ -51,20 +51,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        pool = render_pool(settings, supervisor)
-        for render_worker in pool:
-            render_worker.metrics = state.metrics
+        pool = render_pool(settings, supervisor, state.metrics)
         state.pool = pool
         state.shutdown, state.draining, state.loop = asyncio.Event(), asyncio.Event(), asyncio.get_running_loop()
         try:
             await asyncio.to_thread(pool.start)  # a render process takes a few seconds to start
             for row in pool.status():
                 log.info("render process %d on %s", row["index"], row["device"].get("renderer"))
-            render_worker = pool.primary
             # The built-in scenes and the default one, known before anyone asks (GET /api/scenes lists them).
             defaults = [*BUILTIN_SCENES, state.scenes.entries[settings.default_scene].source] \
                 if settings.default_scene in state.scenes.entries else list(BUILTIN_SCENES)
-            scene_loads.load_in_background(render_worker, defaults)
+            scene_loads.load_in_background(pool.primary, defaults)
             yield
         finally:
             state.shutdown.set()
@@ -100,8 +97,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # Names and messages only, cut short: a reply never echoes a client's (possibly huge) input.
         detail = [{"loc": [str(p)[:MAX_QUOTED] for p in e["loc"] if p != "body"], "msg": str(e["msg"])[:200],
                    "type": str(e["type"])} for e in exc.errors()[:MAX_ERRORS]]
-        for item in detail[:1]:
-            state.metrics.refused(".".join(item["loc"]) or None)  # type: ignore[union-attr]
+        if detail:  # the first refused field counts
+            state.metrics.refused(".".join(detail[0]["loc"]) or None)  # type: ignore[union-attr]
         return JSONResponse(status_code=422, content={"detail": detail})
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
@@ -122,13 +119,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     return app
 
 
-def render_pool(settings: Settings, supervisor: Supervisor) -> RenderPool:
-    """One worker and render process per entry of ISM_RENDER_DEVICES (default: one, device chosen)."""
+def render_pool(settings: Settings, supervisor: Supervisor, metrics: Metrics | None = None) -> RenderPool:
+    """One worker and render process per entry of ISM_RENDER_DEVICES (default: one, device chosen),
+    counting their renders in `metrics`."""
     devices: list[int | None] = list(settings.render_devices) if settings.render_devices else [None]
     workers = [RenderWorker(timing=settings.timing, rest_limit=settings.rest_queue,
                             deadline_s=settings.render_deadline_s, stale_after_ms=settings.stale_after_ms,
                             process=RenderProcess(settings.timing, supervisor=supervisor,
-                                                  args=(settings.timing, settings.scene_limits, device)))
+                                                  args=(settings.timing, settings.scene_limits, device)),
+                            metrics=metrics)
                for device in devices]
     return RenderPool(workers, devices)
 

@@ -177,6 +177,14 @@ KEPT_REFERENCES = 4
 _flips: dict[str, tuple[float, int]] = {}  # by accumulation: the last HDR-FLIP and its samples
 
 
+def _keep(cache: dict[str, Any], key: str, value: Any) -> None:
+    """`value` as the most recent entry of `cache` (insertion order), the oldest dropped past KEPT_REFERENCES."""
+    cache.pop(key, None)
+    while len(cache) >= KEPT_REFERENCES:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+
+
 def _metrics(result: Any, reference: Any, accumulation: str) -> dict[str, float | None]:
     """A measured frame's metrics against its reference. HDR-FLIP costs about half a second at 512x512
     on a CPU, so it is taken at 1, 2, 4, 8, ... samples of a still view and carried, with the samples it
@@ -187,10 +195,7 @@ def _metrics(result: Any, reference: Any, accumulation: str) -> dict[str, float 
     fresh = samples & (samples - 1) == 0
     metrics: dict[str, float | None] = dict(compare(result.linear, reference, with_flip=fresh))
     if fresh:
-        _flips.pop(accumulation, None)
-        while len(_flips) >= KEPT_REFERENCES:
-            _flips.pop(next(iter(_flips)))
-        _flips[accumulation] = (float(metrics["flip"] or 0.0), samples)
+        _keep(_flips, accumulation, (float(metrics["flip"] or 0.0), samples))
     if accumulation in _flips:
         metrics["flip"], metrics["flip_samples"] = _flips[accumulation]
     return {k: (round(v, 5) if v is not None and math.isfinite(v) else None) for k, v in metrics.items()}
@@ -206,16 +211,14 @@ def _reference_of(request: Any) -> Any:
     if request.view not in RADIANCE_VIEWS:
         return None
     key = cache_key(request)
-    if key not in _references:
+    found = _references.get(key)
+    if found is None:
         found = find_cached(request)
         if found is None:
             return None
         touch(request)
-        while len(_references) >= KEPT_REFERENCES:
-            _references.pop(next(iter(_references)))
-        _references[key] = found
-    _references[key] = _references.pop(key)  # the most recent last
-    return _references[key][request.view]
+    _keep(_references, key, found)  # the most recent last
+    return found[request.view]
 
 
 def _encode(result: Any, output: Output) -> bytes:

@@ -71,7 +71,7 @@ class RenderWorker:
 
     def __init__(self, timing: str = "query", rest_limit: int = 8, deadline_s: float = 60.0,
                  stale_after_ms: float = 250.0, process: RenderProcess | None = None,
-                 limit_prefix: str = "rest:") -> None:
+                 limit_prefix: str = "rest:", metrics: Metrics | None = None) -> None:
         self.process = process or RenderProcess(timing)
         self._rest_limit = rest_limit
         self._limit_prefix = limit_prefix  # the keys whose waiting jobs count against rest_limit
@@ -89,7 +89,7 @@ class RenderWorker:
         self._encoder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="frame-encoder")
         self.frames_rendered = 0
         self.failures = 0
-        self.metrics: Metrics | None = None  # counts renders for /metrics when set (server/metrics.py)
+        self.metrics = metrics  # counts renders for /metrics when set (server/metrics.py)
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def start(self) -> None:
