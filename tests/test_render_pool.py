@@ -93,7 +93,9 @@ def test_metrics_count_renders_refusals_and_queues(pair):
 
 
 def test_sigterm_drains_streams_after_their_frame_then_exits():
-    server = LiveServer(drain_s="20", replica_name="draining", **STREAM)
+    # Two render processes: the REST render during the drain runs beside the stream's slow frame, not
+    # queued behind it (the server stops once the stream has closed, and would answer a waiting one 503).
+    server = LiveServer(drain_s="20", replica_name="draining", render_devices="[0, 0]", **STREAM)
     try:
         with connect(server.ws_url) as ws:
             receive_until(ws, lambda m: m["type"] == "stats")
@@ -116,7 +118,9 @@ def test_sigterm_drains_streams_after_their_frame_then_exits():
                     if isinstance(message, str) and json.loads(message)["type"] == "stats":
                         delivered.append(json.loads(message)["width"])
             assert closed.value.rcvd.code == 1012 and "draining" in closed.value.rcvd.reason
-            assert delivered == [640]  # the frame in flight, then nothing more
+            # The frame in flight, then nothing more (earlier frames of the small view may still have been
+            # on their way when the signal came).
+            assert delivered[-1:] == [640] and delivered.count(640) == 1, delivered
         assert server.process.wait(timeout=15) == 0  # a clean stop, after main()'s cleanup
         took = time.monotonic() - started
         assert took < 15, took  # the stream closed: no waiting for the whole ISM_DRAIN_S
