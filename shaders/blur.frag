@@ -1,7 +1,11 @@
-// Geometry-aware blur that undoes interleaved sampling, separable: a horizontal k-tap pass over the
-// deinterleaved gather (BLUR_VERTICAL 0), then a vertical k-tap pass (BLUR_VERTICAL 1). A k-wide window
-// holds every residue once in its direction, so the two passes cover all k x k VPL groups. Neighbours
-// across a depth or normal discontinuity are left out so indirect light keeps its edges.
+// Geometry-aware blur that undoes interleaved sampling, separable: a horizontal pass over the
+// deinterleaved gather (BLUR_VERTICAL 0), then a vertical pass (BLUR_VERTICAL 1). Each takes k + 1
+// taps centred on the pixel, the two ends (one residue mod k, so one VPL group) at half weight: the
+// window holds every residue once in its direction, so the two passes cover all k x k VPL groups, and
+// it has no half-pixel shift (an even k-tap box moves the image by half a pixel: a 2% bias on a
+// foreshortened wall, where indirect light changes 3% from one pixel to the next). Neighbours across
+// a depth or normal discontinuity are left out so indirect light keeps its edges; an end whose twin
+// is left out takes the group's whole weight.
 // Works at the indirect resolution: pixel p stands for full-resolution pixel p * s + uGatherOffset.
 uniform sampler2D blurSource;     // pass 1: deinterleaved (see indirect.frag); pass 2: plain
 uniform sampler2D gbufferNormal;  // full resolution; w: distance to the eye
@@ -44,10 +48,12 @@ void main() {
     ivec2 direction = ivec2(1, 0);
 #endif
     vec4 normalDepth0 = normalDepthAt(pixel);
+    int halfWidth = k / 2;
     vec3 sum = vec3(0.0);
     float weight = 0.0;
-    int first = -(k / 2);
-    for (int i = first; i < first + k; ++i) {
+    vec3 endSum = vec3(0.0);
+    int ends = 0;
+    for (int i = -halfWidth; i <= halfWidth; ++i) {
         ivec2 q = pixel + direction * i;
         if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, uSize))) continue;
         vec4 sampleValue = source(q);
@@ -55,7 +61,16 @@ void main() {
         vec4 normalDepth = normalDepthAt(q);
         if (abs(normalDepth.w - normalDepth0.w) > uDepthTolerance * normalDepth0.w ||
             dot(normalDepth.xyz, normalDepth0.xyz) < uNormalTolerance) continue;
-        sum += sampleValue.rgb;
+        if (abs(i) == halfWidth) {
+            endSum += sampleValue.rgb;
+            ends += 1;
+        } else {
+            sum += sampleValue.rgb;
+            weight += 1.0;
+        }
+    }
+    if (ends > 0) {
+        sum += endSum / float(ends);
         weight += 1.0;
     }
     outIrradiance = vec4(weight > 0.0 ? sum / weight : centre.rgb, 1.0);

@@ -1,5 +1,6 @@
-"""Geometry-aware blur (method step "interleaved sampling"): a separable k-tap box, horizontal then
-vertical, that holds every VPL group once, over neighbours of similar depth and normal.
+"""Geometry-aware blur (method step "interleaved sampling"): a separable box of k + 1 centred taps
+(the two ends, one VPL group, at half weight), horizontal then vertical, that holds every VPL group
+once, over neighbours of similar depth and normal.
 
 Reads ``indirect.interleaved`` and ``gbuffer.normal``; writes ``indirect.irradiance`` (W/m^2) at the
 indirect resolution (screen / indirect_scale). With k = 1 it passes the gathered irradiance through.
