@@ -207,6 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--path-frames", type=int, default=10, help="--temporal frames along the path")
     parser.add_argument("--path-reference-spp", type=int, default=0,
                         help="--temporal: the error against Mitsuba 3 at this spp at two frames (0: none)")
+    parser.add_argument("--reconstruction", action="store_true",
+                        help="the defaults' indirect view against the full gather after 1 and 16 samples "
+                             "(see renderer/tools/reconstruction.py); --size sets the size(s), default 512 and 800")
     parser.add_argument("--passes", action="store_true",
                         help="per-pass throughput in its own unit beside a measured ceiling "
                              "(renderer/tools/throughput.py)")
@@ -260,6 +263,16 @@ def main(argv: list[str] | None = None) -> int:
         print(temporal_table(temporal, device))
         if args.json:
             args.json.write_text(json.dumps({"device": device, "temporal": temporal}, indent=1))
+        return 0
+    if args.reconstruction:
+        from renderer.tools.reconstruction import reconstruction_rows, reconstruction_table
+
+        names = args.scene or ["cornell_box", "sibenik"]
+        scenes = [(name, scene) for name in names if (scene := scene_argument(name)) is not None]
+        found = reconstruction_rows(renderer, scenes, args.size or [512, 800], list(args.vpls or (256, 1024)))
+        print(reconstruction_table(found, device))
+        if args.json:
+            args.json.write_text(json.dumps({"device": device, "reconstruction": found}, indent=1))
         return 0
     rows: list[dict[str, Any]] = []
     progress = tqdm(plan_rows(args), unit="row", file=sys.stderr)
