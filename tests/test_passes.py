@@ -249,3 +249,16 @@ def test_half_resolution_indirect_keeps_the_energy_and_the_edges(renderer):
     green_wall = renderer.read_slot("gbuffer.albedo")[..., 1] > 0.4
     assert (half[green_wall, 0] / half[green_wall, 1]).mean() == pytest.approx(
         (full[green_wall, 0] / full[green_wall, 1]).mean(), rel=0.1)
+
+
+def test_the_reconstruction_figures_are_those_of_the_definition():
+    """bench --reconstruction's figures on arrays whose answer is known: a 4 x 4 block off by the mean."""
+    from renderer.tools.reconstruction import compare
+
+    full = np.ones((64, 64, 3))
+    assert compare(full, full) == {"rmse": 0.0, "p999_block": 0.0, "worst_block": 0.0}
+    default = full.copy()
+    default[8:12, 16:20] += 1.0
+    figures = compare(default, full)
+    assert figures["worst_block"] == pytest.approx(1.0)
+    assert figures["rmse"] == pytest.approx(np.sqrt(16 / 64**2))
