@@ -28,6 +28,9 @@ AUTO_WIDE_INTERLEAVE_SIDE = 800
 DEFAULT_POINTS_PER_ISM = 2048
 POINT_BYTES = 16  # one vec4 per cloud point
 
+NEAR_TILE = 8  # gathered pixels a side of a near-field bin (renderer/passes/near_field.py)
+NEAR_TILE_CAPACITY = 256  # VPLs a bin lists; a fuller bin is gathered without a near field
+
 TEXTURE_FORMATS = {  # format name -> (components, dtype)
     "rgba32f": (4, "f4"),
     "rgba16f": (4, "f2"),
@@ -50,7 +53,7 @@ class Slot:
     name: str
     format: str  # a key of TEXTURE_FORMATS, "depth", or "ssbo"
     size: str  # size class: screen, indirect, indirect_interleaved, shadow, rsm, atlas, vpl, atlas_words,
-    # rsm_texels
+    # rsm_texels, near_bins
     doc: str
     view: str | None = None
 
@@ -104,6 +107,12 @@ class Layout:
     def indirect_size(self) -> tuple[int, int]:
         return -(-self.width // self.indirect_scale), -(-self.height // self.indirect_scale)
 
+    @property
+    def near_tiles(self) -> tuple[int, int]:
+        """Tiles a row and rows of the near field's bins over the gathered pixels."""
+        width, height = self.indirect_size
+        return -(-width // NEAR_TILE), -(-height // NEAR_TILE)
+
     def size_of(self, size_class: str) -> tuple[int, int]:
         sizes = {
             "screen": (self.width, self.height),
@@ -123,6 +132,9 @@ class Layout:
             return self.point_count * 16
         if size_class == "rsm_texels":  # one vec4 per RSM texel
             return self.light_views * self.rsm_size * self.rsm_size * 16
+        if size_class == "near_bins":  # per tile a count, then a list (renderer/passes/near_field.py)
+            columns, rows = self.near_tiles
+            return columns * rows * (1 + NEAR_TILE_CAPACITY) * 4
         if size_class == "atlas_words":
             width, height = self.atlas_size
             return width * height * 4
@@ -192,7 +204,7 @@ def layout_of(request: RenderRequest) -> Layout:
 # Which request field sizes each slot size class (the field named when memory is over its bound).
 SIZE_CLASS_FIELDS = {"screen": "width", "indirect": "width", "indirect_interleaved": "width", "shadow":
                      "shadow_map_size", "rsm": "rsm_size", "atlas": "ism_size", "atlas_words": "ism_size",
-                     "rsm_texels": "rsm_size", "points": "point_count", "vpl": "vpl_count"}
+                     "rsm_texels": "rsm_size", "points": "point_count", "vpl": "vpl_count", "near_bins": "width"}
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@
 // is left out takes the group's whole weight.
 // Works at the indirect resolution: pixel p stands for full-resolution pixel p * s + uGatherOffset.
 uniform sampler2D blurSource;     // pass 1: deinterleaved (see indirect.frag); pass 2: plain
+uniform sampler2D indirectNear;   // the VPLs' near parts (near_field.frag), added by pass 2 unblurred
 uniform sampler2D gbufferNormal;  // full resolution; w: distance to the eye
 uniform int uInterleave;          // k, a power of two
 uniform int uInterleaveShift;     // log2 k
@@ -20,12 +21,16 @@ uniform float uNormalTolerance;   // minimum n . n0 accepted
 
 out vec4 outIrradiance;
 
+// Shifts and masks: llvmpipe has no vector integer division.
+ivec2 deinterleaved(ivec2 p) {
+    return (p & (uInterleave - 1)) * uSubSize + (p >> uInterleaveShift);
+}
+
 vec4 source(ivec2 p) {
 #if BLUR_VERTICAL
     return texelFetch(blurSource, p, 0);
 #else
-    // Shifts and masks: llvmpipe has no vector integer division.
-    return texelFetch(blurSource, (p & (uInterleave - 1)) * uSubSize + (p >> uInterleaveShift), 0);
+    return texelFetch(blurSource, deinterleaved(p), 0);
 #endif
 }
 
@@ -73,5 +78,9 @@ void main() {
         sum += endSum / float(ends);
         weight += 1.0;
     }
-    outIrradiance = vec4(weight > 0.0 ? sum / weight : centre.rgb, 1.0);
+    vec3 blurred = weight > 0.0 ? sum / weight : centre.rgb;
+#if BLUR_VERTICAL
+    blurred += texelFetch(indirectNear, pixel, 0).rgb;
+#endif
+    outIrradiance = vec4(blurred, 1.0);
 }

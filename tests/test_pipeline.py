@@ -169,3 +169,13 @@ def test_timing_auto_finishes_on_software_rasterisers_and_queries_on_gpus():
     assert resolve_timing("auto", "llvmpipe (LLVM 15.0.6, 256 bits)") == "finish"
     assert resolve_timing("auto", "NVIDIA H100 80GB HBM3/PCIe/SSE2") == "query"
     assert resolve_timing("query", "llvmpipe (LLVM 15.0.6, 256 bits)") == "query"
+
+
+@pytest.mark.parametrize("name", sorted(name for name in METHODS if not method(name).path_traced))
+def test_every_slot_is_priced_by_a_request_field(name):
+    """The cost bounds (renderer/layout.py: estimate) attribute each slot's memory to the field that sizes
+    it: a slot of a new size class without a field would make every request of the method an error."""
+    from renderer.layout import SIZE_CLASS_FIELDS, estimate, method_slots
+
+    assert {slot.size for slot in method_slots(name)} <= set(SIZE_CLASS_FIELDS)
+    assert estimate(parse_request({"method": name})).memory_bytes >= 0

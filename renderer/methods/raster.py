@@ -18,6 +18,7 @@ from renderer.passes.gbuffer import GBufferPass
 from renderer.passes.indirect import IndirectPass
 from renderer.passes.ir_shadow import IrShadowPass
 from renderer.passes.ism_splat import IsmSplatPass
+from renderer.passes.near_field import NearBinsPass, NearFieldPass
 from renderer.passes.points import PointsPass
 from renderer.passes.present import PresentPass
 from renderer.passes.pullpush import PullPushPass
@@ -34,7 +35,8 @@ def build_gi(method: Method, visibility_passes: list[RenderPass]) -> list[Render
     """The shared list with `visibility_passes` after the VPLs, the gather testing `method.visibility`."""
     passes: list[RenderPass] = [
         GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), PointsPass(), VplPass(), *visibility_passes,
-        BouncePass(visibility=method.visibility), IndirectPass(visibility=method.visibility), BlurPass(),
+        BouncePass(visibility=method.visibility), NearBinsPass(), IndirectPass(visibility=method.visibility),
+        NearFieldPass(visibility=method.visibility), BlurPass(),
         ComposePass(), VplOverlayPass(),
     ]
     return [*passes, PresentPass(passes)]

@@ -1,8 +1,9 @@
 """Geometry-aware blur (method step "interleaved sampling"): a separable box of k + 1 centred taps
 (the two ends, one VPL group, at half weight), horizontal then vertical, that holds every VPL group
-once, over neighbours of similar depth and normal.
+once, over neighbours of similar depth and normal. The vertical pass adds the VPLs' near parts
+(``indirect.near``, renderer/passes/near_field.py), which are not blurred.
 
-Reads ``indirect.interleaved`` and ``gbuffer.normal``; writes ``indirect.irradiance`` (W/m^2) at the
+Reads ``indirect.interleaved``, ``indirect.near`` and ``gbuffer.normal``; writes ``indirect.irradiance`` (W/m^2) at the
 indirect resolution (screen / indirect_scale). With k = 1 it passes the gathered irradiance through.
 """
 
@@ -26,7 +27,7 @@ NORMAL_TOLERANCE = 0.9  # minimum cosine between their normals
 class BlurPass(RenderPass):
     name = "blur"
     depends = ("gather", "seed")  # seed: the accumulated sample moves the gathered pixel (gather_offset)
-    inputs = ("indirect.interleaved", "gbuffer.normal")
+    inputs = ("indirect.interleaved", "indirect.near", "gbuffer.normal")
     outputs = (Slot("indirect.irradiance", "rgba32f", "indirect", "one-bounce irradiance E1, W/m^2"),)
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
@@ -45,7 +46,8 @@ class BlurPass(RenderPass):
         for program, vao, framebuffer, source in zip(self.programs, self.vaos, self.framebuffers, sources,
                                                      strict=True):
             framebuffer.use()
-            bind_textures(program, {"blurSource": source, "gbufferNormal": resources.texture("gbuffer.normal")})
+            bind_textures(program, {"blurSource": source, "gbufferNormal": resources.texture("gbuffer.normal"),
+                                    "indirectNear": resources.texture("indirect.near")})
             set_uniforms(
                 program, uInterleave=k, uInterleaveShift=k.bit_length() - 1,
                 uSubSize=sub_image_size(self.layout, k), uScale=self.layout.indirect_scale,

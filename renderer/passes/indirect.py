@@ -3,7 +3,8 @@ ISM visibility (method ``ism``), exact shadow-map visibility (``ir``) or none (`
 
 Reads the G-buffer, ``vpl.all`` (every VPL generation) and, with visibility, ``ism.filled`` or ``ir.depth``; writes
 ``indirect.interleaved``: one-bounce irradiance E1 (W/m^2) estimated from the pixel's interleaved
-group, scaled to all VPLs. The blur pass turns it into a full estimate.
+group, scaled to all VPLs, of the VPLs' far parts (the near parts are renderer/passes/near_field.py's).
+The blur pass turns it into a full estimate.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from renderer.core.gl import set_uniforms
 from renderer.core.pipeline import Layout, Resources, Slot
 from renderer.methods import method
 from renderer.passes.base import FullscreenPass
+from renderer.passes.near_field import near_defines, near_uniforms
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
@@ -40,12 +42,13 @@ class IndirectPass(FullscreenPass):
         """`visibility`: the slot of the per-VPL paraboloid depth maps (``ism.filled``, ``ir.depth``), or
         None for no indirect visibility."""
         self.visibility = visibility
-        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.all") + ((visibility,) if visibility else ())
+        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.all", "near.bins") + (
+            (visibility,) if visibility else ())
 
     def defines(self, layout: Layout) -> dict[str, object]:
         if self.visibility is None:
-            return {"VISIBILITY": False}
-        return {"VISIBILITY": True, "ISM_SLOPE_TEXELS": method(layout.method).slope_texels}
+            return {"VISIBILITY": False, **near_defines()}
+        return {"VISIBILITY": True, "ISM_SLOPE_TEXELS": method(layout.method).slope_texels, **near_defines()}
 
     def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
         textures = {"gbufferPosition": resources.texture("gbuffer.position"),
@@ -57,7 +60,8 @@ class IndirectPass(FullscreenPass):
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         layout = self.layout
         return {
-            **frame.ism_uniforms(), "uTotalVpls": layout.total_vpls, "uInterleave": frame.interleave,
+            **frame.ism_uniforms(), **near_uniforms(frame), "uTotalVpls": layout.total_vpls,
+            "uInterleave": frame.interleave,
             "uRMin2": frame.r_min**2, "uJitter": frame.visibility_jitter,
             "uGroupRotation": frame.sample % (frame.interleave * frame.interleave),
             "uSubSize": sub_image_size(layout, frame.interleave), "uScale": layout.indirect_scale,
@@ -66,6 +70,7 @@ class IndirectPass(FullscreenPass):
 
     def draw(self, frame: Frame, resources: Resources) -> None:
         resources.buffer("vpl.all").bind_to_storage_buffer(0)
+        resources.buffer("near.bins").bind_to_storage_buffer(1)
         k = frame.interleave
         sub_size = sub_image_size(self.layout, k)
         # One draw per VPL group, each into its own sub-image.

@@ -1,0 +1,132 @@
+"""The near field of every VPL (method step "deferred indirect shading", shaders/gather.glsl).
+
+Close to a VPL its light changes faster than the blur's window is wide (the bright spots along a
+crease or at the foot of a block); an interleaved gather puts such a VPL into one pixel of each
+window and the blur spreads it into a block. So the part of each VPL's light within R_i of it,
+nearWeight(r) E_i (1 within R_i / 2, falling smoothly to 0 at R_i), is gathered at every pixel, and
+only the rest, (1 - nearWeight) E_i, interleaved. R_i is NEAR_WINDOWS blur windows (k x indirect_scale
+full-resolution pixels) at the VPL's distance from the eye; without interleaving (k = 1) there is no
+near field.
+
+The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs whose sphere it can
+meet); the near-field pass walks each pixel's tile list into ``indirect.near``, which the blur adds
+unblurred. (Drawing a square per VPL instead cost more on llvmpipe, its rasteriser's cost per
+fragment, and walking the lists inside the deinterleaved gather more still: there a shader's lanes
+lie k pixels apart, in different tiles.)
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import moderngl
+
+from renderer.core.gl import set_uniforms
+from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.layout import NEAR_TILE, NEAR_TILE_CAPACITY
+from renderer.methods import method
+from renderer.passes.base import FullscreenPass
+
+if TYPE_CHECKING:
+    from renderer.core.frame import Frame
+
+NEAR_WINDOWS = 2.0  # R_i in blur windows (the built-in box, 256x256, k = 4, 16 samples: the error against
+# the full gather 0.066 without a near field, 0.029 with 2, 0.024 with 3 at twice the cost)
+GROUP = 64  # local size of near_bins.comp and near_bounds.comp
+
+
+def near_defines() -> dict[str, object]:
+    assert NEAR_TILE & (NEAR_TILE - 1) == 0, "a power of two: the gather finds its tile by a shift"
+    return {"NEAR_TILE": NEAR_TILE, "NEAR_TILE_SHIFT": NEAR_TILE.bit_length() - 1,
+            "NEAR_TILE_CAPACITY": NEAR_TILE_CAPACITY}
+
+
+def near_uniforms(frame: Frame) -> dict[str, Any]:
+    """The near field's uniforms of gather.glsl, stated once for the bins and the gather."""
+    layout = frame.layout
+    pixels = NEAR_WINDOWS * frame.interleave * layout.indirect_scale if frame.interleave > 1 else 0.0
+    return {"uEye": tuple(float(v) for v in frame.eye), "uNearPixels": pixels,
+            "uPixelAngle": 2.0 * math.tan(math.radians(frame.camera.fov_y) / 2.0) / layout.height,
+            "uTiles": layout.near_tiles}
+
+
+class NearBinsPass(RenderPass):
+    name = "near_bins"
+    depends = ("gather", "seed")  # the interleave factor; the sample's gathered pixel
+    inputs = ("vpl.all", "gbuffer.position")
+    outputs = (Slot("near.bins", "ssbo", "near_bins",
+                    "each screen tile's count of VPLs whose near field can reach it, then their indices"),)
+
+    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
+        self.ctx = gpu.ctx
+        self.layout = layout
+        self.shader = gpu.shaders.compute("near_bins.comp", near_defines())
+        self.bounds_shader = gpu.shaders.compute("near_bounds.comp", near_defines())
+        columns, rows = layout.near_tiles
+        self.bounds = gpu.ctx.buffer(reserve=columns * rows * 32)  # per tile: min, max (vec4 each)
+
+    def execute(self, frame: Frame, resources: Resources) -> None:
+        columns, rows = self.layout.near_tiles
+        bins = resources.buffer("near.bins")
+        bins.clear(size=columns * rows * 4)  # the counts
+        near = near_uniforms(frame)
+        if near["uNearPixels"] <= 0.0:
+            return
+        self.bounds.bind_to_storage_buffer(2)
+        resources.texture("gbuffer.position").use(0)
+        set_uniforms(self.bounds_shader, gbufferPosition=0, uScale=self.layout.indirect_scale,
+                     uGatherOffset=frame.gather_offset, uSize=self.layout.indirect_size, uTiles=(columns, rows))
+        self.bounds_shader.run(-(-columns * rows // GROUP))
+        self.ctx.memory_barrier()
+        resources.buffer("vpl.all").bind_to_storage_buffer(0)
+        bins.bind_to_storage_buffer(1)
+        set_uniforms(self.shader, **near, uTotalVpls=self.layout.total_vpls, uViewProjection=frame.view_projection,
+                     uScreenSize=(float(self.layout.width), float(self.layout.height)),
+                     uScale=self.layout.indirect_scale, uGatherOffset=frame.gather_offset)
+        self.shader.run(-(-self.layout.total_vpls // GROUP))
+        self.ctx.memory_barrier()
+
+    def release(self) -> None:
+        self.bounds.release()
+
+
+class NearFieldPass(FullscreenPass):
+    name = "near_field"
+    depends = ("gather", "seed")
+    fragment = "near_field.frag"
+    outputs = (Slot("indirect.near", "rgba32f", "indirect",
+                    "the VPLs' near parts at each gathered pixel (W/m^2), added after the blur"),)
+
+    def __init__(self, visibility: str | None) -> None:
+        self.visibility = visibility
+        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.all", "near.bins") + (
+            (visibility,) if visibility else ())
+
+    def defines(self, layout: Layout) -> dict[str, object]:
+        if self.visibility is None:
+            return {"VISIBILITY": False, **near_defines()}
+        return {"VISIBILITY": True, "ISM_SLOPE_TEXELS": method(layout.method).slope_texels, **near_defines()}
+
+    def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
+        textures = {"gbufferPosition": resources.texture("gbuffer.position"),
+                    "gbufferNormal": resources.texture("gbuffer.normal")}
+        if self.visibility is not None:
+            textures["ismFilled"] = resources.texture(self.visibility)
+        return textures
+
+    def uniforms(self, frame: Frame) -> dict[str, Any]:
+        return {**frame.ism_uniforms(), **near_uniforms(frame), "uRMin2": frame.r_min**2,
+                "uJitter": frame.visibility_jitter, "uScale": self.layout.indirect_scale,
+                "uGatherOffset": frame.gather_offset}
+
+    def execute(self, frame: Frame, resources: Resources) -> None:
+        if near_uniforms(frame)["uNearPixels"] <= 0.0:
+            self.framebuffer.clear(0.0, 0.0, 0.0, 0.0)
+            return
+        super().execute(frame, resources)
+
+    def draw(self, frame: Frame, resources: Resources) -> None:
+        resources.buffer("vpl.all").bind_to_storage_buffer(0)
+        resources.buffer("near.bins").bind_to_storage_buffer(1)
+        super().draw(frame, resources)

@@ -1,0 +1,35 @@
+// The world-space box of each near-field tile's gathered pixels, one invocation per tile (a serial
+// loop: on llvmpipe a work group per tile with a shared-memory reduction took 4x as long), so the
+// bins (near_bins.comp) list a VPL only where its sphere meets the box and the box is in front of it.
+#include "common.glsl"
+
+layout(local_size_x = 64) in;
+
+layout(std430, binding = 2) writeonly buffer NearBounds { vec4 nearBounds[]; };  // per tile: min, max
+
+uniform sampler2D gbufferPosition;
+uniform int uScale;
+uniform ivec2 uGatherOffset;
+uniform ivec2 uSize;   // gathered pixels
+uniform ivec2 uTiles;
+
+void main() {
+    int tile = int(gl_GlobalInvocationID.x);
+    if (tile >= uTiles.x * uTiles.y) return;
+    int row = int((float(tile) + 0.5) / float(uTiles.x));  // see atlasTileOrigin: no integer division
+    ivec2 origin = ivec2(tile - row * uTiles.x, row) * NEAR_TILE;
+    ivec2 last = textureSize(gbufferPosition, 0) - 1;
+    vec3 a = vec3(1e30), b = vec3(-1e30);
+    for (int y = 0; y < NEAR_TILE; ++y) {
+        for (int x = 0; x < NEAR_TILE; ++x) {
+            ivec2 low = origin + ivec2(x, y);
+            if (any(greaterThanEqual(low, uSize))) continue;
+            vec4 position = texelFetch(gbufferPosition, min(low * uScale + uGatherOffset, last), 0);
+            if (position.w == 0.0) continue;
+            a = min(a, position.xyz);
+            b = max(b, position.xyz);
+        }
+    }
+    nearBounds[2 * tile] = vec4(a, 0.0);
+    nearBounds[2 * tile + 1] = vec4(b, 0.0);
+}
