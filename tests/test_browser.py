@@ -73,7 +73,12 @@ def canvas_pixels(page) -> list[int]:
 
 
 def wait_for_stats(page, predicate: str, timeout_ms: int = 30000) -> dict:
-    page.wait_for_function(f"window.ism.lastStats && ({predicate})(window.ism.lastStats)", timeout=timeout_ms)
+    try:
+        page.wait_for_function(f"window.ism.lastStats && ({predicate})(window.ism.lastStats)", timeout=timeout_ms)
+    except Exception as exc:  # say what the page last had, not only that the wait ran out
+        last = page.evaluate("JSON.stringify(window.ism.lastStats)")
+        raise AssertionError(f"no frame matched {predicate} in {timeout_ms} ms; the last frame's stats: "
+                             f"{last}") from exc
     return page.evaluate("window.ism.lastStats")
 
 
