@@ -11,13 +11,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import moderngl
-
 from renderer.core.gl import set_uniforms
 from renderer.core.pipeline import Layout, Resources, Slot
-from renderer.methods import method
-from renderer.passes.base import FullscreenPass
-from renderer.passes.near_field import near_defines, near_uniforms
+from renderer.passes.near_field import GatherPass, near_uniforms
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
@@ -29,7 +25,7 @@ def sub_image_size(layout: Layout, interleave: int) -> tuple[int, int]:
     return -(-width // interleave), -(-height // interleave)
 
 
-class IndirectPass(FullscreenPass):
+class IndirectPass(GatherPass):
     name = "indirect"
     depends = ("gather", "seed")  # seed: the accumulated sample rotates the VPL subsets
     fragment = "indirect.frag"
@@ -37,25 +33,6 @@ class IndirectPass(FullscreenPass):
         Slot("indirect.interleaved", "rgba32f", "indirect_interleaved",
              "irradiance from each pixel's VPL group (W/m^2), deinterleaved into k x k sub-images"),
     )
-
-    def __init__(self, visibility: str | None) -> None:
-        """`visibility`: the slot of the per-VPL paraboloid depth maps (``ism.filled``, ``ir.depth``), or
-        None for no indirect visibility."""
-        self.visibility = visibility
-        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.all", "near.bins") + (
-            (visibility,) if visibility else ())
-
-    def defines(self, layout: Layout) -> dict[str, object]:
-        if self.visibility is None:
-            return {"VISIBILITY": False, **near_defines()}
-        return {"VISIBILITY": True, "ISM_SLOPE_TEXELS": method(layout.method).slope_texels, **near_defines()}
-
-    def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
-        textures = {"gbufferPosition": resources.texture("gbuffer.position"),
-                    "gbufferNormal": resources.texture("gbuffer.normal")}
-        if self.visibility is not None:
-            textures["ismFilled"] = resources.texture(self.visibility)  # one lookup for ISMs and exact maps
-        return textures
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         layout = self.layout

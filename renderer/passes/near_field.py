@@ -91,14 +91,13 @@ class NearBinsPass(RenderPass):
         self.bounds.release()
 
 
-class NearFieldPass(FullscreenPass):
-    name = "near_field"
-    depends = ("gather", "seed")
-    fragment = "near_field.frag"
-    outputs = (Slot("indirect.near", "rgba32f", "indirect",
-                    "the VPLs' near parts at each gathered pixel (W/m^2), added after the blur"),)
+class GatherPass(FullscreenPass):
+    """A full-screen pass that evaluates VPLs at the G-buffer's pixels through gather.glsl (the
+    interleaved gather and the near field): its inputs, defines and samplers, stated once."""
 
     def __init__(self, visibility: str | None) -> None:
+        """`visibility`: the slot of the per-VPL paraboloid depth maps (``ism.filled``, ``ir.depth``), or
+        None for no indirect visibility."""
         self.visibility = visibility
         self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.all", "near.bins") + (
             (visibility,) if visibility else ())
@@ -112,8 +111,16 @@ class NearFieldPass(FullscreenPass):
         textures = {"gbufferPosition": resources.texture("gbuffer.position"),
                     "gbufferNormal": resources.texture("gbuffer.normal")}
         if self.visibility is not None:
-            textures["ismFilled"] = resources.texture(self.visibility)
+            textures["ismFilled"] = resources.texture(self.visibility)  # one lookup for ISMs and exact maps
         return textures
+
+
+class NearFieldPass(GatherPass):
+    name = "near_field"
+    depends = ("gather", "seed")
+    fragment = "near_field.frag"
+    outputs = (Slot("indirect.near", "rgba32f", "indirect",
+                    "the VPLs' near parts at each gathered pixel (W/m^2), added after the blur"),)
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         return {**frame.ism_uniforms(), **near_uniforms(frame), "uRMin2": frame.r_min**2,
