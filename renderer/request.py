@@ -96,6 +96,10 @@ FIELDS: dict[str, Spec] = {
         nullable=True,
     ),
     "visibility_jitter": Spec("float", 0.0, "random offset of ISM lookups, texels", 0.0, 4.0),
+    "near_field": Spec(
+        "float", 2.0, "radius, in blur windows, within which each VPL's light is gathered at every pixel "
+        "instead of interleaved (crease and contact lines); 0: none", 0.0, 4.0,
+    ),
     "rsm_size": Spec("int", 256, "reflective shadow map size (power of two)", 16, 1024, power_of_two=True),
     "shadow_map_size": Spec("int", 1024, "spot shadow map size (power of two)", 256, 4096, power_of_two=True),
     "ism_tile": Spec("int", -1, "ISM atlas views (ism.raw, ism.filled): show only this VPL's tile, numbered row "
@@ -138,6 +142,7 @@ class RenderRequest:
     r_min: float | None = _default("r_min")
     ism_bias: float | None = _default("ism_bias")
     visibility_jitter: float = _default("visibility_jitter")
+    near_field: float = _default("near_field")
     rsm_size: int = _default("rsm_size")
     shadow_map_size: int = _default("shadow_map_size")
     ism_tile: int = _default("ism_tile")

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from renderer.layout import NEAR_TILE, NEAR_TILE_CAPACITY
-from renderer.passes.near_field import NEAR_WINDOWS
 from renderer.request import parse_request
 from renderer.tools.reconstruction import compare
 
@@ -28,7 +27,7 @@ def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer):
     counts, lists = bins[:columns * rows], bins[columns * rows:].reshape(columns * rows, NEAR_TILE_CAPACITY)
     assert counts.max() <= NEAR_TILE_CAPACITY, "no tile overflowed at this size"
     pixel_angle = 2.0 * math.tan(math.radians(frame.camera.fov_y) / 2.0) / layout.height
-    radius = NEAR_WINDOWS * frame.interleave * pixel_angle * np.linalg.norm(vpls["position"] - frame.eye, axis=1)
+    radius = frame.near_field * frame.interleave * pixel_angle * np.linalg.norm(vpls["position"] - frame.eye, axis=1)
     checked = 0
     for tile in range(columns * rows):
         ty, tx = divmod(tile, columns)
@@ -58,3 +57,13 @@ def test_the_interleaved_gather_is_close_to_the_full_one_at_creases(renderer, re
     figures = compare(default, full)
     print(f"\nreconstruction {request_fields}: {figures}")
     assert figures["rmse"] < bounds[0] and figures["p999_block"] < bounds[1]
+
+
+def test_near_field_zero_is_the_plain_interleaved_gather_and_keeps_the_energy(renderer):
+    """`near_field: 0` turns the split off (what stream previews use); the split moves light between the
+    gather and the near field, never adds or loses it."""
+    base = {"width": 128, "height": 128, "vpl_count": 256, "method": "rsm", "view": "indirect"}
+    split = renderer.render(parse_request(base)).linear.astype(np.float64)
+    plain = renderer.render(parse_request({**base, "near_field": 0})).linear.astype(np.float64)
+    assert not np.array_equal(split, plain)
+    assert split.mean() == pytest.approx(plain.mean(), rel=0.01)

@@ -35,7 +35,7 @@ ASPECTS = {
     "camera": "the resolved camera (position, target, up, field of view)",
     "lights": "every light's parameters",
     "seed": "the seed of the VPL pattern and of each ISM's point subset, and the accumulated sample",
-    "gather": "r_min, ism_bias, visibility_jitter and the interleave factor",
+    "gather": "r_min, ism_bias, visibility_jitter, the interleave factor and the near field",
     "display": "exposure and tone map",
     "view": "the requested view (and an ISM atlas view's one tile)",
     "vpl_history": "the stream's persisting VPL set, if the frame has one (renderer/core/coherence.py)",
@@ -59,6 +59,7 @@ class Frame:
     ism_bias: float
     interleave: int
     visibility_jitter: float
+    near_field: float  # blur windows (renderer/passes/near_field.py)
     exposure: float
     tone_map: str
     ism_tile: int = -1  # an atlas view's one tile (-1: the whole atlas)
@@ -125,7 +126,7 @@ class Frame:
         if name == "seed":
             return (self.seed, self.sample)
         if name == "gather":
-            return (self.r_min, self.ism_bias, self.visibility_jitter, self.interleave)
+            return (self.r_min, self.ism_bias, self.visibility_jitter, self.interleave, self.near_field)
         if name == "display":
             return (self.exposure, self.tone_map)
         if name == "view":
@@ -169,7 +170,8 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0,
         r_min=sample_r_min(request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal, sample),
         ism_bias=request.ism_bias if request.ism_bias is not None else (
             method(request.method).bias_fraction * diagonal),
-        interleave=gather_interleave(request), visibility_jitter=request.visibility_jitter, exposure=request.exposure,
+        interleave=gather_interleave(request), visibility_jitter=request.visibility_jitter,
+        near_field=request.near_field, exposure=request.exposure,
         tone_map=request.tone_map, ism_tile=request.ism_tile, sample=sample, jitter=jitter, vpl_history=vpl_history,
     )
 

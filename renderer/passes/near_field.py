@@ -4,9 +4,11 @@ Close to a VPL its light changes faster than the blur's window is wide (the brig
 crease or at the foot of a block); an interleaved gather puts such a VPL into one pixel of each
 window and the blur spreads it into a block. So the part of each VPL's light within R_i of it,
 nearWeight(r) E_i (1 within R_i / 2, falling smoothly to 0 at R_i), is gathered at every pixel, and
-only the rest, (1 - nearWeight) E_i, interleaved. R_i is NEAR_WINDOWS blur windows (k x indirect_scale
-full-resolution pixels) at the VPL's distance from the eye; without interleaving (k = 1) there is no
-near field.
+only the rest, (1 - nearWeight) E_i, interleaved. R_i is the request's ``near_field`` in blur windows
+(k x indirect_scale full-resolution pixels) at the VPL's distance from the eye. Default 2: the built-in
+box at 256x256, k = 4, 16 samples, is 0.066 relative RMSE from the full gather with 0, 0.029 with 2,
+0.024 with 3 at twice the cost. Without interleaving (k = 1) there is no near field. Stream previews (a
+drag's frames) take none: it cost 2-4 ms of a 40-90 ms preview.
 
 The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs whose sphere it can
 meet); the near-field pass walks each pixel's tile list into ``indirect.near``, which the blur adds
@@ -31,8 +33,6 @@ from renderer.passes.base import FullscreenPass
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
-NEAR_WINDOWS = 2.0  # R_i in blur windows (the built-in box, 256x256, k = 4, 16 samples: the error against
-# the full gather 0.066 without a near field, 0.029 with 2, 0.024 with 3 at twice the cost)
 GROUP = 64  # local size of near_bins.comp and near_bounds.comp
 
 
@@ -45,7 +45,7 @@ def near_defines() -> dict[str, object]:
 def near_uniforms(frame: Frame) -> dict[str, Any]:
     """The near field's uniforms of gather.glsl, stated once for the bins and the gather."""
     layout = frame.layout
-    pixels = NEAR_WINDOWS * frame.interleave * layout.indirect_scale if frame.interleave > 1 else 0.0
+    pixels = frame.near_field * frame.interleave * layout.indirect_scale if frame.interleave > 1 else 0.0
     return {"uEye": tuple(float(v) for v in frame.eye), "uNearPixels": pixels,
             "uPixelAngle": 2.0 * math.tan(math.radians(frame.camera.fov_y) / 2.0) / layout.height,
             "uTiles": layout.near_tiles}

@@ -197,6 +197,7 @@ class StreamSession:
             data["width"] = max(16, int(data.get("width", 512)) // divisor)
             data["height"] = max(16, int(data.get("height", 512)) // divisor)
             data["vpl_count"] = min(int(data.get("vpl_count", 256)), self.settings.preview_vpl_count)
+            data["near_field"] = 0.0  # 2-4 ms of a 40-90 ms preview; a drag's frames hide creases' detail anyway
             # The light's maps shrink with the frame: a light drag reruns them every frame, and in the big
             # scenes they were most of a preview's time (Sibenik: shadow 24 + RSM 36 of 114 ms).
             for key in ("shadow_map_size", "rsm_size"):
