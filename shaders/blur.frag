@@ -21,16 +21,12 @@ uniform float uNormalTolerance;   // minimum n . n0 accepted
 
 out vec4 outIrradiance;
 
-// Shifts and masks: llvmpipe has no vector integer division.
-ivec2 deinterleaved(ivec2 p) {
-    return (p & (uInterleave - 1)) * uSubSize + (p >> uInterleaveShift);
-}
-
 vec4 source(ivec2 p) {
 #if BLUR_VERTICAL
     return texelFetch(blurSource, p, 0);
 #else
-    return texelFetch(blurSource, deinterleaved(p), 0);
+    // Shifts and masks: llvmpipe has no vector integer division.
+    return texelFetch(blurSource, (p & (uInterleave - 1)) * uSubSize + (p >> uInterleaveShift), 0);
 #endif
 }
 

@@ -13,13 +13,11 @@
 #define GATHER_GLSL
 #include "common.glsl"
 #include "ism.glsl"
+#include "near.glsl"
 
 layout(std430, binding = 0) readonly buffer VplLights { Vpl vplLights[]; };
 
 uniform float uRMin2;        // r_min^2, m^2
-uniform vec3 uEye;
-uniform float uNearPixels;   // R_i in full-resolution pixels (0: no near field)
-uniform float uPixelAngle;   // a full-resolution pixel's angle, 2 tan(fov_y / 2) / height
 
 #if VISIBILITY
 uniform sampler2D ismFilled;
@@ -41,14 +39,6 @@ float ismVisibility(int vpl, Vpl light, vec3 w, float r, float cosLight, float c
                         uDepthBias);
 }
 #endif
-
-float nearRadius(vec3 vplPosition) {
-    return uNearPixels * uPixelAngle * distance(uEye, vplPosition);
-}
-
-float nearWeight(float r, float radius) {
-    return radius > 0.0 ? 1.0 - smoothstep(0.5 * radius, radius, r) : 0.0;
-}
 
 // E_i at x (normal n; `pixel` the full-resolution pixel, for the lookup jitter); `r` its distance.
 vec3 vplIrradiance(int i, Vpl light, vec3 x, vec3 n, ivec2 pixel, out float r) {

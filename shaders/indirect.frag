@@ -9,9 +9,6 @@
 // parts are near_field.frag's, added after the blur.
 #include "gather.glsl"
 
-layout(std430, binding = 1) readonly buffer NearBins { uint nearBins[]; };  // near_bins.comp
-uniform ivec2 uTiles;
-
 uniform sampler2D gbufferPosition;
 uniform sampler2D gbufferNormal;
 uniform int uTotalVpls;  // VPLs of every generation (renderer: layout.total_vpls)
@@ -47,9 +44,7 @@ void main() {
     int groupSize = (uTotalVpls - group + stride - 1) / stride;
 
     // A tile that lists more VPLs than it holds has no near field: its pixels gather all of every VPL.
-    ivec2 tileXY = lowPixel >> NEAR_TILE_SHIFT;  // llvmpipe has no vector integer division
-    int tile = tileXY.y * uTiles.x + tileXY.x;
-    uint nearCount = uNearPixels > 0.0 ? nearBins[tile] : 0u;
+    uint nearCount = uNearPixels > 0.0 ? nearBins[nearTile(lowPixel)] : 0u;
     bool split = nearCount <= uint(NEAR_TILE_CAPACITY);
     vec3 irradiance = vec3(0.0);
     for (int i = group; i < uTotalVpls; i += stride) {

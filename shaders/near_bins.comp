@@ -6,22 +6,18 @@
 // walks each pixel's tile list. A tile with more than NEAR_TILE_CAPACITY VPLs keeps its count and is
 // gathered without a near field.
 #include "common.glsl"
+#include "near.glsl"
 
 layout(local_size_x = 64) in;
 
 layout(std430, binding = 0) readonly buffer VplLights { Vpl vplLights[]; };
-layout(std430, binding = 1) buffer NearBins { uint nearBins[]; };  // counts[tiles], then lists
 layout(std430, binding = 2) readonly buffer NearBounds { vec4 nearBounds[]; };  // per tile: min, max
 
 uniform int uTotalVpls;
 uniform mat4 uViewProjection;
-uniform vec3 uEye;
-uniform float uNearPixels;
-uniform float uPixelAngle;
 uniform vec2 uScreenSize;     // full resolution
 uniform int uScale;           // gathered pixel p is full-resolution p * s + uGatherOffset
 uniform ivec2 uGatherOffset;
-uniform ivec2 uTiles;         // tiles a row, rows
 
 const float MARGIN = 1.5;  // a sphere off the view's axis projects longer than radius / depth
 
@@ -30,7 +26,7 @@ void main() {
     if (vpl >= uTotalVpls || uNearPixels <= 0.0) return;
     Vpl light = vplLights[vpl];
     if (light.position.w == 0.0) return;
-    float radius = uNearPixels * uPixelAngle * distance(uEye, light.position.xyz);
+    float radius = nearRadius(light.position.xyz);
     vec4 clip = uViewProjection * vec4(light.position.xyz, 1.0);
     ivec2 first = ivec2(0), last = uTiles - 1;
     if (clip.w > 2.0 * radius) {
@@ -39,7 +35,6 @@ void main() {
         first = max(ivec2(floor((centre - halfSize) / float(NEAR_TILE))), ivec2(0));
         last = min(ivec2(floor((centre + halfSize) / float(NEAR_TILE))), uTiles - 1);
     }
-    int tiles = uTiles.x * uTiles.y;
     for (int y = first.y; y <= last.y; ++y) {
         for (int x = first.x; x <= last.x; ++x) {
             int tile = y * uTiles.x + x;
@@ -51,7 +46,7 @@ void main() {
             vec3 support = mix(lowCorner, highCorner, greaterThan(light.normal.xyz, vec3(0.0)));
             if (dot(light.normal.xyz, support - light.position.xyz) <= 0.0) continue;
             uint slot = atomicAdd(nearBins[tile], 1u);
-            if (slot < uint(NEAR_TILE_CAPACITY)) nearBins[tiles + tile * NEAR_TILE_CAPACITY + int(slot)] = uint(vpl);
+            if (slot < uint(NEAR_TILE_CAPACITY)) nearBins[nearList(tile) + int(slot)] = uint(vpl);
         }
     }
 }

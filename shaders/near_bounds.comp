@@ -16,8 +16,7 @@ uniform ivec2 uTiles;
 void main() {
     int tile = int(gl_GlobalInvocationID.x);
     if (tile >= uTiles.x * uTiles.y) return;
-    int row = int((float(tile) + 0.5) / float(uTiles.x));  // see atlasTileOrigin: no integer division
-    ivec2 origin = ivec2(tile - row * uTiles.x, row) * NEAR_TILE;
+    ivec2 origin = atlasTileOrigin(tile, uTiles.x, NEAR_TILE);
     ivec2 last = textureSize(gbufferPosition, 0) - 1;
     vec3 a = vec3(1e30), b = vec3(-1e30);
     for (int y = 0; y < NEAR_TILE; ++y) {

@@ -3,21 +3,17 @@
 // A tile whose list overflowed has no near field (the gather then takes all of every VPL there).
 #include "gather.glsl"
 
-layout(std430, binding = 1) readonly buffer NearBins { uint nearBins[]; };
-
 uniform sampler2D gbufferPosition;
 uniform sampler2D gbufferNormal;
 uniform int uScale;            // indirect_scale s: gathered pixel p is full-resolution p * s + ...
 uniform ivec2 uGatherOffset;   // ... this
-uniform ivec2 uTiles;
 
 out vec4 outNear;
 
 void main() {
     ivec2 low = ivec2(gl_FragCoord.xy);
     outNear = vec4(0.0);
-    ivec2 tileXY = low >> NEAR_TILE_SHIFT;  // llvmpipe has no vector integer division
-    int tile = tileXY.y * uTiles.x + tileXY.x;
+    int tile = nearTile(low);
     uint count = nearBins[tile];
     if (count == 0u || count > uint(NEAR_TILE_CAPACITY)) return;
     ivec2 pixel = min(low * uScale + uGatherOffset, textureSize(gbufferPosition, 0) - 1);
@@ -26,7 +22,7 @@ void main() {
     vec3 x = position.xyz;
     vec3 n = texelFetch(gbufferNormal, pixel, 0).xyz;
     vec3 near = vec3(0.0);
-    int list = uTiles.x * uTiles.y + tile * NEAR_TILE_CAPACITY;
+    int list = nearList(tile);
     for (uint j = 0u; j < count; ++j) {
         int i = int(nearBins[list + int(j)]);
         Vpl light = vplLights[i];

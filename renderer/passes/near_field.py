@@ -42,11 +42,15 @@ def near_defines() -> dict[str, object]:
             "NEAR_TILE_CAPACITY": NEAR_TILE_CAPACITY}
 
 
+def near_pixels(frame: Frame) -> float:
+    """R_i in full-resolution pixels (0: the frame has no near field)."""
+    return frame.near_field * frame.interleave * frame.layout.indirect_scale if frame.interleave > 1 else 0.0
+
+
 def near_uniforms(frame: Frame) -> dict[str, Any]:
-    """The near field's uniforms of gather.glsl, stated once for the bins and the gather."""
+    """The uniforms of near.glsl, stated once for the bins, the gather and the near field."""
     layout = frame.layout
-    pixels = frame.near_field * frame.interleave * layout.indirect_scale if frame.interleave > 1 else 0.0
-    return {"uEye": tuple(float(v) for v in frame.eye), "uNearPixels": pixels,
+    return {"uEye": tuple(float(v) for v in frame.eye), "uNearPixels": near_pixels(frame),
             "uPixelAngle": 2.0 * math.tan(math.radians(frame.camera.fov_y) / 2.0) / layout.height,
             "uTiles": layout.near_tiles}
 
@@ -70,8 +74,7 @@ class NearBinsPass(RenderPass):
         columns, rows = self.layout.near_tiles
         bins = resources.buffer("near.bins")
         bins.clear(size=columns * rows * 4)  # the counts
-        near = near_uniforms(frame)
-        if near["uNearPixels"] <= 0.0:
+        if near_pixels(frame) <= 0.0:
             return
         self.bounds.bind_to_storage_buffer(2)
         resources.texture("gbuffer.position").use(0)
@@ -81,7 +84,8 @@ class NearBinsPass(RenderPass):
         self.ctx.memory_barrier()
         resources.buffer("vpl.all").bind_to_storage_buffer(0)
         bins.bind_to_storage_buffer(1)
-        set_uniforms(self.shader, **near, uTotalVpls=self.layout.total_vpls, uViewProjection=frame.view_projection,
+        set_uniforms(self.shader, **near_uniforms(frame), uTotalVpls=self.layout.total_vpls,
+                     uViewProjection=frame.view_projection,
                      uScreenSize=(float(self.layout.width), float(self.layout.height)),
                      uScale=self.layout.indirect_scale, uGatherOffset=frame.gather_offset)
         self.shader.run(-(-self.layout.total_vpls // GROUP))
@@ -128,7 +132,7 @@ class NearFieldPass(GatherPass):
                 "uGatherOffset": frame.gather_offset}
 
     def execute(self, frame: Frame, resources: Resources) -> None:
-        if near_uniforms(frame)["uNearPixels"] <= 0.0:
+        if near_pixels(frame) <= 0.0:
             self.framebuffer.clear(0.0, 0.0, 0.0, 0.0)
             return
         super().execute(frame, resources)
