@@ -9,6 +9,7 @@ import pytest
 from conftest import plane_scene
 
 from renderer.core.records import pack_vpls
+from renderer.metrics import box_filter
 from renderer.request import parse_request
 
 
@@ -221,11 +222,6 @@ def test_interleaving_and_blur_keep_the_indirect_energy(renderer):
     assert np.abs(interleaved - full).mean() < 0.15 * full.mean()
 
 
-def block_means(image: np.ndarray, block: int = 8) -> np.ndarray:
-    h, w = image.shape[0] // block * block, image.shape[1] // block * block
-    return image[:h, :w].reshape(h // block, block, w // block, block, -1).mean(axis=(1, 3, 4))
-
-
 @pytest.mark.parametrize(("interleave", "bound"), [(2, 0.01), (4, 0.015)])
 def test_the_blur_window_is_centred_so_interleaving_moves_no_light(renderer, interleave, bound):
     """The blur holds every VPL group once in a window centred on the pixel: over flat walls the interleaved
@@ -233,9 +229,8 @@ def test_the_blur_window_is_centred_so_interleaving_moves_no_light(renderer, int
     image by half a pixel, a 2% bias where a foreshortened ceiling changes 3% per pixel: the median 8 x 8
     block then differed by 0.023 (k = 2) and 0.021 (k = 4); centred, 0.0035 and 0.0098."""
     base = {"width": 128, "height": 128, "vpl_count": 256, "method": "rsm", "view": "indirect", "indirect_scale": 1}
-    full = block_means(renderer.render(parse_request({**base, "interleave": 1})).linear.astype(np.float64))
-    interleaved = block_means(renderer.render(parse_request({**base, "interleave": interleave})).linear.astype(
-        np.float64))
+    full = box_filter(renderer.render(parse_request({**base, "interleave": 1})).linear, 8).mean(axis=2)
+    interleaved = box_filter(renderer.render(parse_request({**base, "interleave": interleave})).linear, 8).mean(axis=2)
     lit = full > 1e-3 * full.mean()
     assert float(np.median(np.abs(interleaved - full)[lit] / full[lit])) < bound
 

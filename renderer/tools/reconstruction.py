@@ -16,21 +16,17 @@ from typing import Any
 
 import numpy as np
 
+from renderer.metrics import box_filter
 from renderer.request import parse_request
 
 BLOCK = 4
-
-
-def block_means(image: np.ndarray, block: int = BLOCK) -> np.ndarray:
-    h, w = image.shape[0] // block * block, image.shape[1] // block * block
-    return image[:h, :w].reshape(h // block, block, w // block, block, -1).mean(axis=(1, 3, 4))
 
 
 def compare(default: np.ndarray, full: np.ndarray) -> dict[str, float]:
     """The figures of `default` against `full` ((H, W, 3) linear radiance)."""
     a, b = default.astype(np.float64), full.astype(np.float64)
     mean = float(b.mean())
-    blocks = np.abs(block_means(a) - block_means(b)) / mean
+    blocks = np.abs(box_filter(a, BLOCK) - box_filter(b, BLOCK)).mean(axis=2) / mean
     return {"rmse": float(np.sqrt(np.mean((a - b) ** 2)) / mean),
             "p999_block": float(np.percentile(blocks, 99.9)), "worst_block": float(blocks.max())}
 

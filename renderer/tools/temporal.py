@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from renderer.metrics import box_filter
 from renderer.request import parse_request
 
 BLOCK = 8
@@ -33,15 +34,9 @@ class MotionFigures:
                 "largest_mean_jump": round(self.largest_mean_jump, 5)}
 
 
-def block_means(image: np.ndarray, block: int = BLOCK) -> np.ndarray:
-    """(H, W, 3) -> (H / block, W / block) luminance-free means (the channels averaged too)."""
-    h, w = image.shape[0] // block * block, image.shape[1] // block * block
-    return image[:h, :w].reshape(h // block, block, w // block, block, -1).mean(axis=(1, 3, 4))
-
-
 def motion_figures(frames: list[np.ndarray]) -> MotionFigures:
     """Flicker, mean change and largest mean jump of a sequence of (H, W, 3) images (>= 3 frames)."""
-    blocks = np.stack([block_means(f) for f in frames]).astype(np.float64)
+    blocks = np.stack([box_filter(f, BLOCK).mean(axis=2) for f in frames])  # the channels averaged too
     mean = float(blocks.mean())
     if mean <= 0:
         return MotionFigures(0.0, 0.0, 0.0)
