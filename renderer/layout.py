@@ -79,6 +79,7 @@ class Layout:
     indirect_scale: int = 1
     light_views: int = 1  # shadow-map / RSM tiles: 1 per spot or directional light, 6 per point light
     bounces: int = 1  # VPL generations: vpl_count VPLs each (renderer/passes/bounce.py)
+    ism_near: float = 0.5  # share of each ISM's points near its VPL (renderer/passes/ism_splat.py)
 
     @property
     def total_vpls(self) -> int:
@@ -196,7 +197,7 @@ def layout_of(request: RenderRequest) -> Layout:
         ism_size=request.ism_size, points_per_ism=points_per_ism_of(request),
         point_count=request.point_count, rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size,
         vpl_sampling=request.vpl_sampling, indirect_scale=indirect_scale_of(request),
-        light_views=request.light_view_count, bounces=request.bounces,
+        light_views=request.light_view_count, bounces=request.bounces, ism_near=request.ism_near,
     )
 
 

@@ -59,6 +59,11 @@ FIELDS: dict[str, Spec] = {
         "int", None, "points splatted into each ISM (default: min(point_count, 2048))", 16, 1_000_000,
         nullable=True,
     ),
+    "ism_near": Spec(
+        "float", 0.5, "share of each ISM's points taken near its VPL, from runs of the point cloud in Morton order "
+        "thinning with distance (so a VPL beside a wall sees the wall closed); the rest are a random subset of "
+        "the cloud; 0: all random", 0.0, 0.75,
+    ),
     "ism_size": Spec("int", 64, "ISM tile size in texels (power of two)", 16, 256, power_of_two=True),
     "method": Spec("str", DEFAULT_METHOD, "GI method: ism (ISM visibility), rsm (no indirect visibility), ir "
                    "(exact shadow maps per VPL) or reference (Mitsuba 3 path tracing)", choices=METHOD_NAMES),
@@ -126,6 +131,7 @@ class RenderRequest:
     vpl_count: int = _default("vpl_count")
     point_count: int = _default("point_count")
     points_per_ism: int | None = _default("points_per_ism")
+    ism_near: float = _default("ism_near")
     ism_size: int = _default("ism_size")
     method: str = _default("method")
     view: str = _default("view")

@@ -1,14 +1,30 @@
 // Splat the point cloud into every VPL's paraboloid ISM in one dispatch: invocation (j, i) handles
 // point j < points_per_ism of VPL i (a 2D grid, so no invocation divides: llvmpipe has no vector
-// integer division and runs it lane by lane). Each VPL reads its own random subset of the
-// cloud (a contiguous run from a hashed offset; the cloud is in random order). The depth, the
-// distance over the scene diagonal, goes in with atomicMin on its float bits (ordered for
-// positive floats). A splat covers (2h+1)^2 texels, h growing with the point's area over d^2.
+// integer division and runs it lane by lane). The depth, the distance over the scene diagonal, goes
+// in with atomicMin on its float bits (ordered for positive floats).
+//
+// Which points (view-adaptive, so a VPL beside a wall sees the wall closed): the first half are near
+// points, NEAR_LEVELS runs of the cloud's Morton order centred on the VPL, level l taking every 4^l-th
+// point (jittered) of a run 4^l times longer, so the density falls about as 1/d^2 and each point
+// covers a few texels at any distance; the second half are far points, a random subset of the whole
+// cloud (a contiguous run from a hashed offset; the cloud is in random order). Each point stands for
+// the area of the points it was picked among: area_per_point * 4^l near, total / far count far.
+//
+// Each point is a disk of that area facing its normal: every texel of the square around it whose ray
+// meets the disk takes the disk's depth there (ray-plane, so a tilted disk is an ellipse with its own
+// depths). A disk seen edge-on covers nothing beyond its centre texel: a floor point beside a floor
+// VPL occludes no wall, which is what let square splats of the same size darken every scene.
 #include "common.glsl"
 #include "ism.glsl"
 
-#ifndef MAX_SPLAT_RADIUS
-#define MAX_SPLAT_RADIUS 2
+#ifndef FAR_SPLAT_RADIUS
+#define FAR_SPLAT_RADIUS 2
+#endif
+#ifndef NEAR_SPLAT_RADIUS
+#define NEAR_SPLAT_RADIUS 8
+#endif
+#ifndef NEAR_LEVELS
+#define NEAR_LEVELS 4
 #endif
 
 layout(local_size_x = ISM_SPLAT_LOCAL_SIZE) in;
@@ -20,17 +36,54 @@ layout(std430, binding = 2) buffer IsmWords { uint ismWords[]; };
 // Only the listed VPLs' tiles (a stream's persisting VPLs keep theirs): y indexes the list.
 layout(std430, binding = 3) readonly buffer TileList { uint tileList[]; };
 #endif
+layout(std430, binding = 4) readonly buffer ScenePointNormals { vec4 pointNormals[]; };
+layout(std430, binding = 5) readonly buffer MortonOrder { uvec2 mortonOrder[]; };  // (code, point), by code
+// Each VPL's place in the Morton order, found once per VPL by the STAGE_RANK dispatch before the splat.
+layout(std430, binding = 6) buffer VplRanks { uint vplRanks[]; };
 
 uniform int uTotalVpls;  // VPLs of every generation (renderer: layout.total_vpls)
 uniform int uPointCount;
 uniform int uPointsPerIsm;
+uniform int uNearPoints;       // points per near level (NEAR_LEVELS of them come first)
 uniform int uTileSize;
 uniform int uTilesPerRow;
 uniform int uAtlasWidth;
 uniform float uDepthScale;     // 1 / scene diagonal
-uniform float uSplatRadius;    // sqrt(area per splatted point / pi), metres
+uniform float uFarRadius;      // sqrt(area per far point / pi), metres
+uniform float uNearRadius;     // sqrt(area per cloud point / pi): a stride-s level's disks are sqrt(s) times that
+uniform vec3 uMortonLow;       // the Morton grid (renderer/scenes/points.py)
+uniform float uMortonScale;
 uniform uint uSeed;
 
+// Bit i of the 10-bit v to bit 3i (renderer/scenes/points.py's _spread).
+uint spreadBits(uint v) {
+    v &= uint(MORTON_CELLS);
+    v = (v | (v << 16)) & 0x030000ffu;
+    v = (v | (v << 8)) & 0x0300f00fu;
+    v = (v | (v << 4)) & 0x030c30c3u;
+    v = (v | (v << 2)) & 0x09249249u;
+    return v;
+}
+
+// The first index of the Morton order whose code is not below the one of p (a binary search).
+uint mortonRank(vec3 p, uint count) {
+    uvec3 cell = uvec3(clamp((p - uMortonLow) * uMortonScale, vec3(0.0), vec3(float(MORTON_CELLS))));
+    uint code = spreadBits(cell.x) | (spreadBits(cell.y) << 1) | (spreadBits(cell.z) << 2);
+    uint lo = 0u, hi = count;
+    while (lo < hi) {
+        uint mid = (lo + hi) >> 1;
+        if (mortonOrder[mid].x < code) lo = mid + 1u; else hi = mid;
+    }
+    return lo;
+}
+
+#if STAGE_RANK
+void main() {
+    uint vpl = gl_GlobalInvocationID.x;
+    if (vpl >= uint(uTotalVpls)) return;
+    vplRanks[vpl] = mortonRank(vplLights[vpl].position.xyz, uint(uPointCount));
+}
+#else
 void main() {
     uint j = gl_GlobalInvocationID.x;
 #if TILE_LIST
@@ -42,27 +95,69 @@ void main() {
     Vpl light = vplLights[vpl];
     if (light.position.w == 0.0) return;
     uint count = uint(uPointCount);
-    uint offset = min(uint(hashFloat(vpl * 2654435761u ^ uSeed) * float(count)), count - 1u);
-    uint pointIndex = offset + j;  // j < points_per_ism <= point count: one wrap at most
-    if (pointIndex >= count) pointIndex -= count;
+    uint pointIndex;
+    float radius;
+    int maxRadius;
+    if (j < uint(uNearPoints * NEAR_LEVELS)) {
+        uint level = j / uint(uNearPoints);
+        uint i = j - level * uint(uNearPoints);
+        // 4^l, but no longer than the cloud allows (a run never wraps): a power of two either way.
+        uint stride = 1u << min(2u * level, uint(findMSB(count / uint(uNearPoints))));
+        uint span = uint(uNearPoints) * stride;
+        uint rank = vplRanks[vpl];
+        uint start = min(rank > span / 2u ? rank - span / 2u : 0u, count - span);
+        uint jitter = hashUint(vpl * 2654435761u ^ i * 2246822519u ^ uSeed) & (stride - 1u);
+        pointIndex = mortonOrder[start + i * stride + jitter].y;
+        radius = uNearRadius * sqrt(float(stride));
+        maxRadius = NEAR_SPLAT_RADIUS;
+    } else {
+        uint offset = min(uint(hashFloat(vpl * 2654435761u ^ uSeed) * float(count)), count - 1u);
+        pointIndex = offset + j;  // j < points_per_ism <= point count: one wrap at most
+        if (pointIndex >= count) pointIndex -= count;
+        radius = uFarRadius;
+        maxRadius = FAR_SPLAT_RADIUS;
+    }
     vec3 q = scenePoints[pointIndex].xyz;
+    vec3 m = pointNormals[pointIndex].xyz;
 
+    vec3 o = light.position.xyz;
+    vec3 n = light.normal.xyz;
     vec2 uv;
     float dist, cosToNormal;
-    if (!paraboloidProject(light.position.xyz, light.normal.xyz, q, uv, dist, cosToNormal)) return;
-    uint depthBits = floatBitsToUint(dist * uDepthScale);
+    if (!paraboloidProject(o, n, q, uv, dist, cosToNormal)) return;
     ivec2 origin = ismTileOrigin(int(vpl), uTilesPerRow, uTileSize);
     ivec2 centre = ismTexelInTile(uv, uTileSize);
+    atomicMin(ismWords[(origin.y + centre.y) * uAtlasWidth + origin.x + centre.x], floatBitsToUint(dist * uDepthScale));
 
-    // Footprint: angular radius r/d, and d(uv)/d(angle) = 1 / (1 + cos) on the paraboloid.
-    float radiusTexels = uSplatRadius / dist * float(uTileSize) * 0.5 / (1.0 + cosToNormal);
-    int h = min(int(radiusTexels), MAX_SPLAT_RADIUS);
+    // The disk's footprint: angular radius r/d, and d(uv)/d(angle) = 1 / (1 + cos) on the paraboloid.
+    float radiusTexels = radius / dist * float(uTileSize) * 0.5 / (1.0 + cosToNormal);
+    int h = min(int(radiusTexels + 0.5), maxRadius);
+    // Seen edge-on (its minor axis under half a texel) a disk adds no texel centre to its own.
+    if (h == 0 || radiusTexels * abs(dot(m, q - o)) < 0.5 * dist) return;
     ivec2 lo = max(centre - h, ivec2(0));
     ivec2 hi = min(centre + h, ivec2(uTileSize - 1));
+    // In the VPL's frame (t, b, n) texel st looks along W = (2 st, 1 - |st|^2), whose length is
+    // 1 + |st|^2 (the inverse of paraboloidUv): the ray meets the disk's plane at W * planeDistance / (m . W).
+    vec3 t, b;
+    vplBasis(n, t, b);
+    vec3 ml = vec3(dot(m, t), dot(m, b), dot(m, n));
+    vec3 ql = vec3(dot(q - o, t), dot(q - o, b), dot(q - o, n));
+    float planeDistance = dot(ml, ql);
+    float radius2 = radius * radius;
     for (int y = lo.y; y <= hi.y; ++y) {
         for (int x = lo.x; x <= hi.x; ++x) {
+            vec2 st = (vec2(x, y) + 0.5) / float(uTileSize) * 2.0 - 1.0;
+            float s2 = dot(st, st);
+            if (s2 >= 1.0 || (x == centre.x && y == centre.y)) continue;
+            vec3 w = vec3(2.0 * st, 1.0 - s2);
+            float facing = dot(ml, w);
+            if (abs(facing) < 1e-6) continue;
+            float along = planeDistance / facing;  // in units of |W|
+            vec3 offset = along * w - ql;
+            if (along <= 0.0 || dot(offset, offset) > radius2) continue;
             ivec2 texel = origin + ivec2(x, y);
-            atomicMin(ismWords[texel.y * uAtlasWidth + texel.x], depthBits);
+            atomicMin(ismWords[texel.y * uAtlasWidth + texel.x], floatBitsToUint(along * (1.0 + s2) * uDepthScale));
         }
     }
 }
+#endif

@@ -31,11 +31,11 @@ def exact_visibility(scene, origins: np.ndarray, targets: np.ndarray, epsilon: f
     return ~blocked
 
 
-@pytest.mark.parametrize(("method", "points_per_ism", "floor"), [("ism", 2048, 0.88), ("ism", 8192, 0.92),
+@pytest.mark.parametrize(("method", "points_per_ism", "floor"), [("ism", 2048, 0.91), ("ism", 8192, 0.935),
                                                                  ("ir", 2048, 0.98)])
 def test_paraboloid_visibility_agrees_with_exact_ray_casts(renderer, capsys, method, points_per_ism, floor):
-    """Measured on llvmpipe: ISMs 0.913 agreement at the default 2048 points per ISM, 0.940 at 8192;
-    the exact shadow maps of method ir 0.983."""
+    """Measured on llvmpipe: ISMs 0.930 agreement at the default 2048 points per ISM, 0.952 at 8192
+    (random points as square splats: 0.913, 0.940); the exact shadow maps of method ir 0.987."""
     request = parse_request({"width": 96, "height": 96, "vpl_count": 256, "point_count": 100_000,
                              "points_per_ism": points_per_ism, "method": method})
     renderer.render(request)

@@ -102,26 +102,65 @@ def _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index):
     return raw, filled, frame
 
 
-def test_one_splatted_point_lands_in_the_expected_texel(renderer):
-    vpl_position = np.array([0.1, 0.0, -0.2])
-    vpl_normal = np.array([0.0, 1.0, 0.0])
-    point = np.array([0.3, 0.5, 0.1])
-    raw, filled, frame = _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index=3)
-    # Independent paraboloid mapping: local direction in the VPL's basis, (u, v) = l.xy / (1 + l.z).
+def _disk_texels(vpl_position, vpl_normal, point, normal, radius, h, tile):
+    """{(x, y): depth} of the texels a disk (centre `point`, `normal`, `radius` m) covers in a VPL's
+    paraboloid tile, within h texels of the centre's texel, by an independent ray-plane intersection
+    per texel centre (direction from the inverse paraboloid map), plus the centre's own texel."""
     t, b = duff_basis(vpl_normal)
     v = point - vpl_position
     d = np.linalg.norm(v)
     local = np.array([v @ t, v @ b, v @ vpl_normal]) / d
-    uv = local[:2] / (1 + local[2])
-    tile = 32
-    texel = np.floor((uv * 0.5 + 0.5) * tile).astype(int)
+    centre = np.floor((local[:2] / (1 + local[2]) * 0.5 + 0.5) * tile).astype(int)
+    covered = {tuple(centre): d}
+    for y in range(max(centre[1] - h, 0), min(centre[1] + h, tile - 1) + 1):
+        for x in range(max(centre[0] - h, 0), min(centre[0] + h, tile - 1) + 1):
+            st = (np.array([x, y]) + 0.5) / tile * 2 - 1
+            s2 = st @ st
+            if s2 >= 1 or (x, y) == tuple(centre):
+                continue
+            w = (2 * st[0] * t + 2 * st[1] * b + (1 - s2) * vpl_normal) / (1 + s2)
+            along = (normal @ v) / (normal @ w)
+            if along > 0 and np.linalg.norm(vpl_position + along * w - point) <= radius:
+                covered[(x, y)] = min(covered.get((x, y), np.inf), along)
+    return covered
+
+
+@pytest.mark.parametrize(("point", "least_texels"), [((0.3, 0.5, 0.1), 1), ((0.15, 0.12, -0.15), 20)])
+def test_one_splatted_point_covers_its_disk_in_the_expected_texels(renderer, point, least_texels):
+    """Every point of the cloud at one place, facing up: the ISM holds the union of the disks the near
+    and far points stand for (shaders/ism_splat.comp), each texel at its ray's distance to the disk.
+    Far away the disks are under a texel (the centre's texel only); near, an ellipse of texels."""
+    from renderer.passes.ism_splat import FAR_SPLAT_RADIUS, NEAR_LEVELS, NEAR_SPLAT_RADIUS
+    from renderer.request import FIELDS
+
+    vpl_position = np.array([0.1, 0.0, -0.2])
+    vpl_normal = np.array([0.0, 1.0, 0.0])
+    point = np.array(point)
+    raw, filled, frame = _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index=3)
+    tile, count, per_ism = 32, 1000, 1000  # render_plane's point count and _splat_single_point's
+    area_per_point = 1.0 / count  # the plane is 1 m x 1 m
+    near = int(per_ism * FIELDS["ism_near"].default) // NEAR_LEVELS
+    disks = [(math.sqrt(area_per_point * count / (per_ism - near * NEAR_LEVELS) / math.pi), FAR_SPLAT_RADIUS)]
+    for level in range(NEAR_LEVELS):
+        stride = min(4**level, 2 ** int(math.log2(count // near)))
+        disks.append((math.sqrt(area_per_point * stride / math.pi), NEAR_SPLAT_RADIUS))
+    d = np.linalg.norm(point - vpl_position)
+    cos_to_normal = (point - vpl_position) @ vpl_normal / d
+    expected: dict = {}
+    for radius, cap in disks:
+        texels = radius / d * tile * 0.5 / (1 + cos_to_normal)
+        h = min(int(texels + 0.5), cap)
+        for key, depth in _disk_texels(vpl_position, vpl_normal, point, np.array([0.0, 1.0, 0.0]), radius, h,
+                                       tile).items():
+            expected[key] = min(expected.get(key, np.inf), depth)
     origin = np.array([1, 1]) * tile  # VPL 3 of 4: tiles_per_row 2 -> tile (1, 1)
-    expected_x, expected_y = origin + texel
-    valid = np.argwhere(raw >= 0)
-    assert valid.tolist() == [[expected_y, expected_x]], f"expected texel {(expected_x, expected_y)}"
-    assert raw[expected_y, expected_x] == pytest.approx(d / frame.scene.diagonal, rel=1e-6)
-    # Pull-push spreads that one depth over its own tile only.
-    assert np.allclose(filled[tile:, tile:], d / frame.scene.diagonal, rtol=1e-6)
+    assert len(expected) >= least_texels
+    got = {(x - origin[0], y - origin[1]) for y, x in np.argwhere(raw >= 0)}
+    assert got == set(expected)
+    for (x, y), depth in expected.items():
+        assert raw[origin[1] + y, origin[0] + x] == pytest.approx(depth / frame.scene.diagonal, rel=1e-5)
+    # Pull-push spreads those depths over their own tile only.
+    assert np.all(filled[tile:, tile:] > 0)
     assert np.all(filled[:tile, :] == -1) and np.all(filled[:, :tile] == -1)
 
 

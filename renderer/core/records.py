@@ -23,6 +23,11 @@ PULLPUSH_LOCAL_SIZE = 8  # 8 x 8 invocations, each a 2x2 block
 ISM_QUERY_LOCAL_SIZE = 64
 POINTS_LOCAL_SIZE = 64
 
+# The point cloud's Morton order (renderer/scenes/points.py), searched by the ISM splat: 10 bits per
+# axis over the cloud's box, codes (x | y << 1 | z << 2 interleaved) in 30 bits.
+MORTON_BITS = 10
+MORTON_CELLS = (1 << MORTON_BITS) - 1
+
 def glsl_header() -> str:
     """The source of the generated include ``records.glsl``."""
     members = "\n".join(f"    vec4 {name};" for name in VPL_FIELDS)
@@ -35,6 +40,7 @@ def glsl_header() -> str:
         f"#define PULLPUSH_LOCAL_SIZE {PULLPUSH_LOCAL_SIZE}",
         f"#define ISM_QUERY_LOCAL_SIZE {ISM_QUERY_LOCAL_SIZE}",
         f"#define POINTS_LOCAL_SIZE {POINTS_LOCAL_SIZE}",
+        f"#define MORTON_CELLS {MORTON_CELLS}",
         f"#define MAX_LIGHTS {MAX_LIGHTS}",
         f"#define MAX_LIGHT_VIEWS {MAX_LIGHT_VIEWS}",
         f"#define LIGHT_SPOT {SPOT}",

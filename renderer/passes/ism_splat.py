@@ -1,8 +1,10 @@
 """ISM splatting (method step "imperfect shadow maps"): the point cloud into every VPL's paraboloid
 depth map, all VPLs in one compute dispatch.
 
-Reads ``points.position`` and ``vpl.lights``; writes ``ism.words``, the atlas as 32-bit words (float bits
-of depth / scene diagonal, 0xffffffff = empty) filled with atomicMin. Tile i of the atlas, at
+Reads ``points.position``, ``points.normal`` (each point is splatted as a disk facing its normal), the
+cloud's Morton order (each VPL's near points; a first dispatch finds each VPL's place in it) and
+``vpl.lights``; writes ``ism.words``, the atlas as 32-bit words (float bits of depth / scene
+diagonal, 0xffffffff = empty) filled with atomicMin. Tile i of the atlas, at
 (i mod tiles_per_row, i div tiles_per_row) * ism_size, is VPL i's ISM. With a stream's persisting VPL
 set whose tiles the atlas holds, only the tiles of the VPLs that changed are splatted (and, after
 this pass, pulled and pushed): the set's ``splatted`` says which (None: all).
@@ -24,7 +26,14 @@ if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
 MAX_GROUPS_X = 65535
-MAX_SPLAT_RADIUS = 2  # a splat covers at most 5 x 5 texels; pull-push fills what is left
+# Texel radii a splat may reach (each disk covers at most (2h + 1)^2 texels; pull-push fills what is
+# left). Far points, which stand for large areas, stay small; near points, a few, may cover more:
+# a VPL a metre from a wall needs the wall closed over most of its hemisphere. Measured on the sunlit
+# Sibenik (the leak through its shell, against Mitsuba): near radius 4 left +16%, 8 +10%, 12 +5% but
+# Sponza's sun then came out 10% dark.
+FAR_SPLAT_RADIUS = 2
+NEAR_SPLAT_RADIUS = 8
+NEAR_LEVELS = 4  # Morton runs of 4^l stride around each VPL (shaders/ism_splat.comp)
 
 
 def dispatch_grid(invocations: int, local_size: int) -> tuple[int, int]:
@@ -37,7 +46,7 @@ def dispatch_grid(invocations: int, local_size: int) -> tuple[int, int]:
 class IsmSplatPass(RenderPass):
     name = "ism_splat"
     depends = ("seed",)
-    inputs = ("points.position", "vpl.lights")
+    inputs = ("points.position", "points.normal", "vpl.lights")
     # The words are consumed: the pull-push pass resets each word it resolves, so it must run after
     # every splat (it does: it reads no other input, so it reruns exactly when this pass ran).
     outputs = (Slot("ism.words", "ssbo", "atlas_words", "ISM atlas depth bits, atomicMin target"),)
@@ -46,7 +55,10 @@ class IsmSplatPass(RenderPass):
         self.ctx = gpu.ctx
         # TILE_LIST given either way: an undefined name in #if is an error in GLSL (NVIDIA's compiler says so).
         self.shader, self.list_shader = (gpu.shaders.compute("ism_splat.comp", {
-            "MAX_SPLAT_RADIUS": MAX_SPLAT_RADIUS, "TILE_LIST": listed}) for listed in (0, 1))
+            "FAR_SPLAT_RADIUS": FAR_SPLAT_RADIUS, "NEAR_SPLAT_RADIUS": NEAR_SPLAT_RADIUS,
+            "NEAR_LEVELS": NEAR_LEVELS, "TILE_LIST": listed, "STAGE_RANK": 0}) for listed in (0, 1))
+        self.rank_shader = gpu.shaders.compute("ism_splat.comp", {"TILE_LIST": 0, "STAGE_RANK": 1})
+        self.ranks = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.layout = layout
         self.atlas_owner: tuple[int, object] | None = None  # whose VPLs' tiles the atlas holds
@@ -77,14 +89,26 @@ class IsmSplatPass(RenderPass):
         resources.buffer("points.position").bind_to_storage_buffer(0)
         resources.buffer("vpl.lights").bind_to_storage_buffer(1)
         resources.buffer("ism.words").bind_to_storage_buffer(2)
-        # Each ISM sees points_per_ism of the points, so each stands for total area / points_per_ism.
-        area = points.area_per_point * points.count / layout.points_per_ism
+        resources.buffer("points.normal").bind_to_storage_buffer(4)
+        assert frame.scene_gpu.morton_buffer is not None
+        frame.scene_gpu.morton_buffer.bind_to_storage_buffer(5)
+        # The request's share of the points are near ones, NEAR_LEVELS runs of `near` each; each far
+        # point stands for the total area over the far count, a near one for its stride's cloud points.
+        near = int(layout.points_per_ism * layout.ism_near) // NEAR_LEVELS
+        far_area = points.area_per_point * points.count / (layout.points_per_ism - near * NEAR_LEVELS)
         shader = self.shader if tiles is None else self.list_shader
         set_uniforms(
             shader, **frame.ism_uniforms(), uTotalVpls=layout.total_vpls, uPointCount=points.count,
-            uPointsPerIsm=layout.points_per_ism, uSplatRadius=math.sqrt(area / math.pi),
+            uPointsPerIsm=layout.points_per_ism, uNearPoints=near,
+            uFarRadius=math.sqrt(far_area / math.pi), uNearRadius=math.sqrt(points.area_per_point / math.pi),
+            uMortonLow=points.morton_low, uMortonScale=points.morton_scale,
             uSeed=splat_seed(frame.seed, frame.sample),
         )
+        self.ranks.bind_to_storage_buffer(6)
+        set_uniforms(self.rank_shader, uTotalVpls=layout.total_vpls, uPointCount=points.count,
+                     uMortonLow=points.morton_low, uMortonScale=points.morton_scale)
+        self.rank_shader.run(-(-layout.total_vpls // ISM_SPLAT_LOCAL_SIZE))
+        self.ctx.memory_barrier()
         if tiles is not None:
             self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
             self.tile_list.bind_to_storage_buffer(3)
@@ -95,3 +119,4 @@ class IsmSplatPass(RenderPass):
 
     def release(self) -> None:
         self.tile_list.release()
+        self.ranks.release()

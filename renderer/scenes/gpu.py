@@ -95,6 +95,7 @@ class SceneGpu:
         self.points_seed: int | None = None
         self.points_version = 0
         self.point_buffer: moderngl.Buffer | None = None
+        self.morton_buffer: moderngl.Buffer | None = None  # the cloud's Morton order (uvec2 code, index)
         self._tessellated: moderngl.Buffer | None = None
         self._tessellated_vaos: dict[int, moderngl.VertexArray] = {}
 
@@ -186,14 +187,18 @@ class SceneGpu:
 
     def set_points(self, points: PointCloud, seed: int) -> None:
         """Upload the point cloud's samples (triangle id and barycentrics, one 16-byte record each);
-        the points pass makes positions and normals from them and the current triangles."""
+        the points pass makes positions and normals from them and the current triangles; and the
+        cloud's Morton order, which the ISM splat searches for each VPL's near points."""
         if self.point_buffer is not None:
             self.point_buffer.release()
+        if self.morton_buffer is not None:
+            self.morton_buffer.release()
         records = np.zeros(points.count, dtype=POINT_SAMPLE_DTYPE)
         records["triangle"] = points.triangle_ids
         records["b1"], records["b2"] = points.barycentrics[:, 1], points.barycentrics[:, 2]
         records["albedo"][:, :3] = point_albedo(self.scene, points)
         self.point_buffer = self.ctx.buffer(records.tobytes())
+        self.morton_buffer = self.ctx.buffer(np.ascontiguousarray(points.morton, dtype=np.uint32).tobytes())
         self.points = points
         self.points_seed = seed
         self.points_version += 1
@@ -206,5 +211,6 @@ class SceneGpu:
         for texture in self.textures:
             texture.release()
         self.vertex_buffer.release()
-        if self.point_buffer is not None:
-            self.point_buffer.release()
+        for buffer in (self.point_buffer, self.morton_buffer):
+            if buffer is not None:
+                buffer.release()
