@@ -34,6 +34,7 @@ from renderer.scenes import Scene, load_scene
 from renderer.scenes.gpu import SceneGpu
 from renderer.scenes.objects import pick_object, resolve_objects
 from renderer.scenes.points import sample_point_cloud
+from renderer.scenes.presets import light_presets
 
 log = logging.getLogger(__name__)
 SCENE_CACHE_SIZE = 3
@@ -177,12 +178,13 @@ class Renderer:
         return scene
 
     def scene_defaults(self, name: str, base_dir: str | None = None) -> dict[str, Any]:
-        """A scene's default camera and light as plain dicts, its exposure, credits, size and objects (loaded once,
-        not uploaded: GET /api/scenes lists every scene without evicting the streamed ones)."""
+        """A scene's default camera and light as plain dicts, its exposure, credits, size, objects and light
+        presets (loaded once, not uploaded: GET /api/scenes lists every scene without evicting the
+        streamed ones)."""
         scene = self.scene_data(name, base_dir)
         return {"camera": asdict(scene.default_camera), "light": asdict(scene.default_light),
                 "exposure": scene.default_exposure, "credits": scene.credits, "triangles": scene.triangle_count,
-                "objects": list(scene.object_names)}
+                "objects": list(scene.object_names), "light_presets": light_presets(scene.name, scene.default_light)}
 
     def pick(self, request: RenderRequest, x: float, y: float) -> str | None:
         """The object under image point (x, y) (fractions, from the top left) of the request's camera,
@@ -319,6 +321,7 @@ class Renderer:
     def _result(self, frame: Frame, display: np.ndarray, linear: np.ndarray | None, timings: PassTimings,
                 ran: list[str], samples: int, start: float) -> RenderResult:
         info = {"scene": frame.scene.name, "credits": frame.scene.credits, "objects": list(frame.scene.object_names),
+                "light_presets": light_presets(frame.scene.name, frame.scene.default_light),
                 "interleave": frame.interleave, "r_min": frame.r_min, "ism_bias": frame.ism_bias,
                 "method": frame.layout.method,
                 "samples": samples}

@@ -518,6 +518,35 @@ def test_switching_scenes_sets_the_scene_exposure(page):
     page.wait_for_function("document.getElementById('exposure').value === '0'")
 
 
+def test_sibeniks_sun_preset_replaces_the_lights_and_the_select_says_which_is_in_force(page):
+    from conftest import requires_scene
+
+    from renderer.scenes.presets import SCENE_PRESETS
+
+    requires_scene("sibenik/sibenik.obj")
+    sun = SCENE_PRESETS["sibenik"].light_presets["sun"]
+    page.evaluate("window.scrollTo(0, 0)")
+    page.wait_for_function("[...document.querySelectorAll('#light_preset option')].map(o => o.value).join() "
+                           "=== 'default'")  # the Cornell box has its own light only
+    page.select_option("#scene", "sibenik/sibenik.obj")
+    wait_for_stats(page, "s => s.settings.scene === 'sibenik/sibenik.obj' && !s.preview", timeout_ms=60000)
+    page.wait_for_function("document.getElementById('light_preset').value === 'default'")
+    assert page.eval_on_selector_all("#light_preset option", "o => o.map(x => x.value)") == ["default", "sun"]
+    page.select_option("#light_preset", "sun")
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'directional'", timeout_ms=60000)
+    assert stats["settings"]["light"]["direction"] == pytest.approx(sun["direction"])
+    assert page.eval_on_selector("#light_type", "e => e.value") == "directional"
+    # A slider moved off the preset: the select says "custom", and offers the preset again.
+    page.focus("#intensity")
+    page.keyboard.press("ArrowLeft")
+    wait_for_stats(page, f"s => !s.preview && s.settings.light.irradiance[0] < {sun['irradiance'][0]}")
+    page.wait_for_function("document.getElementById('light_preset').value === 'custom'")
+    page.select_option("#light_preset", "default")
+    wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'spot'", timeout_ms=60000)
+    page.wait_for_function("document.getElementById('light_preset').value === 'default'")
+    page.select_option("#scene", "cornell_box")
+    wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
+
 # -- issue 21: the page tells the truth ---------------------------------------------------------------
 def send_controls(page, controls: str) -> None:
     page.evaluate(f"window.ism.socket.send(JSON.stringify({controls}))")

@@ -5,7 +5,8 @@ bounding box (:func:`derived_view`), within the request's bounds for any scale a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +24,8 @@ class ScenePreset:
     light: SpotLight
     credits: str
     exposure: float = 0.0
+    # Named lights the page offers beside the scene's spot: a request's ``lights`` entry each.
+    light_presets: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 SCENE_PRESETS = {
@@ -40,12 +43,16 @@ SCENE_PRESETS = {
         Camera((-17.5, -11.0, 0.0), (0.0, -9.0, 0.0), fov_y=60.0),
         # A wide spot over the nave floor near the crossing: the apse and the vaults above are lit only by
         # the floor's bounce. Indirect is 31% of the final image's mean in Mitsuba (32% here; the spot
-        # aimed down the nave before: 21%). Sunlight from outside through the windows would show more
-        # (76%) but leaks through the one-sided roof in the ISMs (3.4x Mitsuba's indirect), so not that.
+        # aimed down the nave before: 21%).
         SpotLight((8.0, -6.0, 0.0), (8.0, -13.5, 0.0), (200.0, 200.0, 200.0), 80.0, 60.0),
         "Sibenik cathedral by Marko Dabrovic (RNA.HR), holes corrected by Kenzie Lamar, textures by "
         "Morgan McGuire (non-commercial use)",
         exposure=1.5,
+        # The sun 35 degrees up in the south: through the clerestory windows onto the north wall and the
+        # floor, the rest of the nave lit by their bounce (ISM indirect 1.11x Mitsuba's at 128x128, 1024
+        # VPLs; its ISMs leaked 1.57x before each took its near points from the Morton order).
+        light_presets={"sun": {"type": "directional", "direction": [0.0, -0.574, 0.819],
+                               "irradiance": [20.0, 20.0, 20.0]}},
     ),
     "sponza": ScenePreset(
         Camera((-13.0, 2.0, 0.0), (0.0, 3.5, 0.0), fov_y=60.0),
@@ -53,6 +60,13 @@ SCENE_PRESETS = {
         "Sponza atrium by Marko Dabrovic",
     ),
 }
+
+
+def light_presets(scene_name: str, default_light: SpotLight) -> dict[str, dict[str, Any]]:
+    """The lights the page offers for a scene (by its file stem): its default light as "default", then
+    the preset's named ones (a sun in Sibenik), each a request's ``lights`` entry."""
+    preset = SCENE_PRESETS.get(scene_name.lower())
+    return {"default": asdict(default_light), **(preset.light_presets if preset else {})}
 
 
 def derived_view(positions: np.ndarray) -> tuple[Camera, SpotLight, float]:

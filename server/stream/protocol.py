@@ -112,17 +112,20 @@ def scene_title(entry: dict[str, Any]) -> str:
 
 
 def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: Settings,
-                  settings: dict[str, Any], scene_objects: list[str]) -> str:
+                  settings: dict[str, Any], scene_objects: list[str],
+                  scene_light_presets: dict[str, dict[str, Any]] | None = None) -> str:
     """``hello``, once: the scenes (with a title for people), the views and each method's, the method
     catalogue, the views' legends, the light types' schema and the request fields' docs (the page
     builds its choices, legends, sliders and tooltips from them), the views drawn through the camera
     (``camera_views``: the page's marks go over those), the device, the server's limits (the page keeps
-    within them), the settings in force, the scene's objects and the replica serving the stream."""
+    within them), the settings in force, the scene's objects and light presets (a ``lights`` entry
+    each) and the replica serving the stream."""
     methods = describe_methods()
     return encode_message(
         "hello", scenes=[{**scene, "title": scene_title(scene)} for scene in scenes], device=device,
         limits={name: getattr(server, name) for name in LIMITS}, settings=settings,
         views=list(FIELDS["view"].choices or ()), scene_objects=scene_objects,
+        scene_light_presets=scene_light_presets or {},
         method_views={m["name"]: m["views"] for m in methods},
         methods=methods, legends=view_legends(), light_types=light_schema(),
         fields={name: {**spec.schema(), "default": spec.default} for name, spec in FIELDS.items()},
@@ -145,7 +148,8 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
         bounces=request.bounces, ism_tile=request.ism_tile, samples=info.get("samples", 1), max_samples=max_samples,
         metrics=info.get("metrics"),
         reference_spp=info.get("reference_spp"), credits=info.get("credits", ""),
-        scene_objects=info.get("objects", []), settings=settings, **fields,
+        scene_objects=info.get("objects", []), scene_light_presets=info.get("light_presets", {}),
+        settings=settings, **fields,
     )
 
 

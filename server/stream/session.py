@@ -340,7 +340,8 @@ class StreamSession:
         defaults = await self.scene_defaults(self.controls.scene)
         self.controls = self.controls.for_scene(self.controls.scene, defaults)
         await self.ws.send_text(hello_message(self.state.scenes.listing(), self.worker.device, self.settings,
-                                              self.controls.settings(), defaults.get("objects", [])))
+                                              self.controls.settings(), defaults.get("objects", []),
+                                              defaults.get("light_presets", {})))
         receive: asyncio.Task = asyncio.create_task(receive_text(self.ws))
         assert self.state.shutdown is not None and self.state.draining is not None
         shutdown = asyncio.create_task(self.state.shutdown.wait())

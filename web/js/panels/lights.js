@@ -18,21 +18,31 @@ let lights = [];  // every light of the settings in force
 let light = null;  // the selected one
 let signature = null;  // what the controls were last set from (see syncLights)
 let sliders = {};  // field name -> { field, value() } of the sliders shown
+let presets = {};  // the scene's light presets: name -> a lights entry ("default": the scene's own light)
+const CUSTOM = "custom";  // the preset select's entry while the lights are none of the presets
 
 export function setup() {
   bind("light_type", () => ({ light: { type: $("light_type").value }, interactive: false }));
   bind("light_select", () => ({ light_index: $("light_select").selectedIndex }));
   $("light_add").addEventListener("click", addLight);
   $("light_remove").addEventListener("click", removeLight);
+  $("light_preset").addEventListener("change", () => {
+    const preset = presets[$("light_preset").value];
+    if (preset) send({ lights: [preset], light_index: 0, interactive: false });
+  });
 }
 
 export const on = {
   hello(hello) {
     const types = Object.keys(hello.light_types);
     fillSelect($("light_type"), types, types[0]);
+    presets = hello.scene_light_presets || {};
     syncLights(hello.settings, true);
   },
-  stats(stats) { syncLights(stats.settings); },
+  stats(stats) {
+    presets = stats.scene_light_presets || presets;
+    syncLights(stats.settings);
+  },
 };
 
 // The settings in force: the controls are rebuilt where the lights changed in kind, else their values set.
@@ -83,12 +93,34 @@ function syncLights(settings, force = false) {
   const index = settings.light_index || 0;
   light = lights[index];
   const now = `${settings.scene}|${index}|${lights.map((l) => l.type).join(",")}`;
+  syncPreset();
   if (!force && now === signature) return;
   signature = now;
   fillSelect($("light_select"), lights.map((l, i) => `${i + 1}: ${l.type}`), `${index + 1}: ${light.type}`);
   $("light_type").value = light.type;
   $("light_remove").disabled = lights.length <= 1;
   buildSliders(light);
+}
+
+// The preset select lists the scene's presets and shows the one the lights are, else "custom".
+function syncPreset() {
+  const names = Object.keys(presets);
+  const current = lights.length === 1 ? names.find((name) => sameLight(presets[name], lights[0])) : undefined;
+  const shown = current || CUSTOM;
+  const options = [...(current ? [] : [CUSTOM]), ...names];
+  if ($("light_preset").dataset.options !== options.join("|")) {
+    const label = { [CUSTOM]: "custom (as set)", default: "the scene's light" };
+    fillSelect($("light_preset"), options.map((name) => [name, label[name] || name]), shown);
+    $("light_preset").dataset.options = options.join("|");
+  }
+  $("light_preset").value = shown;
+}
+
+// Whether a light has every field of a preset (numbers to 6 digits: the settings went through JSON).
+function sameLight(preset, light) {
+  const same = (a, b) => (Array.isArray(a) ? Array.isArray(b) && a.length === b.length && a.every((x, i) => same(x, b[i]))
+    : typeof a === "number" ? typeof b === "number" && Math.abs(a - b) <= 1e-6 * Math.max(1, Math.abs(a)) : a === b);
+  return Object.entries(preset).every(([key, value]) => same(value, light[key]));
 }
 
 // One slider per field of the light's type with a `slider` in the schema.

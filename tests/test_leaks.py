@@ -1,0 +1,92 @@
+"""Light leaks through thin shells (issue 19, part 2): the sunlit Sibenik, whose roof and walls are one
+layer of triangles, against exact ray casts and against Mitsuba 3; Sponza's sun must not come out dark
+in exchange (over-occlusion). The sun is Sibenik's preset (renderer/scenes/presets.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from conftest import requires_scene
+
+from renderer.reference import cached_components
+from renderer.request import parse_request
+from renderer.scenes.presets import SCENE_PRESETS
+from renderer.tools.diagnostics import query_ism_visibility
+
+SIBENIK_SUN = SCENE_PRESETS["sibenik"].light_presets["sun"]
+SPONZA_SUN = {"type": "directional", "direction": [0.25, -1.0, 0.15], "irradiance": [4.0, 4.0, 4.0]}
+
+
+def visibility_weights(renderer, fields: dict, pairs: int = 300_000) -> dict[str, float]:
+    """Render `fields`, then for random (VPL, pixel) pairs that face each other compare the ISM's
+    visibility with an exact ray cast, each pair weighted by what it would carry (flux, both cosines,
+    1 / max(d, 0.5 m)^2): the weight fractions exactly visible, ISM-visible, falsely visible (a leak)
+    and falsely occluded."""
+    renderer.render(parse_request(fields))
+    vpls = renderer.read_vpls()
+    position = renderer.read_slot("gbuffer.position")
+    normal = renderer.read_slot("gbuffer.normal")[..., :3]
+    rng = np.random.default_rng(7)
+    pixels = np.argwhere(position[..., 3] > 0)
+    chosen = pixels[rng.integers(0, len(pixels), pairs)]
+    ids = rng.choice(np.flatnonzero(vpls["valid"]), pairs)
+    x = position[chosen[:, 0], chosen[:, 1], :3].astype(np.float64)
+    n = normal[chosen[:, 0], chosen[:, 1]].astype(np.float64)
+    xi, ni = vpls["position"][ids].astype(np.float64), vpls["normal"][ids].astype(np.float64)
+    d = x - xi
+    distance = np.linalg.norm(d, axis=1)
+    w = d / np.maximum(distance, 1e-9)[:, None]
+    cos_vpl, cos_receiver = np.einsum("ij,ij->i", w, ni), np.einsum("ij,ij->i", -w, n)
+    keep = (cos_vpl > 0.05) & (cos_receiver > 0.05)
+    x, n, xi, w, distance, ids = x[keep], n[keep], xi[keep], w[keep], distance[keep], ids[keep]
+    weight = vpls["flux"][ids].astype(np.float64).mean(axis=1) * cos_vpl[keep] * cos_receiver[keep] \
+        / np.maximum(distance, 0.5) ** 2
+    ism = query_ism_visibility(renderer, ids, x.astype(np.float32), n.astype(np.float32))
+    scene = renderer.last_frame.scene
+    mesh = trimesh.Trimesh(scene.positions.reshape(-1, 3), np.arange(scene.triangle_count * 3).reshape(-1, 3),
+                           process=False)
+    epsilon = 1e-3 * scene.diagonal
+    hits, rays, _ = mesh.ray.intersects_location(xi + w * epsilon, w, multiple_hits=False)
+    first = np.full(len(x), np.inf)
+    first[rays] = np.linalg.norm(hits - xi[rays], axis=1)
+    exact = first >= distance - 3 * epsilon
+    total = weight.sum()
+    return {"pairs": len(x), "exact": weight[exact].sum() / total, "ism": weight[ism].sum() / total,
+            "leak": weight[ism & ~exact].sum() / total, "over": weight[~ism & exact].sum() / total}
+
+
+def test_the_sunlit_cathedrals_shell_is_closed_in_its_isms(renderer, capsys):
+    """Measured on llvmpipe: with near points (the default) 0.16-0.20 of the weight leaks, against 0.46
+    when every point is a random one (ism_near 0, the method's original); exact: 0.18 visible."""
+    requires_scene("sibenik/sibenik.obj")
+    base = {"scene": "scenes/sibenik/sibenik.obj", "width": 128, "height": 128, "vpl_count": 1024,
+            "lights": [SIBENIK_SUN]}
+    near = visibility_weights(renderer, base)
+    random = visibility_weights(renderer, {**base, "ism_near": 0.0})
+    with capsys.disabled():
+        print(f"\nsunlit Sibenik, {near['pairs']} pairs: exactly visible {near['exact']:.3f}; falsely visible "
+              f"{near['leak']:.3f} (random points only: {random['leak']:.3f}), falsely occluded {near['over']:.3f} "
+              f"({random['over']:.3f})")
+    assert near["pairs"] > 3000
+    assert near["leak"] < 0.25
+    assert near["leak"] < 0.6 * random["leak"]
+    assert near["over"] < 0.05
+
+
+@pytest.mark.parametrize(("scene", "light", "low", "high"), [
+    # Measured on llvmpipe: Sibenik 1.11 (1.57 with random points only; method ir 0.98), Sponza 0.94 (ir 0.96).
+    ("sibenik/sibenik.obj", SIBENIK_SUN, 0.9, 1.2),
+    ("sponza/sponza.glb", SPONZA_SUN, 0.85, 1.1),
+])
+def test_sunlit_indirect_light_is_near_mitsubas(renderer, capsys, scene, light, low, high):
+    """The issue's measure: the indirect view's mean over Mitsuba 3's (64 spp) at 128x128, 1024 VPLs,
+    8 samples."""
+    requires_scene(scene)
+    base = {"scene": f"scenes/{scene}", "width": 128, "height": 128, "vpl_count": 1024, "lights": [light]}
+    reference = cached_components(parse_request({**base, "method": "reference", "reference_spp": 64}))["indirect"]
+    ours = renderer.render(parse_request({**base, "view": "indirect", "samples": 8})).linear
+    ratio = float(ours.mean() / reference.mean())
+    with capsys.disabled():
+        print(f"\n{scene} in the sun: ISM indirect {ratio:.3f}x Mitsuba's")
+    assert low < ratio < high
