@@ -48,6 +48,7 @@ CELL_BLOCK_TEXELS_PER_VPL = 1024  # ... where the RSM has this many texels per V
 FADE_FRAMES = 8  # a new VPL's cell grows to its full size over this many frames (no sudden light)
 FLUX_EASING = 0.5  # how far a kept VPL's flux moves toward this frame's each frame (1: at once)
 FADE_START = 4.0  # a new VPL's distances count this many times over in its first frame
+ADOPT_FRAMES = 8  # a drag's first frames go from the fresh set's flux to the cells' over this many
 
 
 @dataclass
@@ -90,7 +91,7 @@ class CoherentVpls:
     last: dict[str, int] = field(default_factory=dict)  # the last update's counts, for the bench
     records: np.ndarray | None = None  # the last frame's VPL records, and the lights they were made for
     lights_key: object = None
-    adopted_flux: np.ndarray | None = None  # the fresh set's own flux, blended out over FADE_FRAMES frames
+    adopted_flux: np.ndarray | None = None  # the fresh set's own flux, blended out over ADOPT_FRAMES frames
     since_adopted: int = 0
     previous_flux: np.ndarray | None = None  # the last frame's flux per VPL, eased (see _smoothed)
 
@@ -158,16 +159,20 @@ class CoherentVpls:
         return self.previous_flux
 
     def _blend_from_adopted(self, flux: np.ndarray, moved: np.ndarray) -> np.ndarray:
-        """The cells' flux, blended in over FADE_FRAMES frames from the adopted fresh set's own (strata)
-        flux, so a drag's first frames do not jump from one to the other. The adopted flux of the VPLs
-        still in place is rescaled to the frame's total, so the blend conserves it too."""
+        """The cells' flux, blended in over ADOPT_FRAMES frames from the adopted fresh set's own (strata)
+        flux, so a drag's first frames do not jump from one to the other: the two estimates' images differ
+        by a few percent, and the weight rises as a smoothstep, so the image's mean bends smoothly at both
+        ends (a linear ramp kinked it by 1/8 of the difference at its start: 0.7% on the box's path).
+        The adopted flux of the VPLs still in place is rescaled to the frame's total, so the blend
+        conserves it too."""
         if self.adopted_flux is None:
             return flux
         self.adopted_flux[moved] = 0.0
         self.since_adopted += 1
         kept = self.adopted_flux.sum(axis=0)
-        weight = min(1.0, self.since_adopted / FADE_FRAMES)
-        if weight >= 1.0 or not np.all(kept > 0):
+        ramp = min(1.0, self.since_adopted / ADOPT_FRAMES)
+        weight = ramp * ramp * (3.0 - 2.0 * ramp)
+        if ramp >= 1.0 or not np.all(kept > 0):
             self.adopted_flux = None
             return flux
         return (1.0 - weight) * self.adopted_flux * (flux.sum(axis=0) / kept) + weight * flux
@@ -189,9 +194,12 @@ class CoherentVpls:
         dark = [int(i) for i in np.argsort(cell, kind="stable") if self.alive[i] and cell[i] <= 0.0]
         dense = [int(i) for i in np.argsort(cell, kind="stable")
                  if self.alive[i] and self.age[i] >= FADE_FRAMES and 0.0 < cell[i] < DENSE_RATIO * mean]
-        # Empty slots and dark VPLs always go where the flux is; too-dense ones only into too-sparse cells.
+        # Empty slots and dark VPLs always go where the flux is; too-dense ones only into too-sparse cells,
+        # and not while the adopted set's flux blends out: a dense VPL still carries its stratum's full
+        # share then, and moving it would drop that share at once (the box's mean kinked 0.7%).
         slots = (free + dark)[:budget]
-        slots += dense[:max(0, min(budget - len(slots), len(sparse) - len(slots)))]
+        if self.adopted_flux is None:
+            slots += dense[:max(0, min(budget - len(slots), len(sparse) - len(slots)))]
         if not slots:
             return
         self.alive[slots] = False

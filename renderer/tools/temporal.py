@@ -4,7 +4,9 @@ light's flicker is measured against the direct light's (``python -m renderer.too
 Every frame is averaged over 8x8-pixel blocks. For a smooth motion each block changes almost linearly,
 so the second difference in time, x[t+1] - 2 x[t] + x[t-1], is noise: its RMS over the image mean is
 the flicker. Also reported: the mean frame-to-frame change (RMS of x[t+1] - x[t] over the mean), the
-largest jump of the image mean between neighbouring frames, the frame times with the per-pass
+largest jump of the image mean, the same second difference of the mean over the mean (the light's
+own smooth change of brightness is no jump: the direct light's mean changes by ~1% a frame on the
+box's path, its largest jump is 0.04%, as in issue 18's table), the frame times with the per-pass
 breakdown, and how many VPLs each frame re-splatted. ``fresh`` draws a new VPL set every frame (a
 request without history); ``coherent`` keeps a stream's persisting set (renderer/core/coherence.py).
 """
@@ -27,7 +29,7 @@ STEP_FRACTION = 0.007  # the light moves 0.7% of the scene box's largest side pe
 class MotionFigures:
     flicker: float
     change: float  # mean frame-to-frame change
-    largest_mean_jump: float
+    largest_mean_jump: float  # max |m[t+1] - 2 m[t] + m[t-1]| / mean: a kink in the mean, not its slope
 
     def as_dict(self) -> dict[str, float]:
         return {"flicker": round(self.flicker, 5), "change": round(self.change, 5),
@@ -43,7 +45,7 @@ def motion_figures(frames: list[np.ndarray]) -> MotionFigures:
     second = blocks[2:] - 2 * blocks[1:-1] + blocks[:-2]
     first = blocks[1:] - blocks[:-1]
     means = blocks.mean(axis=(1, 2))
-    jumps = np.abs(np.diff(means)) / np.maximum(means[:-1], 1e-30)
+    jumps = np.abs(means[2:] - 2 * means[1:-1] + means[:-2]) / mean
     return MotionFigures(float(np.sqrt(np.mean(second**2)) / mean),
                          float(np.mean(np.sqrt(np.mean(first**2, axis=(1, 2)))) / mean), float(jumps.max()))
 
@@ -109,12 +111,13 @@ def temporal_rows(renderer: Any, scenes: list[tuple[str, str]], vpl_counts: list
 def temporal_table(rows: list[dict[str, Any]], device: str) -> str:
     lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame, {device}",
              "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | direct flicker "
-             "| frame ms | re-splatted per frame | indirect error vs Mitsuba (mid, last) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| direct's largest mean jump | frame ms | re-splatted per frame | indirect error vs Mitsuba (mid, last) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         splats = "all" if r["vpls"] == "fresh" else f"{np.median(r['resplatted'][2:] or r['resplatted']):.0f}"
         lines.append(f"| {r['scene']} | {r['vpl_count']} | {r['vpls']} | {r['indirect']['flicker']:.3f} | "
                      f"{r['indirect']['change']:.1%} | {r['indirect']['largest_mean_jump']:.2%} | "
-                     f"{r['direct']['flicker']:.3f} | {r['frame_ms']:.0f} | {splats} | "
+                     f"{r['direct']['flicker']:.3f} | {r['direct']['largest_mean_jump']:.2%} | "
+                     f"{r['frame_ms']:.0f} | {splats} | "
                      f"{', '.join(f'{e:.3f}' for e in r['reference_error']) or '-'} |")
     return "\n".join(lines)
