@@ -111,7 +111,8 @@ def temporal_rows(renderer: Any, scenes: list[tuple[str, str]], vpl_counts: list
 def temporal_table(rows: list[dict[str, Any]], device: str) -> str:
     lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame, {device}",
              "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | direct flicker "
-             "| direct's largest mean jump | frame ms | re-splatted per frame | indirect error vs Mitsuba (mid, last) |",
+             "| direct's largest mean jump | frame ms | re-splatted per frame "
+             "| indirect error vs Mitsuba (mid, last) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         splats = "all" if r["vpls"] == "fresh" else f"{np.median(r['resplatted'][2:] or r['resplatted']):.0f}"
