@@ -3,17 +3,18 @@
 // integer division and runs it lane by lane). The depth, the distance over the scene diagonal, goes
 // in with atomicMin on its float bits (ordered for positive floats).
 //
-// Which points (view-adaptive, so a VPL beside a wall sees the wall closed): the first half are near
-// points, NEAR_LEVELS runs of the cloud's Morton order centred on the VPL, level l taking every 4^l-th
-// point (jittered) of a run 4^l times longer, so the density falls about as 1/d^2 and each point
-// covers a few texels at any distance; the second half are far points, a random subset of the whole
-// cloud (a contiguous run from a hashed offset; the cloud is in random order). Each point stands for
-// the area of the points it was picked among: area_per_point * 4^l near, total / far count far.
+// Which points (view-adaptive, so a VPL beside a wall sees the wall closed): the first ones, the
+// request's ism_near share, are near points, NEAR_LEVELS runs of uNearPoints from the cloud's Morton
+// order centred on the VPL, level l taking every 4^l-th point (jittered) of a run 4^l times longer, so
+// the density falls about as 1/d^2 and each point covers a few texels at any distance; the rest are
+// far points, a random subset of the whole cloud (a contiguous run from a hashed offset; the cloud is
+// in random order). Each point stands for the area of the points it was picked among: its stride's
+// cloud points near, the total over the far count far.
 //
 // Each point is a disk of that area facing its normal: every texel of the square around it whose ray
 // meets the disk takes the disk's depth there (ray-plane, so a tilted disk is an ellipse with its own
 // depths). A disk seen edge-on covers nothing beyond its centre texel: a floor point beside a floor
-// VPL occludes no wall, which is what let square splats of the same size darken every scene.
+// VPL occludes no wall (square far splats beside oriented near ones darkened the box to 0.96x).
 #include "common.glsl"
 #include "ism.glsl"
 
@@ -127,7 +128,8 @@ void main() {
     if (!paraboloidProject(o, n, q, uv, dist, cosToNormal)) return;
     ivec2 origin = ismTileOrigin(int(vpl), uTilesPerRow, uTileSize);
     ivec2 centre = ismTexelInTile(uv, uTileSize);
-    atomicMin(ismWords[(origin.y + centre.y) * uAtlasWidth + origin.x + centre.x], floatBitsToUint(dist * uDepthScale));
+    ivec2 own = origin + centre;
+    atomicMin(ismWords[own.y * uAtlasWidth + own.x], floatBitsToUint(dist * uDepthScale));
 
     // The disk's footprint: angular radius r/d, and d(uv)/d(angle) = 1 / (1 + cos) on the paraboloid.
     float radiusTexels = radius / dist * float(uTileSize) * 0.5 / (1.0 + cosToNormal);
@@ -137,7 +139,8 @@ void main() {
     ivec2 lo = max(centre - h, ivec2(0));
     ivec2 hi = min(centre + h, ivec2(uTileSize - 1));
     // In the VPL's frame (t, b, n) texel st looks along W = (2 st, 1 - |st|^2), whose length is
-    // 1 + |st|^2 (the inverse of paraboloidUv): the ray meets the disk's plane at W * planeDistance / (m . W).
+    // 1 + |st|^2 (the inverse of paraboloidUv): its ray meets the disk's plane at
+    // W * planeDistance / (m . W).
     vec3 t, b;
     vplBasis(n, t, b);
     vec3 ml = vec3(dot(m, t), dot(m, b), dot(m, n));
@@ -156,7 +159,8 @@ void main() {
             vec3 offset = along * w - ql;
             if (along <= 0.0 || dot(offset, offset) > radius2) continue;
             ivec2 texel = origin + ivec2(x, y);
-            atomicMin(ismWords[texel.y * uAtlasWidth + texel.x], floatBitsToUint(along * (1.0 + s2) * uDepthScale));
+            float depth = along * (1.0 + s2) * uDepthScale;
+            atomicMin(ismWords[texel.y * uAtlasWidth + texel.x], floatBitsToUint(depth));
         }
     }
 }
