@@ -164,6 +164,24 @@ def test_one_splatted_point_covers_its_disk_in_the_expected_texels(renderer, poi
     assert np.all(filled[:tile, :] == -1) and np.all(filled[:, :tile] == -1)
 
 
+def test_each_vpls_place_in_the_morton_order_matches_a_cpu_search(renderer):
+    """The splat's first dispatch finds each VPL's place in the cloud's Morton order (shaders/
+    ism_splat.comp's mortonRank, its own copy of the bit spreading): the same as numpy's search."""
+    from renderer.scenes.points import morton_codes
+
+    renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": 64}))
+    points = renderer.last_frame.scene_gpu.points
+    assert np.all(np.diff(points.morton[:, 0].astype(np.int64)) >= 0)
+    assert sorted(points.morton[:, 1].tolist()) == list(range(points.count))
+    ranks = np.frombuffer(renderer.pipeline.by_name["ism_splat"].ranks.read(), dtype=np.uint32)[:64]
+    vpls = renderer.read_vpls()
+    codes = morton_codes(vpls["position"], np.array(points.morton_low), points.morton_scale)
+    expected = np.searchsorted(points.morton[:, 0], codes)
+    valid = vpls["valid"]
+    assert valid.sum() > 32
+    np.testing.assert_array_equal(ranks[valid], expected[valid])
+
+
 def test_points_behind_the_vpl_hemisphere_are_not_splatted(renderer):
     raw, _, _ = _splat_single_point(renderer, np.array([0.0, -0.5, 0.0]), np.zeros(3), np.array([0, 1.0, 0]), 0)
     assert np.all(raw == -1)

@@ -68,7 +68,6 @@ def sample_point_cloud(scene: Scene, count: int, seed: int) -> PointCloud:
     )
 
 
-
 def _spread(v: np.ndarray) -> np.ndarray:
     """The 10 low bits of v moved to every third bit (bit i to bit 3i), as ism_splat.comp's spreadBits."""
     v = v.astype(np.uint32) & np.uint32(MORTON_CELLS)
