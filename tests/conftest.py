@@ -35,6 +35,46 @@ def gl_errors_checked(request):
     assert renderer.ctx.error == "GL_NO_ERROR", "this test left a GL error"
 
 
+def facing_pairs(renderer, pairs: int, seed: int = 7) -> dict[str, np.ndarray]:
+    """Random (pixel, VPL) pairs of the last frame that exchange light (both cosines over 0.05): the
+    receiver `x` and its normal `n`, the VPL index `ids`, its position `xi` and flux, the distance and
+    both cosines."""
+    vpls = renderer.read_vpls()
+    position = renderer.read_slot("gbuffer.position")
+    normal = renderer.read_slot("gbuffer.normal")[..., :3]
+    rng = np.random.default_rng(seed)
+    pixels = np.argwhere(position[..., 3] > 0)
+    chosen = pixels[rng.integers(0, len(pixels), pairs)]
+    ids = rng.choice(np.flatnonzero(vpls["valid"]), pairs)
+    x = position[chosen[:, 0], chosen[:, 1], :3].astype(np.float64)
+    n = normal[chosen[:, 0], chosen[:, 1]].astype(np.float64)
+    xi, ni = vpls["position"][ids].astype(np.float64), vpls["normal"][ids].astype(np.float64)
+    distance = np.linalg.norm(x - xi, axis=1)
+    w = (x - xi) / np.maximum(distance, 1e-30)[:, None]
+    cos_vpl, cos_receiver = np.einsum("ij,ij->i", w, ni), np.einsum("ij,ij->i", -w, n)
+    keep = (cos_vpl > 0.05) & (cos_receiver > 0.05)
+    return {"x": x[keep], "n": n[keep], "ids": ids[keep], "xi": xi[keep], "distance": distance[keep],
+            "flux": vpls["flux"][ids[keep]].astype(np.float64), "cos_vpl": cos_vpl[keep],
+            "cos_receiver": cos_receiver[keep]}
+
+
+def exact_visibility(scene, origins: np.ndarray, targets: np.ndarray, epsilon: float) -> np.ndarray:
+    """True where the segment origin -> target hits no triangle (trimesh ray casts)."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(scene.positions.reshape(-1, 3), np.arange(scene.triangle_count * 3).reshape(-1, 3),
+                           process=False)
+    direction = targets - origins
+    distance = np.linalg.norm(direction, axis=1)
+    direction /= distance[:, None]
+    locations, ray_index, _ = mesh.ray.intersects_location(origins + direction * epsilon, direction,
+                                                           multiple_hits=True)
+    hit_distance = np.linalg.norm(locations - origins[ray_index], axis=1)
+    blocked = np.zeros(len(origins), dtype=bool)
+    blocked[ray_index[hit_distance < distance[ray_index] - 2 * epsilon]] = True
+    return ~blocked
+
+
 def plane_scene(albedo=(0.5, 0.5, 0.5), half_size=50.0, light_height=1.0, cutoff=50.0, beam=30.0,
                 intensity=(2.0, 2.0, 2.0)) -> Scene:
     """A large square floor at y = 0 with a spot light looking straight down and a camera above."""

@@ -7,28 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
-from conftest import save_diff
+from conftest import exact_visibility, facing_pairs, save_diff
 
 from renderer.request import parse_request
 from renderer.tools.diagnostics import query_ism_visibility
 
 REFERENCE = Path(__file__).parent / "references" / "cornell_final_96.npy"
-
-
-def exact_visibility(scene, origins: np.ndarray, targets: np.ndarray, epsilon: float) -> np.ndarray:
-    """True where the segment origin -> target hits no triangle (trimesh ray casts)."""
-    mesh = trimesh.Trimesh(scene.positions.reshape(-1, 3), np.arange(scene.triangle_count * 3).reshape(-1, 3),
-                           process=False)
-    direction = targets - origins
-    distance = np.linalg.norm(direction, axis=1)
-    direction /= distance[:, None]
-    locations, ray_index, _ = mesh.ray.intersects_location(origins + direction * epsilon, direction,
-                                                           multiple_hits=True)
-    hit_distance = np.linalg.norm(locations - origins[ray_index], axis=1)
-    blocked = np.zeros(len(origins), dtype=bool)
-    blocked[ray_index[hit_distance < distance[ray_index] - 2 * epsilon]] = True
-    return ~blocked
 
 
 @pytest.mark.parametrize(("method", "points_per_ism", "floor"), [("ism", 2048, 0.91), ("ism", 8192, 0.935),
@@ -39,21 +23,8 @@ def test_paraboloid_visibility_agrees_with_exact_ray_casts(renderer, capsys, met
     request = parse_request({"width": 96, "height": 96, "vpl_count": 256, "point_count": 100_000,
                              "points_per_ism": points_per_ism, "method": method})
     renderer.render(request)
-    vpls = renderer.read_vpls()
-    position = renderer.read_slot("gbuffer.position")
-    normal = renderer.read_slot("gbuffer.normal")[..., :3]
-    rng = np.random.default_rng(7)
-    pixels = np.argwhere(position[..., 3] > 0)
-    chosen_pixels = pixels[rng.integers(0, len(pixels), 6000)]
-    chosen_vpls = rng.choice(np.flatnonzero(vpls["valid"]), 6000)
-    x = position[chosen_pixels[:, 0], chosen_pixels[:, 1], :3].astype(np.float64)
-    n = normal[chosen_pixels[:, 0], chosen_pixels[:, 1]].astype(np.float64)
-    xi, ni = vpls["position"][chosen_vpls].astype(np.float64), vpls["normal"][chosen_vpls].astype(np.float64)
-    w = x - xi
-    w /= np.linalg.norm(w, axis=1, keepdims=True)
-    # Only pairs that exchange light matter: both cosines positive.
-    facing = (np.einsum("ij,ij->i", w, ni) > 0.05) & (np.einsum("ij,ij->i", -w, n) > 0.05)
-    x, n, xi, chosen_vpls = x[facing], n[facing], xi[facing], chosen_vpls[facing]
+    pairs = facing_pairs(renderer, 6000)
+    x, n, xi, chosen_vpls = pairs["x"], pairs["n"], pairs["xi"], pairs["ids"]
     ism = query_ism_visibility(renderer, chosen_vpls, x.astype(np.float32), n.astype(np.float32))
     exact = exact_visibility(renderer.last_frame.scene, xi, x, epsilon=1e-4)
     agreement = float(np.mean(ism == exact))

@@ -6,8 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import trimesh
-from conftest import requires_scene
+from conftest import exact_visibility, facing_pairs, requires_scene
 
 from renderer.reference import cached_components
 from renderer.request import parse_request
@@ -24,35 +23,14 @@ def visibility_weights(renderer, fields: dict, pairs: int = 300_000) -> dict[str
     1 / max(d, 0.5 m)^2): the weight fractions exactly visible, ISM-visible, falsely visible (a leak)
     and falsely occluded."""
     renderer.render(parse_request(fields))
-    vpls = renderer.read_vpls()
-    position = renderer.read_slot("gbuffer.position")
-    normal = renderer.read_slot("gbuffer.normal")[..., :3]
-    rng = np.random.default_rng(7)
-    pixels = np.argwhere(position[..., 3] > 0)
-    chosen = pixels[rng.integers(0, len(pixels), pairs)]
-    ids = rng.choice(np.flatnonzero(vpls["valid"]), pairs)
-    x = position[chosen[:, 0], chosen[:, 1], :3].astype(np.float64)
-    n = normal[chosen[:, 0], chosen[:, 1]].astype(np.float64)
-    xi, ni = vpls["position"][ids].astype(np.float64), vpls["normal"][ids].astype(np.float64)
-    d = x - xi
-    distance = np.linalg.norm(d, axis=1)
-    w = d / np.maximum(distance, 1e-9)[:, None]
-    cos_vpl, cos_receiver = np.einsum("ij,ij->i", w, ni), np.einsum("ij,ij->i", -w, n)
-    keep = (cos_vpl > 0.05) & (cos_receiver > 0.05)
-    x, n, xi, w, distance, ids = x[keep], n[keep], xi[keep], w[keep], distance[keep], ids[keep]
-    weight = vpls["flux"][ids].astype(np.float64).mean(axis=1) * cos_vpl[keep] * cos_receiver[keep] \
-        / np.maximum(distance, 0.5) ** 2
-    ism = query_ism_visibility(renderer, ids, x.astype(np.float32), n.astype(np.float32))
+    found = facing_pairs(renderer, pairs)
+    weight = found["flux"].mean(axis=1) * found["cos_vpl"] * found["cos_receiver"] \
+        / np.maximum(found["distance"], 0.5) ** 2
+    ism = query_ism_visibility(renderer, found["ids"], found["x"].astype(np.float32), found["n"].astype(np.float32))
     scene = renderer.last_frame.scene
-    mesh = trimesh.Trimesh(scene.positions.reshape(-1, 3), np.arange(scene.triangle_count * 3).reshape(-1, 3),
-                           process=False)
-    epsilon = 1e-3 * scene.diagonal
-    hits, rays, _ = mesh.ray.intersects_location(xi + w * epsilon, w, multiple_hits=False)
-    first = np.full(len(x), np.inf)
-    first[rays] = np.linalg.norm(hits - xi[rays], axis=1)
-    exact = first >= distance - 3 * epsilon
+    exact = exact_visibility(scene, found["xi"], found["x"], epsilon=1e-3 * scene.diagonal)
     total = weight.sum()
-    return {"pairs": len(x), "exact": weight[exact].sum() / total, "ism": weight[ism].sum() / total,
+    return {"pairs": len(weight), "exact": weight[exact].sum() / total, "ism": weight[ism].sum() / total,
             "leak": weight[ism & ~exact].sum() / total, "over": weight[~ism & exact].sum() / total}
 
 
