@@ -218,8 +218,9 @@ class Cost:
 
 @cache
 def method_slots(name: str) -> tuple[Slot, ...]:
-    """Every slot a method's passes write (what its pipeline allocates), from their declarations."""
-    return tuple(slot for p in method(name).build_passes() for slot in p.outputs)
+    """Every slot a method's passes write (what its pipeline allocates), from their declarations; a
+    kept pass's twice (its copy for a still view's first sample, renderer/core/kept.py)."""
+    return tuple(slot for p in method(name).build_passes() for slot in p.outputs * (2 if p.kept else 1))
 
 
 def estimate(request: RenderRequest) -> Cost:

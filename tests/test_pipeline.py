@@ -123,6 +123,30 @@ def test_a_camera_only_frame_skips_the_light_passes_and_equals_a_full_rerender(r
     np.testing.assert_array_equal(incremental.display, full.display)
 
 
+@pytest.mark.parametrize(("method_name", "kept"), [
+    ("ism", {"vpl", "ism_splat", "pullpush", "bounce"}), ("ir", {"vpl", "ir_shadow", "bounce"})])
+def test_a_camera_move_after_accumulating_restores_the_first_samples_light_side(renderer, method_name, kept):
+    """Later samples draw other VPLs and splat other ISMs; a camera move goes back to sample 0, whose
+    light side was kept (renderer/core/kept.py): copied back, not redrawn, and bit-equal to a fresh frame.
+    An accumulation afterwards still gives the same mean as from scratch."""
+    base = parse_request({**SMALL, "method": method_name, "bounces": 2})
+    render_fresh(renderer, base)
+    for samples in (2, 4):
+        renderer.render(base.with_overrides(samples=samples), accumulation="still")
+    moved = base.with_overrides(camera={"position": [0.35, 0.30, -0.75]})
+    incremental = renderer.render(moved)
+    assert {f"kept:{name}" for name in kept} <= set(incremental.ran), incremental.ran
+    assert not kept & set(incremental.ran), incremental.ran
+    full = render_fresh(renderer, moved)
+    assert kept <= set(full.ran)
+    np.testing.assert_allclose(incremental.linear, full.linear, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(incremental.display, full.display)
+    renderer.render(base.with_overrides(samples=4), accumulation="again")  # keeps sample 0 of `base`
+    again = renderer.render(moved.with_overrides(samples=4), accumulation="moved")
+    fresh = render_fresh(renderer, moved.with_overrides(samples=4))
+    np.testing.assert_allclose(again.linear, fresh.linear, rtol=0, atol=1e-6)
+
+
 @pytest.mark.parametrize(("change", "must_run", "must_skip"), [
     ({"light": {"position": [0.27, 0.52, 0.29]}}, {"shadow", "rsm", "vpl", "ism_splat", "indirect"}, {"gbuffer"}),
     ({"exposure": 1.5}, {"present"}, {"gbuffer", "direct", "indirect", "shadow"}),

@@ -10,7 +10,9 @@ and the timer. Per frame it
 1. culls, backwards from the slot the requested view shows, every pass that view does not need;
 2. skips every pass whose frame aspects and input slots are unchanged since it last ran: a camera
    move reruns the G-buffer and the gather, not the shadow map, RSM, VPLs and ISMs;
-3. times the passes that ran.
+3. copies back, instead of rerunning, a ``kept`` pass whose outputs for a still view's first sample
+   were copied aside before its later samples overwrote them (kept.py);
+4. times the passes that ran.
 
 The edges (every slot read is written upstream or is a scene input, no slot written twice) are
 checked once per pass list, naming both ends of a bad edge.
@@ -26,6 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import moderngl
 import numpy as np
 
+from renderer.core.kept import KeptOutputs
 from renderer.core.shaders import ShaderLibrary
 from renderer.errors import RenderCancelled
 from renderer.layout import TEXTURE_FORMATS, VIEW_MAPPINGS, Layout, Slot, slot_bytes
@@ -90,6 +93,9 @@ class RenderPass:
     inputs: tuple[str, ...] = ()
     outputs: ClassVar[tuple[Slot, ...]] = ()
     depends: ClassVar[tuple[str, ...]] = ()
+    # Outputs worth a copy for a still view's first sample (kept.py): the light side, whose later samples
+    # draw other VPLs. Only colour textures and buffers; setup must not rely on their contents.
+    kept: ClassVar[bool] = False
 
     def reads(self, view: str) -> tuple[str, ...]:
         """The slots this pass reads to show `view` (all its inputs, but for the present pass)."""
@@ -100,6 +106,9 @@ class RenderPass:
 
     def execute(self, frame: Frame, resources: Resources) -> None:
         raise NotImplementedError
+
+    def restored(self) -> None:
+        """The pipeline copied this pass's outputs back from a first sample (a kept pass's hook)."""
 
     def release(self) -> None:
         """Release pass-private resources (programs are owned by the shader library)."""
@@ -230,10 +239,13 @@ class Pipeline:
         self._ran_on: dict[str, tuple[Any, ...]] = {}
         self._slot_versions: dict[str, int] = {}
         self._version_counter = 0
+        self._kept = KeptOutputs(gpu.ctx)
+        self._live_first: set[str] = set()  # kept passes whose outputs are now of a first sample
 
     def slot_bytes(self, layout: Layout) -> int:
-        """GPU memory of this pipeline's slots at `layout` (pass-private scratch not counted)."""
-        return sum(slot_bytes(slot, layout) for p in self.passes for slot in p.outputs)
+        """GPU memory of this pipeline's slots at `layout`, kept copies included (pass-private scratch
+        not counted)."""
+        return sum(slot_bytes(slot, layout) * (2 if p.kept else 1) for p in self.passes for slot in p.outputs)
 
     @property
     def by_name(self) -> dict[str, RenderPass]:
@@ -257,6 +269,7 @@ class Pipeline:
             self.gpu.idle_framebuffer.use()
         for render_pass in self.passes if self.layout is not None else ():
             render_pass.release()
+        self._kept.release()
         self.resources.release_all()
         self.layout = None
         self.invalidate()
@@ -265,6 +278,8 @@ class Pipeline:
         """Forget what ran: the next frame reruns every pass it needs."""
         self._ran_on.clear()
         self._slot_versions.clear()
+        self._kept.forget()
+        self._live_first.clear()
 
     # -- frames -------------------------------------------------------------------------------------
     def schedule(self, view: str) -> list[RenderPass]:
@@ -282,24 +297,40 @@ class Pipeline:
         assert self.layout == frame.layout, "configure the pipeline for the frame's layout first"
         versions = dict(self._slot_versions)
         versions.update(frame.scene_input_versions())
+        first = frame.sample == 0 and frame.vpl_history is None
         ran = []
         for render_pass in self.schedule(frame.view):
+            name = render_pass.name
             signature = (
-                tuple(frame.aspect(name) for name in render_pass.depends),
+                tuple(frame.aspect(aspect) for aspect in render_pass.depends),
                 tuple(versions.get(slot, 0) for slot in render_pass.reads(frame.view)),
             )
-            if self._ran_on.get(render_pass.name) == signature:
+            if self._ran_on.get(name) == signature:
+                continue
+            if render_pass.kept and self._kept.holds(name, signature):
+                # Its outputs as they were, with the versions they had: what read them then reads them now.
+                kept = f"kept:{name}"
+                self.timer.run(kept, lambda n=name: versions.update(self._kept.restore(n, self.resources)))
+                self._slot_versions.update({slot.name: versions[slot.name] for slot in render_pass.outputs})
+                self._ran_on[name] = signature
+                self._live_first.add(name)
+                render_pass.restored()
+                ran.append(kept)
                 continue
             if should_stop is not None and should_stop():
                 # Safe to stop here: passes that did not run keep their old signature, and what ran
                 # bumped its slot versions, so everything downstream reruns next time.
-                raise RenderCancelled(f"stopped before the {render_pass.name} pass")
-            self.timer.run(render_pass.name, lambda p=render_pass: p.execute(frame, self.resources))
-            self._ran_on[render_pass.name] = signature
+                raise RenderCancelled(f"stopped before the {name} pass")
+            if render_pass.kept and not first and name in self._live_first:
+                self._kept.save(name, self._ran_on[name], render_pass.outputs, versions, self.resources, self.layout)
+            self.timer.run(name, lambda p=render_pass: p.execute(frame, self.resources))
+            self._ran_on[name] = signature
+            if render_pass.kept:
+                (self._live_first.add if first else self._live_first.discard)(name)
             for slot in render_pass.outputs:
                 self._version_counter += 1
                 versions[slot.name] = self._slot_versions[slot.name] = self._version_counter
-            ran.append(render_pass.name)
+            ran.append(name)
         return ran
 
     def read_slot(self, name: str, flip: bool = True) -> np.ndarray:

@@ -25,6 +25,7 @@ GROUP = 64  # local size of bounce_flux.comp
 class BouncePass(RenderPass):
     name = "bounce"
     depends = ("gather",)  # r_min and the ISM bias
+    kept = True
 
     outputs = (Slot("vpl.all", "ssbo", "vpl", "VPL records of every generation with their flux (W)"),)
 

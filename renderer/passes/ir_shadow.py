@@ -26,6 +26,7 @@ CLIP_PLANES = 5  # the VPL's tangent plane and the four sides of its tile
 class IrShadowPass(RenderPass):
     name = "ir_shadow"
     depends = ()
+    kept = True
     inputs = ("scene.vertices", "vpl.lights")
     outputs = (Slot("ir.depth", "r32f", "atlas", "exact paraboloid depth per VPL (depth / scene diagonal, "
                                                  "-1 empty)", "ism_depth"),)

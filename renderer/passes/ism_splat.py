@@ -46,6 +46,7 @@ def dispatch_grid(invocations: int, local_size: int) -> tuple[int, int]:
 class IsmSplatPass(RenderPass):
     name = "ism_splat"
     depends = ("seed",)
+    kept = True
     inputs = ("points.position", "points.normal", "vpl.lights")
     # The words are consumed: the pull-push pass resets each word it resolves, so it must run after
     # every splat (it does: it reads no other input, so it reruns exactly when this pass ran).
@@ -76,6 +77,9 @@ class IsmSplatPass(RenderPass):
             return None
         pending = history.take_pending()
         return pending if held == owner else None
+
+    def restored(self) -> None:
+        self.atlas_owner = None  # a first sample's tiles: a fresh set's, not a persisting one's
 
     def execute(self, frame: Frame, resources: Resources) -> None:
         layout = self.layout

@@ -33,6 +33,7 @@ def _groups(size: tuple[int, int]) -> tuple[int, int]:
 
 class PullPushPass(RenderPass):
     name = "pullpush"
+    kept = True
     inputs = ("ism.words",)
     outputs = (
         Slot("ism.raw", "r32f", "atlas", "ISM depths as splatted (depth / scene diagonal, holes -1)", "ism_depth"),

@@ -45,6 +45,7 @@ def threads_per_vpl(texels_per_stratum: int) -> int:
 class VplPass(RenderPass):
     name = "vpl"
     depends = ("seed", "vpl_history")
+    kept = True  # a still view's first sample, kept for a camera move (renderer/core/kept.py)
     # The point cloud places the later generations of VPLs (bounces > 1).
     inputs = ("rsm.position", "rsm.normal", "rsm.flux", "points.position", "points.normal")
     outputs = (
