@@ -80,6 +80,22 @@ def main() -> None:
                     break
             orbit_latencies.append((arrived - sent) * 1e3)
             orbit_ms.append(stats["render_ms"])
+        orbit_passes = stats.get("ran")
+        # A drag's end after a still view had accumulated: the first full-quality frame at the new pose
+        # (its light side comes back from the first sample's kept copy: renderer/core/kept.py).
+        while stats["samples"] < 4:
+            stats, _ = next_frame(ws)
+        release_ms, release_passes = [], None
+        for i in range(3):
+            for _ in range(3):
+                ws.send(json.dumps({"orbit": [0.5 * (1 if i % 2 else -1), 0], "interactive": True}))
+                stats, _ = next_frame(ws)
+            while stats["preview"]:
+                stats, _ = next_frame(ws)
+            release_ms.append(stats["render_ms"])
+            release_passes = stats.get("ran")
+            while stats["samples"] < 4:
+                stats, _ = next_frame(ws)
         # Picks while the still view accumulates: a click's time to its "picked" answer.
         pick_ms = []
         for i in range(args.latency_samples):
@@ -100,7 +116,9 @@ def main() -> None:
             "fps_full_quality_orbit": round(1e3 / statistics.median(orbit_latencies), 2),
             "orbit_control_to_frame_ms_median": round(statistics.median(orbit_latencies), 1),
             "orbit_render_ms_median": round(statistics.median(orbit_ms), 1),
-            "orbit_passes_run": stats.get("ran"),
+            "orbit_passes_run": orbit_passes,
+            "release_render_ms_median": round(statistics.median(release_ms), 1),
+            "release_passes_run": release_passes,
             "pick_ms_median": round(statistics.median(pick_ms), 1), "pick_ms_max": round(max(pick_ms), 1),
         }, indent=1))
 

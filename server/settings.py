@@ -48,6 +48,8 @@ class Settings(BaseSettings):
     preview_vpl_count: int = Field(64, ge=1, le=4096, description="VPL cap while the user drags")
     max_samples: int = Field(64, ge=1, le=1024, description="samples a still stream view accumulates to")
     idle_refine_ms: float = Field(120.0, ge=0, description="quiet time before the full-quality frame")
+    settle_ms: float = Field(40.0, ge=0, le=10_000, description="after a still view's first frame, how long to "
+                             "wait for more controls before accumulating (a sample stops only between passes)")
     timing: str = Field("auto", pattern="^(auto|query|finish)$")
     # Past one machine: several render processes, a name behind a balancer, a drain on SIGTERM.
     render_devices: list[DeviceIndex] | None = Field(

@@ -165,6 +165,25 @@ def test_a_still_view_accumulates_1_2_4_8_samples_and_a_control_restarts_it(clie
         assert restarted["samples"] == 1 and not restarted["preview"]
 
 
+@pytest.mark.parametrize("settle_ms", [0.0, 10_000.0])
+def test_a_still_view_waits_settle_ms_after_its_first_frame_before_accumulating(settle_ms):
+    """A client that answers each frame with new controls (a scripted camera path) must not wait behind
+    a sample started in between: the second sample waits settle_ms after the first frame."""
+    settings = Settings(stream_width=48, stream_height=48, stream_vpl_count=16, settle_ms=settle_ms,
+                        allowed_hosts=["testserver"])
+    with TestClient(create_app(settings)) as settled, settled.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        _, first = receive_frame(ws)
+        assert first["samples"] == 1
+        time.sleep(1.5)  # ample for several samples of a 48x48 frame
+        camera = first["settings"]["camera"]
+        position = [camera["position"][0] + 0.01, *camera["position"][1:]]
+        ws.send_text(json.dumps({"camera": {**camera, "position": position}}))
+        _, moved = receive_until(ws, lambda s: s["settings"]["camera"]["position"] == position)
+        between = moved["frame_id"] - first["frame_id"] - 1
+        assert moved["samples"] == 1 and (between == 0 if settle_ms else between > 0), between
+
+
 def test_a_drag_stays_in_preview_when_frames_outlast_the_idle_window():
     """Where a frame takes longer than idle_refine_ms (Sibenik, Sponza: 200+ ms full frames), a control
     that arrived during the last frame still means a drag: its frame is a preview (it used to go full

@@ -85,6 +85,7 @@ class StreamSession:
         self.frame_id = 0
         self.frame_rate = FrameRate()
         self.last_was_preview = False
+        self.first_shown = 0.0  # when the last still view's first frame was delivered
         self.accumulation = Accumulation()
         self.progressive = ProgressiveReference(state)  # the mean of a path-traced method's frames
         self.view_reference = ViewReference(state)  # the reference control's
@@ -300,6 +301,8 @@ class StreamSession:
         request = frame.request
         if not frame.preview:
             self.accumulation.delivered = int(rendered.info.get("samples", 1))
+            if self.accumulation.delivered == 1:
+                self.first_shown = time.perf_counter()
             self.last_good = (frame.controls, self.accumulation.delivered)  # a frame to return to
         await self.ws.send_bytes(pack_frame(frame.frame_id, request.width, request.height, frame.preview,
                                             rendered.render_ms, rendered.data, image_format(rendered.data)))
@@ -353,9 +356,15 @@ class StreamSession:
                 # wait behind a long render). Then off to another replica.
                 if draining.done() and (in_flight is None or not self.worker.running_for(self.key)):
                     raise WorkerStopping("the server is draining")
-                idle_ms = (time.perf_counter() - self.last_input) * 1e3
+                now = time.perf_counter()
+                idle_ms = (now - self.last_input) * 1e3
                 refine = self.last_was_preview and idle_ms >= self.settings.idle_refine_ms
-                if in_flight is None and (self.dirty or refine or self.accumulating):
+                # A client that answers each frame with new controls (a scripted camera path) sends them
+                # within milliseconds of the first frame; a sample started meanwhile would hold them up
+                # to a whole pass (an ISM splat: 70 ms in Sibenik), so the second sample waits a moment.
+                settle_ms = self.settings.settle_ms - (now - self.first_shown) * 1e3
+                accumulate = self.accumulating and (self.accumulation.delivered > 1 or settle_ms <= 0)
+                if in_flight is None and (self.dirty or refine or accumulate):
                     in_flight = self.submit()
                 waiting: set[asyncio.Future] = {receive, shutdown}
                 if not draining.done():
@@ -367,6 +376,8 @@ class StreamSession:
                 timeout = None
                 if in_flight is None and self.last_was_preview:
                     timeout = max(self.settings.idle_refine_ms - idle_ms, 0) / 1e3 + 1e-3
+                elif in_flight is None and self.accumulating and not accumulate:
+                    timeout = settle_ms / 1e3 + 1e-3
                 done, _ = await asyncio.wait(waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
                 if shutdown in done:
                     raise WorkerStopping("the server is stopping")
