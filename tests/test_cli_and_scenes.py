@@ -153,6 +153,38 @@ def test_bench_passes_prints_throughput_beside_ceilings(tmp_path):
     assert "of ceiling" in output and "%" in output
 
 
+
+def test_bench_baseline_measures_each_row_on_another_commit_and_prints_the_ratio(tmp_path):
+    """`--baseline REV` runs REV's own bench in a temporary worktree, row by row beside this tree's, and
+    leaves no worktree behind; REV here is 6a9f17c, whose bench lived at renderer/bench.py and had no
+    --motion (a shallow clone without it: HEAD, the same bench)."""
+    import json
+    import subprocess
+    import sys
+
+    from renderer.tools.baseline import REPO_ROOT
+
+    known = subprocess.run(["git", "-C", str(REPO_ROOT), "cat-file", "-e", "6a9f17c^{commit}"], capture_output=True)
+    rev = "6a9f17c" if known.returncode == 0 else "HEAD"
+    before = subprocess.run(["git", "-C", str(REPO_ROOT), "worktree", "list"], capture_output=True, text=True).stdout
+    out = tmp_path / "rows.json"
+    result = subprocess.run([sys.executable, "-m", "renderer.tools.bench", "--scene", "cornell_box", "--vpls", "16",
+                             "--points", "2000", "--width", "48", "--height", "48", "--frames", "1", "--warmup", "0",
+                             "--motion", "camera", "--baseline", rev, "--json", str(out), "--out", str(tmp_path)],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert f"This tree against {rev}" in result.stdout and "x |" in result.stdout
+    found = json.loads(out.read_text())
+    theirs = found["baseline"]["rows"]
+    assert len(theirs) == len(found["rows"]) == 1 and theirs[0]["frame_ms"] > 0
+    assert {"gbuffer", "indirect"} <= set(theirs[0]["passes"])
+    after = subprocess.run(["git", "-C", str(REPO_ROOT), "worktree", "list"], capture_output=True, text=True).stdout
+    assert after == before
+    bad = subprocess.run([sys.executable, "-m", "renderer.tools.bench", "--scene", "cornell_box", "--vpls", "16",
+                          "--baseline", "no-such-rev", "--out", str(tmp_path)], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "--baseline no-such-rev" in bad.stderr
+
 def test_scene_defaults_load_a_scene_without_uploading_it(renderer, tmp_path):
     obj = tmp_path / "two_groups.obj"
     obj.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\ng first\nusemtl a\nf 1 2 3\ng second\nusemtl b\nf 1 2 4\n")

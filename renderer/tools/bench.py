@@ -213,6 +213,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--passes", action="store_true",
                         help="per-pass throughput in its own unit beside a measured ceiling "
                              "(renderer/tools/throughput.py)")
+    parser.add_argument("--baseline", metavar="REV",
+                        help="also measure every row on git commit REV (a temporary worktree), row by row in this "
+                             "run, and print each ratio (renderer/tools/baseline.py)")
     parser.add_argument("--json", type=Path, help="write the rows as JSON here")
     parser.add_argument("--out", type=Path, default=Path("bench-out"), help="folder for the table and plot")
     return parser
@@ -244,8 +247,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.frames < 1 or args.warmup < 0:
         print("error: --frames must be >= 1 and --warmup >= 0", file=sys.stderr)
         return 2
-    from tqdm import tqdm
-
     from renderer.renderer import Renderer
 
     renderer = Renderer(timing="auto")
@@ -274,10 +275,33 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             args.json.write_text(json.dumps({"device": device, "reconstruction": found}, indent=1))
         return 0
+    if args.baseline:
+        from renderer.tools.baseline import worktree
+
+        try:
+            with worktree(args.baseline) as tree:
+                return sweep(renderer, args, device, tree)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+    return sweep(renderer, args, device)
+
+
+def sweep(renderer: Any, args: argparse.Namespace, device: str, baseline_tree: Path | None = None) -> int:
+    """The rows (each also on the --baseline tree first, when there is one), their table and plot."""
+    from tqdm import tqdm
+
+    baseline = None
+    if baseline_tree is not None:
+        from renderer.tools.baseline import BaselineBench
+
+        baseline = BaselineBench(baseline_tree, args.baseline)
     rows: list[dict[str, Any]] = []
+    pairs: list[tuple[dict[str, Any], dict[str, Any] | None]] = []
     progress = tqdm(plan_rows(args), unit="row", file=sys.stderr)
     for row in progress:
         progress.set_description(f"{row.scene} {row.vpl_count} VPLs {row.point_count} pts")
+        theirs = baseline.measure(row, args) if baseline is not None else None
         try:
             measured = measure(renderer, row, args)
         except RequestError as exc:
@@ -285,6 +309,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         if measured is not None:
             rows.append(measured)
+            pairs.append((measured, theirs))
             if args.passes:
                 from renderer.tools.throughput import throughput_rows, throughput_table
 
@@ -305,8 +330,17 @@ def main(argv: list[str] | None = None) -> int:
     if any(r["sweep"] != "single" for r in rows):
         plot(rows, args.out / "bench.png", device)
         print(f"\nplot: {args.out / 'bench.png'}", file=sys.stderr)
+    result: dict[str, Any] = {"device": device, "rows": rows}
+    if baseline is not None:
+        from renderer.tools.baseline import ratio_table
+
+        ran = next((list(theirs["passes"]) for _, theirs in pairs if theirs is not None), [])
+        note = "" if baseline.has_motion else (f"{args.baseline}'s bench has no --motion; its frames ran "
+                                               f"{', '.join(name for name in ran if name != 'readback')}.")
+        print("\n" + ratio_table(pairs, args.baseline, note, device))
+        result["baseline"] = {"rev": args.baseline, "rows": [theirs for _, theirs in pairs]}
     if args.json:
-        args.json.write_text(json.dumps({"device": device, "rows": rows}, indent=1))
+        args.json.write_text(json.dumps(result, indent=1))
     return 0
 
 
