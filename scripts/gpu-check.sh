@@ -153,9 +153,9 @@ fi
 # Which copy of each package runs (carried or the interpreter's own); a required one missing fails here.
 step imports 60 "$PY" -c '
 import importlib, sys
-required = "numpy moderngl glcontext trimesh PIL matplotlib scipy rtree pytest tqdm".split()
+required = "numpy moderngl glcontext trimesh PIL scipy rtree pytest tqdm".split()
 missing = []
-for name in required + "flip_evaluator fastapi uvicorn pydantic_settings websockets prometheus_client".split():
+for name in required + "matplotlib flip_evaluator fastapi uvicorn pydantic_settings websockets prometheus_client".split():
     try:
         module = importlib.import_module(name)
     except ImportError as exc:

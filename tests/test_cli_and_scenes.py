@@ -164,6 +164,8 @@ def test_bench_baseline_measures_each_row_on_another_commit_and_prints_the_ratio
 
     from renderer.tools.baseline import REPO_ROOT
 
+    if subprocess.run(["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"], capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout (the GPU check's copy of the tree): no commit to compare with")
     known = subprocess.run(["git", "-C", str(REPO_ROOT), "cat-file", "-e", "6a9f17c^{commit}"], capture_output=True)
     rev = "6a9f17c" if known.returncode == 0 else "HEAD"
     before = subprocess.run(["git", "-C", str(REPO_ROOT), "worktree", "list"], capture_output=True, text=True).stdout

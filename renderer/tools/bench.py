@@ -328,8 +328,11 @@ def sweep(renderer: Any, args: argparse.Namespace, device: str, baseline_tree: P
     (args.out / "bench.md").write_text(table + "\n")
     print(table)
     if any(r["sweep"] != "single" for r in rows):
-        plot(rows, args.out / "bench.png", device)
-        print(f"\nplot: {args.out / 'bench.png'}", file=sys.stderr)
+        try:
+            plot(rows, args.out / "bench.png", device)
+            print(f"\nplot: {args.out / 'bench.png'}", file=sys.stderr)
+        except ImportError:  # the offline GPU check carries no matplotlib (scripts/gpu_check_requirements.txt)
+            print("\nno plot: matplotlib is not installed", file=sys.stderr)
     result: dict[str, Any] = {"device": device, "rows": rows}
     if baseline is not None:
         from renderer.tools.baseline import ratio_table
