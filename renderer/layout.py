@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cache
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from renderer.core.records import VPL_STRIDE_BYTES
 from renderer.methods import method
@@ -216,11 +217,16 @@ class Cost:
     memory_by_field: dict[str, int]
 
 
+def allocated_slots(passes: Iterable[Any]) -> tuple[Slot, ...]:
+    """Every slot the passes write (what their pipeline allocates), from their declarations; a kept
+    pass's twice (its copy for a still view's first sample, renderer/core/kept.py)."""
+    return tuple(slot for p in passes for slot in p.outputs * (2 if p.kept else 1))
+
+
 @cache
 def method_slots(name: str) -> tuple[Slot, ...]:
-    """Every slot a method's passes write (what its pipeline allocates), from their declarations; a
-    kept pass's twice (its copy for a still view's first sample, renderer/core/kept.py)."""
-    return tuple(slot for p in method(name).build_passes() for slot in p.outputs * (2 if p.kept else 1))
+    """What a method's pipeline allocates (allocated_slots of its passes)."""
+    return allocated_slots(method(name).build_passes())
 
 
 def estimate(request: RenderRequest) -> Cost:

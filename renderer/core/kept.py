@@ -3,11 +3,11 @@
 A still view's later samples draw their own VPL sets and splat their own ISMs (sampling.py), so
 they overwrite what the first sample made. A camera move then starts again from sample 0 and, with
 nothing kept, redrew and re-splatted all of it although the light had not moved: in Sibenik at
-512x512 with 256 VPLs a 160 ms frame instead of 62. A pass that declares ``kept = True`` (the VPLs,
-the ISMs, their pull-push and the later bounces) has its outputs copied aside, on the GPU, just before
-a later sample first overwrites a first sample's, and copied back when a frame asks for exactly
-that first sample again (same signature: the same aspects and input versions). One copy per pass:
-the first sample of the last still view.
+512x512 with 256 VPLs a 160 ms frame instead of 85 (the stream's, back to back). A pass that
+declares ``kept = True`` (the VPLs, the ISMs, their pull-push and the later bounces) has its outputs
+copied aside, on the GPU, just before a later sample first overwrites a first sample's, and copied
+back when a frame asks for exactly that first sample again (same signature: the same aspects and
+input versions). One copy per pass: the first sample of the last still view.
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ import numpy as np
 from renderer.core.kept import KeptOutputs
 from renderer.core.shaders import ShaderLibrary
 from renderer.errors import RenderCancelled
-from renderer.layout import TEXTURE_FORMATS, VIEW_MAPPINGS, Layout, Slot, slot_bytes
+from renderer.layout import TEXTURE_FORMATS, VIEW_MAPPINGS, Layout, Slot, allocated_slots, slot_bytes
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
@@ -245,7 +245,7 @@ class Pipeline:
     def slot_bytes(self, layout: Layout) -> int:
         """GPU memory of this pipeline's slots at `layout`, kept copies included (pass-private scratch
         not counted)."""
-        return sum(slot_bytes(slot, layout) * (2 if p.kept else 1) for p in self.passes for slot in p.outputs)
+        return sum(slot_bytes(slot, layout) for slot in allocated_slots(self.passes))
 
     @property
     def by_name(self) -> dict[str, RenderPass]:
