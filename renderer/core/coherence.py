@@ -92,6 +92,7 @@ class CoherentVpls:
     records: np.ndarray | None = None  # the last frame's VPL records, and the lights they were made for
     lights_key: object = None
     adopted_flux: np.ndarray | None = None  # the fresh set's own flux, blended out over ADOPT_FRAMES frames
+    adopted_offset: np.ndarray | None = None  # its difference from the cells' flux at the first update
     since_adopted: int = 0
     previous_flux: np.ndarray | None = None  # the last frame's flux per VPL, eased (see _smoothed)
 
@@ -101,9 +102,11 @@ class CoherentVpls:
         self.alive = np.zeros(self.vpl_count, dtype=bool)
         self.age = np.zeros(self.vpl_count, dtype=np.int64)
 
-    def adopt(self, records: np.ndarray) -> None:
+    def adopt(self, records: np.ndarray, rsm: RsmTiles | None = None, diagonal: float = 0.0) -> None:
         """Start from a fresh set, (vpl_count, 12) float32 records as the VPL pass drew them: the
-        first frame of a history is the frame a request without history gives."""
+        first frame of a history is the frame a request without history gives. With the frame's `rsm`,
+        the cells' flux of the same VPLs too, so the next frames blend from the one to the other while
+        following the light from the first update on (_blend_from_adopted)."""
         self.alive = (records[:, 3] > 0) & np.isfinite(records).all(axis=1)
         self.positions = records[:, 0:3].astype(np.float64)
         self.normals = records[:, 4:7].astype(np.float64)
@@ -111,7 +114,17 @@ class CoherentVpls:
         self.pending = set(range(self.vpl_count))
         self.records = records.copy()
         self.adopted_flux = np.where(self.alive[:, None], records[:, 8:11], 0.0).astype(np.float64)
+        self.adopted_offset = None
+        self.previous_flux = None  # a fresh start eases from nothing of the set before
         self.since_adopted = 0
+        if rsm is not None and self.alive.any():
+            texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal, self.vpl_count)
+            if len(texels.flux):
+                cells = self._cells(texels).sum(texels.flux, self.vpl_count)
+                kept = self.adopted_flux.sum(axis=0)
+                if np.all(kept > 0):
+                    self.adopted_offset = self.adopted_flux * (cells.sum(axis=0) / kept) - cells
+                    self.previous_flux = cells
         self.last = {"kept": 0, "changed": self.vpl_count, "empty": int((~self.alive).sum())}
 
     def update(self, rsm: RsmTiles, diagonal: float) -> np.ndarray | None:
@@ -159,23 +172,33 @@ class CoherentVpls:
         return self.previous_flux
 
     def _blend_from_adopted(self, flux: np.ndarray, moved: np.ndarray) -> np.ndarray:
-        """The cells' flux, blended in over ADOPT_FRAMES frames from the adopted fresh set's own (strata)
-        flux, so a drag's first frames do not jump from one to the other: the two estimates' images differ
-        by a few percent, and the weight rises as a smoothstep, so the image's mean bends smoothly at both
-        ends (a linear ramp kinked it by 1/8 of the difference at its start: 0.7% on the box's path).
-        The adopted flux of the VPLs still in place is rescaled to the frame's total, so the blend
-        conserves it too."""
+        """The cells' flux, with the adopted fresh set's difference from it blended out over ADOPT_FRAMES
+        frames: the two estimates' images differ by a few percent (Sibenik: 1.5% at 1024 VPLs, 4% at 256),
+        so a drag's first frames must not jump from one to the other. The difference is taken once, at the
+        first update, and fades along a smoothstep (the mean bends smoothly at both ends; a linear ramp
+        kinked it by 1/8 of the difference at its start: 0.7% on the box's path) while the cells' flux
+        follows the light: blending toward the frozen strata flux instead held the first frame's light
+        for the whole blend, so a longer, smoother blend drifted (Sibenik's error 0.63 -> 0.71-0.75).
+        Clamped at zero and rescaled to the frame's total, so the blend conserves the flux too."""
         if self.adopted_flux is None:
             return flux
-        self.adopted_flux[moved] = 0.0
+        total = flux.sum(axis=0)
+        if self.adopted_offset is None:
+            kept = self.adopted_flux.sum(axis=0)
+            if not np.all(kept > 0):
+                self.adopted_flux = None
+                return flux
+            self.adopted_offset = self.adopted_flux * (total / kept) - flux
+        self.adopted_offset[moved] = 0.0
         self.since_adopted += 1
-        kept = self.adopted_flux.sum(axis=0)
         ramp = min(1.0, self.since_adopted / ADOPT_FRAMES)
         weight = ramp * ramp * (3.0 - 2.0 * ramp)
-        if ramp >= 1.0 or not np.all(kept > 0):
-            self.adopted_flux = None
+        blended = np.maximum(flux + (1.0 - weight) * self.adopted_offset, 0.0)
+        sums = blended.sum(axis=0)
+        if ramp >= 1.0 or not np.all(sums > 0):
+            self.adopted_flux = self.adopted_offset = None
             return flux
-        return (1.0 - weight) * self.adopted_flux * (flux.sum(axis=0) / kept) + weight * flux
+        return blended * (total / sums)
 
     def take_pending(self) -> list[int]:
         """The slots to splat again, in order, and none pending after."""

@@ -107,7 +107,7 @@ class VplPass(RenderPass):
             self.draw_fresh(frame, resources)
             self.ctx.memory_barrier()
             fresh = resources.buffer("vpl.lights").read(size=VPL_STRIDE_BYTES * self.layout.vpl_count)
-            history.adopt(np.frombuffer(fresh, dtype=np.float32).reshape(-1, 12))
+            history.adopt(np.frombuffer(fresh, dtype=np.float32).reshape(-1, 12), rsm, frame.scene.diagonal)
             return
         resources.buffer("vpl.lights").write(records.tobytes())
 
