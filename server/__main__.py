@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import logging
 import signal
+import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -31,8 +32,6 @@ def main() -> None:
     settings = Settings(**overrides)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     app = create_app(settings)
-    shown_host = "localhost" if settings.host in ("127.0.0.1", "0.0.0.0") else settings.host
-    print(f"ISM demo: open http://{shown_host}:{settings.port}/ (Cornell box by default; Ctrl-C stops)", flush=True)
     # Keepalive pings every half read timeout, unanswered for as long: a stream that does not read is
     # closed within ISM_STREAM_READ_TIMEOUT_S (server/ws_protocol.py).
     ping_s = settings.stream_read_timeout_s / 2
@@ -59,6 +58,15 @@ class StoppingServer(uvicorn.Server):
         super().__init__(config)
         self.ism_state = state
         self.drain_started = False
+
+    async def startup(self, sockets: list[socket.socket] | None = None) -> None:
+        """Say where the demo is once it listens (a URL printed before it was refused for a second or two)."""
+        await super().startup(sockets)
+        if self.started:
+            settings = self.ism_state.settings
+            shown_host = "localhost" if settings.host in ("127.0.0.1", "0.0.0.0") else settings.host
+            print(f"ISM demo: open http://{shown_host}:{settings.port}/ (Cornell box by default; Ctrl-C stops)",
+                  flush=True)
 
     def handle_exit(self, sig: int, frame: FrameType | None) -> None:
         state = self.ism_state
