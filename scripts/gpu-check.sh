@@ -13,7 +13,8 @@
 # stops on a software rasteriser unless GPU_CHECK_ALLOW_CPU=1), the renderer's GL tests (no -x), the
 # thesis' two tables at 800x800, the Cornell box at 1024 VPLs with the light and with the camera moving,
 # Sibenik at 1920x1080 with 1024 VPLs and --passes, the temporal bench (where the bench has --temporal)
-# and the server with two render processes on the device (where it has ISM_RENDER_DEVICES; else one).
+# and the server with two render processes on the device (where it has ISM_RENDER_DEVICES; else one),
+# its stream measured in the three scenes (scripts/measure_stream.py).
 # OUT_DIR gets two files: summary.txt (rewritten after every step) and gpu-check.tar.gz (every log,
 # JSON, table and plot). GPU_CHECK_QUICK=1 (--quick) runs every step on tiny sizes, for rehearsals;
 # GPU_CHECK_TESTS (test files), GPU_CHECK_TESTS_CAP_S and GPU_CHECK_BUDGET_S change the tests and the times.
@@ -230,7 +231,7 @@ else
     processes=1
     grep -rqs ISM_RENDER_DEVICES server/ && processes=2
     [ "$processes" = 1 ] && echo "gpu-check: the server has no ISM_RENDER_DEVICES (issue 22): one render process"
-    step server 75 "$PY" scripts/gpu_check_server.py --device "$index" --processes "$processes" \
+    step server 150 "$PY" scripts/gpu_check_server.py --device "$index" --processes "$processes" \
         --size "$([ "$QUICK" = 1 ] && echo 32 || echo 512)" --json "$WORK/server.json"
 fi
 

@@ -1,11 +1,14 @@
 """The GPU check's server step: ``python -m server`` on a free loopback port with N render processes on
-one EGL device, concurrent REST renders, /api/health before and after, then SIGTERM.
+one EGL device, concurrent REST renders, /api/health before and after, the stream measured in each
+scene (scripts/measure_stream.py: previews while dragging, full-quality poses, the first full frame
+after a drag), then SIGTERM.
 
     python scripts/gpu_check_server.py --device 0 --processes 2 --size 512 --json server.json
 
 With ``--processes 2`` the server gets ``ISM_RENDER_DEVICES=[d, d]`` (issue 22; a server without it
 runs one render process, which /api/health then shows). Exits 0 when every render is a PNG of the size
-asked for and health lists the processes asked for; prints and writes its findings as JSON.
+asked for and health lists the processes asked for (the stream's figures are reported, not judged);
+prints and writes its findings as JSON.
 """
 
 from __future__ import annotations
@@ -56,6 +59,30 @@ def render(base: str, size: int, seed: int) -> dict[str, Any]:
             "size_ok": png and width == size and height == size}
 
 
+def stream_figures(port: int, size: int, scene: str, seconds: float) -> dict[str, Any]:
+    """measure_stream.py's JSON for one scene, or what went wrong."""
+    command = [sys.executable, str(ROOT / "scripts" / "measure_stream.py"), "--url", f"ws://127.0.0.1:{port}/api/stream",
+               "--size", str(size), "--seconds", str(seconds), "--latency-samples", "4", "--scene", scene]
+    try:
+        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=90)
+    except subprocess.TimeoutExpired:
+        return {"scene": scene, "error": "no answer within 90 s"}
+    text = done.stdout
+    try:
+        return json.loads(text[text.index("{"):])
+    except ValueError:
+        tail = (done.stderr or text).strip().splitlines()[-1:] or ["no output"]
+        return {"scene": scene, "error": tail[0][-300:]}
+
+
+def stream_line(found: dict[str, Any]) -> str:
+    if "error" in found:
+        return f"stream {found['scene']}: {found['error']}"
+    return (f"stream {found['scene']}: previews {found['fps_while_dragging']} fps, full-quality poses "
+            f"{found['fps_full_quality_orbit']} fps (render {found['orbit_render_ms_median']} ms), first full frame "
+            f"after a drag {found['release_render_ms_median']} ms")
+
+
 def process_count(health: dict[str, Any]) -> int:
     processes = health.get("render_processes")
     return len(processes) if isinstance(processes, list) else 1
@@ -68,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=512)
     parser.add_argument("--renders", type=int, default=4, help="REST renders sent at once")
     parser.add_argument("--startup-s", type=float, default=45.0)
+    parser.add_argument("--stream-scenes", default="cornell_box,sibenik/sibenik.obj,sponza/sponza.glb",
+                        help="scenes the stream is measured in, comma-separated (empty: none)")
+    parser.add_argument("--stream-seconds", type=float, default=3.0, help="how long each drag is measured")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
 
@@ -98,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
             with ThreadPoolExecutor(args.renders) as pool:
                 report["renders"] = list(pool.map(lambda seed: render(base, args.size, seed), range(args.renders)))
             report["health_after"] = get_json(f"{base}/api/health")
+            report["streams"] = [stream_figures(port, args.size, scene, args.stream_seconds)
+                                 for scene in filter(None, args.stream_scenes.split(","))]
             if not all(r["status"] == 200 and r["size_ok"] for r in report["renders"]):
                 report["error"] = "a render failed or is not a PNG of the size asked for"
             elif process_count(report["health_after"]) != args.processes:
@@ -121,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"server: {args.processes} render process(es) asked on EGL device {args.device}, health lists {listed}; "
           f"{len(renders)} renders at once ({args.size}x{args.size}): {statuses}, slowest {slowest:.2f} s; "
           f"{report.get('error', 'ok')}")
+    for found in report.get("streams", []):
+        print(f"server: {stream_line(found)}")
     return 1 if "error" in report else 0
 
 
