@@ -240,3 +240,15 @@ def test_the_stream_picks_as_the_renderer_does_and_outlines_moved_objects():
     assert geometry.pick(camera, 1.0, 0.5, 0.5, moved)[0] != "tall_block"
     before, after = np.array(geometry.outline("tall_block", {})), np.array(geometry.outline("tall_block", moved))
     np.testing.assert_allclose(after - before, [[0.3, 0.0, 0.0]] * 8, atol=1e-5)
+
+
+def test_the_streams_scene_box_is_the_renderers_and_is_computed_once_per_load():
+    """Every control message asks for the orbit's pivot (the scene's box); computed again each time it
+    took 10 ms of the event loop in Sibenik, which every control then waited for."""
+    from renderer.scenes import load_scene
+    from server.stream.geometry import _load
+
+    geometry = _load("cornell_box")
+    assert "bounds" in vars(geometry), "the loader computes the box, in its own thread"
+    np.testing.assert_allclose(geometry.bounds, load_scene("cornell_box").bounds, atol=1e-6)
+    assert geometry.bounds is geometry.bounds

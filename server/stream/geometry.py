@@ -17,6 +17,7 @@ import math
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -41,10 +42,12 @@ class SceneGeometry:
     object_names: tuple[str, ...]
     boxes: np.ndarray  # (objects, 2, 3): each object's min and max corner in the file
 
-    @property
+    @cached_property
     def bounds(self) -> np.ndarray:
-        """(2, 3): the scene's box in the file (min, max)."""
-        return np.stack([self.positions.min(axis=(0, 1)), self.positions.max(axis=(0, 1))])
+        """(2, 3): the scene's box in the file (min, max). Once, when loaded: every control message asks
+        for it (the orbit's pivot), and in Sibenik it took 10 ms of the event loop each time."""
+        corners = self.positions.reshape(-1, 3)
+        return np.stack([corners.min(axis=0), corners.max(axis=0)])
 
     def matrix(self, name: str, objects: dict[str, Json]) -> np.ndarray:
         """(4, 4): the object's transform in `objects` (the controls' dicts), identity if unmoved."""
@@ -112,7 +115,9 @@ def _load(source: str) -> SceneGeometry:
         mine = positions[ids == index].reshape(-1, 3)
         if len(mine):
             boxes[index] = mine.min(axis=0), mine.max(axis=0)
-    return SceneGeometry(positions, ids, tuple(scene.object_names), boxes)
+    geometry = SceneGeometry(positions, ids, tuple(scene.object_names), boxes)
+    geometry.bounds  # noqa: B018 -- computed here, in the loader's thread, not on the event loop
+    return geometry
 
 
 def load(source: str) -> Future:
