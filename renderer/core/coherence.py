@@ -92,7 +92,7 @@ class CoherentVpls:
     records: np.ndarray | None = None  # the last frame's VPL records, and the lights they were made for
     lights_key: object = None
     adopted_flux: np.ndarray | None = None  # the fresh set's own flux, blended out over ADOPT_FRAMES frames
-    adopted_offset: np.ndarray | None = None  # its difference from the cells' flux at the first update
+    adopted_offset: np.ndarray | None = None  # its difference from the cells' flux, taken at adoption
     since_adopted: int = 0
     previous_flux: np.ndarray | None = None  # the last frame's flux per VPL, eased (see _smoothed)
 
@@ -121,9 +121,8 @@ class CoherentVpls:
             texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal, self.vpl_count)
             if len(texels.flux):
                 cells = self._cells(texels).sum(texels.flux, self.vpl_count)
-                kept = self.adopted_flux.sum(axis=0)
-                if np.all(kept > 0):
-                    self.adopted_offset = self.adopted_flux * (cells.sum(axis=0) / kept) - cells
+                self.adopted_offset = self._offset_from(cells)
+                if self.adopted_offset is not None:
                     self.previous_flux = cells
         self.last = {"kept": 0, "changed": self.vpl_count, "empty": int((~self.alive).sum())}
 
@@ -174,8 +173,8 @@ class CoherentVpls:
     def _blend_from_adopted(self, flux: np.ndarray, moved: np.ndarray) -> np.ndarray:
         """The cells' flux, with the adopted fresh set's difference from it blended out over ADOPT_FRAMES
         frames: the two estimates' images differ by a few percent (Sibenik: 1.5% at 1024 VPLs, 4% at 256),
-        so a drag's first frames must not jump from one to the other. The difference is taken once, at the
-        first update, and fades along a smoothstep (the mean bends smoothly at both ends; a linear ramp
+        so a drag's first frames must not jump from one to the other. The difference is taken once, at
+        adoption, and fades along a smoothstep (the mean bends smoothly at both ends; a linear ramp
         kinked it by 1/8 of the difference at its start: 0.7% on the box's path) while the cells' flux
         follows the light: blending toward the frozen strata flux instead held the first frame's light
         for the whole blend, so a longer, smoother blend drifted (Sibenik's error 0.63 -> 0.71-0.75).
@@ -183,12 +182,11 @@ class CoherentVpls:
         if self.adopted_flux is None:
             return flux
         total = flux.sum(axis=0)
-        if self.adopted_offset is None:
-            kept = self.adopted_flux.sum(axis=0)
-            if not np.all(kept > 0):
+        if self.adopted_offset is None:  # adopted without the RSM: the difference at the first update
+            self.adopted_offset = self._offset_from(flux)
+            if self.adopted_offset is None:
                 self.adopted_flux = None
                 return flux
-            self.adopted_offset = self.adopted_flux * (total / kept) - flux
         self.adopted_offset[moved] = 0.0
         self.since_adopted += 1
         ramp = min(1.0, self.since_adopted / ADOPT_FRAMES)
@@ -199,6 +197,14 @@ class CoherentVpls:
             self.adopted_flux = self.adopted_offset = None
             return flux
         return blended * (total / sums)
+
+    def _offset_from(self, cells: np.ndarray) -> np.ndarray | None:
+        """The adopted flux, rescaled to the cells' total, minus the cells' (None: nothing adopted is lit)."""
+        assert self.adopted_flux is not None
+        kept = self.adopted_flux.sum(axis=0)
+        if not np.all(kept > 0):
+            return None
+        return self.adopted_flux * (cells.sum(axis=0) / kept) - cells
 
     def take_pending(self) -> list[int]:
         """The slots to splat again, in order, and none pending after."""
