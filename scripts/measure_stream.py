@@ -83,7 +83,8 @@ def main() -> None:
         orbit_passes = stats.get("ran")
         # A drag's end after a still view had accumulated: the first full-quality frame at the new pose
         # (its light side comes back from the first sample's kept copy: renderer/core/kept.py).
-        while stats["samples"] < 4:
+        accumulated = min(4, int(stats["max_samples"]))  # a server with ISM_MAX_SAMPLES under 4 stops there
+        while stats["samples"] < accumulated:
             stats, _ = next_frame(ws)
         release_ms, release_passes = [], None
         for i in range(3):
@@ -94,7 +95,7 @@ def main() -> None:
                 stats, _ = next_frame(ws)
             release_ms.append(stats["render_ms"])
             release_passes = stats.get("ran")
-            while stats["samples"] < 4:
+            while stats["samples"] < accumulated:
                 stats, _ = next_frame(ws)
         # Picks while the still view accumulates: a click's time to its "picked" answer.
         pick_ms = []
