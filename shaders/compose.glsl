@@ -1,14 +1,16 @@
 // Composition, shared by the compose pass and the present pass of the final view (which fuses it):
-// L = L0 + L1 with L1 = rho / pi * E1 (the first two terms of the Neumann series). When the indirect
-// light was gathered at 1/s resolution (UPSAMPLE), E1 is upsampled with joint bilateral weights: the
-// four nearest low-resolution samples, bilinear weights times a depth and normal similarity to this
-// pixel, so indirect light does not leak across edges.
+// L = L0 + L1 with L1 = rho / pi * E1 (the first two terms of the Neumann series). E1 is the VPLs' far
+// parts plus their near parts (near_field.frag, full resolution). When the far parts were gathered at
+// 1/s resolution (UPSAMPLE), they are upsampled with joint bilateral weights: the four nearest
+// low-resolution samples, bilinear weights times a depth and normal similarity to this pixel, so
+// indirect light does not leak across edges.
 #ifndef COMPOSE_GLSL
 #define COMPOSE_GLSL
 #include "common.glsl"
 
 uniform sampler2D directRadiance;
-uniform sampler2D indirectIrradiance;  // at screen / s
+uniform sampler2D indirectIrradiance;  // the far parts, at screen / s
+uniform sampler2D indirectNear;        // the near parts, full resolution
 uniform sampler2D gbufferAlbedo;
 uniform sampler2D gbufferNormal;       // w: distance to the eye
 uniform int uIndirectScale;            // s
@@ -51,6 +53,7 @@ vec3 upsampledIrradiance(ivec2 pixel) {
 // Direct and one-bounce radiance of a pixel, W / (sr m^2).
 void composedRadiance(ivec2 pixel, out vec3 direct, out vec3 indirect) {
     direct = texelFetch(directRadiance, pixel, 0).rgb;
-    indirect = texelFetch(gbufferAlbedo, pixel, 0).rgb * INV_PI * upsampledIrradiance(pixel);
+    vec3 irradiance = upsampledIrradiance(pixel) + texelFetch(indirectNear, pixel, 0).rgb;
+    indirect = texelFetch(gbufferAlbedo, pixel, 0).rgb * INV_PI * irradiance;
 }
 #endif

@@ -16,8 +16,7 @@ layout(std430, binding = 2) readonly buffer NearBounds { vec4 nearBounds[]; };  
 uniform int uTotalVpls;
 uniform mat4 uViewProjection;
 uniform vec2 uScreenSize;     // full resolution
-uniform int uScale;           // gathered pixel p is full-resolution p * s + uGatherOffset
-uniform ivec2 uGatherOffset;
+uniform int uScale;           // a bin holds the full-resolution pixels p with p / s in its gathered pixels
 
 const float MARGIN = 1.5;  // a sphere off the view's axis projects longer than radius / depth
 
@@ -30,7 +29,7 @@ void main() {
     vec4 clip = uViewProjection * vec4(light.position.xyz, 1.0);
     ivec2 first = ivec2(0), last = uTiles - 1;
     if (clip.w > 2.0 * radius) {
-        vec2 centre = ((clip.xy / clip.w * 0.5 + 0.5) * uScreenSize - vec2(uGatherOffset)) / float(uScale);
+        vec2 centre = (clip.xy / clip.w * 0.5 + 0.5) * uScreenSize / float(uScale);
         float halfSize = MARGIN * radius / (clip.w * uPixelAngle) / float(uScale) + 1.0;
         first = max(ivec2(floor((centre - halfSize) / float(NEAR_TILE))), ivec2(0));
         last = min(ivec2(floor((centre + halfSize) / float(NEAR_TILE))), uTiles - 1);

@@ -1,22 +1,22 @@
-// The near parts of the VPLs (see gather.glsl) at every gathered pixel: the pixel walks the list of
-// its screen tile (near_bins.comp), which its neighbours share, so a shader's lanes walk one list.
-// A tile whose list overflowed has no near field (the gather then takes all of every VPL there).
+// The near parts of the VPLs (see gather.glsl) at every full-resolution pixel: they change fastest
+// (the bright spots along a crease), so they are neither interleaved nor upsampled. Drawn as one
+// square per bin that lists VPLs (near_tiles.vert); each pixel walks its bin's list
+// (near_bins.comp), which its neighbours share, so a shader's lanes walk one list. A bin whose list
+// overflowed is not drawn: it has no near field (the gather then takes all of every VPL there).
 #include "gather.glsl"
 
 uniform sampler2D gbufferPosition;
 uniform sampler2D gbufferNormal;
-uniform int uScale;            // indirect_scale s: gathered pixel p is full-resolution p * s + ...
-uniform ivec2 uGatherOffset;   // ... this
+
+flat in int vTile;
 
 out vec4 outNear;
 
 void main() {
-    ivec2 low = ivec2(gl_FragCoord.xy);
+    ivec2 pixel = ivec2(gl_FragCoord.xy);
     outNear = vec4(0.0);
-    int tile = nearTile(low);
+    int tile = vTile;
     uint count = nearBins[tile];
-    if (count == 0u || count > uint(NEAR_TILE_CAPACITY)) return;
-    ivec2 pixel = min(low * uScale + uGatherOffset, textureSize(gbufferPosition, 0) - 1);
     vec4 position = texelFetch(gbufferPosition, pixel, 0);
     if (position.w == 0.0) return;
     vec3 x = position.xyz;

@@ -1,6 +1,8 @@
-"""The near field (renderer/passes/near_field.py): every VPL within R_i of a gathered pixel and in front
-of it is in that pixel's tile list (a CPU cross-check of the bins), and with it the interleaved gather
-comes within the stated error of gathering every VPL at every pixel, creases and contact lines included."""
+"""The near field (renderer/passes/near_field.py): every VPL within R_i of a pixel and in front of it is
+in that pixel's tile list (a CPU cross-check of the bins; the near field is drawn at every
+full-resolution pixel, so a bin covers s x NEAR_TILE of them a side), and with it the interleaved,
+reduced-resolution gather comes within the stated error of gathering every VPL at every pixel, creases
+and contact lines included."""
 
 from __future__ import annotations
 
@@ -14,24 +16,27 @@ from renderer.request import parse_request
 from renderer.tools.reconstruction import compare
 
 
-def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer):
-    request = parse_request({"width": 128, "height": 128, "vpl_count": 256, "method": "rsm", "indirect_scale": 1,
+@pytest.mark.parametrize("scale", [1, 2])
+def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer, scale):
+    request = parse_request({"width": 128, "height": 128, "vpl_count": 256, "method": "rsm", "indirect_scale": scale,
                              "interleave": 4})
     renderer.render(request)
     frame = renderer.last_frame
     layout = frame.layout
     vpls = renderer.read_vpls(every_generation=True)
-    positions = renderer.read_slot("gbuffer.position", flip=False)  # row 0 = gathered row 0
+    positions = renderer.read_slot("gbuffer.position", flip=False)  # row 0 = GL row 0
     columns, rows = layout.near_tiles
     bins = renderer.read_slot("near.bins").view(np.uint32)
     counts, lists = bins[:columns * rows], bins[columns * rows:].reshape(columns * rows, NEAR_TILE_CAPACITY)
     assert counts.max() <= NEAR_TILE_CAPACITY, "no tile overflowed at this size"
     pixel_angle = 2.0 * math.tan(math.radians(frame.camera.fov_y) / 2.0) / layout.height
-    radius = frame.near_field * frame.interleave * pixel_angle * np.linalg.norm(vpls["position"] - frame.eye, axis=1)
+    radius = (frame.near_field * frame.interleave * scale * pixel_angle
+              * np.linalg.norm(vpls["position"] - frame.eye, axis=1))
+    side = NEAR_TILE * scale  # full-resolution pixels a side of a bin
     checked = 0
     for tile in range(columns * rows):
         ty, tx = divmod(tile, columns)
-        block = positions[ty * NEAR_TILE:(ty + 1) * NEAR_TILE, tx * NEAR_TILE:(tx + 1) * NEAR_TILE].reshape(-1, 4)
+        block = positions[ty * side:(ty + 1) * side, tx * side:(tx + 1) * side].reshape(-1, 4)
         block = block[block[:, 3] != 0, :3]
         if not len(block):
             continue
@@ -46,9 +51,10 @@ def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer):
 
 @pytest.mark.parametrize(("request_fields", "bounds"), [
     # (rmse, 99.9th percentile 4x4 block) after 16 samples; without the near field 0.066 / 0.47 and
-    # 0.079 / 0.64, with it 0.029 / 0.18 and 0.047 / 0.31.
+    # 0.079 / 0.64, with it 0.029 / 0.18 and 0.047 / 0.31; at 512x512 (half-resolution far parts) 0.038 /
+    # 0.28 with the near field at full resolution, 0.046 / 0.30 with it at the gathered pixels.
     ({"width": 256, "height": 256, "method": "rsm", "indirect_scale": 1, "interleave": 4}, (0.04, 0.3)),
-    ({"width": 512, "height": 512}, (0.06, 0.45)),
+    ({"width": 512, "height": 512}, (0.043, 0.33)),
 ])
 def test_the_interleaved_gather_is_close_to_the_full_one_at_creases(renderer, request_fields, bounds):
     base = {"vpl_count": 256, "samples": 16, "view": "indirect", **request_fields}

@@ -26,9 +26,11 @@ def sampler_name(slot: str) -> str:
 
 
 class FullscreenPass(RenderPass):
-    """Shades every pixel of its outputs with ``fragment`` (and ``fullscreen.vert``)."""
+    """Shades every pixel of its outputs with ``fragment`` (and ``vertex``, which makes its triangles
+    from gl_VertexID: by default the one full-screen triangle)."""
 
     fragment: ClassVar[str]
+    vertex: ClassVar[str] = "fullscreen.vert"
 
     def defines(self, layout: Layout) -> dict[str, object]:
         """Compile-time switches of the fragment shader for this layout."""
@@ -44,8 +46,8 @@ class FullscreenPass(RenderPass):
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
         self.layout = layout
-        self.program = gpu.shaders.program("fullscreen.vert", self.fragment, self.defines(layout))
-        self.vao = gpu.ctx.vertex_array(self.program, [])  # fullscreen.vert makes its triangle from gl_VertexID
+        self.program = gpu.shaders.program(self.vertex, self.fragment, self.defines(layout))
+        self.vao = gpu.ctx.vertex_array(self.program, [])  # no attributes: the vertex shader uses gl_VertexID
         self.framebuffer = gpu.ctx.framebuffer([resources.texture(slot.name) for slot in self.outputs])
 
     def execute(self, frame: Frame, resources: Resources) -> None:

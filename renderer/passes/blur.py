@@ -1,10 +1,12 @@
 """Geometry-aware blur (method step "interleaved sampling"): a separable box of k + 1 centred taps
 (the two ends, one VPL group, at half weight), horizontal then vertical, that holds every VPL group
-once, over neighbours of similar depth and normal. The vertical pass adds the VPLs' near parts
-(``indirect.near``, renderer/passes/near_field.py), which are not blurred.
+once, over neighbours of similar depth and normal. The VPLs' near parts are not blurred: they are
+drawn at full resolution (``indirect.near``, renderer/passes/near_field.py) and composed after the
+upsampling.
 
-Reads ``indirect.interleaved``, ``indirect.near`` and ``gbuffer.normal``; writes ``indirect.irradiance`` (W/m^2) at the
-indirect resolution (screen / indirect_scale). With k = 1 it passes the gathered irradiance through.
+Reads ``indirect.interleaved`` and ``gbuffer.normal``; writes ``indirect.irradiance`` (W/m^2, the VPLs'
+far parts) at the indirect resolution (screen / indirect_scale). With k = 1 it passes the gathered
+irradiance through.
 """
 
 from __future__ import annotations
@@ -27,8 +29,9 @@ NORMAL_TOLERANCE = 0.9  # minimum cosine between their normals
 class BlurPass(RenderPass):
     name = "blur"
     depends = ("gather", "seed")  # seed: the accumulated sample moves the gathered pixel (gather_offset)
-    inputs = ("indirect.interleaved", "indirect.near", "gbuffer.normal")
-    outputs = (Slot("indirect.irradiance", "rgba32f", "indirect", "one-bounce irradiance E1, W/m^2"),)
+    inputs = ("indirect.interleaved", "gbuffer.normal")
+    outputs = (Slot("indirect.irradiance", "rgba32f", "indirect",
+                    "one-bounce irradiance E1 of the VPLs' far parts, W/m^2"),)
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
@@ -46,8 +49,7 @@ class BlurPass(RenderPass):
         for program, vao, framebuffer, source in zip(self.programs, self.vaos, self.framebuffers, sources,
                                                      strict=True):
             framebuffer.use()
-            bind_textures(program, {"blurSource": source, "gbufferNormal": resources.texture("gbuffer.normal"),
-                                    "indirectNear": resources.texture("indirect.near")})
+            bind_textures(program, {"blurSource": source, "gbufferNormal": resources.texture("gbuffer.normal")})
             set_uniforms(
                 program, uInterleave=k, uInterleaveShift=k.bit_length() - 1,
                 uSubSize=sub_image_size(self.layout, k), uScale=self.layout.indirect_scale,

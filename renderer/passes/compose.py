@@ -1,7 +1,8 @@
 """Composition (method step "composition"): L = L0 + L1, L1 = rho / pi * E1, all linear.
 
-Reads ``direct.radiance``, ``indirect.irradiance`` (upsampled with joint bilateral weights when it
-was gathered at a lower resolution), ``gbuffer.albedo`` and ``gbuffer.normal``; writes
+Reads ``direct.radiance``, ``indirect.irradiance`` (the VPLs' far parts, upsampled with joint
+bilateral weights when they were gathered at a lower resolution), ``indirect.near`` (their near parts,
+at full resolution), ``gbuffer.albedo`` and ``gbuffer.normal``; writes
 ``final.radiance`` and ``indirect.radiance`` (W / (sr m^2)).
 """
 
@@ -20,7 +21,7 @@ class ComposePass(FullscreenPass):
     name = "compose"
     depends = ("seed",)  # the accumulated sample moves the gathered pixel the upsampling reads (gather_offset)
     fragment = "compose.frag"
-    inputs = ("direct.radiance", "indirect.irradiance", "gbuffer.albedo", "gbuffer.normal")
+    inputs = ("direct.radiance", "indirect.irradiance", "indirect.near", "gbuffer.albedo", "gbuffer.normal")
     outputs = (
         Slot("final.radiance", "rgba32f", "screen", "direct + one-bounce radiance", "radiance"),
         Slot("indirect.radiance", "rgba32f", "screen", "one-bounce radiance L1", "radiance"),

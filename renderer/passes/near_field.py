@@ -10,11 +10,16 @@ box at 256x256, k = 4, 16 samples, is 0.066 relative RMSE from the full gather w
 0.024 with 3 at twice the cost. Without interleaving (k = 1) there is no near field. Stream previews (a
 drag's frames) take none: it cost 2-4 ms of a 40-90 ms preview.
 
-The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs whose sphere it can
-meet); the near-field pass walks each pixel's tile list into ``indirect.near``, which the blur adds
-unblurred. (Drawing a square per VPL instead cost more on llvmpipe, its rasteriser's cost per
-fragment, and walking the lists inside the deinterleaved gather more still: there a shader's lanes
-lie k pixels apart, in different tiles.)
+The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs whose sphere can meet
+the tile's full-resolution pixels); the near-field pass draws a square over each tile that lists any
+(most list none) and walks the tile's list at every full-resolution pixel into ``indirect.near``,
+which the composition adds after the far parts' upsampling. So the near parts, the light that
+changes fastest, are neither interleaved, blurred nor upsampled. Drawn at the gathered pixels
+instead, and upsampled with the far parts, they left the spots along a crease in 2 x 2 blocks: the
+built-in box at 512x512, 256 VPLs, 16 samples, was 0.046 relative RMSE from the full gather, now 0.038
+(Sibenik 0.207, now 0.186), for 3-5 ms more at 512x512 on llvmpipe. (Drawing a square per VPL instead
+cost more on llvmpipe, its rasteriser's cost per fragment, and walking the lists inside the
+deinterleaved gather more still: there a shader's lanes lie k pixels apart, in different tiles.)
 """
 
 from __future__ import annotations
@@ -57,7 +62,7 @@ def near_uniforms(frame: Frame) -> dict[str, Any]:
 
 class NearBinsPass(RenderPass):
     name = "near_bins"
-    depends = ("gather", "seed")  # the interleave factor; the sample's gathered pixel
+    depends = ("gather",)  # the interleave factor
     inputs = ("vpl.all", "gbuffer.position")
     outputs = (Slot("near.bins", "ssbo", "near_bins",
                     "each screen tile's count of VPLs whose near field can reach it, then their indices"),)
@@ -78,8 +83,7 @@ class NearBinsPass(RenderPass):
             return
         self.bounds.bind_to_storage_buffer(2)
         resources.texture("gbuffer.position").use(0)
-        set_uniforms(self.bounds_shader, gbufferPosition=0, uScale=self.layout.indirect_scale,
-                     uGatherOffset=frame.gather_offset, uSize=self.layout.indirect_size, uTiles=(columns, rows))
+        set_uniforms(self.bounds_shader, gbufferPosition=0, uScale=self.layout.indirect_scale, uTiles=(columns, rows))
         self.bounds_shader.run(-(-columns * rows // GROUP))
         self.ctx.memory_barrier()
         resources.buffer("vpl.all").bind_to_storage_buffer(0)
@@ -87,7 +91,7 @@ class NearBinsPass(RenderPass):
         set_uniforms(self.shader, **near_uniforms(frame), uTotalVpls=self.layout.total_vpls,
                      uViewProjection=frame.view_projection,
                      uScreenSize=(float(self.layout.width), float(self.layout.height)),
-                     uScale=self.layout.indirect_scale, uGatherOffset=frame.gather_offset)
+                     uScale=self.layout.indirect_scale)
         self.shader.run(-(-self.layout.total_vpls // GROUP))
         self.ctx.memory_barrier()
 
@@ -122,22 +126,29 @@ class GatherPass(FullscreenPass):
 class NearFieldPass(GatherPass):
     name = "near_field"
     depends = ("gather", "seed")
+    vertex = "near_tiles.vert"  # a square per bin that lists VPLs, not the whole screen
     fragment = "near_field.frag"
-    outputs = (Slot("indirect.near", "rgba32f", "indirect",
-                    "the VPLs' near parts at each gathered pixel (W/m^2), added after the blur"),)
+    outputs = (Slot("indirect.near", "rgba32f", "screen",
+                    "the VPLs' near parts at every pixel (W/m^2), added after the upsampling"),)
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         return {**frame.ism_uniforms(), **near_uniforms(frame), "uRMin2": frame.r_min**2,
                 "uJitter": frame.visibility_jitter, "uScale": self.layout.indirect_scale,
-                "uGatherOffset": frame.gather_offset}
+                "uScreenSize": (float(self.layout.width), float(self.layout.height))}
+
+    def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
+        if gpu.ctx.info["GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS"] < 1:
+            raise RuntimeError("the near field reads its bins in a vertex shader: this GL has no vertex "
+                               "shader storage blocks")
+        super().setup(gpu, layout, resources)
 
     def execute(self, frame: Frame, resources: Resources) -> None:
-        if near_pixels(frame) <= 0.0:
-            self.framebuffer.clear(0.0, 0.0, 0.0, 0.0)
-            return
-        super().execute(frame, resources)
+        self.framebuffer.clear(0.0, 0.0, 0.0, 0.0)  # the bins that list no VPL are not drawn
+        if near_pixels(frame) > 0.0:
+            super().execute(frame, resources)
 
     def draw(self, frame: Frame, resources: Resources) -> None:
         resources.buffer("vpl.all").bind_to_storage_buffer(0)
         resources.buffer("near.bins").bind_to_storage_buffer(1)
-        super().draw(frame, resources)
+        columns, rows = self.layout.near_tiles
+        self.vao.render(moderngl.TRIANGLES, vertices=6 * columns * rows)

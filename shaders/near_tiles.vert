@@ -1,0 +1,26 @@
+// The near field's squares (near_field.frag): six vertices per bin, a square over the bin's
+// full-resolution pixels where the bin lists VPLs, else a triangle pair outside the view. Most bins
+// list none (the box at 512x512: 87%), so most pixels are never shaded: at full resolution a
+// full-screen pass cost 4 ms more than these squares.
+#include "common.glsl"
+#include "near.glsl"
+
+uniform int uScale;         // indirect_scale s: a bin covers s x NEAR_TILE full-resolution pixels a side
+uniform vec2 uScreenSize;   // full-resolution pixels
+
+flat out int vTile;
+
+void main() {
+    int tile = gl_VertexID / 6;
+    int corner = gl_VertexID - 6 * tile;
+    vTile = tile;
+    uint count = nearBins[tile];
+    if (count == 0u || count > uint(NEAR_TILE_CAPACITY)) {
+        gl_Position = vec4(-2.0, -2.0, 0.0, 1.0);  // every vertex the same point off screen: no area
+        return;
+    }
+    // corners 0..5: (0,0) (1,0) (0,1), (1,0) (1,1) (0,1)
+    vec2 unit = vec2(corner == 1 || corner == 3 || corner == 4, corner == 2 || corner == 4 || corner == 5);
+    vec2 pixels = (vec2(tile % uTiles.x, tile / uTiles.x) + unit) * float(NEAR_TILE * uScale);
+    gl_Position = vec4(min(pixels, uScreenSize) / uScreenSize * 2.0 - 1.0, 0.0, 1.0);
+}
