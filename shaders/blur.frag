@@ -5,10 +5,13 @@
 // it has no half-pixel shift (an even k-tap box moves the image by half a pixel: a 2% bias on a
 // foreshortened wall, where indirect light changes 3% from one pixel to the next). Neighbours across
 // a depth or normal discontinuity are left out so indirect light keeps its edges; an end whose twin
-// is left out takes the group's whole weight. The VPLs' near parts are not here: they are drawn at
-// full resolution (near_field.frag) and added after the upsampling (compose.glsl).
+// is left out takes the group's whole weight. The VPLs' near parts are not blurred: they are drawn at
+// full resolution (near_field.frag) and added after the upsampling (compose.glsl), or at k > 4 at the
+// gathered pixels, and then the vertical pass adds them (uAddNear).
 // Works at the indirect resolution: pixel p stands for full-resolution pixel p * s + uGatherOffset.
 uniform sampler2D blurSource;     // pass 1: deinterleaved (see indirect.frag); pass 2: plain
+uniform sampler2D indirectNear;   // the near parts at the gathered pixels when uAddNear is 1
+uniform int uAddNear;
 uniform sampler2D gbufferNormal;  // full resolution; w: distance to the eye
 uniform int uInterleave;          // k, a power of two
 uniform int uInterleaveShift;     // log2 k
@@ -75,5 +78,8 @@ void main() {
         weight += 1.0;
     }
     vec3 blurred = weight > 0.0 ? sum / weight : centre.rgb;
+#if BLUR_VERTICAL
+    if (uAddNear != 0) blurred += texelFetch(indirectNear, pixel, 0).rgb;
+#endif
     outIrradiance = vec4(blurred, 1.0);
 }

@@ -10,7 +10,8 @@
 
 uniform sampler2D directRadiance;
 uniform sampler2D indirectIrradiance;  // the far parts, at screen / s
-uniform sampler2D indirectNear;        // the near parts, full resolution
+uniform sampler2D indirectNear;        // the near parts, full resolution (when uNearFull is 1)
+uniform int uNearFull;                 // 0: the near parts were drawn at the gathered pixels, the blur added them
 uniform sampler2D gbufferAlbedo;
 uniform sampler2D gbufferNormal;       // w: distance to the eye
 uniform int uIndirectScale;            // s
@@ -53,7 +54,8 @@ vec3 upsampledIrradiance(ivec2 pixel) {
 // Direct and one-bounce radiance of a pixel, W / (sr m^2).
 void composedRadiance(ivec2 pixel, out vec3 direct, out vec3 indirect) {
     direct = texelFetch(directRadiance, pixel, 0).rgb;
-    vec3 irradiance = upsampledIrradiance(pixel) + texelFetch(indirectNear, pixel, 0).rgb;
+    vec3 irradiance = upsampledIrradiance(pixel);
+    if (uNearFull != 0) irradiance += texelFetch(indirectNear, pixel, 0).rgb;
     indirect = texelFetch(gbufferAlbedo, pixel, 0).rgb * INV_PI * irradiance;
 }
 #endif

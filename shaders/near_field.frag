@@ -1,5 +1,6 @@
 // The near parts of the VPLs (see gather.glsl) at every full-resolution pixel: they change fastest
-// (the bright spots along a crease), so they are neither interleaved nor upsampled. Drawn as one
+// (the bright spots along a crease), so they are neither interleaved nor upsampled (at k > 4, where
+// R_i is wide and that costs too much, at the gathered pixels: renderer/passes/near_field.py). Drawn as one
 // square per bin that lists VPLs (near_tiles.vert); each pixel walks its bin's list
 // (near_bins.comp), which its neighbours share, so a shader's lanes walk one list. A bin whose list
 // overflowed is not drawn: it has no near field (the gather then takes all of every VPL there).
@@ -7,6 +8,9 @@
 
 uniform sampler2D gbufferPosition;
 uniform sampler2D gbufferNormal;
+uniform int uGathered;         // 1: drawn at the gathered pixels, p * s + uGatherOffset
+uniform int uScale;
+uniform ivec2 uGatherOffset;
 
 flat in int vTile;
 
@@ -14,6 +18,7 @@ out vec4 outNear;
 
 void main() {
     ivec2 pixel = ivec2(gl_FragCoord.xy);
+    if (uGathered != 0) pixel = min(pixel * uScale + uGatherOffset, textureSize(gbufferPosition, 0) - 1);
     outNear = vec4(0.0);
     int tile = vTile;
     uint count = nearBins[tile];

@@ -5,8 +5,8 @@
 #include "common.glsl"
 #include "near.glsl"
 
-uniform int uScale;         // indirect_scale s: a bin covers s x NEAR_TILE full-resolution pixels a side
-uniform vec2 uScreenSize;   // full-resolution pixels
+uniform int uTilePixels;    // a bin's side in the target's pixels: s x NEAR_TILE (full resolution) or NEAR_TILE
+uniform vec2 uTargetSize;   // the pixels drawn at: the screen's, or the gathered ones (k > 4)
 
 flat out int vTile;
 
@@ -21,6 +21,6 @@ void main() {
     }
     // corners 0..5: (0,0) (1,0) (0,1), (1,0) (1,1) (0,1)
     vec2 unit = vec2(corner == 1 || corner == 3 || corner == 4, corner == 2 || corner == 4 || corner == 5);
-    vec2 pixels = (vec2(tile % uTiles.x, tile / uTiles.x) + unit) * float(NEAR_TILE * uScale);
-    gl_Position = vec4(min(pixels, uScreenSize) / uScreenSize * 2.0 - 1.0, 0.0, 1.0);
+    vec2 pixels = (vec2(tile % uTiles.x, tile / uTiles.x) + unit) * float(uTilePixels);
+    gl_Position = vec4(min(pixels, uTargetSize) / uTargetSize * 2.0 - 1.0, 0.0, 1.0);
 }

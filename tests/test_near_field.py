@@ -65,10 +65,17 @@ def test_the_interleaved_gather_is_close_to_the_full_one_at_creases(renderer, re
     assert figures["rmse"] < bounds[0] and figures["p999_block"] < bounds[1]
 
 
-def test_near_field_zero_is_the_plain_interleaved_gather_and_keeps_the_energy(renderer):
+@pytest.mark.parametrize("layout", [
+    {},  # k = 4 at full resolution: the near field at every pixel, added after the upsampling
+    {"interleave": 4, "indirect_scale": 2},
+    # k > 4: at the gathered pixels, added by the blur. 256x256: at 128x128 R_i (32 pixels) is a quarter of
+    # the image and the blur's windows clipped at its border make the split 1.4% brighter (before too).
+    {"interleave": 8, "indirect_scale": 2, "width": 256, "height": 256},
+])
+def test_near_field_zero_is_the_plain_interleaved_gather_and_keeps_the_energy(renderer, layout):
     """`near_field: 0` turns the split off (what stream previews use); the split moves light between the
-    gather and the near field, never adds or loses it."""
-    base = {"width": 128, "height": 128, "vpl_count": 256, "method": "rsm", "view": "indirect"}
+    gather and the near field, never adds or loses it, wherever the near field is drawn."""
+    base = {"width": 128, "height": 128, "vpl_count": 256, "method": "rsm", "view": "indirect", **layout}
     split = renderer.render(parse_request(base)).linear.astype(np.float64)
     plain = renderer.render(parse_request({**base, "near_field": 0})).linear.astype(np.float64)
     assert not np.array_equal(split, plain)

@@ -2,11 +2,11 @@
 (the two ends, one VPL group, at half weight), horizontal then vertical, that holds every VPL group
 once, over neighbours of similar depth and normal. The VPLs' near parts are not blurred: they are
 drawn at full resolution (``indirect.near``, renderer/passes/near_field.py) and composed after the
-upsampling.
+upsampling, or at k > 4 at the gathered pixels, and then the vertical pass adds them.
 
-Reads ``indirect.interleaved`` and ``gbuffer.normal``; writes ``indirect.irradiance`` (W/m^2, the VPLs'
-far parts) at the indirect resolution (screen / indirect_scale). With k = 1 it passes the gathered
-irradiance through.
+Reads ``indirect.interleaved``, ``indirect.near`` and ``gbuffer.normal``; writes
+``indirect.irradiance`` (W/m^2, the VPLs' far parts) at the indirect resolution (screen /
+indirect_scale). With k = 1 it passes the gathered irradiance through.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import moderngl
 from renderer.core.gl import bind_textures, set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 from renderer.passes.indirect import sub_image_size
+from renderer.passes.near_field import near_full_resolution
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
@@ -29,7 +30,7 @@ NORMAL_TOLERANCE = 0.9  # minimum cosine between their normals
 class BlurPass(RenderPass):
     name = "blur"
     depends = ("gather", "seed")  # seed: the accumulated sample moves the gathered pixel (gather_offset)
-    inputs = ("indirect.interleaved", "gbuffer.normal")
+    inputs = ("indirect.interleaved", "indirect.near", "gbuffer.normal")
     outputs = (Slot("indirect.irradiance", "rgba32f", "indirect",
                     "one-bounce irradiance E1 of the VPLs' far parts, W/m^2"),)
 
@@ -49,13 +50,14 @@ class BlurPass(RenderPass):
         for program, vao, framebuffer, source in zip(self.programs, self.vaos, self.framebuffers, sources,
                                                      strict=True):
             framebuffer.use()
-            bind_textures(program, {"blurSource": source, "gbufferNormal": resources.texture("gbuffer.normal")})
+            bind_textures(program, {"blurSource": source, "gbufferNormal": resources.texture("gbuffer.normal"),
+                                    "indirectNear": resources.texture("indirect.near")})
             set_uniforms(
                 program, uInterleave=k, uInterleaveShift=k.bit_length() - 1,
                 uSubSize=sub_image_size(self.layout, k), uScale=self.layout.indirect_scale,
                 uGatherOffset=frame.gather_offset,
                 uSize=self.layout.size_of("indirect"), uDepthTolerance=DEPTH_TOLERANCE,
-                uNormalTolerance=NORMAL_TOLERANCE,
+                uNormalTolerance=NORMAL_TOLERANCE, uAddNear=int(not near_full_resolution(frame)),
             )
             vao.render(moderngl.TRIANGLES, vertices=3)
 

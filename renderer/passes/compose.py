@@ -2,7 +2,7 @@
 
 Reads ``direct.radiance``, ``indirect.irradiance`` (the VPLs' far parts, upsampled with joint
 bilateral weights when they were gathered at a lower resolution), ``indirect.near`` (their near parts,
-at full resolution), ``gbuffer.albedo`` and ``gbuffer.normal``; writes
+at full resolution; at k > 4 the blur has added them), ``gbuffer.albedo`` and ``gbuffer.normal``; writes
 ``final.radiance`` and ``indirect.radiance`` (W / (sr m^2)).
 """
 
@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from renderer.core.pipeline import Layout, Slot
 from renderer.passes.base import FullscreenPass
+from renderer.passes.near_field import near_full_resolution
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
@@ -19,7 +20,7 @@ if TYPE_CHECKING:
 
 class ComposePass(FullscreenPass):
     name = "compose"
-    depends = ("seed",)  # the accumulated sample moves the gathered pixel the upsampling reads (gather_offset)
+    depends = ("gather", "seed")  # k: where the near parts are added; the sample: the gathered pixel (gather_offset)
     fragment = "compose.frag"
     inputs = ("direct.radiance", "indirect.irradiance", "indirect.near", "gbuffer.albedo", "gbuffer.normal")
     outputs = (
@@ -32,5 +33,5 @@ class ComposePass(FullscreenPass):
         return {"UPSAMPLE": layout.indirect_scale > 1}
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
-        return {"uIndirectScale": self.layout.indirect_scale,
-                "uGatherOffset": frame.gather_offset}
+        return {"uIndirectScale": self.layout.indirect_scale, "uGatherOffset": frame.gather_offset,
+                "uNearFull": int(near_full_resolution(frame))}

@@ -14,7 +14,9 @@ The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs who
 the tile's full-resolution pixels); the near-field pass draws a square over each tile that lists any
 (most list none) and walks the tile's list at every full-resolution pixel into ``indirect.near``,
 which the composition adds after the far parts' upsampling. So the near parts, the light that
-changes fastest, are neither interleaved, blurred nor upsampled. Drawn at the gathered pixels
+changes fastest, are neither interleaved, blurred nor upsampled. At k > 4 (FULL_RESOLUTION_MAX_INTERLEAVE)
+they are drawn at the gathered pixels and the blur adds them: there R_i is 32 pixels wide and every
+pixel cost twice the time for little gain. Drawn at the gathered pixels
 instead, and upsampled with the far parts, they left the spots along a crease in 2 x 2 blocks: the
 built-in box at 512x512, 256 VPLs, 16 samples, was 0.046 relative RMSE from the full gather, now 0.038
 (Sibenik 0.207, now 0.186), for 3-5 ms more at 512x512 on llvmpipe. (Drawing a square per VPL instead
@@ -39,6 +41,17 @@ if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
 GROUP = 64  # local size of near_bins.comp and near_bounds.comp
+# Up to this k the near field is drawn at every full-resolution pixel; beyond it, at the gathered pixels
+# (added by the blur and upsampled with the far parts). At k = 8 (from 800x800 and 1024 VPLs up) R_i is
+# 32 pixels: drawn at every pixel the near field took 40 ms of Sibenik's 800x800 frame and 20 ms of the
+# box's, at the gathered pixels 12-19 and 8-12 ms, for errors against the full gather of 0.195 and 0.048
+# instead of 0.201 and 0.050 (16 samples).
+FULL_RESOLUTION_MAX_INTERLEAVE = 4
+
+
+def near_full_resolution(frame: Frame) -> bool:
+    """Whether the near field is drawn at every full-resolution pixel (else at the gathered ones)."""
+    return frame.interleave <= FULL_RESOLUTION_MAX_INTERLEAVE or frame.layout.indirect_scale == 1
 
 
 def near_defines() -> dict[str, object]:
@@ -129,12 +142,20 @@ class NearFieldPass(GatherPass):
     vertex = "near_tiles.vert"  # a square per bin that lists VPLs, not the whole screen
     fragment = "near_field.frag"
     outputs = (Slot("indirect.near", "rgba32f", "screen",
-                    "the VPLs' near parts at every pixel (W/m^2), added after the upsampling"),)
+                    "the VPLs' near parts at every pixel (W/m^2), added after the upsampling; at k > 4 at "
+                    "the gathered pixels (the lower left of the texture), added by the blur"),)
+
+    def target(self, frame: Frame) -> tuple[int, int]:
+        """The pixels the near field is drawn at: the screen's, or the gathered ones."""
+        return (self.layout.width, self.layout.height) if near_full_resolution(frame) else self.layout.indirect_size
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
+        full = near_full_resolution(frame)
+        scale = self.layout.indirect_scale
         return {**frame.ism_uniforms(), **near_uniforms(frame), "uRMin2": frame.r_min**2,
-                "uJitter": frame.visibility_jitter, "uScale": self.layout.indirect_scale,
-                "uScreenSize": (float(self.layout.width), float(self.layout.height))}
+                "uJitter": frame.visibility_jitter, "uGathered": int(not full), "uScale": scale,
+                "uGatherOffset": frame.gather_offset, "uTilePixels": NEAR_TILE * (scale if full else 1),
+                "uTargetSize": tuple(float(v) for v in self.target(frame))}
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         if gpu.ctx.info["GL_MAX_VERTEX_SHADER_STORAGE_BLOCKS"] < 1:
@@ -151,4 +172,6 @@ class NearFieldPass(GatherPass):
         resources.buffer("vpl.all").bind_to_storage_buffer(0)
         resources.buffer("near.bins").bind_to_storage_buffer(1)
         columns, rows = self.layout.near_tiles
+        self.framebuffer.viewport = (0, 0, *self.target(frame))
         self.vao.render(moderngl.TRIANGLES, vertices=6 * columns * rows)
+        self.framebuffer.viewport = (0, 0, *self.framebuffer.size)
