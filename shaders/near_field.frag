@@ -1,7 +1,7 @@
 // The near parts of the VPLs (see gather.glsl) at every full-resolution pixel: they change fastest
-// (the bright spots along a crease), so they are neither interleaved nor upsampled (at k > 4, where
-// R_i is wide and that costs too much, at the gathered pixels: renderer/passes/near_field.py). Drawn as one
-// square per bin that lists VPLs (near_tiles.vert); each pixel walks its bin's list
+// (the bright spots along a crease), so they are neither interleaved nor upsampled. At k > 4, where
+// R_i is wide and that costs too much, at the gathered pixels (renderer/passes/near_field.py). Drawn
+// as one square per bin that lists VPLs (near_tiles.vert); each pixel walks its bin's list
 // (near_bins.comp), which its neighbours share, so a shader's lanes walk one list. A bin whose list
 // overflowed is not drawn: it has no near field (the gather then takes all of every VPL there).
 #include "gather.glsl"

@@ -1,7 +1,6 @@
-// The near field's squares (near_field.frag): six vertices per bin, a square over the bin's
-// full-resolution pixels where the bin lists VPLs, else a triangle pair outside the view. Most bins
-// list none (the box at 512x512: 87%), so most pixels are never shaded: at full resolution a
-// full-screen pass cost 4 ms more than these squares.
+// The near field's squares (near_field.frag): six vertices per bin, a square over the bin's pixels
+// where the bin lists VPLs, else a triangle pair outside the view. Most bins list none (the box at
+// 512x512: 87%), so most pixels are never shaded and the texture keeps its clear value there.
 #include "common.glsl"
 #include "near.glsl"
 
