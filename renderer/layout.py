@@ -30,7 +30,8 @@ DEFAULT_POINTS_PER_ISM = 2048
 POINT_BYTES = 16  # one vec4 per cloud point
 
 NEAR_TILE = 8  # gathered pixels a side of a near-field bin (renderer/passes/near_field.py)
-NEAR_TILE_CAPACITY = 256  # VPLs a bin lists; a fuller bin is gathered without a near field
+NEAR_TILE_CAPACITY = 512  # VPLs a bin lists; a fuller bin is gathered without a near field (the box at
+# 800x800 with 1024 VPLs, near_field 3: 244 at most)
 
 TEXTURE_FORMATS = {  # format name -> (components, dtype)
     "rgba32f": (4, "f4"),

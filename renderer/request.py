@@ -102,7 +102,7 @@ FIELDS: dict[str, Spec] = {
     ),
     "visibility_jitter": Spec("float", 0.0, "random offset of ISM lookups, texels", 0.0, 4.0),
     "near_field": Spec(
-        "float", 2.0, "radius, in blur windows, within which each VPL's light is gathered at every pixel "
+        "float", 3.0, "radius, in blur windows, within which each VPL's light is gathered at every pixel "
         "instead of interleaved (crease and contact lines); 0: none", 0.0, 4.0,
     ),
     "rsm_size": Spec("int", 256, "reflective shadow map size (power of two)", 16, 1024, power_of_two=True),

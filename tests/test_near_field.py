@@ -51,10 +51,11 @@ def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer, scal
 
 @pytest.mark.parametrize(("request_fields", "bounds"), [
     # (rmse, 99.9th percentile 4x4 block) after 16 samples; without the near field 0.066 / 0.47 and
-    # 0.079 / 0.64, with it 0.029 / 0.18 and 0.047 / 0.31; at 512x512 (half-resolution far parts) 0.038 /
-    # 0.28 with the near field at full resolution, 0.046 / 0.30 with it at the gathered pixels.
-    ({"width": 256, "height": 256, "method": "rsm", "indirect_scale": 1, "interleave": 4}, (0.04, 0.3)),
-    ({"width": 512, "height": 512}, (0.043, 0.33)),
+    # 0.079 / 0.64. With near_field 2: 0.029 / 0.18; at 512x512 (half-resolution far parts) 0.046 / 0.30
+    # with it at the gathered pixels, 0.038 / 0.28 at full resolution. With 3 (the default): 0.024 / 0.14
+    # and 0.032 / 0.25.
+    ({"width": 256, "height": 256, "method": "rsm", "indirect_scale": 1, "interleave": 4}, (0.028, 0.17)),
+    ({"width": 512, "height": 512}, (0.036, 0.29)),
 ])
 def test_the_interleaved_gather_is_close_to_the_full_one_at_creases(renderer, request_fields, bounds):
     base = {"vpl_count": 256, "samples": 16, "view": "indirect", **request_fields}

@@ -5,9 +5,11 @@ crease or at the foot of a block); an interleaved gather puts such a VPL into on
 window and the blur spreads it into a block. So the part of each VPL's light within R_i of it,
 nearWeight(r) E_i (1 within R_i / 2, falling smoothly to 0 at R_i), is gathered at every pixel, and
 only the rest, (1 - nearWeight) E_i, interleaved. R_i is the request's ``near_field`` in blur windows
-(k x indirect_scale full-resolution pixels) at the VPL's distance from the eye. Default 2: the built-in
+(k x indirect_scale full-resolution pixels) at the VPL's distance from the eye. Default 3: the built-in
 box at 256x256, k = 4, 16 samples, is 0.066 relative RMSE from the full gather with 0, 0.029 with 2,
-0.024 with 3 at twice the cost. Without interleaving (k = 1) there is no near field. Stream previews (a
+0.024 with 3; at 512x512 with 256 VPLs 0.038 with 2 and 0.032 with 3 (one sample: p99.9 block 0.59 and
+0.36), Sibenik 0.186 and 0.153, for 1-3 ms more at 512x512 and 3-13 ms more at 800x800 with 1024 VPLs
+(of 160-280 ms) on llvmpipe. Without interleaving (k = 1) there is no near field. Stream previews (a
 drag's frames) take none: it cost 2-4 ms of a 40-90 ms preview.
 
 The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs whose sphere can meet
@@ -19,9 +21,10 @@ upsampled with the far parts, as they were, they left the spots along a crease i
 built-in box at 512x512, 256 VPLs, 16 samples, was 0.046 relative RMSE from the full gather, now 0.038
 (Sibenik 0.207, now 0.186), for 3-5 ms more at 512x512 on llvmpipe. At k > 4
 (FULL_RESOLUTION_MAX_INTERLEAVE) they are still drawn at the gathered pixels, and the blur adds them:
-there R_i is 32 pixels wide and every pixel cost twice the time for little gain. (Drawing a square per
-VPL instead cost more on llvmpipe, its rasteriser's cost per fragment, and walking the lists inside
-the deinterleaved gather more still: there a shader's lanes lie k pixels apart, in different tiles.)
+there R_i is 32 pixels wide at near_field 2 (48 at 3) and every pixel cost twice the time for little
+gain. (Drawing a square per VPL instead cost more on llvmpipe, its rasteriser's cost per fragment, and
+walking the lists inside the deinterleaved gather more still: there a shader's lanes lie k pixels
+apart, in different tiles.)
 """
 
 from __future__ import annotations
@@ -42,10 +45,10 @@ if TYPE_CHECKING:
 
 GROUP = 64  # local size of near_bins.comp and near_bounds.comp
 # Up to this k the near field is drawn at every full-resolution pixel; beyond it, at the gathered pixels
-# (added by the blur and upsampled with the far parts). At k = 8 (from 800x800 and 1024 VPLs up) R_i is
-# 32 pixels: drawn at every pixel the near field took 40 ms of Sibenik's 800x800 frame and 20 ms of the
-# box's, at the gathered pixels 12-19 and 8-12 ms, for errors against the full gather of 0.195 and 0.048
-# instead of 0.201 and 0.050 (16 samples).
+# (added by the blur and upsampled with the far parts). At k = 8 (from 800x800 and 1024 VPLs up) and
+# near_field 2, R_i is 32 pixels: drawn at every pixel the near field took 40 ms of Sibenik's 800x800
+# frame and 20 ms of the box's, at the gathered pixels 12-19 and 8-12 ms, for errors against the full
+# gather of 0.195 and 0.048 instead of 0.201 and 0.050 (16 samples).
 FULL_RESOLUTION_MAX_INTERLEAVE = 4
 
 
