@@ -7,11 +7,11 @@
 // a depth or normal discontinuity are left out so indirect light keeps its edges; an end whose twin
 // is left out takes the group's whole weight. The VPLs' near parts are not blurred: they are drawn at
 // full resolution (near_field.frag) and added after the upsampling (compose.glsl), or at k > 4 at the
-// gathered pixels, and then the vertical pass adds them (uAddNear).
+// gathered pixels, and then the vertical pass adds them (uNearFull 0).
 // Works at the indirect resolution: pixel p stands for full-resolution pixel p * s + uGatherOffset.
 uniform sampler2D blurSource;     // pass 1: deinterleaved (see indirect.frag); pass 2: plain
-uniform sampler2D indirectNear;   // the near parts at the gathered pixels when uAddNear is 1
-uniform int uAddNear;
+uniform sampler2D indirectNear;   // the near parts at the gathered pixels when uNearFull is 0
+uniform int uNearFull;            // renderer/passes/near_field.py: near_full_resolution
 uniform sampler2D gbufferNormal;  // full resolution; w: distance to the eye
 uniform int uInterleave;          // k, a power of two
 uniform int uInterleaveShift;     // log2 k
@@ -79,7 +79,7 @@ void main() {
     }
     vec3 blurred = weight > 0.0 ? sum / weight : centre.rgb;
 #if BLUR_VERTICAL
-    if (uAddNear != 0) blurred += texelFetch(indirectNear, pixel, 0).rgb;
+    if (uNearFull == 0) blurred += texelFetch(indirectNear, pixel, 0).rgb;
 #endif
     outIrradiance = vec4(blurred, 1.0);
 }

@@ -8,7 +8,7 @@
 
 uniform sampler2D gbufferPosition;
 uniform sampler2D gbufferNormal;
-uniform int uGathered;         // 1: drawn at the gathered pixels, p * s + uGatherOffset
+uniform int uNearFull;         // 0: drawn at the gathered pixels, p * s + uGatherOffset
 uniform int uScale;
 uniform ivec2 uGatherOffset;
 
@@ -18,7 +18,7 @@ out vec4 outNear;
 
 void main() {
     ivec2 pixel = ivec2(gl_FragCoord.xy);
-    if (uGathered != 0) pixel = min(pixel * uScale + uGatherOffset, textureSize(gbufferPosition, 0) - 1);
+    if (uNearFull == 0) pixel = min(pixel * uScale + uGatherOffset, textureSize(gbufferPosition, 0) - 1);
     outNear = vec4(0.0);
     int tile = vTile;
     uint count = nearBins[tile];

@@ -57,7 +57,7 @@ class BlurPass(RenderPass):
                 uSubSize=sub_image_size(self.layout, k), uScale=self.layout.indirect_scale,
                 uGatherOffset=frame.gather_offset,
                 uSize=self.layout.size_of("indirect"), uDepthTolerance=DEPTH_TOLERANCE,
-                uNormalTolerance=NORMAL_TOLERANCE, uAddNear=int(not near_full_resolution(frame)),
+                uNormalTolerance=NORMAL_TOLERANCE, uNearFull=int(near_full_resolution(frame)),
             )
             vao.render(moderngl.TRIANGLES, vertices=3)
 

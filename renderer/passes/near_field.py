@@ -156,7 +156,7 @@ class NearFieldPass(GatherPass):
         full = near_full_resolution(frame)
         scale = self.layout.indirect_scale
         return {**frame.ism_uniforms(), **near_uniforms(frame), "uRMin2": frame.r_min**2,
-                "uJitter": frame.visibility_jitter, "uGathered": int(not full), "uScale": scale,
+                "uJitter": frame.visibility_jitter, "uNearFull": int(full), "uScale": scale,
                 "uGatherOffset": frame.gather_offset, "uTilePixels": NEAR_TILE * (scale if full else 1),
                 "uTargetSize": tuple(float(v) for v in self.target(frame))}
 
