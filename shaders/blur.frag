@@ -5,9 +5,11 @@
 // it has no half-pixel shift (an even k-tap box moves the image by half a pixel: a 2% bias on a
 // foreshortened wall, where indirect light changes 3% from one pixel to the next). Neighbours across
 // a depth or normal discontinuity are left out so indirect light keeps its edges; an end whose twin
-// is left out takes the group's whole weight. The VPLs' near parts are not blurred: they are drawn at
-// full resolution (near_field.frag) and added after the upsampling (compose.glsl), or at k > 4 at the
-// gathered pixels, and then the vertical pass adds them (uNearFull 0).
+// is left out takes the group's whole weight. From the fourth accumulated sample on (uSymmetric) a
+// neighbour whose mirror twin is across a crease is left out too, so there the window does not lean to
+// one side (renderer/passes/blur.py: symmetric_window). The VPLs' near parts are not blurred: they are
+// drawn at full resolution (near_field.frag) and added after the upsampling (compose.glsl), or at
+// k > 4 at the gathered pixels, and then the vertical pass adds them (uNearFull 0).
 // Works at the indirect resolution: pixel p stands for full-resolution pixel p * s + uGatherOffset.
 uniform sampler2D blurSource;     // pass 1: deinterleaved (see indirect.frag); pass 2: plain
 uniform sampler2D indirectNear;   // the near parts at the gathered pixels when uNearFull is 0
@@ -21,6 +23,7 @@ uniform ivec2 uGatherOffset;      // the full-resolution pixel of each s x s blo
 uniform ivec2 uSize;              // indirect resolution
 uniform float uDepthTolerance;    // relative depth difference accepted
 uniform float uNormalTolerance;   // minimum n . n0 accepted
+uniform int uSymmetric;           // 1: centred at creases (renderer/passes/blur.py: symmetric_window)
 
 out vec4 outIrradiance;
 
@@ -38,6 +41,17 @@ vec4 normalDepthAt(ivec2 p) {
     return texelFetch(gbufferNormal, full, 0);
 }
 
+// Whether neighbour q lies across a crease from the pixel: its depth goes on but its normal turns by
+// more than a curved surface does between neighbours.
+const float CREASE_COSINE = 0.5;
+
+bool acrossCrease(ivec2 q, vec4 normalDepth0) {
+    if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, uSize))) return false;
+    vec4 normalDepth = normalDepthAt(q);
+    return abs(normalDepth.w - normalDepth0.w) <= uDepthTolerance * normalDepth0.w &&
+           dot(normalDepth.xyz, normalDepth0.xyz) < CREASE_COSINE;
+}
+
 void main() {
     ivec2 pixel = ivec2(gl_FragCoord.xy);
     vec4 centre = source(pixel);
@@ -53,11 +67,19 @@ void main() {
 #endif
     vec4 normalDepth0 = normalDepthAt(pixel);
     int halfWidth = k / 2;
+    int creases = 0;  // bit i + halfWidth: tap i is across a crease
+    if (uSymmetric != 0) {
+        for (int i = -halfWidth; i <= halfWidth; ++i) {
+            if (acrossCrease(pixel + direction * i, normalDepth0)) creases |= 1 << (i + halfWidth);
+        }
+    }
     vec3 sum = vec3(0.0);
     float weight = 0.0;
     vec3 endSum = vec3(0.0);
     int ends = 0;
     for (int i = -halfWidth; i <= halfWidth; ++i) {
+        // Beside a crease, a neighbour whose mirror twin is across it would pull the window off the pixel.
+        if ((creases & (1 << (halfWidth - i))) != 0) continue;
         ivec2 q = pixel + direction * i;
         if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, uSize))) continue;
         vec4 sampleValue = source(q);

@@ -53,9 +53,9 @@ def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer, scal
     # (rmse, 99.9th percentile 4x4 block) after 16 samples; without the near field 0.066 / 0.47 and
     # 0.079 / 0.64. With near_field 2: 0.029 / 0.18; at 512x512 (half-resolution far parts) 0.046 / 0.30
     # with it at the gathered pixels, 0.038 / 0.28 at full resolution. With 3 (the default): 0.024 / 0.14
-    # and 0.032 / 0.25.
-    ({"width": 256, "height": 256, "method": "rsm", "indirect_scale": 1, "interleave": 4}, (0.028, 0.17)),
-    ({"width": 512, "height": 512}, (0.036, 0.29)),
+    # and 0.032 / 0.25; with the later samples' blur symmetric at creases: 0.016 / 0.091 and 0.021 / 0.13.
+    ({"width": 256, "height": 256, "method": "rsm", "indirect_scale": 1, "interleave": 4}, (0.020, 0.12)),
+    ({"width": 512, "height": 512}, (0.026, 0.17)),
 ])
 def test_the_interleaved_gather_is_close_to_the_full_one_at_creases(renderer, request_fields, bounds):
     base = {"vpl_count": 256, "samples": 16, "view": "indirect", **request_fields}
@@ -64,6 +64,28 @@ def test_the_interleaved_gather_is_close_to_the_full_one_at_creases(renderer, re
     figures = compare(default, full)
     print(f"\nreconstruction {request_fields}: {figures}")
     assert figures["rmse"] < bounds[0] and figures["p999_block"] < bounds[1]
+
+
+def test_the_ceiling_beside_the_back_wall_converges_to_the_full_gather(renderer):
+    """Beside a crease the blur's same-surface neighbours lie on one side; averaged over the samples, a
+    window leaning to that side brightened the six ceiling rows before the back wall by 6.1% (up to 19%
+    in a row: the light there falls 5% a row toward the wall). The later samples' windows stay centred
+    at creases (renderer/passes/blur.py: symmetric_window). Measured on llvmpipe: +1.9%."""
+    base = {"width": 512, "height": 512, "vpl_count": 256, "samples": 16, "view": "indirect"}
+    default = renderer.render(parse_request(base)).linear.astype(np.float64).mean(axis=2)
+    full = renderer.render(parse_request({**base, "interleave": 1, "indirect_scale": 1})).linear
+    full = full.astype(np.float64).mean(axis=2)
+    normal = renderer.read_slot("gbuffer.normal")[..., :3]  # rows from the top, as the images
+    ceiling, back_wall = normal[..., 1] < -0.9, normal[..., 2] < -0.9  # both facing the eye
+    rows = []
+    for column in range(200, 312, 4):  # the middle of the back wall's top edge
+        edge = np.flatnonzero(ceiling[:-1, column] & back_wall[1:, column])
+        assert len(edge) == 1, f"column {column}: one ceiling-to-wall step"
+        rows += [(row, column) for row in range(edge[0] - 5, edge[0] + 1)]
+    rows_at, columns_at = np.array(rows).T
+    bias = (default[rows_at, columns_at] - full[rows_at, columns_at]).mean() / full[rows_at, columns_at].mean()
+    print(f"\nceiling beside the back wall: {bias:+.2%} against the full gather")
+    assert abs(bias) < 0.03
 
 
 @pytest.mark.parametrize("layout", [
