@@ -41,15 +41,22 @@ vec4 normalDepthAt(ivec2 p) {
     return texelFetch(gbufferNormal, full, 0);
 }
 
+bool insideImage(ivec2 q) {
+    return all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, uSize));
+}
+
+bool depthGoesOn(vec4 normalDepth, vec4 normalDepth0) {
+    return abs(normalDepth.w - normalDepth0.w) <= uDepthTolerance * normalDepth0.w;
+}
+
 // Whether neighbour q lies across a crease from the pixel: its depth goes on but its normal turns by
 // more than a curved surface does between neighbours.
 const float CREASE_COSINE = 0.5;
 
 bool acrossCrease(ivec2 q, vec4 normalDepth0) {
-    if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, uSize))) return false;
+    if (!insideImage(q)) return false;
     vec4 normalDepth = normalDepthAt(q);
-    return abs(normalDepth.w - normalDepth0.w) <= uDepthTolerance * normalDepth0.w &&
-           dot(normalDepth.xyz, normalDepth0.xyz) < CREASE_COSINE;
+    return depthGoesOn(normalDepth, normalDepth0) && dot(normalDepth.xyz, normalDepth0.xyz) < CREASE_COSINE;
 }
 
 void main() {
@@ -81,12 +88,13 @@ void main() {
         // Beside a crease, a neighbour whose mirror twin is across it would pull the window off the pixel.
         if ((creases & (1 << (halfWidth - i))) != 0) continue;
         ivec2 q = pixel + direction * i;
-        if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, uSize))) continue;
+        if (!insideImage(q)) continue;
         vec4 sampleValue = source(q);
         if (sampleValue.a == 0.0) continue;
         vec4 normalDepth = normalDepthAt(q);
-        if (abs(normalDepth.w - normalDepth0.w) > uDepthTolerance * normalDepth0.w ||
-            dot(normalDepth.xyz, normalDepth0.xyz) < uNormalTolerance) continue;
+        if (!depthGoesOn(normalDepth, normalDepth0) || dot(normalDepth.xyz, normalDepth0.xyz) < uNormalTolerance) {
+            continue;
+        }
         if (abs(i) == halfWidth) {
             endSum += sampleValue.rgb;
             ends += 1;
