@@ -330,25 +330,32 @@ def _lit_texels(rsm: RsmTiles, normal_weight: float, vpl_count: int) -> _Texels:
     views, size = flux.shape[:2]
     block = CELL_BLOCK if views * size * size >= CELL_BLOCK_TEXELS_PER_VPL * vpl_count else 1
     luminance = flux @ LUMINANCE
-    anchor_position, anchor_normal = position, normal
     if block > 1:
-        def blocks(a: np.ndarray) -> np.ndarray:  # (V, S, S, C) -> (V, S / b, S / b, b * b, C)
-            shaped = a.reshape(views, size // block, block, size // block, block, -1).swapaxes(2, 3)
-            return shaped.reshape(views, size // block, size // block, block * block, -1)
+        # Strided views of each block's texels, in row order: summed one after the other (no copies of
+        # the full-resolution arrays, the same sums as over a (block x block) axis).
+        corners = [(slice(None), slice(dy, None, block), slice(dx, None, block))
+                   for dy in range(block) for dx in range(block)]
 
         def summed(a: np.ndarray) -> np.ndarray:
-            return blocks(a).sum(axis=3)
-        # New VPLs go on a real surface point: each block's brightest texel.
-        brightest = blocks(luminance[..., None])[..., 0].argmax(axis=3)[..., None, None]
-        anchor_position = np.take_along_axis(blocks(position), brightest, axis=3)[..., 0, :]
-        anchor_normal = np.take_along_axis(blocks(normal), brightest, axis=3)[..., 0, :]
+            total = a[corners[0]] + a[corners[1]]
+            for corner in corners[2:]:
+                total += a[corner]
+            return total
         weight = luminance[..., None]
-        position = summed(position * weight) / np.maximum(summed(weight), 1e-300)
-        normal = summed(normal * weight)
-        normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-300)
-        flux = summed(flux)
-        luminance = flux @ LUMINANCE
+        block_flux = summed(flux)
+        block_luminance = block_flux @ LUMINANCE
+        lit = block_luminance > 0
+        # New VPLs go on a real surface point: each lit block's brightest texel (the first of equals).
+        brightest = np.stack([luminance[corner][lit] for corner in corners], axis=1).argmax(axis=1)
+        v, by, bx = np.nonzero(lit)
+        ty, tx = by * block + brightest // block, bx * block + brightest % block
+        anchor_position, anchor_normal = position[v, ty, tx], normal[v, ty, tx]
+        block_position = summed(position * weight)[lit] / np.maximum(summed(weight)[lit], 1e-300)
+        block_normal = summed(normal * weight)[lit]
+        block_normal /= np.maximum(np.linalg.norm(block_normal, axis=-1, keepdims=True), 1e-300)
+        return _Texels(block_position, block_normal, block_flux[lit], block_luminance[lit], normal_weight,
+                       features(block_position, block_normal, normal_weight), anchor_position, anchor_normal)
     lit = luminance > 0
     position, normal = position[lit], normal[lit]
     return _Texels(position, normal, flux[lit], luminance[lit], normal_weight,
-                   features(position, normal, normal_weight), anchor_position[lit], anchor_normal[lit])
+                   features(position, normal, normal_weight), position, normal)
