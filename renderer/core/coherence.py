@@ -324,8 +324,8 @@ def _lit_texels(rsm: RsmTiles, normal_weight: float, vpl_count: int) -> _Texels:
     """The lit texels, in CELL_BLOCK x CELL_BLOCK blocks where there are many texels per VPL: each
     block's flux summed (every texel's flux is still counted once) at the flux-weighted mean of its
     position and normal, a quarter of the nearest-VPL queries. Measured: a finer grain flickers less
-    (Cornell 256x256, 1024 VPLs: 0.009 with every texel, 0.020 in blocks), so only few VPLs (the
-    previews' 64) get blocks, whose cells are wide."""
+    (Cornell 256x256, 1024 VPLs: 0.009 with every texel, 0.020 in blocks), so only few VPLs get blocks,
+    whose cells are wide (a 256² RSM with up to 64 VPLs; a stream preview's 128² RSM has none)."""
     flux, position, normal = rsm.flux, rsm.position, rsm.normal
     views, size = flux.shape[:2]
     block = CELL_BLOCK if views * size * size >= CELL_BLOCK_TEXELS_PER_VPL * vpl_count else 1
