@@ -49,6 +49,22 @@ def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer, scal
     assert checked > 30  # the box's creases have near VPLs (68 VPL-tile pairs at this size)
 
 
+_RENDERED: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def default_and_full(renderer, request_fields: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The indirect view after 16 samples at the defaults and as the full gather (interleave 1,
+    indirect_scale 1), and the G-buffer's normals (rows from the top, as the images): rendered once per
+    request for the tests that measure them (the renders are deterministic)."""
+    key = tuple(sorted(request_fields.items()))
+    if key not in _RENDERED:
+        base = {"vpl_count": 256, "samples": 16, "view": "indirect", **request_fields}
+        default = renderer.render(parse_request(base)).linear
+        full = renderer.render(parse_request({**base, "interleave": 1, "indirect_scale": 1})).linear
+        _RENDERED[key] = (default, full, renderer.read_slot("gbuffer.normal")[..., :3])
+    return _RENDERED[key]
+
+
 @pytest.mark.parametrize(("request_fields", "bounds"), [
     # (rmse, 99.9th percentile 4x4 block) after 16 samples; without the near field 0.066 / 0.47 and
     # 0.079 / 0.64. With near_field 2: 0.029 / 0.18; at 512x512 (half-resolution far parts) 0.046 / 0.30
@@ -58,9 +74,7 @@ def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer, scal
     ({"width": 512, "height": 512}, (0.026, 0.17)),
 ])
 def test_the_interleaved_gather_is_close_to_the_full_one_at_creases(renderer, request_fields, bounds):
-    base = {"vpl_count": 256, "samples": 16, "view": "indirect", **request_fields}
-    default = renderer.render(parse_request(base)).linear
-    full = renderer.render(parse_request({**base, "interleave": 1, "indirect_scale": 1})).linear
+    default, full, _ = default_and_full(renderer, request_fields)
     figures = compare(default, full)
     print(f"\nreconstruction {request_fields}: {figures}")
     assert figures["rmse"] < bounds[0] and figures["p999_block"] < bounds[1]
@@ -71,11 +85,8 @@ def test_the_ceiling_beside_the_back_wall_converges_to_the_full_gather(renderer)
     window leaning to that side brightened the six ceiling rows before the back wall by 6.1% (up to 19%
     in a row: the light there falls 5% a row toward the wall). The later samples' windows stay centred
     at creases (renderer/passes/blur.py: symmetric_window). Measured on llvmpipe: +1.9%."""
-    base = {"width": 512, "height": 512, "vpl_count": 256, "samples": 16, "view": "indirect"}
-    default = renderer.render(parse_request(base)).linear.astype(np.float64).mean(axis=2)
-    full = renderer.render(parse_request({**base, "interleave": 1, "indirect_scale": 1})).linear
-    full = full.astype(np.float64).mean(axis=2)
-    normal = renderer.read_slot("gbuffer.normal")[..., :3]  # rows from the top, as the images
+    default, full, normal = default_and_full(renderer, {"width": 512, "height": 512})
+    default, full = (image.astype(np.float64).mean(axis=2) for image in (default, full))
     ceiling, back_wall = normal[..., 1] < -0.9, normal[..., 2] < -0.9  # both facing the eye
     rows = []
     for column in range(200, 312, 4):  # the middle of the back wall's top edge
