@@ -82,6 +82,7 @@ class Layout:
     light_views: int = 1  # shadow-map / RSM tiles: 1 per spot or directional light, 6 per point light
     bounces: int = 1  # VPL generations: vpl_count VPLs each (renderer/passes/bounce.py)
     ism_near: float = 0.5  # share of each ISM's points near its VPL (renderer/passes/ism_splat.py)
+    ism_triangles: int = 2048  # the largest triangles drawn exactly into every ISM (the same pass)
 
     @property
     def total_vpls(self) -> int:
@@ -200,6 +201,7 @@ def layout_of(request: RenderRequest) -> Layout:
         point_count=request.point_count, rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size,
         vpl_sampling=request.vpl_sampling, indirect_scale=indirect_scale_of(request),
         light_views=request.light_view_count, bounces=request.bounces, ism_near=request.ism_near,
+        ism_triangles=request.ism_triangles,
     )
 
 
@@ -232,7 +234,8 @@ def method_slots(name: str) -> tuple[Slot, ...]:
 
 def estimate(request: RenderRequest) -> Cost:
     """The gather (every pixel of the indirect resolution evaluates vpl_count / k^2 VPLs of each
-    generation, once per sample), the splat (vpl_count x points_per_ism per generation and sample)
+    generation, once per sample), the splat (vpl_count x (points_per_ism + ism_triangles) per
+    generation and sample: a large triangle costs an invocation as a point does, and more texels)
     and GPU memory (the method's slots at the layout, and the point cloud). A path-traced method
     runs in the reference pool: no GPU memory, no gather."""
     if method(request.method).path_traced:
@@ -242,7 +245,8 @@ def estimate(request: RenderRequest) -> Cost:
     width, height = layout.indirect_size
     gather = width * height * request.vpl_count * request.bounces / (k * k) * request.samples
     splatted = method(request.method).splats
-    splats = float(layout.total_vpls * layout.points_per_ism) * request.samples if splatted else 0.0
+    per_ism = layout.points_per_ism + layout.ism_triangles
+    splats = float(layout.total_vpls * per_ism) * request.samples if splatted else 0.0
     by_field: dict[str, int] = defaultdict(int)
     for slot in method_slots(request.method):
         by_field[SIZE_CLASS_FIELDS[slot.size]] += slot_bytes(slot, layout)

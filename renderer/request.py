@@ -64,6 +64,10 @@ FIELDS: dict[str, Spec] = {
         "thinning with distance (so a VPL beside a wall sees the wall closed); the rest are a random subset of "
         "the cloud; 0: all random", 0.0, 0.75,
     ),
+    "ism_triangles": Spec(
+        "int", 2048, "the scene's largest triangles drawn exactly into every ISM (ray-triangle per texel), so a "
+        "wall a few points stand for still closes it; the rest of the scene is points; 0: points only", 0, 16384,
+    ),
     "ism_size": Spec("int", 64, "ISM tile size in texels (power of two)", 16, 256, power_of_two=True),
     "method": Spec("str", DEFAULT_METHOD, "GI method: ism (ISM visibility), rsm (no indirect visibility), ir "
                    "(exact shadow maps per VPL) or reference (Mitsuba 3 path tracing)", choices=METHOD_NAMES),
@@ -132,6 +136,7 @@ class RenderRequest:
     point_count: int = _default("point_count")
     points_per_ism: int | None = _default("points_per_ism")
     ism_near: float = _default("ism_near")
+    ism_triangles: int = _default("ism_triangles")
     ism_size: int = _default("ism_size")
     method: str = _default("method")
     view: str = _default("view")

@@ -7,8 +7,9 @@
 // request's ism_near share, are near points, NEAR_LEVELS runs of uNearPoints from the cloud's Morton
 // order centred on the VPL, level l taking every 4^l-th point (jittered) of a run 4^l times longer, so
 // the density falls about as 1/d^2 and each point covers a few texels at any distance; the rest are
-// far points, a random subset of the whole cloud (a contiguous run from a hashed offset; the cloud is
-// in random order). Each point stands for the area of the points it was picked among: its stride's
+// far points, a random subset (a contiguous run from a hashed offset; the cloud is in random order).
+// Both pick among the points that are not on one of the large triangles ism_triangles.comp draws
+// exactly (ismPoints and its Morton order), so all of an ISM's points go to the small geometry. Each point stands for the area of the points it was picked among: its stride's
 // cloud points near, the total over the far count far.
 //
 // Each point is a disk of that area facing its normal: every texel of the square around it whose ray
@@ -41,9 +42,12 @@ layout(std430, binding = 4) readonly buffer ScenePointNormals { vec4 pointNormal
 layout(std430, binding = 5) readonly buffer MortonOrder { uvec2 mortonOrder[]; };  // (code, point), by code
 // Each VPL's place in the Morton order, found once per VPL by the STAGE_RANK dispatch before the splat.
 layout(std430, binding = 6) buffer VplRanks { uint vplRanks[]; };
+// The points an ISM picks among, cloud indices in cloud (random) order: those not on a large triangle,
+// which ism_triangles.comp draws exactly. mortonOrder holds the same points.
+layout(std430, binding = 7) readonly buffer IsmPoints { uint ismPoints[]; };
 
 uniform int uTotalVpls;  // VPLs of every generation (renderer: layout.total_vpls)
-uniform int uPointCount;
+uniform int uPointCount;       // points an ISM picks among (ismPoints, mortonOrder)
 uniform int uPointsPerIsm;
 uniform int uNearPoints;       // points per near level (NEAR_LEVELS of them come first)
 uniform int uTileSize;
@@ -113,8 +117,9 @@ void main() {
         maxRadius = NEAR_SPLAT_RADIUS;
     } else {
         uint offset = min(uint(hashFloat(vpl * 2654435761u ^ uSeed) * float(count)), count - 1u);
-        pointIndex = offset + j;  // j < points_per_ism <= point count: one wrap at most
+        pointIndex = offset + j;  // j < points per ISM <= point count: one wrap at most
         if (pointIndex >= count) pointIndex -= count;
+        pointIndex = ismPoints[pointIndex];
         radius = uFarRadius;
         maxRadius = FAR_SPLAT_RADIUS;
     }

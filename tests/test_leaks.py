@@ -35,36 +35,43 @@ def visibility_weights(renderer, fields: dict, pairs: int = 300_000) -> dict[str
 
 
 def test_the_sunlit_cathedrals_shell_is_closed_in_its_isms(renderer, capsys):
-    """Measured on llvmpipe: with near points (the default) 0.16-0.20 of the weight leaks, against 0.46
-    when every point is a random one (ism_near 0, the method's original); exact: 0.18 visible."""
+    """Measured on llvmpipe (exactly visible: 0.18 of the weight): the defaults (the 2048 largest
+    triangles drawn exactly, near points among the rest) leak 0.079 of the weight; points only
+    (ism_triangles 0) 0.156, random points only (ism_near 0 too, the method's original) 0.46. Falsely
+    occluded: 0.021 and 0.024."""
     requires_scene("sibenik/sibenik.obj")
     base = {"scene": "scenes/sibenik/sibenik.obj", "width": 128, "height": 128, "vpl_count": 1024,
             "lights": [SIBENIK_SUN]}
-    near = visibility_weights(renderer, base)
-    random = visibility_weights(renderer, {**base, "ism_near": 0.0})
+    ours = visibility_weights(renderer, base)
+    points = visibility_weights(renderer, {**base, "ism_triangles": 0})
     with capsys.disabled():
-        print(f"\nsunlit Sibenik, {near['pairs']} pairs: exactly visible {near['exact']:.3f}; falsely visible "
-              f"{near['leak']:.3f} (random points only: {random['leak']:.3f}), falsely occluded {near['over']:.3f} "
-              f"({random['over']:.3f})")
-    assert near["pairs"] > 3000
-    assert near["leak"] < 0.25
-    assert near["leak"] < 0.6 * random["leak"]
-    assert near["over"] < 0.05
+        print(f"\nsunlit Sibenik, {ours['pairs']} pairs: exactly visible {ours['exact']:.3f}; falsely visible "
+              f"{ours['leak']:.3f} (points only: {points['leak']:.3f}), falsely occluded {ours['over']:.3f} "
+              f"({points['over']:.3f})")
+    assert ours["pairs"] > 3000
+    assert ours["leak"] < 0.10
+    assert ours["leak"] < 0.6 * points["leak"]
+    assert ours["over"] < 0.05
 
 
-@pytest.mark.parametrize(("scene", "light", "low", "high"), [
-    # Measured on llvmpipe: Sibenik 1.11 (1.57 with random points only; method ir 0.98), Sponza 0.94 (ir 0.96).
-    ("sibenik/sibenik.obj", SIBENIK_SUN, 0.9, 1.2),
-    ("sponza/sponza.glb", SPONZA_SUN, 0.85, 1.1),
+@pytest.mark.parametrize(("scene", "light", "bounces", "low", "high"), [
+    # Measured on llvmpipe against these 64-spp references: Sibenik 1.033 and 1.066 (points only, i.e.
+    # ism_triangles 0: 1.115 and 1.197; method ir 0.981 and 1.038); Sponza 0.963 and 0.944 (0.936 and
+    # 0.924; ir 0.962 and 0.922). Against 1024 spp Sibenik is 1.078 with either.
+    ("sibenik/sibenik.obj", SIBENIK_SUN, 1, 0.9, 1.1),
+    ("sibenik/sibenik.obj", SIBENIK_SUN, 2, 0.9, 1.1),
+    ("sponza/sponza.glb", SPONZA_SUN, 1, 0.9, 1.1),
+    ("sponza/sponza.glb", SPONZA_SUN, 2, 0.9, 1.1),
 ])
-def test_sunlit_indirect_light_is_near_mitsubas(renderer, capsys, scene, light, low, high):
+def test_sunlit_indirect_light_is_near_mitsubas(renderer, capsys, scene, light, bounces, low, high):
     """The issue's measure: the indirect view's mean over Mitsuba 3's (64 spp) at 128x128, 1024 VPLs,
-    8 samples."""
+    8 samples, with one and two bounces: within 10%."""
     requires_scene(scene)
-    base = {"scene": f"scenes/{scene}", "width": 128, "height": 128, "vpl_count": 1024, "lights": [light]}
+    base = {"scene": f"scenes/{scene}", "width": 128, "height": 128, "vpl_count": 1024, "lights": [light],
+            "bounces": bounces}
     reference = cached_components(parse_request({**base, "method": "reference", "reference_spp": 64}))["indirect"]
     ours = renderer.render(parse_request({**base, "view": "indirect", "samples": 8})).linear
     ratio = float(ours.mean() / reference.mean())
     with capsys.disabled():
-        print(f"\n{scene} in the sun: ISM indirect {ratio:.3f}x Mitsuba's")
+        print(f"\n{scene} in the sun, {bounces} bounce(s): ISM indirect {ratio:.3f}x Mitsuba's")
     assert low < ratio < high

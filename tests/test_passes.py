@@ -82,10 +82,11 @@ def test_vpl_pattern_is_static_from_frame_to_frame(renderer):
     np.testing.assert_array_equal(renderer.read_vpls()["position"], first)
 
 
-def _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index):
-    """Render once, then re-run splat + pull-push with one VPL record and every cloud point at `point`."""
+def _splat_single_point(renderer, point, vpl_position, vpl_normal, vpl_index, ism_triangles=0):
+    """Render once, then re-run splat + pull-push with one VPL record and every cloud point at `point`
+    (the plane's two triangles are large: with `ism_triangles` they are drawn and have no points)."""
     renderer.add_scene("plane_small", plane_scene(half_size=0.5))
-    render_plane(renderer, "plane_small", vpl_count=4, points_per_ism=1000, ism_size=32)
+    render_plane(renderer, "plane_small", vpl_count=4, points_per_ism=1000, ism_size=32, ism_triangles=ism_triangles)
     frame, resources = renderer.last_frame, renderer.pipeline.resources
     position, normal, flux = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((4, 3))
     position[vpl_index], normal[vpl_index], flux[vpl_index] = vpl_position, vpl_normal, 1.0
@@ -164,12 +165,61 @@ def test_one_splatted_point_covers_its_disk_in_the_expected_texels(renderer, poi
     assert np.all(filled[:tile, :] == -1) and np.all(filled[:, :tile] == -1)
 
 
+def _ray_triangle_texels(vpl_position, vpl_normal, triangles, tile):
+    """{(x, y): depth (m)} of the texels of a VPL's paraboloid tile whose centre's ray meets one of
+    (T, 3, 3) `triangles`, the nearest; by an independent barycentric solve per texel centre."""
+    t, b = duff_basis(vpl_normal)
+    covered = {}
+    for y in range(tile):
+        for x in range(tile):
+            st = (np.array([x, y]) + 0.5) / tile * 2 - 1
+            s2 = st @ st
+            if s2 >= 1:
+                continue
+            w = (2 * st[0] * t + 2 * st[1] * b + (1 - s2) * vpl_normal) / (1 + s2)
+            for a, c, d in triangles:
+                # vpl + s w = a + u (c - a) + v (d - a)
+                system = np.column_stack([w, a - c, a - d])
+                if abs(np.linalg.det(system)) < 1e-12:
+                    continue
+                along, u, v = np.linalg.solve(system, a - vpl_position)
+                if along > 1e-9 and u >= 0 and v >= 0 and u + v <= 1:
+                    covered[(x, y)] = min(covered.get((x, y), np.inf), along)
+    return covered
+
+
+@pytest.mark.parametrize(("vpl_position", "vpl_normal", "least_texels"), [
+    ((0.1, 0.4, -0.1), (0.0, -1.0, 0.0), 150),  # above the plane, facing it: both triangles in front
+    ((0.2, 0.15, 0.1), (0.8, -0.5, 0.3), 100),  # tilted: the plane crosses the VPL's horizon (clipped)
+    ((0.1, 0.0, -0.2), (0.0, 1.0, 0.0), 0),  # on the plane: its own surface hides nothing
+])
+def test_large_triangles_are_splatted_exactly(renderer, vpl_position, vpl_normal, least_texels):
+    """The plane's two triangles are large: the splat draws them into the ISM (shaders/
+    ism_triangles.comp) at every texel whose centre's ray meets them, at that ray's distance, as an
+    independent ray-triangle solve finds. Every cloud point is on them, so no point is splatted (they
+    are moved behind the VPL all the same)."""
+    vpl_position, vpl_normal = np.array(vpl_position), np.array(vpl_normal) / np.linalg.norm(vpl_normal)
+    raw, _, frame = _splat_single_point(renderer, vpl_position - vpl_normal, vpl_position, vpl_normal, vpl_index=3,
+                                        ism_triangles=2048)
+    tile = 32
+    expected = _ray_triangle_texels(vpl_position, vpl_normal, frame.scene.positions.astype(np.float64), tile)
+    tile_raw = raw[tile:, tile:]
+    got = {(x, y) for y, x in np.argwhere(tile_raw >= 0)}
+    assert len(expected) >= least_texels
+    # A texel whose centre's ray grazes an edge may fall either way in float32: a few at most.
+    assert len(got ^ set(expected)) <= max(2, len(expected) // 100)
+    for (x, y) in got & set(expected):
+        assert tile_raw[y, x] == pytest.approx(expected[(x, y)] / frame.scene.diagonal, rel=1e-4)
+    assert np.all(raw[:tile, :] == -1) and np.all(raw[:, :tile] == -1)  # the other VPLs are empty
+
+
 def test_each_vpls_place_in_the_morton_order_matches_a_cpu_search(renderer):
     """The splat's first dispatch finds each VPL's place in the cloud's Morton order (shaders/
     ism_splat.comp's mortonRank, its own copy of the bit spreading): the same as numpy's search."""
     from renderer.scenes.points import morton_codes
 
-    renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": 64}))
+    # Points only: every point of the box is on one of its large triangles, which the ISMs get exactly.
+    renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": 64, "ism_triangles": 0}))
     points = renderer.last_frame.scene_gpu.points
     assert np.all(np.diff(points.morton[:, 0].astype(np.int64)) >= 0)
     assert sorted(points.morton[:, 1].tolist()) == list(range(points.count))

@@ -8,6 +8,10 @@ diagonal, 0xffffffff = empty) filled with atomicMin. Tile i of the atlas, at
 (i mod tiles_per_row, i div tiles_per_row) * ism_size, is VPL i's ISM. With a stream's persisting VPL
 set whose tiles the atlas holds, only the tiles of the VPLs that changed are splatted (and, after
 this pass, pulled and pushed): the set's ``splatted`` says which (None: all).
+
+Then the scene's largest triangles (the request's ``ism_triangles``, from ``scene.vertices``) go into
+the same tiles exactly, a ray-triangle test per texel (shaders/ism_triangles.comp): a wall that only
+a few of an ISM's points stand for leaks light through the gaps the pull-push fills from behind it.
 """
 
 from __future__ import annotations
@@ -34,6 +38,11 @@ MAX_GROUPS_X = 65535
 FAR_SPLAT_RADIUS = 2
 NEAR_SPLAT_RADIUS = 8
 NEAR_LEVELS = 4  # Morton runs of 4^l stride around each VPL (shaders/ism_splat.comp)
+# The largest triangles drawn exactly into every ISM (shaders/ism_triangles.comp): the request's
+# ism_triangles at most, each of at least this share of the area an ISM point stands for (smaller
+# ones are covered by their points as well as the method covers anything).
+LARGE_TRIANGLE_SHARE = 1 / 16
+PLANE_EPSILON = 1e-4  # of the scene diagonal: a VPL this close to a triangle's plane is not occluded by it
 
 
 def dispatch_grid(invocations: int, local_size: int) -> tuple[int, int]:
@@ -47,7 +56,7 @@ class IsmSplatPass(RenderPass):
     name = "ism_splat"
     depends = ("seed",)
     kept = True
-    inputs = ("points.position", "points.normal", "vpl.lights")
+    inputs = ("points.position", "points.normal", "vpl.lights", "scene.vertices")
     # The words are consumed: the pull-push pass resets each word it resolves, so it must run after
     # every splat (it does: it reads no other input, so it reruns exactly when this pass ran).
     outputs = (Slot("ism.words", "ssbo", "atlas_words", "ISM atlas depth bits, atomicMin target"),)
@@ -59,6 +68,8 @@ class IsmSplatPass(RenderPass):
             "FAR_SPLAT_RADIUS": FAR_SPLAT_RADIUS, "NEAR_SPLAT_RADIUS": NEAR_SPLAT_RADIUS,
             "NEAR_LEVELS": NEAR_LEVELS, "TILE_LIST": listed, "STAGE_RANK": 0}) for listed in (0, 1))
         self.rank_shader = gpu.shaders.compute("ism_splat.comp", {"TILE_LIST": 0, "STAGE_RANK": 1})
+        self.triangle_shader, self.triangle_list_shader = (
+            gpu.shaders.compute("ism_triangles.comp", {"TILE_LIST": listed}) for listed in (0, 1))
         self.ranks = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.layout = layout
@@ -88,37 +99,67 @@ class IsmSplatPass(RenderPass):
             frame.vpl_history.splatted = tiles  # what the pull-push redoes
         if tiles == []:
             return
-        points = frame.scene_gpu.points
-        assert points is not None
-        resources.buffer("points.position").bind_to_storage_buffer(0)
         resources.buffer("vpl.lights").bind_to_storage_buffer(1)
         resources.buffer("ism.words").bind_to_storage_buffer(2)
+        if tiles is not None:
+            self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
+            self.tile_list.bind_to_storage_buffer(3)
+        vpls = layout.total_vpls if tiles is None else len(tiles)
+        points = frame.scene_gpu.points
+        assert points is not None
+        # The large triangles: ism_triangles at most, of at least a share of what an ISM point stands for.
+        per_point = points.area_per_point * points.count / layout.points_per_ism
+        large = (layout.ism_triangles, LARGE_TRIANGLE_SHARE * per_point)
+        self.splat_points(frame, resources, large, vpls, listed=tiles is not None)
+        self.splat_triangles(frame, large, vpls, listed=tiles is not None)
+
+    def splat_points(self, frame: Frame, resources: Resources, large: tuple[int, float], vpls: int,
+                     listed: bool) -> None:
+        """The cloud's points that are not on a large triangle (shaders/ism_splat.comp): those triangles
+        go in exactly, so every ISM point goes to the rest of the scene."""
+        layout, points = self.layout, frame.scene_gpu.points
+        assert points is not None
+        index, morton, count = frame.scene_gpu.ism_points(*large)
+        if index is None or morton is None:
+            return  # every point is on a large triangle (the Cornell box)
+        resources.buffer("points.position").bind_to_storage_buffer(0)
         resources.buffer("points.normal").bind_to_storage_buffer(4)
-        assert frame.scene_gpu.morton_buffer is not None
-        frame.scene_gpu.morton_buffer.bind_to_storage_buffer(5)
+        morton.bind_to_storage_buffer(5)
+        index.bind_to_storage_buffer(7)
         # The request's share of the points are near ones, NEAR_LEVELS runs of `near` each; each far
-        # point stands for the total area over the far count, a near one for its stride's cloud points.
-        near = int(layout.points_per_ism * layout.ism_near) // NEAR_LEVELS
-        far_area = points.area_per_point * points.count / (layout.points_per_ism - near * NEAR_LEVELS)
-        shader = self.shader if tiles is None else self.list_shader
+        # point stands for the area of the points it is picked among over the far count, a near one for
+        # its stride's points.
+        per_ism = min(layout.points_per_ism, count)
+        near = int(per_ism * layout.ism_near) // NEAR_LEVELS
+        far_area = points.area_per_point * count / (per_ism - near * NEAR_LEVELS)
+        shader = self.list_shader if listed else self.shader
         set_uniforms(
-            shader, **frame.ism_uniforms(), uTotalVpls=layout.total_vpls, uPointCount=points.count,
-            uPointsPerIsm=layout.points_per_ism, uNearPoints=near,
+            shader, **frame.ism_uniforms(), uTotalVpls=layout.total_vpls, uPointCount=count,
+            uPointsPerIsm=per_ism, uNearPoints=near,
             uFarRadius=math.sqrt(far_area / math.pi), uNearRadius=math.sqrt(points.area_per_point / math.pi),
             uMortonLow=points.morton_low, uMortonScale=points.morton_scale,
             uSeed=splat_seed(frame.seed, frame.sample),
         )
         self.ranks.bind_to_storage_buffer(6)
-        set_uniforms(self.rank_shader, uTotalVpls=layout.total_vpls, uPointCount=points.count,
+        set_uniforms(self.rank_shader, uTotalVpls=layout.total_vpls, uPointCount=count,
                      uMortonLow=points.morton_low, uMortonScale=points.morton_scale)
         self.rank_shader.run(-(-layout.total_vpls // ISM_SPLAT_LOCAL_SIZE))
         self.ctx.memory_barrier()
-        if tiles is not None:
-            self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
-            self.tile_list.bind_to_storage_buffer(3)
         # x: the VPL's points, y: the VPL (total_vpls <= 12288, under the 65535 groups GL guarantees).
-        shader.run(-(-layout.points_per_ism // ISM_SPLAT_LOCAL_SIZE),
-                   layout.total_vpls if tiles is None else len(tiles))
+        shader.run(-(-per_ism // ISM_SPLAT_LOCAL_SIZE), vpls)
+        self.ctx.memory_barrier()
+
+    def splat_triangles(self, frame: Frame, large: tuple[int, float], vpls: int, listed: bool) -> None:
+        """The scene's largest triangles into the same tiles, exactly (shaders/ism_triangles.comp)."""
+        scene_gpu = frame.scene_gpu
+        triangles, count = scene_gpu.large_triangles(*large)
+        if triangles is None:
+            return
+        shader = self.triangle_list_shader if listed else self.triangle_shader
+        triangles.bind_to_storage_buffer(4)
+        set_uniforms(shader, **frame.ism_uniforms(), uTotalVpls=self.layout.total_vpls, uTriangleCount=count,
+                     uPlaneEpsilon=PLANE_EPSILON * scene_gpu.scene.diagonal)
+        shader.run(-(-count // ISM_SPLAT_LOCAL_SIZE), vpls)
         self.ctx.memory_barrier()
 
     def release(self) -> None:

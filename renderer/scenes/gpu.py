@@ -16,7 +16,7 @@ from renderer.core.gl import set_uniforms
 from renderer.scenes import Scene
 from renderer.scenes.chunks import DrawChunks
 from renderer.scenes.objects import ObjectTransform, moved_geometry, object_centres
-from renderer.scenes.points import PointCloud
+from renderer.scenes.points import MORTON_CELLS, PointCloud, morton_codes
 
 SRGB8_ALPHA8 = 0x8C43
 # One point-cloud sample (points_update.comp's PointSample, std430): its triangle, barycentrics 1 and 2,
@@ -95,9 +95,12 @@ class SceneGpu:
         self.points_seed: int | None = None
         self.points_version = 0
         self.point_buffer: moderngl.Buffer | None = None
-        self.morton_buffer: moderngl.Buffer | None = None  # the cloud's Morton order (uvec2 code, index)
         self._tessellated: moderngl.Buffer | None = None
         self._tessellated_vaos: dict[int, moderngl.VertexArray] = {}
+        # (count, min_area) -> the large triangles' ids and their records (None: to be made from positions)
+        self._large: dict[tuple[int, float], tuple[np.ndarray, moderngl.Buffer | None]] = {}
+        # (count, min_area) -> the cloud's points not on those triangles: indices and Morton order, count
+        self._ism_points: dict[tuple[int, float], tuple[moderngl.Buffer | None, moderngl.Buffer | None, int]] = {}
 
     def _vertex_bytes(self, positions: np.ndarray, normals: np.ndarray) -> bytes:
         vertices = np.concatenate([positions, normals, self.scene.uvs], axis=2).reshape(-1, 8)
@@ -118,12 +121,46 @@ class SceneGpu:
         self.bounds = np.stack([flat.min(axis=0), flat.max(axis=0)])
         self.object_transforms = dict(transforms)
         self.vertices_version += 1
+        self._release_large()  # re-made from the moved triangles on next use
         if self._tessellated is not None:  # re-made from the moved triangles on next use
             for vao in self._tessellated_vaos.values():
                 vao.release()
             self._tessellated_vaos.clear()
             self._tessellated.release()
             self._tessellated = None
+
+    def ism_points(self, count: int, min_area: float) -> tuple[moderngl.Buffer | None, moderngl.Buffer | None, int]:
+        """The cloud's points that do not lie on the large triangles (which the ISMs get exactly): their
+        cloud indices in cloud order (a random order) and their Morton order (uvec2 code, cloud index),
+        and how many; (None, None, 0) when every point is on one. The same area per point as the cloud."""
+        assert self.points is not None
+        key = (count, min_area)
+        if key not in self._ism_points:
+            self.large_triangles(count, min_area)
+            ids = self._large[key][0]
+            on_large = np.isin(self.points.triangle_ids, ids)
+            kept = np.flatnonzero(~on_large).astype(np.uint32)
+            morton = self.points.morton[~on_large[self.points.morton[:, 1]]]
+            if len(kept) == 0:
+                self._ism_points[key] = (None, None, 0)
+            else:
+                self._ism_points[key] = (self.ctx.buffer(kept.tobytes()),
+                                         self.ctx.buffer(np.ascontiguousarray(morton, dtype=np.uint32).tobytes()),
+                                         len(kept))
+        return self._ism_points[key]
+
+    def _release_ism_points(self) -> None:
+        for index, morton, _ in self._ism_points.values():
+            for buffer in (index, morton):
+                if buffer is not None:
+                    buffer.release()
+        self._ism_points.clear()
+
+    def _release_large(self) -> None:
+        for key, (ids, buffer) in self._large.items():
+            if buffer is not None:
+                buffer.release()
+            self._large[key] = (ids, None)
 
     def _upload_texture(self, image: np.ndarray | None) -> moderngl.Texture:
         if image is None:
@@ -185,20 +222,47 @@ class SceneGpu:
             self._tessellated_vaos[key] = self.ctx.vertex_array(program, [(self._tessellated, "3f", "inPosition")])
         return self._tessellated_vaos[key], self._tessellated.size // 12
 
+    def large_triangles(self, count: int, min_area: float) -> tuple[moderngl.Buffer | None, int]:
+        """The scene's `count` largest triangles of at least `min_area` m^2 (rest areas: an object's move
+        keeps them), as it stands now, for the ISM splat (shaders/ism_triangles.comp): per triangle a
+        corner and both edges from it, vec4 each; in Morton order of their centres, so a work group's
+        lanes hold neighbours, which one VPL sees alike. (None, 0) when there are none."""
+        key = (count, min_area)
+        if key not in self._large:
+            areas = self.scene.triangle_areas
+            ids = np.flatnonzero(areas >= min_area)
+            if len(ids) > count:
+                ids = ids[np.argsort(-areas[ids], kind="stable")[:count]]
+            centres = self.scene.positions[ids].mean(axis=1)
+            low = centres.min(axis=0) if len(ids) else np.zeros(3)
+            span = float(np.ptp(centres, axis=0).max()) if len(ids) else 0.0
+            order = np.argsort(morton_codes(centres, low, MORTON_CELLS / max(span, 1e-12)), kind="stable")
+            self._large[key] = (ids[order], None)
+        ids, buffer = self._large[key]
+        if len(ids) == 0:
+            return None, 0
+        if buffer is None:
+            corners = self.positions[ids].astype(np.float64)
+            records = np.zeros((len(ids), 3, 4), dtype=np.float32)
+            records[:, 0, :3] = corners[:, 0]
+            records[:, 1, :3] = corners[:, 1] - corners[:, 0]
+            records[:, 2, :3] = corners[:, 2] - corners[:, 0]
+            buffer = self.ctx.buffer(records.tobytes())
+            self._large[key] = (ids, buffer)
+        return buffer, len(ids)
+
     def set_points(self, points: PointCloud, seed: int) -> None:
         """Upload the point cloud's samples (triangle id and barycentrics, one 16-byte record each);
         the points pass makes positions and normals from them and the current triangles; and the
         cloud's Morton order, which the ISM splat searches for each VPL's near points."""
         if self.point_buffer is not None:
             self.point_buffer.release()
-        if self.morton_buffer is not None:
-            self.morton_buffer.release()
         records = np.zeros(points.count, dtype=POINT_SAMPLE_DTYPE)
         records["triangle"] = points.triangle_ids
         records["b1"], records["b2"] = points.barycentrics[:, 1], points.barycentrics[:, 2]
         records["albedo"][:, :3] = point_albedo(self.scene, points)
+        self._release_ism_points()
         self.point_buffer = self.ctx.buffer(records.tobytes())
-        self.morton_buffer = self.ctx.buffer(np.ascontiguousarray(points.morton, dtype=np.uint32).tobytes())
         self.points = points
         self.points_seed = seed
         self.points_version += 1
@@ -206,11 +270,12 @@ class SceneGpu:
     def release(self) -> None:
         for vao in [*self._vaos.values(), *self._tessellated_vaos.values()]:
             vao.release()
+        self._release_large()
+        self._release_ism_points()
         if self._tessellated is not None:
             self._tessellated.release()
         for texture in self.textures:
             texture.release()
         self.vertex_buffer.release()
-        for buffer in (self.point_buffer, self.morton_buffer):
-            if buffer is not None:
-                buffer.release()
+        if self.point_buffer is not None:
+            self.point_buffer.release()
