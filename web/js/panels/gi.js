@@ -1,6 +1,7 @@
 // The "Global illumination" panel: compare with another method or the error view, measure against
 // the reference (a job with its estimate and Cancel, until the stream says it is ready or failed), the
-// samples a still view accumulates, the bounces, and the VPL and ISM settings.
+// samples a still view accumulates, the bounces, and the VPL and ISM settings (points, size, and the
+// triangles drawn exactly).
 // The sliders are exponents (marked log₂ / log₁₀): 2^n VPLs, 10^x points, 2^n points per ISM, 2^n samples.
 import { setCompareMode } from "../compare.js";
 import { $, make } from "../dom.js";
@@ -22,7 +23,17 @@ export function setup() {
   bind("point_count", () => ({ point_count: pointCount(), points_per_ism: pointsPerIsm() }), showOutputs);
   bind("points_per_ism", () => ({ points_per_ism: pointsPerIsm() }), showOutputs);
   bind("ism_size", () => ({ ism_size: Number($("ism_size").value) }));
+  bind("ism_triangles", () => ({ ism_triangles: Number($("ism_triangles").value) }));
   showOutputs();
+}
+
+// A select set to a value it may not list yet (a shared URL's own count): that value becomes an option.
+function restoreOption(id, value) {
+  const select = $(id);
+  if (![...select.options].some((option) => Number(option.value) === Number(value))) {
+    select.append(make("option", { value: String(value) }, String(value)));
+  }
+  select.value = String(value);
 }
 
 function showOutputs() {
@@ -35,7 +46,7 @@ function showOutputs() {
 // What a new stream starts with.
 export function controls() {
   return { vpl_count: vplCount(), point_count: pointCount(), points_per_ism: pointsPerIsm(),
-    ism_size: Number($("ism_size").value) };
+    ism_size: Number($("ism_size").value), ism_triangles: Number($("ism_triangles").value) };
 }
 
 // The panel from settings (a shared URL, a cancel's return to the last frame).
@@ -45,6 +56,7 @@ export function restore(settings) {
   if (settings.points_per_ism) $("points_per_ism").value = Math.round(Math.log2(settings.points_per_ism));
   if (settings.max_samples) $("max_samples").value = Math.round(Math.log2(settings.max_samples));
   if (settings.ism_size) $("ism_size").value = settings.ism_size;
+  if (settings.ism_triangles !== undefined) restoreOption("ism_triangles", settings.ism_triangles);
   if (settings.bounces) $("bounces").value = settings.bounces;
   showOutputs();
 }
