@@ -13,6 +13,15 @@ ivec2 atlasTileOrigin(int tile, int tilesPerRow, int tileSize) {
     return ivec2(tile - row * tilesPerRow, row) * tileSize;
 }
 
+// An ISM depth carries one flag in its lowest mantissa bit (a change of one ulp): set where a large
+// triangle was drawn exactly (ism_triangles.comp), clear for the points' disks and the pull-push's
+// fills, so the depth test can forgive an exact texel less (ism.glsl).
+uint ismDepthWord(float depth, bool exact) {
+    uint word = floatBitsToUint(depth);
+    return exact ? (word | 1u) : (word & ~1u);
+}
+bool ismDepthExact(float depth) { return (floatBitsToUint(depth) & 1u) != 0u; }
+
 float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
 
 // PCG hash (Jarzynski & Olano 2020): well-mixed 32-bit values from an index.

@@ -48,6 +48,14 @@ ivec2 ismTexelInTile(vec2 uv, int tileSize) {
 #ifndef ISM_SLOPE_TEXELS
 #define ISM_SLOPE_TEXELS 3.0
 #endif
+// A texel a large triangle was drawn into exactly (ismDepthExact) holds the depth at its centre's ray:
+// a receiver on that triangle is within half a texel's diagonal of it, so one texel is enough, and a
+// receiver just behind the wall is no longer forgiven three.
+// (The method's setting, renderer/methods/catalog.py; without one, the flag changes nothing: the exact
+// maps of method ir are rasterised, their lowest bits mean nothing.)
+#ifndef ISM_EXACT_SLOPE_TEXELS
+#define ISM_EXACT_SLOPE_TEXELS ISM_SLOPE_TEXELS
+#endif
 
 // The ISM depth test: 1 where the point at `dist` along uv is not behind the stored occluder.
 // cosToNormal is l.z at the VPL, cosReceiver the cosine at the receiver. A tile that stayed empty
@@ -59,6 +67,7 @@ float ismDepthTest(sampler2D atlas, int vpl, vec2 uv, float dist, float cosToNor
     float texelAngle = 2.0 * (1.0 + cosToNormal) / float(tileSize);
     float c = max(cosReceiver, 0.1);
     float slope = sqrt(1.0 - c * c) / c;
-    float bias = depthBias + ISM_SLOPE_TEXELS * dist * depthScale * texelAngle * slope;
+    float texels = ismDepthExact(occluder) ? ISM_EXACT_SLOPE_TEXELS : ISM_SLOPE_TEXELS;
+    float bias = depthBias + texels * dist * depthScale * texelAngle * slope;
     return (occluder < 0.0 || dist * depthScale <= occluder + bias) ? 1.0 : 0.0;
 }

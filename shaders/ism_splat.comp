@@ -134,7 +134,7 @@ void main() {
     ivec2 origin = ismTileOrigin(int(vpl), uTilesPerRow, uTileSize);
     ivec2 centre = ismTexelInTile(uv, uTileSize);
     ivec2 own = origin + centre;
-    atomicMin(ismWords[own.y * uAtlasWidth + own.x], floatBitsToUint(dist * uDepthScale));
+    atomicMin(ismWords[own.y * uAtlasWidth + own.x], ismDepthWord(dist * uDepthScale, false));
 
     // The disk's footprint: angular radius r/d, and d(uv)/d(angle) = 1 / (1 + cos) on the paraboloid.
     float radiusTexels = radius / dist * float(uTileSize) * 0.5 / (1.0 + cosToNormal);
@@ -165,7 +165,7 @@ void main() {
             if (along <= 0.0 || dot(offset, offset) > radius2) continue;
             ivec2 texel = origin + ivec2(x, y);
             float depth = along * (1.0 + s2) * uDepthScale;
-            atomicMin(ismWords[texel.y * uAtlasWidth + texel.x], floatBitsToUint(depth));
+            atomicMin(ismWords[texel.y * uAtlasWidth + texel.x], ismDepthWord(depth, false));
         }
     }
 }

@@ -3,8 +3,8 @@
 //
 // Why: a wall that spans metres stands for a handful of points in each ISM, so from a VPL near it the
 // pull-push fills the gaps between them with whatever lies behind it, and light leaks through the
-// one-layer shells of real scenes (the sunlit Sibenik: 16% of the pair weight falsely visible, 8%
-// with its 2048 largest triangles drawn exactly). The few large triangles cover most of the area; the
+// one-layer shells of real scenes (the sunlit Sibenik: 16% of the pair weight falsely visible, 4.5%
+// with its 2048 largest triangles drawn exactly and their texels' depth test, ism.glsl). The few large triangles cover most of the area; the
 // many small ones stay points, as the method has them, and get every point (ism_splat.comp).
 //
 // Each texel of the triangle's footprint takes the depth where its ray meets the triangle (a ray-
@@ -125,7 +125,7 @@ void main() {
             float d = dot(w, toD), u = dot(w, toU), v = dot(w, toV);
             if (d <= 0.0 || u < 0.0 || v < 0.0 || u + v > d) continue;
             ivec2 at = origin + ivec2(x, y);
-            atomicMin(ismWords[at.y * uAtlasWidth + at.x], floatBitsToUint(along / d * (1.0 + s2) * uDepthScale));
+            atomicMin(ismWords[at.y * uAtlasWidth + at.x], ismDepthWord(along / d * (1.0 + s2) * uDepthScale, true));
         }
     }
 }

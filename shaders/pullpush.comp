@@ -82,6 +82,7 @@ void main() {
             float c11 = imageLoad(inCoarse, other).r;
             d = (9.0 * centre + 3.0 * c10 + 3.0 * c01 + c11) / 16.0;
             if (min(min(centre, c10), min(c01, c11)) < 0.0) d = centre;  // an empty tile stays empty
+            d = uintBitsToFloat(ismDepthWord(d, false));  // a fill is never an exact depth (common.glsl)
         }
         imageStore(outFine, f, vec4(d));
     }

@@ -36,7 +36,7 @@ def visibility_weights(renderer, fields: dict, pairs: int = 300_000) -> dict[str
 
 def test_the_sunlit_cathedrals_shell_is_closed_in_its_isms(renderer, capsys):
     """Measured on llvmpipe (exactly visible: 0.18 of the weight): the defaults (the 2048 largest
-    triangles drawn exactly, near points among the rest) leak 0.079 of the weight; points only
+    triangles drawn exactly, near points among the rest) leak 0.045 of the weight; points only
     (ism_triangles 0) 0.156, random points only (ism_near 0 too, the method's original) 0.46. Falsely
     occluded: 0.021 and 0.024."""
     requires_scene("sibenik/sibenik.obj")
@@ -49,15 +49,15 @@ def test_the_sunlit_cathedrals_shell_is_closed_in_its_isms(renderer, capsys):
               f"{ours['leak']:.3f} (points only: {points['leak']:.3f}), falsely occluded {ours['over']:.3f} "
               f"({points['over']:.3f})")
     assert ours["pairs"] > 3000
-    assert ours["leak"] < 0.10
-    assert ours["leak"] < 0.6 * points["leak"]
+    assert ours["leak"] < 0.07
+    assert ours["leak"] < 0.45 * points["leak"]
     assert ours["over"] < 0.05
 
 
 @pytest.mark.parametrize(("scene", "light", "bounces", "low", "high"), [
-    # Measured on llvmpipe against these 64-spp references: Sibenik 1.033 and 1.066 (points only, i.e.
-    # ism_triangles 0: 1.115 and 1.197; method ir 0.981 and 1.038); Sponza 0.963 and 0.944 (0.936 and
-    # 0.924; ir 0.962 and 0.922). Against 1024 spp Sibenik is 1.078 with either.
+    # Measured on llvmpipe against these 64-spp references: Sibenik 0.967 and 0.970 (points only, i.e.
+    # ism_triangles 0: 1.115 and 1.197; method ir 0.981 and 1.038); Sponza 0.957 and 0.933 (0.936 and
+    # 0.924; ir 0.962 and 0.922). Against 1024 spp Sibenik is 1.009 and 0.981.
     ("sibenik/sibenik.obj", SIBENIK_SUN, 1, 0.9, 1.1),
     ("sibenik/sibenik.obj", SIBENIK_SUN, 2, 0.9, 1.1),
     ("sponza/sponza.glb", SPONZA_SUN, 1, 0.9, 1.1),

@@ -160,8 +160,10 @@ def test_one_splatted_point_covers_its_disk_in_the_expected_texels(renderer, poi
     assert got == set(expected)
     for (x, y), depth in expected.items():
         assert raw[origin[1] + y, origin[0] + x] == pytest.approx(depth / frame.scene.diagonal, rel=1e-5)
-    # Pull-push spreads those depths over their own tile only.
+    assert np.all(raw[raw >= 0].view(np.uint32) & 1 == 0)  # a disk's depth is not flagged exact
+    # Pull-push spreads those depths over their own tile only, and a fill is never flagged exact.
     assert np.all(filled[tile:, tile:] > 0)
+    assert np.all(filled[(raw < 0) & (filled >= 0)].view(np.uint32) & 1 == 0)
     assert np.all(filled[:tile, :] == -1) and np.all(filled[:, :tile] == -1)
 
 
@@ -210,6 +212,8 @@ def test_large_triangles_are_splatted_exactly(renderer, vpl_position, vpl_normal
     assert len(got ^ set(expected)) <= max(2, len(expected) // 100)
     for (x, y) in got & set(expected):
         assert tile_raw[y, x] == pytest.approx(expected[(x, y)] / frame.scene.diagonal, rel=1e-4)
+    # Each exact depth is flagged in its lowest bit, for the depth test (common.glsl's ismDepthWord).
+    assert np.all(tile_raw[tile_raw >= 0].view(np.uint32) & 1 == 1)
     assert np.all(raw[:tile, :] == -1) and np.all(raw[:, :tile] == -1)  # the other VPLs are empty
 
 

@@ -163,15 +163,19 @@ def next_message(ws, timeout=60.0):
     return message if isinstance(message, bytes) else json.loads(message)
 
 
-def frame_after(ws, errors: list) -> None:
-    """Send a valid orbit; wait for a frame, collecting error messages on the way."""
+def frame_after(ws, errors: list, sent: int) -> None:
+    """Send a valid orbit, the stream's message `sent`; wait for a frame that shows it (its stats count
+    `sent` messages: a frame asked for before, such as a still view's next sample, may arrive first),
+    collecting error messages on the way."""
     ws.send(json.dumps({"orbit": [1.0, 0.0]}))
     while True:
         message = next_message(ws)
         if isinstance(message, bytes):
-            return
+            continue
         if message["type"] == "error":
             errors.append(message)
+        if message["type"] == "stats" and message["messages"] >= sent:
+            return
 
 
 MALFORMED = [
@@ -206,10 +210,10 @@ def test_every_malformed_message_gets_an_error_and_the_stream_goes_on(server):
     wait_idle(server)
     with connect(server.ws_url, max_size=None) as ws:
         assert next_message(ws)["type"] == "hello"
-        for message, field in MALFORMED:
+        for sent, (message, field) in enumerate(MALFORMED):
             ws.send(message)
             errors: list = []
-            frame_after(ws, errors)
+            frame_after(ws, errors, sent=2 * sent + 2)
             if field is not None:
                 assert errors, f"no error for {message[:60]!r}"
                 assert errors[0]["field"] == field, (message[:60], errors[0])

@@ -33,6 +33,8 @@ class Method:
     """One GI method. ``visibility``: the slot the gather tests VPL visibility in (None: none);
     ``bias_fraction``: the default depth bias of that test as a fraction of the scene diagonal;
     ``slope_texels``: the slope term of the paraboloid depth test (ism.glsl's ISM_SLOPE_TEXELS);
+    ``exact_slope_texels``: the same for texels a large triangle was drawn into exactly (flagged in
+    the depth's lowest bit; None: the flag is not used);
     ``splats``: whether each VPL's map is splatted from ``points_per_ism`` cloud points."""
 
     name: str
@@ -42,6 +44,7 @@ class Method:
     visibility: str | None = None
     bias_fraction: float = 0.0
     slope_texels: float = 0.0
+    exact_slope_texels: float | None = None
     splats: bool = False
     builder: str = ""  # "module:function" building the pass list (imported on first use)
 
@@ -55,6 +58,14 @@ class Method:
     def path_traced(self) -> bool:
         return self.kind == PATH_TRACED
 
+    def depth_test_defines(self, slope: bool = True) -> dict[str, float]:
+        """The defines of ism.glsl's depth test for this method (`slope`: the slope term too, which the
+        bounce pass leaves at its default)."""
+        defines = {"ISM_SLOPE_TEXELS": self.slope_texels} if slope else {}
+        if self.exact_slope_texels is not None:
+            defines["ISM_EXACT_SLOPE_TEXELS"] = self.exact_slope_texels
+        return defines
+
     def build_passes(self) -> list[RenderPass]:
         """A fresh pass list, in execution order (imports the GL passes)."""
         if not self.builder:
@@ -67,7 +78,7 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("ism", "one-bounce GI, VPL visibility from imperfect shadow maps (Ritschel et al. 2008)",
            own_buffers=("ism.raw", "ism.filled"), visibility="ism.filled", bias_fraction=0.01,
            # ISMs spread depths over a few texels by splatting and pull-push
-           slope_texels=3.0, splats=True, builder="renderer.methods.raster:build_ism"),
+           slope_texels=3.0, exact_slope_texels=1.0, splats=True, builder="renderer.methods.raster:build_ism"),
     Method("ir", "instant radiosity with exact visibility (Keller 1997): paraboloid shadow maps of the "
            "triangles per VPL", own_buffers=("ir.depth",), visibility="ir.depth",
            # exact maps hold the true nearest surface: a quarter of the ISMs' bias is enough

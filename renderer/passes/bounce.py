@@ -15,6 +15,7 @@ import moderngl
 
 from renderer.core.gl import set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
+from renderer.methods import method
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
@@ -37,7 +38,9 @@ class BouncePass(RenderPass):
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
         self.layout = layout
-        self.shader = gpu.shaders.compute("bounce_flux.comp", {"VISIBILITY": self.visibility is not None})
+        # The slope term stays the shader's default for every method (the exact texels' one is the method's).
+        self.shader = gpu.shaders.compute("bounce_flux.comp", {"VISIBILITY": self.visibility is not None,
+                                                               **method(layout.method).depth_test_defines(slope=False)})
 
     def execute(self, frame: Frame, resources: Resources) -> None:
         layout = self.layout

@@ -129,7 +129,7 @@ class GatherPass(FullscreenPass):
     def defines(self, layout: Layout) -> dict[str, object]:
         if self.visibility is None:
             return {"VISIBILITY": False, **near_defines()}
-        return {"VISIBILITY": True, "ISM_SLOPE_TEXELS": method(layout.method).slope_texels, **near_defines()}
+        return {"VISIBILITY": True, **method(layout.method).depth_test_defines(), **near_defines()}
 
     def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
         textures = {"gbufferPosition": resources.texture("gbuffer.position"),

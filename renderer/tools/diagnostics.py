@@ -27,7 +27,7 @@ def query_ism_visibility(renderer: Renderer, vpl_ids: np.ndarray, points: np.nda
     assert slot is not None, f"method {described.name} has no visibility maps"
     ctx = renderer.ctx
     count = len(vpl_ids)
-    shader = renderer.shaders.compute("ism_query.comp", {"ISM_SLOPE_TEXELS": described.slope_texels})
+    shader = renderer.shaders.compute("ism_query.comp", described.depth_test_defines())
     queries = np.zeros((count, 2, 4), dtype=np.float32)
     queries[:, 0, :3] = points
     queries[:, 0, 3] = np.asarray(vpl_ids, dtype=np.int32).view(np.float32)  # bit-cast, read as int
