@@ -4,8 +4,9 @@
 // Why: a wall that spans metres stands for a handful of points in each ISM, so from a VPL near it the
 // pull-push fills the gaps between them with whatever lies behind it, and light leaks through the
 // one-layer shells of real scenes (the sunlit Sibenik: 16% of the pair weight falsely visible, 4.5%
-// with its 2048 largest triangles drawn exactly and their texels' depth test, ism.glsl). The few large triangles cover most of the area; the
-// many small ones stay points, as the method has them, and get every point (ism_splat.comp).
+// with its 2048 largest triangles drawn exactly and their texels' depth test, ism.glsl). The few
+// large triangles cover most of the area; the many small ones stay points, as the method has them,
+// and get every point (ism_splat.comp).
 //
 // Each texel of the triangle's footprint takes the depth where its ray meets the triangle (a ray-
 // triangle test at the texel centre, as the disks' ray-plane test), so coverage and depth are exact
@@ -109,12 +110,13 @@ void main() {
     vec3 s = -q[0];
     vec3 toU = cross(e2, s), toV = cross(s, e1), toD = -plane;
     float along = dot(e2, toV);
-    float side = dot(s, plane) > 0.0 ? 1.0 : -1.0;  // the sign of W . D before it, for any W that meets the plane in front
+    // The sign W . D has before this, for any W that meets the plane in front of the VPL; after it,
+    // `along` is |s . plane|, positive past the plane test above.
+    float side = dot(s, plane) > 0.0 ? 1.0 : -1.0;
     toU *= side;
     toV *= side;
     toD *= side;
     along *= side;
-    if (along <= 0.0) return;  // the plane is behind the VPL along every ray that meets it
     for (int y = first.y; y <= last.y; ++y) {
         for (int x = first.x; x <= last.x; ++x) {
             vec2 st = (vec2(x, y) + 0.5) / float(uTileSize) * 2.0 - 1.0;
