@@ -498,6 +498,23 @@ def test_switching_to_sponza_sets_the_light_controls_and_nudging_them_keeps_it_l
     wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
 
 
+def test_two_light_sliders_moved_within_one_animation_frame_both_apply(page):
+    # The page batches controls per animation frame; a light's fields are merged, not replaced, so the
+    # cone's change is not lost to the intensity's that follows it in the same frame.
+    page.evaluate("window.scrollTo(0, 0)")
+    light = wait_for_stats(page, "s => !s.preview")["settings"]["light"]
+    page.evaluate("""() => {
+        for (const id of ['cutoff', 'intensity']) {
+            const input = document.getElementById(id);
+            input.value = Number(input.value) - 2 * Number(input.step);
+            input.dispatchEvent(new Event('input'));
+        }
+    }""")
+    after = wait_for_stats(page, f"s => !s.preview && s.settings.light.intensity[0] < {light['intensity'][0]}")
+    assert after["settings"]["light"]["cutoff_deg"] < light["cutoff_deg"]
+    assert after["settings"]["light"]["beam_deg"] == light["beam_deg"]  # the other fields stay
+
+
 def test_switching_scenes_sets_the_scene_exposure(page):
     from conftest import requires_scene
 

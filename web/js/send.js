@@ -6,10 +6,22 @@ import { sceneTitle, state } from "./store.js";
 const flushListeners = [];
 
 export function send(controls) {
-  Object.assign(state.pending, controls);
+  mergeInto(state.pending, controls);
   if (!state.scheduled) {
     state.scheduled = true;
     requestAnimationFrame(flush);
+  }
+}
+
+// A control that is an object of fields (a light's cutoff, then its intensity) adds its fields to what is
+// pending, so two sliders moved within one animation frame both go; a retype (a new `type`) replaces
+// the fields of the old type. Anything else, arrays included, is replaced: latest wins.
+function mergeInto(pending, controls) {
+  const isFields = (value) => value !== null && typeof value === "object" && !Array.isArray(value);
+  for (const [key, value] of Object.entries(controls)) {
+    const before = pending[key];
+    const retyped = isFields(value) && "type" in value && isFields(before) && before.type !== value.type;
+    pending[key] = isFields(value) && isFields(before) && !retyped ? { ...before, ...value } : value;
   }
 }
 
