@@ -9,7 +9,7 @@ import pytest
 
 from renderer.metrics import relative_rmse
 from renderer.request import parse_request
-from renderer.tools.temporal import light_path, run_path
+from renderer.tools.temporal import largest_jump, light_path, run_path
 
 SMALL = {"width": 64, "height": 64, "vpl_count": 64, "rsm_size": 64, "point_count": 20_000, "ism_size": 32}
 LIGHTS = {
@@ -84,10 +84,22 @@ def test_persisting_vpls_flicker_far_less_than_fresh_sets_along_a_light_path(ren
     with capsys.disabled():  # the benchmark's figure in CI's log
         print(f"\ntemporal 128x128, 256 VPLs, 8 frames: indirect flicker fresh {fresh['indirect']['flicker']:.3f}, "
               f"coherent {coherent['indirect']['flicker']:.3f} (direct {coherent['direct']['flicker']:.3f}); "
-              f"re-splatted per frame {coherent['resplatted'][1:]}")
+              f"re-splatted per frame {coherent['resplatted'][1:]}; the RSM flux's largest jump "
+              f"{coherent['flux_jump']:.2%}, the indirect mean's {coherent['indirect']['largest_mean_jump']:.2%}")
+    assert fresh["flux_jump"] is None and 0.0 <= coherent["flux_jump"] < 0.05
     assert coherent["indirect"]["flicker"] < 0.4 * fresh["indirect"]["flicker"]
     assert coherent["indirect"]["flicker"] < 0.05
     assert max(coherent["resplatted"][1:]) < base["vpl_count"] // 4
+
+
+def test_the_largest_jump_is_the_largest_second_difference_over_the_mean():
+    t = np.arange(6, dtype=np.float64)
+    assert largest_jump(10.0 + 0.5 * t) < 1e-12  # a steady slope is no jump
+    quadratic = 10.0 + t * t  # second difference 2 everywhere
+    assert largest_jump(quadratic) == pytest.approx(2.0 / quadratic.mean())
+    kinked = 10.0 + np.abs(t - 2.0)  # one kink of 2 at t = 2
+    assert largest_jump(kinked) == pytest.approx(2.0 / kinked.mean())
+    assert largest_jump([1.0, 2.0]) == 0.0 and largest_jump([0.0, 0.0, 0.0]) == 0.0
 
 
 def test_a_still_view_after_a_light_drag_converges_like_fresh_sampling(renderer):

@@ -205,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a light sliding along a path: flicker, frame-to-frame change, mean jumps and frame "
                              "times with fresh and with persisting VPLs (see renderer/tools/temporal.py)")
     parser.add_argument("--path-frames", type=int, default=10, help="--temporal frames along the path")
+    parser.add_argument("--rsm-size", type=int, default=None,
+                        help="--temporal: the RSM's size (default: the renderer's, 256); a larger RSM samples the "
+                             "light's reflected flux finer and jumps less, for more CPU in the persisting set's update")
     parser.add_argument("--path-reference-spp", type=int, default=0,
                         help="--temporal: the error against Mitsuba 3 at this spp at two frames (0: none)")
     parser.add_argument("--reconstruction", action="store_true",
@@ -259,9 +262,15 @@ def main(argv: list[str] | None = None) -> int:
         names = args.scene or ["cornell_box", "sibenik"]
         scenes = [(name, scene) for name in names if (scene := scene_argument(name)) is not None]
         size = (args.size or [256])[0]
+        fields = {"rsm_size": args.rsm_size} if args.rsm_size else {}
+        try:
+            parse_request({"rsm_size": args.rsm_size} if args.rsm_size else {})
+        except ValueError as exc:
+            print(f"error: --rsm-size: {exc}", file=sys.stderr)
+            return 2
         temporal = temporal_rows(renderer, scenes, list(args.vpls or (256, 1024)), size, max(3, args.path_frames),
-                                 reference_spp=args.path_reference_spp)
-        print(temporal_table(temporal, device))
+                                 reference_spp=args.path_reference_spp, fields=fields)
+        print(temporal_table(temporal, device, fields))
         if args.json:
             args.json.write_text(json.dumps({"device": device, "temporal": temporal}, indent=1))
         return 0

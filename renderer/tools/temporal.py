@@ -9,6 +9,11 @@ own smooth change of brightness is no jump: the direct light's mean changes by ~
 box's path, its largest jump is 0.04%, as in issue 18's table), the frame times with the per-pass
 breakdown, and how many VPLs each frame re-splatted. ``fresh`` draws a new VPL set every frame (a
 request without history); ``coherent`` keeps a stream's persisting set (renderer/core/coherence.py).
+
+A coherent row also gives the largest jump of its VPLs' total flux, which is the RSM's reflected flux
+(conserved every frame): that much of the image mean's jump is the RSM's own sampling of the scene
+(its texels see thin geometry or miss it as the light slides), whichever VPLs carry the flux. In
+Sibenik a 256² RSM's total kinks by up to 0.5% a frame, a 1024² RSM's by 0.1%.
 """
 
 from __future__ import annotations
@@ -45,9 +50,17 @@ def motion_figures(frames: list[np.ndarray]) -> MotionFigures:
     second = blocks[2:] - 2 * blocks[1:-1] + blocks[:-2]
     first = blocks[1:] - blocks[:-1]
     means = blocks.mean(axis=(1, 2))
-    jumps = np.abs(means[2:] - 2 * means[1:-1] + means[:-2]) / mean
     return MotionFigures(float(np.sqrt(np.mean(second**2)) / mean),
-                         float(np.mean(np.sqrt(np.mean(first**2, axis=(1, 2)))) / mean), float(jumps.max()))
+                         float(np.mean(np.sqrt(np.mean(first**2, axis=(1, 2)))) / mean), largest_jump(means))
+
+
+def largest_jump(series: Any) -> float:
+    """max |s[t+1] - 2 s[t] + s[t-1]| over the series' mean (0 for fewer than 3 values or a mean <= 0)."""
+    values = np.asarray(series, dtype=np.float64)
+    mean = float(values.mean()) if len(values) else 0.0
+    if len(values) < 3 or mean <= 0:
+        return 0.0
+    return float(np.max(np.abs(values[2:] - 2 * values[1:-1] + values[:-2])) / mean)
 
 
 def light_path(renderer: Any, base: dict[str, Any], frames: int) -> list[dict[str, Any]]:
@@ -63,7 +76,7 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
              key: str = "temporal", reference_spp: int = 0) -> dict[str, Any]:
     """Render the path's indirect and direct views; the figures, frame times and pass breakdowns; with
     `reference_spp`, the indirect light's error against Mitsuba 3 at the middle and last frames."""
-    indirect, direct, frame_ms, passes, resplatted = [], [], [], [], []
+    indirect, direct, frame_ms, passes, resplatted, flux = [], [], [], [], [], []
     history = f"{key}-{id(base)}" if coherent else None
     path = light_path(renderer, base, frames)
     for light in path:
@@ -73,7 +86,9 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
         frame_ms.append(result.timings.total_ms)
         passes.append(result.timings.passes)
         if coherent:
-            resplatted.append(renderer.coherent_vpls(history, request).last.get("changed", 0))
+            vpls = renderer.coherent_vpls(history, request)
+            resplatted.append(vpls.last.get("changed", 0))
+            flux.append(float(vpls.records[:, 8:11].sum()) if vpls.records is not None else 0.0)
         direct.append(renderer.render(parse_request({**base, "light": light, "view": "direct"})).linear)
     steady = passes[2:] or passes  # the first frames compile shaders and fill the set
     breakdown = {name: round(float(np.median([p.get(name, 0.0) for p in steady])), 2) for name in steady[0]}
@@ -90,16 +105,18 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
         "reference_error": errors,
         "frame_ms": round(float(np.median(frame_ms[2:] or frame_ms)), 1), "passes": breakdown,
         "resplatted": resplatted, "images": indirect,
+        "flux_jump": round(largest_jump(flux), 5) if coherent else None,
     }
 
 
 def temporal_rows(renderer: Any, scenes: list[tuple[str, str]], vpl_counts: list[int], size: int,
-                  frames: int, reference_spp: int = 0) -> list[dict[str, Any]]:
-    """Both VPL sets along the path for each (name, request scene) and VPL count."""
+                  frames: int, reference_spp: int = 0, fields: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Both VPL sets along the path for each (name, request scene) and VPL count; `fields`: more
+    request fields for every frame (e.g. rsm_size)."""
     rows = []
     for name, scene in scenes:
         for vpl_count in vpl_counts:
-            base = {"scene": scene, "width": size, "height": size, "vpl_count": vpl_count}
+            base = {"scene": scene, "width": size, "height": size, "vpl_count": vpl_count, **(fields or {})}
             for coherent in (False, True):
                 row = run_path(renderer, base, frames, coherent, reference_spp=reference_spp)
                 row.pop("images")
@@ -108,16 +125,18 @@ def temporal_rows(renderer: Any, scenes: list[tuple[str, str]], vpl_counts: list
     return rows
 
 
-def temporal_table(rows: list[dict[str, Any]], device: str) -> str:
-    lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame, {device}",
-             "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | direct flicker "
-             "| direct's largest mean jump | frame ms | re-splatted per frame "
+def temporal_table(rows: list[dict[str, Any]], device: str, fields: dict[str, Any] | None = None) -> str:
+    given = "".join(f", {name} {value}" for name, value in (fields or {}).items())
+    lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame{given}, {device}",
+             "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | RSM flux's jump "
+             "| direct flicker | direct's largest mean jump | frame ms | re-splatted per frame "
              "| indirect error vs Mitsuba (mid, last) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         splats = "all" if r["vpls"] == "fresh" else f"{np.median(r['resplatted'][2:] or r['resplatted']):.0f}"
         lines.append(f"| {r['scene']} | {r['vpl_count']} | {r['vpls']} | {r['indirect']['flicker']:.3f} | "
                      f"{r['indirect']['change']:.1%} | {r['indirect']['largest_mean_jump']:.2%} | "
+                     f"{'-' if r.get('flux_jump') is None else format(r['flux_jump'], '.2%')} | "
                      f"{r['direct']['flicker']:.3f} | {r['direct']['largest_mean_jump']:.2%} | "
                      f"{r['frame_ms']:.0f} | {splats} | "
                      f"{', '.join(f'{e:.3f}' for e in r['reference_error']) or '-'} |")
