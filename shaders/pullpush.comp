@@ -7,6 +7,9 @@
 //                on the way, and reset to "empty" for the next frame.
 //   STAGE_PUSH:  holes of fine level k take the bilinear value of the filled coarse level k+1
 //                (weights 9/16, 3/16, 3/16, 1/16 of the four nearest coarse texels of the tile).
+//   RESOLVE_ONLY (with STAGE_PULL and FROM_WORDS): the words resolved into ism.raw and ism.filled
+//                alike, no pyramid: ISMs without points (every surface drawn exactly) have no gaps
+//                to fill, only holes where nothing is, which the depth test takes as unoccluded.
 //   TILE_LIST:   only the listed tiles (a stream's persisting VPLs keep the rest): z indexes the list,
 //                (x, y) the coarse texel within that tile.
 #include "records.glsl"
@@ -24,7 +27,11 @@ uniform int uAtlasWidth;
 #else
 layout(r32f, binding = 0) uniform readonly image2D inFine;
 #endif
+#if RESOLVE_ONLY
+layout(r32f, binding = 1) uniform writeonly image2D outFilled;
+#else
 layout(r32f, binding = 1) uniform writeonly image2D outCoarse;
+#endif
 #else
 layout(r32f, binding = 0) uniform readonly image2D inFine;    // level k before push (holes = -1)
 layout(r32f, binding = 1) uniform readonly image2D inCoarse;  // level k+1, filled
@@ -44,7 +51,11 @@ void main() {
     c += atlasTileOrigin(int(tileList[gl_GlobalInvocationID.z]), uTilesPerRow, uListTile);
 #endif
 #if STAGE_PULL
+#if RESOLVE_ONLY
+    if (any(greaterThanEqual(2 * c, imageSize(outFilled)))) return;
+#else
     if (any(greaterThanEqual(c, imageSize(outCoarse)))) return;
+#endif
     float sum = 0.0;
     float valid = 0.0;
     for (int i = 0; i < 4; ++i) {
@@ -55,6 +66,9 @@ void main() {
         ismWords[index] = EMPTY_WORD;
         float d = word == EMPTY_WORD ? -1.0 : uintBitsToFloat(word);
         imageStore(outRaw, f, vec4(d));
+#if RESOLVE_ONLY
+        imageStore(outFilled, f, vec4(d));
+#endif
 #else
         float d = imageLoad(inFine, f).r;
 #endif
@@ -63,7 +77,9 @@ void main() {
             valid += 1.0;
         }
     }
+#if !RESOLVE_ONLY
     imageStore(outCoarse, c, vec4(valid > 0.0 ? sum / valid : -1.0));
+#endif
 #else
     if (any(greaterThanEqual(c, imageSize(inCoarse)))) return;
     ivec2 tileOrigin = c & ~(uCoarseTile - 1);  // tile sizes are powers of two: no integer division

@@ -241,9 +241,11 @@ def test_points_behind_the_vpl_hemisphere_are_not_splatted(renderer):
     assert np.all(raw == -1)
 
 
-def test_pull_push_fills_holes_from_their_neighbours_inside_each_tile(renderer):
+def _hand_written_isms(renderer, ism_triangles):
+    """Render the small plane with 4 VPLs, then run the pull-push alone on hand-written ISM words:
+    (depth with NaN holes, raw, filled, tile size)."""
     renderer.add_scene("plane_small", plane_scene(half_size=0.5))
-    render_plane(renderer, "plane_small", vpl_count=4, ism_size=32)
+    render_plane(renderer, "plane_small", vpl_count=4, ism_size=32, ism_triangles=ism_triangles)
     frame, resources = renderer.last_frame, renderer.pipeline.resources
     tile = 32
     depth = np.full((2 * tile, 2 * tile), np.nan, dtype=np.float32)  # NaN = hole
@@ -260,6 +262,12 @@ def test_pull_push_fills_holes_from_their_neighbours_inside_each_tile(renderer):
     passes["pullpush"].execute(frame, resources)
     raw = renderer.read_slot("ism.raw", flip=False)[..., 0]
     filled = renderer.read_slot("ism.filled", flip=False)[..., 0]
+    renderer.invalidate()  # the slots were written by hand: the next frame must not reuse them
+    return depth, raw, filled, tile
+
+
+def test_pull_push_fills_holes_from_their_neighbours_inside_each_tile(renderer):
+    depth, raw, filled, tile = _hand_written_isms(renderer, ism_triangles=0)  # points only: ISMs with gaps
     np.testing.assert_array_equal(raw >= 0, ~np.isnan(depth))
     assert filled[10, 20] == pytest.approx(0.25, abs=1e-7)
     neighbours = depth[15:18, tile + 15:tile + 18]
@@ -268,7 +276,16 @@ def test_pull_push_fills_holes_from_their_neighbours_inside_each_tile(renderer):
     np.testing.assert_allclose(filled[tile:, tile:], 0.6, rtol=1e-6)
     valid = ~np.isnan(depth)
     np.testing.assert_array_equal(filled[valid], depth[valid])  # valid texels are kept as they were
-    renderer.invalidate()
+
+
+def test_isms_without_points_keep_their_holes_and_skip_the_pyramid(renderer):
+    """The plane's two triangles are large: drawn exactly, they take every point, so the ISMs have no
+    gaps to fill. The words are resolved into both atlases alike; a hole (nothing there) stays one,
+    which the depth test takes as unoccluded."""
+    depth, raw, filled, _ = _hand_written_isms(renderer, ism_triangles=2048)
+    np.testing.assert_array_equal(raw >= 0, ~np.isnan(depth))
+    np.testing.assert_array_equal(filled, raw)
+    assert renderer.scene_gpu(parse_request({"scene": "plane_small"})).ism_points(2048, 0.0)[0] is None
 
 
 def test_zero_intensity_gives_zero_light(renderer):

@@ -125,7 +125,8 @@ LEGENDS = {
     "rsm.flux": "RSM reflected flux per texel, 1 = the brightest texel a light can give",
     "vpl.positions": "the VPLs as dots over the frame (later bounces too)",
     "ism.raw": "ISM atlas as splatted, one tile per VPL: depth white near, black far; dark red = holes",
-    "ism.filled": "ISM atlas after pull-push: holes filled from coarser levels; dark red = tiles left empty",
+    "ism.filled": "ISM atlas after pull-push: holes filled from coarser levels (ISMs without points, "
+                  "every surface drawn exactly, keep their holes); dark red = tiles left empty",
     "ir.depth": "exact paraboloid shadow maps of the VPLs (method ir): white near, black far",
 }
 

@@ -45,6 +45,20 @@ LARGE_TRIANGLE_SHARE = 1 / 16
 PLANE_EPSILON = 1e-4  # of the scene diagonal: a VPL this close to a triangle's plane is not occluded by it
 
 
+def large_triangle_limits(frame: Frame, layout: Layout) -> tuple[int, float]:
+    """(most, min_area) of the large triangles drawn exactly: the request's ism_triangles at most, each
+    of at least LARGE_TRIANGLE_SHARE of the area an ISM point stands for."""
+    points = frame.scene_gpu.points
+    assert points is not None
+    return layout.ism_triangles, LARGE_TRIANGLE_SHARE * points.area_per_point * points.count / layout.points_per_ism
+
+
+def ism_has_points(frame: Frame, layout: Layout) -> bool:
+    """Whether the ISMs get any points: not when every point lies on a large triangle (the Cornell box),
+    whose ISMs are then exact, with holes only where nothing is."""
+    return frame.scene_gpu.ism_points(*large_triangle_limits(frame, layout))[0] is not None
+
+
 def dispatch_grid(invocations: int, local_size: int) -> tuple[int, int]:
     """Work groups as (x, y) so that x stays under the GL minimum maximum of 65535."""
     groups = -(-invocations // local_size)
@@ -105,11 +119,7 @@ class IsmSplatPass(RenderPass):
             self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
             self.tile_list.bind_to_storage_buffer(3)
         vpls = layout.total_vpls if tiles is None else len(tiles)
-        points = frame.scene_gpu.points
-        assert points is not None
-        # The large triangles: ism_triangles at most, of at least a share of what an ISM point stands for.
-        per_point = points.area_per_point * points.count / layout.points_per_ism
-        large = (layout.ism_triangles, LARGE_TRIANGLE_SHARE * per_point)
+        large = large_triangle_limits(frame, layout)
         self.splat_points(frame, resources, large, vpls, listed=tiles is not None)
         self.splat_triangles(frame, large, vpls, listed=tiles is not None)
 

@@ -7,6 +7,11 @@ switch coroutines.) The pyramid has log2(ism_size) coarser levels; every level k
 tile grid, so no depth crosses from one VPL's ISM into another's. When the splat made only some tiles
 (a stream's persisting VPLs keep theirs), only those are pulled and pushed: one dispatch per level
 over (tile texels, listed tiles), the same arithmetic per texel, so each tile comes out bit-identical.
+
+ISMs without points (every point of the scene lies on a large triangle that ism_splat draws exactly:
+the Cornell box) have holes only where nothing is, which the depth test takes as unoccluded, so the
+pyramid is skipped: the first dispatch resolves the words into ``ism.raw`` and ``ism.filled`` alike
+(the box at 800x800 with 1024 VPLs: 43 ms of pull-push on llvmpipe, now the resolve's few).
 """
 
 from __future__ import annotations
@@ -19,12 +24,14 @@ import numpy as np
 from renderer.core.gl import set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 from renderer.core.records import PULLPUSH_LOCAL_SIZE
+from renderer.passes.ism_splat import ism_has_points
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
 
-STAGES = ((1, 1), (1, 0), (0, 0))  # (STAGE_PULL, FROM_WORDS): the first pull, the pulls, the pushes
+STAGES = ((1, 1, 0), (1, 0, 0), (0, 0, 0), (1, 1, 1))  # (STAGE_PULL, FROM_WORDS, RESOLVE_ONLY): the first
+# pull, the pulls, the pushes, and the resolve alone
 
 
 def _groups(size: tuple[int, int]) -> tuple[int, int]:
@@ -43,8 +50,8 @@ class PullPushPass(RenderPass):
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
         self.variants = {listed: tuple(gpu.shaders.compute("pullpush.comp", {
-            "STAGE_PULL": pull, "FROM_WORDS": words, "TILE_LIST": int(listed)}) for pull, words in STAGES)
-            for listed in (False, True)}
+            "STAGE_PULL": pull, "FROM_WORDS": words, "RESOLVE_ONLY": resolve, "TILE_LIST": int(listed)})
+            for pull, words, resolve in STAGES) for listed in (False, True)}
         self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.layout = layout
         width, height = layout.atlas_size
@@ -59,7 +66,7 @@ class PullPushPass(RenderPass):
         tiles = frame.vpl_history.splatted if frame.vpl_history is not None else None
         if tiles == []:
             return
-        first_pull, pull, push = self.variants[tiles is not None]
+        first_pull, pull, push, resolve = self.variants[tiles is not None]
         if tiles is not None:
             self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
             self.tile_list.bind_to_storage_buffer(3)
@@ -73,9 +80,14 @@ class PullPushPass(RenderPass):
             self.ctx.memory_barrier()
 
         raw, filled = resources.texture("ism.raw"), resources.texture("ism.filled")
-        # Pull, first level: resolve the splat words into ism.raw (resetting them) and average 2x2.
         resources.buffer("ism.words").bind_to_storage_buffer(0)
         raw.bind_to_image(0, read=False, write=True)
+        if not ism_has_points(frame, self.layout):  # exact ISMs: nothing to fill (see the docstring)
+            filled.bind_to_image(1, read=False, write=True)
+            set_uniforms(resolve, uAtlasWidth=self.layout.atlas_size[0])
+            run(resolve, self.levels[0].size, self.layout.ism_size // 2)
+            return
+        # Pull, first level: resolve the splat words into ism.raw (resetting them) and average 2x2.
         self.levels[0].bind_to_image(1, read=False, write=True)
         set_uniforms(first_pull, uAtlasWidth=self.layout.atlas_size[0])
         run(first_pull, self.levels[0].size, self.layout.ism_size // 2)
