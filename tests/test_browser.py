@@ -419,6 +419,22 @@ def test_fit_renders_at_the_canvas_device_size_up_to_the_server_cap(page, server
         context.close()
 
 
+def test_a_shared_url_with_one_bad_value_shows_the_rest_of_its_view(page, server_url):
+    # The server applies a message all or nothing and the stream waits for the page's first one: the
+    # bad value is refused in words, and the frame still comes, with the URL's other values.
+    context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
+    other = context.new_page()
+    try:
+        other.goto(f"{server_url}/#vpl_count=64&exposure=1&lights.0.cutoff_deg=-50")
+        stats = wait_for_stats(other, "s => !s.preview && s.settings.vpl_count === 64 && s.settings.exposure === 1",
+                               timeout_ms=60000)
+        assert stats["settings"]["lights"][0]["cutoff_deg"] > 0
+        assert "cutoff_deg" in other.evaluate("window.ism.lastError.field")
+        assert other.eval_on_selector("#vpl_count", "e => e.value") == "6"  # log2 64: the panel shows it
+    finally:
+        context.close()
+
+
 def test_a_shared_url_restores_the_same_view_and_frame(page, server_url):
     page.evaluate("window.scrollTo(0, 0)")
     page.eval_on_selector("#vpl_count", "e => { e.value = 5; e.dispatchEvent(new Event('input')); }")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import io
 import json
 import time
@@ -274,6 +275,22 @@ def test_stream_reports_bad_messages_and_goes_on(client):
         ws.send_text(json.dumps({"vpl_count": 4}))
         _, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 4)
         assert stats["settings"]["vpl_count"] == 4
+
+
+def test_a_held_stream_whose_first_message_is_refused_still_shows_the_settings_in_force(client):
+    # The page opens its stream with hold=1 and sends its view (a shared URL's) first: a bad value in it
+    # is refused, and the stream must not wait for another message before its first frame.
+    with client.websocket_connect("/api/stream?hold=1") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        expect_error(ws, json.dumps({"vpl_count": 8, "light": {"cutoff_deg": -50}}), "light.cutoff_deg")
+        pool = concurrent.futures.ThreadPoolExecutor(1)  # bounded: a held stream would wait forever
+        try:
+            _, stats = pool.submit(receive_frame, ws).result(timeout=60)
+        except concurrent.futures.TimeoutError:
+            raise AssertionError("no frame after the refused first message: the stream stayed held") from None
+        finally:
+            pool.shutdown(wait=False)
+        assert stats["settings"]["vpl_count"] != 8  # all or nothing: the refused message changed nothing
 
 
 def test_four_clients_all_get_frames_and_a_dropped_one_stops_no_one(client):

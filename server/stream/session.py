@@ -80,6 +80,7 @@ class StreamSession:
         self.last_input = 0.0
         self.pending_input: float | None = time.perf_counter()  # oldest control not yet in a frame
         self.dirty = websocket.query_params.get("hold") != "1"  # held: the first frame waits for controls
+        self.held = not self.dirty  # until the first message, applied or refused (then the settings in force)
         self.messages = 0  # control messages received (the replies say how many they follow)
         self.cancelled_at = 0  # the last frame id asked for before the last cancel
         self.frame_id = 0
@@ -337,6 +338,12 @@ class StreamSession:
         except Exception as exc:  # whatever a message does, the stream goes on
             log.warning("control message failed: %s", exc, exc_info=True)
             await self.ws.send_text(self.error(None, f"message: could not apply it ({type(exc).__name__})"))
+        finally:
+            # A held stream's first message ends the hold even when it was refused: the client then sees
+            # the settings in force instead of waiting for a frame that no message would start.
+            if self.held:
+                self.held = False
+                self.dirty = True
 
     # -- the loop -----------------------------------------------------------------------------------
     async def run(self) -> None:

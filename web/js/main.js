@@ -15,7 +15,7 @@ import * as input from "./input.js";
 import * as jobs from "./jobs.js";
 import * as marks from "./marks.js";
 import * as overlay from "./overlay.js";
-import { send, settled } from "./send.js";
+import { onFlush, send, settled } from "./send.js";
 import * as share from "./share.js";
 import { STATS_KEPT, isBufferView, setting, state } from "./store.js";
 import { stretchContrast } from "./stretch.js";
@@ -69,11 +69,26 @@ function start() {
   }
 }
 
+// A stream's first message (the view it starts from), until the server answers it. The server applies
+// a message all or nothing, so one bad value in a shared URL would lose the whole view: when that
+// message is refused, its parts are sent again one by one (the scene first, which resets the rest),
+// and only the bad part is refused again.
+let startControls = null;
+onFlush((controls) => { if (state.client.sent === 1) startControls = controls; });
+
+function resendApart(controls) {
+  const { scene, ...rest } = controls;
+  const parts = [...(scene === undefined ? [] : [{ scene }]), ...Object.entries(rest).map(([key, value]) => ({ [key]: value }))];
+  if (parts.length > 1) for (const part of parts) state.client.send(part);
+}
+
 // A refusal in words: what was not applied and why; the controls go back to what is in force.
 function refuse(message) {
   state.lastError = { field: message.field, message: message.message };
   overlay.showError(`Not applied: ${message.message}. The controls show the settings in force.`);
   if (message.settings) restore(message.settings);
+  if (startControls && message.messages === 1) resendApart(startControls);
+  startControls = null;
 }
 
 const canvas = $("view");
@@ -90,6 +105,7 @@ state.client = new StreamClient({
       describeFields(message.fields);
     }
     if (message.type === "stats") {
+      if (message.messages >= 1) startControls = null;  // answered
       state.lastStats = message;
       state.recentStats.push(message);
       if (state.recentStats.length > STATS_KEPT) state.recentStats.shift();
