@@ -106,3 +106,32 @@ def test_material_libraries_and_glTF_files_outside_the_scene_folder_are_not_read
     with pytest.raises(RequestError, match="outside its folder") as refused:
         load_scene_file(gltf)
     assert str(tmp_path) not in refused.value.reason
+
+
+@pytest.mark.parametrize("relative", ["cornell/CornellBox-Original.obj", "cornell/CornellBox-Sphere.obj",
+                                      "sibenik/sibenik.obj", "sponza/sponza.glb"])
+def test_each_hand_set_light_is_inside_its_scene(relative):
+    """A preset copied from another scene had put the light above the CornellBox-Sphere's ceiling: its
+    every frame was black."""
+    from conftest import requires_scene
+
+    from renderer.scenes.presets import SCENE_PRESETS
+
+    path = requires_scene(relative)
+    scene = load_scene_file(path)
+    light = SCENE_PRESETS[path.stem.lower()].light
+    low, high = scene.bounds
+    margin = 0.01 * float(np.linalg.norm(high - low))
+    assert np.all(np.asarray(light.position) > low + margin) and np.all(np.asarray(light.position) < high - margin), \
+        (light.position, low, high)
+
+
+@pytest.mark.parametrize("relative", ["cornell/CornellBox-Original.obj", "cornell/CornellBox-Sphere.obj"])
+def test_the_cornell_box_files_are_lit_by_their_default_light(renderer, relative):
+    from conftest import requires_scene
+
+    requires_scene(relative)
+    direct = renderer.render(parse_request({"scene": relative, "width": 48, "height": 48, "vpl_count": 16,
+                                            "view": "direct"})).linear
+    assert (direct.max(axis=2) > 0).mean() > 0.2  # the floor, the walls and the objects, not one line
+

@@ -34,9 +34,10 @@ SCENE_PRESETS = {
         SpotLight((0.0, 1.9, 0.0), (-0.05, 0.0, 0.1), (3.0, 3.0, 3.0), 60.0, 40.0),
         "Cornell box OBJ by Guedis Cardenas and Morgan McGuire (Williams College, 2011), public domain",
     ),
+    # A lower box than the Original's (its ceiling at 1.59, not 1.99): the light under it, framed the same.
     "cornellbox-sphere": ScenePreset(
-        Camera((0.0, 1.0, 3.4), (0.0, 1.0, 0.0), fov_y=39.3),
-        SpotLight((0.0, 1.9, 0.0), (-0.05, 0.0, 0.1), (3.0, 3.0, 3.0), 60.0, 40.0),
+        Camera((0.0, 0.795, 3.4), (0.0, 0.795, 0.0), fov_y=39.3),
+        SpotLight((0.0, 1.5, 0.0), (-0.05, 0.0, 0.1), (3.0, 3.0, 3.0), 60.0, 40.0),
         "Cornell box OBJ by Guedis Cardenas and Morgan McGuire (Williams College, 2011), public domain",
     ),
     "sibenik": ScenePreset(
