@@ -22,11 +22,14 @@ if TYPE_CHECKING:
 def check_reference_cost(request: RenderRequest, settings: Settings) -> None:
     """The path-traced reference of the request within ISM_MAX_REFERENCE_PATHS (the reference method's
     image, and the reference every compare and measurement path-traces), else an error naming the field."""
-    paths = request.width * request.height * request.reference_spp
+    pixels = request.width * request.height
+    paths = pixels * request.reference_spp
     if paths > settings.max_reference_paths:
+        fits = int(settings.max_reference_paths // pixels)
+        remedy = f"at most {fits} spp at {request.width}x{request.height}, or" if fits >= 1 else "use"
         raise RequestError("reference_spp", f"width x height x reference_spp = {paths:.3g} paths, over "
                                             f"this server's {settings.max_reference_paths:.3g} "
-                                            "(ISM_MAX_REFERENCE_PATHS)")
+                                            f"(ISM_MAX_REFERENCE_PATHS): {remedy} a smaller image")
 
 
 def check_cost(request: RenderRequest, settings: Settings) -> Cost:

@@ -419,6 +419,17 @@ def test_fit_renders_at_the_canvas_device_size_up_to_the_server_cap(page, server
         context.close()
 
 
+def test_the_error_views_reference_takes_the_samples_the_path_budget_allows(page):
+    # Fit's 640x640 x 256 spp is over the default 2^26 paths: the error view asks for 163 spp (the
+    # stream's measurement fits the same way, server/stream/reference.py), not a refusal.
+    wait_for_stats(page, "s => !s.preview")
+    fitted = page.evaluate("import('/static/js/store.js').then((m) => [m.fittedReferenceSpp(640, 640), "
+                           "m.fittedReferenceSpp(64, 64), m.fittedReferenceSpp(4096, 4096)])")
+    limits = page.evaluate("window.ism.hello.limits")
+    assert fitted == [int(limits["max_reference_paths"] // 640**2), 256, 256]
+    assert fitted[0] == 163 and limits["min_fitted_spp"] == 16
+
+
 def test_a_shared_url_with_one_bad_value_shows_the_rest_of_its_view(page, server_url):
     # The server applies a message all or nothing and the stream waits for the page's first one: the
     # bad value is refused in words, and the frame still comes, with the URL's other values.

@@ -217,6 +217,19 @@ def test_a_path_traced_view_is_made_to_fit_the_path_budget():
     assert (small["width"], small["height"]) == (256, 128), "within the budget: as asked"
 
 
+def test_a_measurement_keeps_the_views_size_and_takes_the_samples_the_path_budget_allows():
+    from renderer.request import parse_request
+    from server.stream.protocol import MIN_FITTED_SPP
+    from server.stream.reference import fit_reference_spp
+
+    fit = fit_reference_spp(parse_request({"width": 640, "height": 640}), 2**26)  # Fit's size on a laptop
+    assert (fit.width, fit.height, fit.reference_spp) == (640, 640, 163)  # 2^26 / 640^2 = 163.8
+    asked = parse_request({"width": 256, "height": 256, "reference_spp": 64})
+    assert fit_reference_spp(asked, 2**26) == asked, "within the budget: as asked"
+    huge = parse_request({"width": 4096, "height": 4096})  # 4 spp would fit: too few to measure with
+    assert fit_reference_spp(huge, 2**26).reference_spp == 256 and MIN_FITTED_SPP > 2**26 // 4096**2
+
+
 def test_the_stream_picks_as_the_renderer_does_and_outlines_moved_objects():
     from dataclasses import asdict
 

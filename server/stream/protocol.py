@@ -42,6 +42,9 @@ PNG_SIGNATURE = b"\x89PNG"
 CAMERA_VIEWS = (*RADIANCE_VIEWS, *(view for view in SHARED_BUFFERS if view.startswith("gbuffer.")), *OVERLAY_VIEWS)
 LIMITS = ("fit_max_side", "max_pixels", "max_reference_paths", "max_gather", "max_splats", "max_sample_pixels",
           "max_gpu_bytes")
+# A measurement's reference gets fewer samples per pixel where the path budget asks, but not fewer than
+# this (server/stream/reference.py: fit_reference_spp; the page's error view, from the hello's limits).
+MIN_FITTED_SPP = 16
 FLAG_PREVIEW = 1
 MAX_MESSAGE_BYTES = 16 * 1024
 
@@ -123,7 +126,8 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
     methods = describe_methods()
     return encode_message(
         "hello", scenes=[{**scene, "title": scene_title(scene)} for scene in scenes], device=device,
-        limits={name: getattr(server, name) for name in LIMITS}, settings=settings,
+        limits={**{name: getattr(server, name) for name in LIMITS}, "min_fitted_spp": MIN_FITTED_SPP},
+        settings=settings,
         views=list(FIELDS["view"].choices or ()), scene_objects=scene_objects,
         scene_light_presets=scene_light_presets or {},
         method_views={m["name"]: m["views"] for m in methods},

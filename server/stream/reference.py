@@ -26,7 +26,7 @@ from server.reference_jobs import reference_components
 from server.render_process import Rendered
 from server.state import AppState
 from server.stream.accumulation import Accumulation
-from server.stream.protocol import encode_message
+from server.stream.protocol import MIN_FITTED_SPP, encode_message
 
 PREVIEW_SPP = 4  # samples per pixel of a drag's frames
 CHUNK_SPP = 16  # samples per pixel of each chunk of a still view
@@ -47,6 +47,15 @@ def fit_paths(fields: dict[str, Any], max_paths: float) -> None:
         return
     scale = math.sqrt(max_paths / (width * height * spp))
     fields["width"], fields["height"] = max(16, int(width * scale + 1e-9)), max(16, int(height * scale + 1e-9))
+
+
+def fit_reference_spp(request: RenderRequest, max_paths: float) -> RenderRequest:
+    """The reference a view is measured against, at the view's own size (the metrics are per pixel), with
+    fewer samples per pixel where the path budget asks for it (Fit's 640x640 gets 163 of 256 spp under
+    the default 2^26 paths). Under MIN_FITTED_SPP it stays as asked and is refused, naming the budget.
+    The page fits its error view's request the same way (web/js/store.js: fittedReferenceSpp)."""
+    spp = min(request.reference_spp, int(max_paths // (request.width * request.height)))
+    return request.with_overrides(reference_spp=spp) if MIN_FITTED_SPP <= spp < request.reference_spp else request
 
 
 def chunk_request(request: RenderRequest, samples: int, preview: bool) -> RenderRequest:

@@ -44,7 +44,14 @@ from server.stream.protocol import (
     receive_text,
     stats_message,
 )
-from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, fit_paths, path_traced
+from server.stream.reference import (
+    ProgressiveReference,
+    ViewReference,
+    chunk_request,
+    fit_paths,
+    fit_reference_spp,
+    path_traced,
+)
 from server.worker import RenderWorker, WorkerStopping
 
 log = logging.getLogger(__name__)
@@ -131,7 +138,8 @@ class StreamSession:
         self.accumulation.change(display_only(message))
         self.interactive = bool(message.get("interactive", False)) or moves(message)
         if message.get("reference"):
-            await self.ws.send_text(self.view_reference.start(self.request(self.controls)))
+            measured = fit_reference_spp(self.request(self.controls), self.settings.max_reference_paths)
+            await self.ws.send_text(self.view_reference.start(measured))
         elif message.get("reference") is False:
             cancelled = self.view_reference.cancel()
             if cancelled:

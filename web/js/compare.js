@@ -9,7 +9,7 @@ import { $ } from "./dom.js";
 import { endJob, startJob } from "./jobs.js";
 import { showError } from "./overlay.js";
 import { onFlush } from "./send.js";
-import { setting, settingsInForce, state } from "./store.js";
+import { fittedReferenceSpp, setting, settingsInForce, state } from "./store.js";
 
 const LEFT_OUT = ["method", "reference"];  // the compared stream keeps its method and measures nothing
 let errorFor = null;  // the view (viewKey) the error view shows
@@ -172,9 +172,11 @@ async function showErrorView(mode) {
   const image = referenceViews().includes(body.view) ? body.view : "final";
   body.view = "final";
   body.samples = settingsInForce().max_samples || 1;
+  body.reference_spp = fittedReferenceSpp(body.width, body.height);
   const abort = new AbortController();
   errorAbort = abort;
-  startJob("errorview", { label: `${mode === "flip" ? "FLIP " : ""}error view against the reference`, cancel: () => {
+  startJob("errorview", { label: `${mode === "flip" ? "FLIP " : ""}error view against the reference ` +
+    `(${body.reference_spp} spp)`, cancel: () => {
     abort.abort();
     $("compare_mode").value = "";
     setCompareMode("");

@@ -55,3 +55,13 @@ export function sceneTitle(name) {
 window.ism = state;
 // What each view's colours mean, as the hello gave them (the tests read the names).
 Object.defineProperty(window, "LEGENDS", { get: () => (state.hello && state.hello.legends) || {} });
+
+// The reference's samples per pixel for measuring a width x height view: the field's default, or fewer
+// where the server's path budget asks, down to its min_fitted_spp (below that the server refuses, naming
+// the budget). The stream's own measurement does the same (server/stream/reference.py: fit_reference_spp).
+export function fittedReferenceSpp(width, height) {
+  const limits = (state.hello && state.hello.limits) || {};
+  const asked = setting({}, "reference_spp");
+  const fitted = Math.floor((limits.max_reference_paths || Infinity) / (width * height));
+  return fitted >= (limits.min_fitted_spp || 1) && fitted < asked ? fitted : asked;
+}
