@@ -419,6 +419,18 @@ def test_fit_renders_at_the_canvas_device_size_up_to_the_server_cap(page, server
         context.close()
 
 
+def test_fewer_points_cut_the_points_per_ism_and_more_points_give_them_back(page):
+    page.evaluate("window.scrollTo(0, 0)")
+    before = wait_for_stats(page, "s => !s.preview")["settings"].get("points_per_ism", 2048)
+    page.eval_on_selector("#point_count", "e => { e.value = 3; e.dispatchEvent(new Event('input')); }")
+    wait_for_stats(page, "s => !s.preview && s.settings.points_per_ism === 1000", timeout_ms=60000)
+    page.wait_for_timeout(300)  # the settled frame's restore has run
+    assert page.eval_on_selector("#points_per_ism_out", "e => e.textContent") == "1000"  # in force
+    page.eval_on_selector("#point_count", "e => { e.value = 5; e.dispatchEvent(new Event('input')); }")
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.point_count === 100000", timeout_ms=60000)
+    assert stats["settings"]["points_per_ism"] == before  # the user's 2048, not 1024
+
+
 def test_the_error_views_reference_takes_the_samples_the_path_budget_allows(page):
     # Fit's 640x640 x 256 spp is over the default 2^26 paths: the error view asks for 163 spp (the
     # stream's measurement fits the same way, server/stream/reference.py), not a refusal.

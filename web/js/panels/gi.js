@@ -7,7 +7,7 @@ import { setCompareMode } from "../compare.js";
 import { $, make } from "../dom.js";
 import { endJob, startJob } from "../jobs.js";
 import { bind, send } from "../send.js";
-import { state } from "../store.js";
+import { setting, state } from "../store.js";
 
 const vplCount = () => 2 ** Number($("vpl_count").value);
 const pointCount = () => Math.round(10 ** Number($("point_count").value) / 1000) * 1000;
@@ -53,7 +53,13 @@ export function controls() {
 export function restore(settings) {
   if (settings.vpl_count) $("vpl_count").value = Math.round(Math.log2(settings.vpl_count));
   if (settings.point_count) $("point_count").value = Math.log10(settings.point_count).toFixed(1);
-  if (settings.points_per_ism) $("points_per_ism").value = Math.round(Math.log2(settings.points_per_ism));
+  if (settings.points_per_ism) {
+    // Points per ISM at most the points: a count the points cut down keeps the slider where the user
+    // put it (the output shows the count in force), so more points give it back.
+    const points = setting(settings, "point_count");
+    const cut = points && settings.points_per_ism >= points && 2 ** Number($("points_per_ism").value) > points;
+    if (!cut) $("points_per_ism").value = Math.round(Math.log2(settings.points_per_ism));
+  }
   if (settings.max_samples) $("max_samples").value = Math.round(Math.log2(settings.max_samples));
   if (settings.ism_size) $("ism_size").value = settings.ism_size;
   if (settings.ism_triangles !== undefined) restoreOption("ism_triangles", settings.ism_triangles);
