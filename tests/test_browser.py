@@ -442,6 +442,27 @@ def test_the_error_views_reference_takes_the_samples_the_path_budget_allows(page
     assert fitted[0] == 163 and limits["min_fitted_spp"] == 16
 
 
+def test_an_untouched_page_shares_no_point_settings_and_a_link_without_a_size_opens_at_fit(page, server_url):
+    context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
+    other = context.new_page()
+    try:
+        other.goto(server_url)
+        stats = wait_for_stats(other, "s => !s.preview", timeout_ms=60000)
+        other.wait_for_function("location.hash.length > 1")
+        names = {pair.split("=")[0] for pair in other.evaluate("location.hash").lstrip("#").split("&")}
+        assert "points_per_ism" not in names and "point_count" not in names, names  # untouched: their defaults
+        narrow = context.new_page()  # Fit there is under the server's stream size (256 in these tests)
+        narrow.set_viewport_size({"width": 240, "height": 700})
+        narrow.goto(f"{server_url}/#vpl_count=64")
+        shared = wait_for_stats(narrow, "s => !s.preview && s.settings.vpl_count === 64", timeout_ms=60000)
+        fit = narrow.evaluate("Math.max(64, Math.min(256, Math.round(document.getElementById('view').clientWidth "
+                              "* (window.devicePixelRatio || 1) / 16) * 16))")
+        assert shared["settings"]["width"] == fit < stats["settings"]["width"], (fit, shared["settings"]["width"])
+        assert narrow.eval_on_selector("#resolution", "e => e.value") == "fit"
+    finally:
+        context.close()
+
+
 def test_a_shared_url_with_one_bad_value_shows_the_rest_of_its_view(page, server_url):
     # The server applies a message all or nothing and the stream waits for the page's first one: the
     # bad value is refused in words, and the frame still comes, with the URL's other values.

@@ -61,6 +61,9 @@ function showReconnecting(event) {
 function start() {
   const shared = share.sharedSettings();
   if (shared) {
+    const own = Object.assign({}, ...panels.map((panel) => panel.controls?.() || {}));
+    const names = share.sharedNames();
+    if (!names.has("width") && !names.has("height")) Object.assign(shared, { width: own.width, height: own.height });
     restore(shared);
     const { light, ...controls } = shared;
     send(controls);

@@ -37,7 +37,11 @@ export function difference(settings, defaults) {
       }
     } else if (!same(base, value)) pairs.push([key, value]);
   }
-  return pairs;
+  // In the request fields' order (the hello's), whatever order the settings were set in: the same view
+  // is the same URL, so a page opened from a link does not rewrite it.
+  const order = Object.keys((state.hello && state.hello.fields) || {});
+  const rank = (path) => { const at = order.indexOf(path.split(".")[0]); return at < 0 ? order.length : at; };
+  return pairs.map((pair, i) => [pair, i]).sort(([a, i], [b, j]) => rank(a[0]) - rank(b[0]) || i - j).map(([pair]) => pair);
 }
 
 export function encode(pairs) {
@@ -95,6 +99,17 @@ export function decode(fragment, defaults) {
 function defaults() {
   const fields = Object.fromEntries(Object.entries(state.hello.fields || {}).map(([name, spec]) => [name, spec.default]));
   return { ...fields, ...state.hello.settings };
+}
+
+// The top-level names the URL's fragment sets (a view without a size is shown at the page's own).
+export function sharedNames() {
+  const fragment = location.hash.slice(1);
+  try {
+    if (fragment.startsWith("%7B") || fragment.startsWith("{")) return new Set(Object.keys(JSON.parse(decodeURIComponent(fragment))));
+  } catch {
+    return new Set();
+  }
+  return new Set(fragment.split("&").filter(Boolean).map((pair) => pair.split("=")[0].split(".")[0]));
 }
 
 // The settings of the URL this page was opened with (on top of the hello's), or null.

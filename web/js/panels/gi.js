@@ -45,7 +45,11 @@ function showOutputs() {
 
 // What a new stream starts with.
 export function controls() {
-  return { vpl_count: vplCount(), point_count: pointCount(), points_per_ism: pointsPerIsm(),
+  // Points per ISM left at the page's own default (2^11) is the renderer's default (min(points, 2048)):
+  // not sent, so an untouched page's URL does not name it.
+  const ppi = $("points_per_ism");
+  const own = ppi.value === ppi.defaultValue && 2 ** Number(ppi.value) <= pointCount();
+  return { vpl_count: vplCount(), point_count: pointCount(), ...(own ? {} : { points_per_ism: pointsPerIsm() }),
     ism_size: Number($("ism_size").value), ism_triangles: Number($("ism_triangles").value) };
 }
 
