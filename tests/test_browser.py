@@ -382,6 +382,12 @@ def test_a_phone_sized_page_fits_and_the_canvas_takes_touch(page, server_url):
         assert phone.locator("#intensity").is_visible()
         phone.locator("#screenshot").scroll_into_view_if_needed()
         assert phone.locator("#screenshot").is_enabled()
+        # The help stays inside the frame (it ran over the panel's buttons, unreadable).
+        phone.evaluate("window.scrollTo(0, 0)")
+        phone.click("#help_toggle")
+        help_box, frame = phone.locator("#help").bounding_box(), phone.locator("#view").bounding_box()
+        assert help_box["y"] + help_box["height"] <= frame["y"] + frame["height"] + 1, (help_box, frame)
+        phone.click("#help_close")
 
 
 def test_the_actions_are_above_the_fold_at_800_pixels_height(page, server_url):
