@@ -437,6 +437,15 @@ def test_fewer_points_cut_the_points_per_ism_and_more_points_give_them_back(page
     assert stats["settings"]["points_per_ism"] == before  # the user's 2048, not 1024
 
 
+def test_the_numbers_of_lights_seen_close_together_do_not_overlap(page):
+    spots = page.evaluate("import('/static/js/marks.js').then((m) => { const labels = []; "
+                          "return [[100, 100], [102, 101], [99, 103], [300, 50]].map((at) => m.labelSpot(at, 11, 1, labels)); })")
+    assert spots[0] == [110, 92] and spots[3] == [310, 42]  # up right of the mark where there is room
+    for i, a in enumerate(spots):
+        for b in spots[:i]:
+            assert abs(a[0] - b[0]) > 0.8 * 11 or abs(a[1] - b[1]) > 11, spots
+
+
 def test_the_error_views_reference_takes_the_samples_the_path_budget_allows(page):
     # Fit's 640x640 x 256 spp is over the default 2^26 paths: the error view asks for 163 spp (the
     # stream's measurement fits the same way, server/stream/reference.py), not a refusal.
@@ -579,6 +588,8 @@ def test_two_light_sliders_moved_within_one_animation_frame_both_apply(page):
     after = wait_for_stats(page, f"s => !s.preview && s.settings.light.intensity[0] < {light['intensity'][0]}")
     assert after["settings"]["light"]["cutoff_deg"] < light["cutoff_deg"]
     assert after["settings"]["light"]["beam_deg"] == light["beam_deg"]  # the other fields stay
+    page.select_option("#light_preset", "default")  # the scene's light again, for the tests after this one
+    wait_for_stats(page, f"s => !s.preview && s.settings.light.cutoff_deg === {light['cutoff_deg']}")
 
 
 def test_switching_scenes_sets_the_scene_exposure(page):

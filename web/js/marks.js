@@ -65,9 +65,22 @@ function draw(stats) {
   const px = width / 400;  // line widths and sizes follow the canvas
   context.lineWidth = Math.max(1, px);
   if (stats.outline) drawBox(context, project, stats.outline);
+  const labels = [];  // the number labels drawn so far: a light near another puts its number beside
   (settings.lights || []).forEach((light, index) => {
-    drawLight(context, project, settings.camera, light, index, index === (settings.light_index || 0), px);
+    drawLight(context, project, settings.camera, light, index, index === (settings.light_index || 0), px, labels);
   });
+}
+
+// Where a light's number goes: up right of its mark, else the first of the other corners and further
+// out that no earlier number overlaps (two lights seen close together read "3 2", not "32").
+export function labelSpot(at, size, px, labels) {
+  const [right, left, up, down] = [10 * px, -10 * px - 0.7 * size, -8 * px, 8 * px + size];
+  const offsets = [[right, up], [left, up], [right, down], [left, down]];
+  const candidates = [1, 2, 3].flatMap((ring) => offsets.map(([x, y]) => [at[0] + ring * x, at[1] + ring * y]));
+  const free = candidates.find(([x, y]) => labels.every(([lx, ly]) => Math.abs(lx - x) > 0.8 * size || Math.abs(ly - y) > size));
+  const spot = free || candidates[0];
+  labels.push(spot);
+  return spot;
 }
 
 function drawBox(context, project, corners) {
@@ -83,7 +96,7 @@ function drawBox(context, project, corners) {
   context.stroke();
 }
 
-function drawLight(context, project, camera, light, index, selected, px) {
+function drawLight(context, project, camera, light, index, selected, px, labels = []) {
   context.strokeStyle = context.fillStyle = selected ? "#ffd54a" : "#ffd54acc";
   context.setLineDash([]);
   let at = null;
@@ -116,8 +129,9 @@ function drawLight(context, project, camera, light, index, selected, px) {
     context.arc(at[0], at[1], 9 * px, 0, 2 * Math.PI);
     context.stroke();
   }
-  context.font = `${Math.round(11 * px)}px ui-monospace, monospace`;
-  context.fillText(String(index + 1), at[0] + 10 * px, at[1] - 8 * px);
+  const size = Math.round(11 * px);
+  context.font = `${size}px ui-monospace, monospace`;
+  context.fillText(String(index + 1), ...labelSpot(at, size, px, labels));
 }
 
 // A spot's cone: its edge (cutoff_deg) a quarter of the way to its target, and two of its sides.
