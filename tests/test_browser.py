@@ -437,9 +437,27 @@ def test_fewer_points_cut_the_points_per_ism_and_more_points_give_them_back(page
     assert stats["settings"]["points_per_ism"] == before  # the user's 2048, not 1024
 
 
+def test_gi_controls_a_method_does_not_use_are_disabled(page):
+    page.evaluate("window.scrollTo(0, 0)")
+    wait_for_stats(page, "s => !s.preview")
+    enabled = "ids => ids.map((id) => !document.getElementById(id).disabled)"
+    ids = ["vpl_count", "point_count", "points_per_ism", "ism_size", "ism_triangles", "bounces"]
+    assert page.evaluate(f"({enabled})({ids})") == [True] * 6
+    for method, expected in (("rsm", [True, True, False, False, False, True]),
+                             ("ir", [True, True, False, True, False, True])):
+        page.select_option("#method", method)
+        wait_for_stats(page, f"s => !s.preview && s.settings.method === '{method}'", timeout_ms=60000)
+        assert page.evaluate(f"({enabled})({ids})") == expected, method
+    assert "not used by ir" in page.eval_on_selector("#points_per_ism", "e => e.closest('label').dataset.unusedBy")
+    page.select_option("#method", "ism")
+    wait_for_stats(page, "s => !s.preview && s.settings.method === 'ism'", timeout_ms=60000)
+    assert page.evaluate(f"({enabled})({ids})") == [True] * 6
+
+
 def test_the_numbers_of_lights_seen_close_together_do_not_overlap(page):
     spots = page.evaluate("import('/static/js/marks.js').then((m) => { const labels = []; "
-                          "return [[100, 100], [102, 101], [99, 103], [300, 50]].map((at) => m.labelSpot(at, 11, 1, labels)); })")
+                          "return [[100, 100], [102, 101], [99, 103], [300, 50]]"
+                          ".map((at) => m.labelSpot(at, 11, 1, labels)); })")
     assert spots[0] == [110, 92] and spots[3] == [310, 42]  # up right of the mark where there is room
     for i, a in enumerate(spots):
         for b in spots[:i]:

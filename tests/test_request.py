@@ -91,3 +91,15 @@ def test_overrides_are_validated_and_round_trip(tmp_path):
 def test_requests_are_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         parse_request({}).width = 3  # type: ignore[misc]
+
+
+def test_each_method_names_the_request_fields_it_does_not_use():
+    from renderer.methods import METHODS
+    from renderer.request import FIELDS
+
+    ignores = {name: m.ignored_fields for name, m in METHODS.items()}
+    assert ignores["ism"] == ()
+    assert "points_per_ism" in ignores["ir"] and "ism_size" not in ignores["ir"]  # its exact maps share the atlas
+    assert {"ism_size", "ism_triangles"} <= set(ignores["rsm"]) and "vpl_count" not in ignores["rsm"]
+    assert "vpl_count" in ignores["reference"] and "bounces" not in ignores["reference"]
+    assert all(field in FIELDS for fields in ignores.values() for field in fields)

@@ -58,6 +58,16 @@ class Method:
     def path_traced(self) -> bool:
         return self.kind == PATH_TRACED
 
+    @property
+    def ignored_fields(self) -> tuple[str, ...]:
+        """The request fields of the VPL and ISM steps this method does not use (the page disables their
+        controls): a path tracer uses none of them; a method that splats no points none of the
+        splat's; one without visibility maps not their size and bias either."""
+        splat = ("points_per_ism", "ism_near", "ism_triangles")
+        if self.path_traced:
+            return ("vpl_count", "point_count", *splat, "ism_size", "ism_bias")
+        return (*(() if self.splats else splat), *(() if self.visibility else ("ism_size", "ism_bias")))
+
     def depth_test_defines(self, slope: bool = True) -> dict[str, float]:
         """The defines of ism.glsl's depth test for this method (`slope`: the slope term too, which the
         bounce pass leaves at its default)."""
@@ -105,8 +115,8 @@ def all_views() -> tuple[str, ...]:
 
 def describe_methods() -> list[dict[str, object]]:
     """The catalogue as JSON for clients (the stream's hello), in catalogue order."""
-    return [{"name": m.name, "description": m.description, "kind": m.kind, "views": list(m.views)}
-            for m in METHODS.values()]
+    return [{"name": m.name, "description": m.description, "kind": m.kind, "views": list(m.views),
+             "ignores": list(m.ignored_fields)} for m in METHODS.values()]
 
 
 # What each view's colours mean (renderer/passes/present.py maps buffers to [0, 1] this way).

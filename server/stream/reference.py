@@ -107,7 +107,9 @@ class ViewReference:
         self.started = 0.0
 
     def start(self, request: RenderRequest) -> str:
-        """Path-trace `request` (an earlier one still running is cancelled); the message that says so."""
+        """Path-trace `request`'s reference, with the samples per pixel the path budget allows
+        (fit_reference_spp; an earlier one still running is cancelled); the message that says so."""
+        request = fit_reference_spp(request, self.state.settings.max_reference_paths)
         self.cancel()
         self.task = asyncio.ensure_future(reference_components(self.state, request))
         self.task.add_done_callback(lambda f: f.cancelled() or f.exception())

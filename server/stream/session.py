@@ -44,14 +44,7 @@ from server.stream.protocol import (
     receive_text,
     stats_message,
 )
-from server.stream.reference import (
-    ProgressiveReference,
-    ViewReference,
-    chunk_request,
-    fit_paths,
-    fit_reference_spp,
-    path_traced,
-)
+from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, fit_paths, path_traced
 from server.worker import RenderWorker, WorkerStopping
 
 log = logging.getLogger(__name__)
@@ -138,8 +131,7 @@ class StreamSession:
         self.accumulation.change(display_only(message))
         self.interactive = bool(message.get("interactive", False)) or moves(message)
         if message.get("reference"):
-            measured = fit_reference_spp(self.request(self.controls), self.settings.max_reference_paths)
-            await self.ws.send_text(self.view_reference.start(measured))
+            await self.ws.send_text(self.view_reference.start(self.request(self.controls)))
         elif message.get("reference") is False:
             cancelled = self.view_reference.cancel()
             if cancelled:
@@ -346,12 +338,8 @@ class StreamSession:
         except Exception as exc:  # whatever a message does, the stream goes on
             log.warning("control message failed: %s", exc, exc_info=True)
             await self.ws.send_text(self.error(None, f"message: could not apply it ({type(exc).__name__})"))
-        finally:
-            # A held stream's first message ends the hold even when it was refused: the client then sees
-            # the settings in force instead of waiting for a frame that no message would start.
-            if self.held:
-                self.held = False
-                self.dirty = True
+        finally:  # a held stream's first message ends the hold even when refused: the settings in force show
+            self.dirty, self.held = self.dirty or self.held, False
 
     # -- the loop -----------------------------------------------------------------------------------
     async def run(self) -> None:

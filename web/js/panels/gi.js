@@ -71,7 +71,23 @@ export function restore(settings) {
   showOutputs();
 }
 
+// The controls of fields the method in force does not use (the catalogue's `ignores`: rsm splats no
+// points, the reference uses no VPLs) are disabled, saying so, so the panel does not offer what does nothing.
+function showUsed(settings) {
+  const name = setting(settings, "method");
+  const ignores = new Set(((state.hello?.methods || []).find((m) => m.name === name) || {}).ignores || []);
+  for (const input of document.querySelectorAll("#section_gi [data-field]")) {
+    const unused = ignores.has(input.dataset.field);
+    input.disabled = unused;
+    const label = input.closest("label");
+    if (!label) continue;
+    label.classList.toggle("unused", unused);
+    if (unused) label.dataset.unusedBy = `not used by ${name}`; else delete label.dataset.unusedBy;
+  }
+}
+
 export const on = {
+  stats(stats) { if (!stats.preview) showUsed(stats.settings); },
   started(message) {  // the stream path-traces the view for the metrics: tens of seconds
     if (message.job !== "reference") return;
     startJob("reference", { label: `measuring against the reference (${message.width}x${message.height}, ` +
@@ -91,5 +107,6 @@ export const on = {
       select.insertBefore(make("option", { value: method.name, "data-method": "" }, method.name), errorView);
     }
     if (hello.settings.max_samples) restore({ max_samples: hello.settings.max_samples });  // the server's default
+    showUsed(hello.settings);
   },
 };
