@@ -344,6 +344,7 @@ def test_keys_reset_the_view_toggle_the_overlay_and_the_help(page):
     assert page.is_visible("#overlay")
     page.keyboard.press("h")
     assert page.is_visible("#help") and "Keys" in page.inner_text("#help")
+    assert "imperfect shadow map" in page.inner_text("#help_intro")  # says what the frame shows
     page.keyboard.press("h")
     assert not page.is_visible("#help")
     # Escape and the close button close it; while it shows, the frame under it still takes clicks.
