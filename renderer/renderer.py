@@ -27,7 +27,7 @@ from renderer.core.records import unpack_vpls
 from renderer.core.shaders import ShaderLibrary
 from renderer.display import to_display
 from renderer.errors import NonFiniteImage
-from renderer.methods import method
+from renderer.methods import accumulates, method
 from renderer.passes.present import OUTPUT_SLOTS
 from renderer.request import RenderRequest, RequestError
 from renderer.scenes import Scene, load_scene
@@ -238,6 +238,8 @@ class Renderer:
         if method(request.method).path_traced:
             raise RequestError("method", "the reference is path-traced by Mitsuba 3 in a reference "
                                          "process (server/render_child.py), not on the GL context")
+        if request.samples > 1 and not accumulates(request.view):  # a visibility map is one sample's
+            request = request.with_overrides(samples=1)
         scene_gpu = self.scene_gpu(request)
         vpls = self.coherent_vpls(history, request)
         if request.samples == 1 and accumulation is None:

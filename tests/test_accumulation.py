@@ -106,3 +106,17 @@ def test_the_half_resolution_gather_shades_its_offset_pixel_exactly(renderer):
     np.testing.assert_allclose(half[shaded], full[shaded], rtol=1e-4, atol=1e-6)
     others = (slice(y, None, 2), slice(1 - x, None, 2))
     assert np.abs(half[others] - full[others]).max() > 1e-4, "the other pixels are interpolated"
+
+
+def test_a_visibility_map_view_shows_one_samples_maps_not_a_mean_over_samples(renderer):
+    """Each sample draws other VPLs, so a mean of ism.filled over samples is no VPL's map: the view is
+    one sample's, however many are asked (the stream's bar says 1 of 1)."""
+    from renderer.methods import VISIBILITY_MAP_VIEWS, accumulates
+
+    assert set(VISIBILITY_MAP_VIEWS) == {"ism.raw", "ism.filled", "ir.depth"} and accumulates("gbuffer.normal")
+    base = {"width": 48, "height": 48, "vpl_count": 16, "view": "ism.filled"}
+    one = renderer.render(parse_request({**base, "samples": 1}))
+    four = renderer.render(parse_request({**base, "samples": 4}))
+    assert four.info["samples"] == 1 and np.array_equal(four.linear, one.linear)
+    normals = renderer.render(parse_request({**base, "view": "gbuffer.normal", "samples": 4}))
+    assert normals.info["samples"] == 4  # a buffer that a mean over jittered samples anti-aliases

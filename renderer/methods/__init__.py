@@ -9,7 +9,9 @@ from renderer.methods.catalog import (
     PATH_TRACED,
     RADIANCE_VIEWS,
     RASTER,
+    VISIBILITY_MAP_VIEWS,
     Method,
+    accumulates,
     all_views,
     describe_methods,
     method,
@@ -17,6 +19,6 @@ from renderer.methods.catalog import (
 )
 
 __all__ = [
-    "DEFAULT_METHOD", "METHODS", "METHOD_NAMES", "PATH_TRACED", "RADIANCE_VIEWS", "RASTER", "Method", "all_views",
-    "describe_methods", "method", "view_legends",
+    "DEFAULT_METHOD", "METHODS", "METHOD_NAMES", "PATH_TRACED", "RADIANCE_VIEWS", "RASTER", "VISIBILITY_MAP_VIEWS",
+    "Method", "accumulates", "all_views", "describe_methods", "method", "view_legends",
 ]

@@ -99,6 +99,14 @@ METHODS: dict[str, Method] = {m.name: m for m in (
 )}
 DEFAULT_METHOD = "ism"
 METHOD_NAMES = tuple(METHODS)
+# The methods' own buffers are their visibility maps, one tile per VPL of the sample that drew them: a
+# mean over samples (each with other VPLs) would be no map at all, so these views show one sample.
+VISIBILITY_MAP_VIEWS = tuple(dict.fromkeys(view for m in METHODS.values() for view in m.own_buffers))
+
+
+def accumulates(view: str) -> bool:
+    """Whether samples of `view` average into a meaningful image (not the per-VPL maps)."""
+    return view not in VISIBILITY_MAP_VIEWS
 
 
 def method(name: str) -> Method:

@@ -25,7 +25,7 @@ from typing import Any
 
 from fastapi import WebSocket
 
-from renderer.methods import DEFAULT_METHOD, RADIANCE_VIEWS
+from renderer.methods import DEFAULT_METHOD, RADIANCE_VIEWS, accumulates
 from renderer.request import FIELDS, RenderRequest, RequestError
 from server.render_process import Output, RenderStopped
 from server.requests import build_request, scene_defaults
@@ -226,7 +226,7 @@ class StreamSession:
         fields = controls.fields
         if path_traced(fields.get("method") or DEFAULT_METHOD):
             return int(fields.get("reference_spp") or FIELDS["reference_spp"].default)
-        return controls.max_samples
+        return controls.max_samples if accumulates(fields.get("view") or "final") else 1
 
     # -- frames -------------------------------------------------------------------------------------
     def submit(self) -> PendingFrame:
