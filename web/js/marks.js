@@ -101,9 +101,16 @@ function drawLight(context, project, camera, light, index, selected, px, labels 
   context.setLineDash([]);
   let at = null;
   if (light.type === "directional") {  // an arrow along the light's travel, onto the camera's target
-    const reach = 0.3 * Math.hypot(...sub(camera.target, camera.position));
     const tip = camera.target;
+    // Shorter where its tail would leave the frame or sit under the overlay's top lines (~12% down).
+    const height = context.canvas.height;
+    const inside = (p) => p && p[0] >= 0 && p[0] <= context.canvas.width && p[1] >= 0.12 * height && p[1] <= height;
+    let reach = 0.3 * Math.hypot(...sub(camera.target, camera.position));
     at = project(sub(tip, scale(unit(light.direction), reach)));
+    for (let tries = 0; tries < 4 && !inside(at); tries += 1) {
+      reach /= 2;
+      at = project(sub(tip, scale(unit(light.direction), reach)));
+    }
     const end = project(tip);
     if (at && end) arrow(context, at, end, 8 * px);
   } else if (light.position) {
