@@ -250,6 +250,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.frames < 1 or args.warmup < 0:
         print("error: --frames must be >= 1 and --warmup >= 0", file=sys.stderr)
         return 2
+    if args.rsm_size is not None:  # checked before the GL context is made
+        try:
+            parse_request({"rsm_size": args.rsm_size})
+        except RequestError as exc:
+            print(f"error: --rsm-size: {exc}", file=sys.stderr)
+            return 2
     from renderer.renderer import Renderer
 
     renderer = Renderer(timing="auto")
@@ -263,11 +269,6 @@ def main(argv: list[str] | None = None) -> int:
         scenes = [(name, scene) for name in names if (scene := scene_argument(name)) is not None]
         size = (args.size or [256])[0]
         fields = {"rsm_size": args.rsm_size} if args.rsm_size else {}
-        try:
-            parse_request({"rsm_size": args.rsm_size} if args.rsm_size else {})
-        except ValueError as exc:
-            print(f"error: --rsm-size: {exc}", file=sys.stderr)
-            return 2
         temporal = temporal_rows(renderer, scenes, list(args.vpls or (256, 1024)), size, max(3, args.path_frames),
                                  reference_spp=args.path_reference_spp, fields=fields)
         print(temporal_table(temporal, device, fields))

@@ -101,11 +101,14 @@ function defaults() {
   return { ...fields, ...state.hello.settings };
 }
 
+// Older links hold a fragment of JSON instead of name=value pairs.
+const isJson = (fragment) => fragment.startsWith("%7B") || fragment.startsWith("{");
+
 // The top-level names the URL's fragment sets (a view without a size is shown at the page's own).
 export function sharedNames() {
   const fragment = location.hash.slice(1);
   try {
-    if (fragment.startsWith("%7B") || fragment.startsWith("{")) return new Set(Object.keys(JSON.parse(decodeURIComponent(fragment))));
+    if (isJson(fragment)) return new Set(Object.keys(JSON.parse(decodeURIComponent(fragment))));
   } catch {
     return new Set();
   }
@@ -117,7 +120,7 @@ export function sharedSettings() {
   const fragment = location.hash.slice(1);
   if (fragment.length < 2 || !state.hello) return null;
   try {
-    if (fragment.startsWith("%7B") || fragment.startsWith("{")) return JSON.parse(decodeURIComponent(fragment));
+    if (isJson(fragment)) return JSON.parse(decodeURIComponent(fragment));
     const { light, ...base } = state.hello.settings;
     return decode(fragment, base);
   } catch {
