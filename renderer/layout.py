@@ -80,6 +80,7 @@ class Layout:
     vpl_sampling: str
     indirect_scale: int = 1
     light_views: int = 1  # shadow-map / RSM tiles: 1 per spot or directional light, 6 per point light
+    multi_view_lights: bool = False  # a light with several views (shaders/direct.glsl: MULTI_VIEW_LIGHTS)
     bounces: int = 1  # VPL generations: vpl_count VPLs each (renderer/passes/bounce.py)
     ism_near: float = 0.5  # share of each ISM's points near its VPL (renderer/passes/ism_splat.py)
     ism_triangles: int = 2048  # the largest triangles drawn exactly into every ISM (the same pass)
@@ -200,7 +201,8 @@ def layout_of(request: RenderRequest) -> Layout:
         ism_size=request.ism_size, points_per_ism=points_per_ism_of(request),
         point_count=request.point_count, rsm_size=request.rsm_size, shadow_map_size=request.shadow_map_size,
         vpl_sampling=request.vpl_sampling, indirect_scale=indirect_scale_of(request),
-        light_views=request.light_view_count, bounces=request.bounces, ism_near=request.ism_near,
+        light_views=request.light_view_count, multi_view_lights=request.multi_view_lights,
+        bounces=request.bounces, ism_near=request.ism_near,
         ism_triangles=request.ism_triangles,
     )
 

@@ -165,6 +165,12 @@ class RenderRequest:
         lights = self.lights if self.lights is not None else (self.light,)
         return sum(view_count(dict(light)) for light in lights)
 
+    @property
+    def multi_view_lights(self) -> bool:
+        """Whether a light has several views (a point light's cube faces): the view then depends on the point."""
+        lights = self.lights if self.lights is not None else (self.light,)
+        return any(view_count(dict(light)) > 1 for light in lights)
+
     def resolve_camera(self, default: Camera) -> Camera:
         """The scene's default camera with this request's camera fields applied."""
         camera = replace(default, **dict(self.camera))

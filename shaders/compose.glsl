@@ -1,5 +1,5 @@
 // Composition, shared by the compose pass and the present pass of the final view (which fuses it):
-// L = L0 + L1 with L1 = rho / pi * E1 (the first two terms of the Neumann series). E1 is the VPLs' far
+// L = L0 + L1 with L0 = rho / pi * E0, shaded here (direct.glsl), and L1 = rho / pi * E1 (the first two terms of the Neumann series). E1 is the VPLs' far
 // parts plus their near parts (near_field.frag, full resolution; at k > 4 the blur has added them at
 // the gathered pixels, uNearFull 0). When the far parts were gathered at
 // 1/s resolution (UPSAMPLE), they are upsampled with joint bilateral weights: the four nearest
@@ -7,9 +7,9 @@
 // indirect light does not leak across edges.
 #ifndef COMPOSE_GLSL
 #define COMPOSE_GLSL
-#include "common.glsl"
+#include "direct.glsl"
 
-uniform sampler2D directRadiance;
+uniform sampler2D gbufferPosition;
 uniform sampler2D indirectIrradiance;  // the far parts, at screen / s
 uniform sampler2D indirectNear;        // the near parts, full resolution (when uNearFull is 1)
 uniform int uNearFull;                 // 0: the near parts were drawn at the gathered pixels, the blur added them
@@ -18,13 +18,12 @@ uniform sampler2D gbufferNormal;       // w: distance to the eye
 uniform int uIndirectScale;            // s
 uniform ivec2 uGatherOffset;           // low-resolution sample p sits at full-resolution p * s + this
 
-vec3 upsampledIrradiance(ivec2 pixel) {
+vec3 upsampledIrradiance(ivec2 pixel, vec4 normalDepth) {  // normalDepth: this pixel's gbufferNormal
 #if !UPSAMPLE
     return texelFetch(indirectIrradiance, pixel, 0).rgb;
 #else
     ivec2 lowSize = textureSize(indirectIrradiance, 0);
     ivec2 fullSize = textureSize(gbufferNormal, 0);
-    vec4 normalDepth = texelFetch(gbufferNormal, pixel, 0);
     vec2 f = (vec2(pixel) - vec2(uGatherOffset)) / float(uIndirectScale);
     ivec2 base = ivec2(floor(f));
     vec2 t = f - vec2(base);
@@ -54,9 +53,16 @@ vec3 upsampledIrradiance(ivec2 pixel) {
 
 // Direct and one-bounce radiance of a pixel, W / (sr m^2).
 void composedRadiance(ivec2 pixel, out vec3 direct, out vec3 indirect) {
-    direct = texelFetch(directRadiance, pixel, 0).rgb;
-    vec3 irradiance = upsampledIrradiance(pixel);
+    vec4 position = texelFetch(gbufferPosition, pixel, 0);
+    if (position.w == 0.0) {  // no geometry: nothing lit, nothing gathered
+        direct = indirect = vec3(0.0);
+        return;
+    }
+    vec3 albedo = texelFetch(gbufferAlbedo, pixel, 0).rgb;
+    vec4 normalDepth = texelFetch(gbufferNormal, pixel, 0);
+    direct = albedo * INV_PI * directIrradiance(position.xyz, normalDepth.xyz);
+    vec3 irradiance = upsampledIrradiance(pixel, normalDepth);
     if (uNearFull != 0) irradiance += texelFetch(indirectNear, pixel, 0).rgb;
-    indirect = texelFetch(gbufferAlbedo, pixel, 0).rgb * INV_PI * irradiance;
+    indirect = albedo * INV_PI * irradiance;
 }
 #endif

@@ -1,8 +1,10 @@
 """Direct light (method step "spot light"), summed over the lights: E0 = I f(theta) V max(0, n.w) / r^2
-for spot and point lights, E V max(0, n.w) for directional ones; L0 = rho / pi E0.
+for spot and point lights, E V max(0, n.w) for directional ones; L0 = rho / pi E0 (shaders/direct.glsl).
 
 Reads the G-buffer and ``shadow.depth`` (each light's tiles); writes ``direct.radiance``
-(W / (sr m^2), linear RGB).
+(W / (sr m^2), linear RGB) for the direct view. The composition (compose.py) shades direct light
+itself, so the final and indirect views do not run this pass: on llvmpipe the pass's own G-buffer
+fetches and store were 10 of its 13.5 ms in Sibenik at 512x512.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import moderngl
 
-from renderer.core.pipeline import Resources, Slot
+from renderer.core.pipeline import Layout, Resources, Slot
 from renderer.passes.base import FullscreenPass
 
 if TYPE_CHECKING:
@@ -25,11 +27,29 @@ class DirectPass(FullscreenPass):
     inputs = ("gbuffer.position", "gbuffer.normal", "gbuffer.albedo", "shadow.depth")
     outputs = (Slot("direct.radiance", "rgba32f", "screen", "outgoing radiance of direct light, L0", "radiance"),)
 
+    def defines(self, layout: Layout) -> dict[str, object]:
+        return direct_defines(layout)
+
     def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
-        shadow = resources.texture("shadow.depth")
-        shadow.compare_func = "<="  # the present pass turns comparison off to show the depths
-        shadow.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        compare_shadow_depth(resources)
         return super().textures(frame, resources)
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
-        return {**frame.light_uniforms(), **frame.light_view_uniforms(self.layout.shadow_map_size)}
+        return direct_uniforms(frame, self.layout)
+
+
+def compare_shadow_depth(resources: Resources) -> None:
+    """``shadow.depth`` as direct.glsl samples it: hardware comparisons, bilinear (2x2 PCF)."""
+    shadow = resources.texture("shadow.depth")
+    shadow.compare_func = "<="  # the present pass turns comparison off to show the depths
+    shadow.filter = (moderngl.LINEAR, moderngl.LINEAR)
+
+
+def direct_defines(layout: Layout) -> dict[str, object]:
+    """The defines of direct.glsl: whether a light's view depends on the point (a point light's cube)."""
+    return {"MULTI_VIEW_LIGHTS": layout.multi_view_lights}
+
+
+def direct_uniforms(frame: Frame, layout: Layout) -> dict[str, Any]:
+    """The uniforms of direct.glsl: the lights and their shadow-map views."""
+    return {**frame.light_uniforms(), **frame.light_view_uniforms(layout.shadow_map_size)}

@@ -1,0 +1,75 @@
+// Direct light of every light at a G-buffer pixel: E0 = sum over lights of I f(theta) V max(0, n.w) / r^2
+// (spot, point; f = 1 for a point light) or E V max(0, n.w) (directional); L0 = rho / pi * E0. Shared
+// by the direct view's pass (direct.frag) and the composition (compose.glsl), which shades direct light
+// itself: on llvmpipe a full-screen pass's fetches and stores alone cost about as much as its lights.
+#ifndef DIRECT_GLSL
+#define DIRECT_GLSL
+#ifndef MULTI_VIEW_LIGHTS
+#define MULTI_VIEW_LIGHTS 1  // the general case; renderer/passes/direct.py: direct_defines
+#endif
+#include "common.glsl"
+#include "lights.glsl"
+
+uniform sampler2DShadow shadowDepth;  // the atlas of every light's views; compare mode on
+uniform mat4 uViewProjection[MAX_LIGHT_VIEWS];
+uniform float uViewTexel[MAX_LIGHT_VIEWS];  // a texel's width: at unit distance (perspective), or metres
+uniform int uViewOrthographic[MAX_LIGHT_VIEWS];
+uniform int uShadowTile;         // texels per tile side
+uniform int uShadowTilesPerRow;
+
+// PCF over a 3x3-texel footprint from four hardware 2x2 comparisons, in view `view` at the (offset)
+// lookup point p. Taps stay inside the view's own tile (the cone, cube face or scene box lies inside it).
+float shadowLookup(int view, vec3 p) {
+    vec4 clip = uViewProjection[view] * vec4(p, 1.0);
+    if (clip.w <= 0.0) return 0.0;
+    vec3 ndc = clip.xyz / clip.w * 0.5 + 0.5;
+    float tile = float(uShadowTile);
+    vec2 inTile = clamp(ndc.xy * tile, 1.0, tile - 1.0);
+    vec2 origin = vec2(atlasTileOrigin(view, uShadowTilesPerRow, uShadowTile));
+    vec2 atlasTexel = 1.0 / vec2(textureSize(shadowDepth, 0));
+    vec2 coord = (origin + inTile) * atlasTexel;
+    float depth = clamp(ndc.z, 0.0, 1.0);
+    float lit = 0.0;
+    for (int i = 0; i < 4; ++i) {
+        vec2 offset = (vec2(i & 1, i >> 1) - 0.5) * atlasTexel;
+        lit += texture(shadowDepth, vec3(coord + offset, depth));
+    }
+    return lit * 0.25;
+}
+
+// The lookup point moves one texel footprint along the normal, and toward the light (a pure depth
+// bias: it stays on the same shadow-map ray) by what a surface tilted by the incidence angle gains in
+// depth across the PCF radius. That removes acne at grazing angles without the light leaking of a
+// large constant bias.
+vec3 shadowLookupPoint(int view, vec3 x, vec3 n, vec3 w, float cosSurface, float r2) {
+    float texelWorld = uViewTexel[view] * (uViewOrthographic[view] != 0 ? 1.0 : sqrt(r2));
+    float tanIncidence = min(sqrt(max(1.0 - cosSurface * cosSurface, 0.0)) / cosSurface, 10.0);
+    return x + n * texelWorld + w * ((1.5 * tanIncidence + 0.5) * texelWorld);
+}
+
+float shadowVisibility(int light, vec3 x, vec3 n, vec3 w, float cosSurface, float r2) {
+#if MULTI_VIEW_LIGHTS
+    vec3 p = shadowLookupPoint(lightViewOf(light, x), x, n, w, cosSurface, r2);
+    return shadowLookup(lightViewOf(light, p), p);  // the offset may cross into a neighbouring cube face
+#else
+    // Every light has one view, so the view is the same at every pixel: llvmpipe then loads its
+    // uniforms once, not lane by lane (about 2 of Sibenik's 13 ms of direct light at 512x512).
+    int view = uLightFirstView[light];
+    return shadowLookup(view, shadowLookupPoint(view, x, n, w, cosSurface, r2));
+#endif
+}
+
+// E0 at world point x with unit normal n (facing the camera), W / m^2.
+vec3 directIrradiance(vec3 x, vec3 n) {
+    vec3 irradiance = vec3(0.0);
+    for (int light = 0; light < uLightCount; ++light) {
+        vec3 w;
+        float r2;
+        vec3 intensity = lightToward(light, x, w, r2);
+        float cosSurface = dot(n, w);
+        if (cosSurface <= 0.0 || max(intensity.r, max(intensity.g, intensity.b)) <= 0.0) continue;
+        irradiance += intensity * (shadowVisibility(light, x, n, w, cosSurface, r2) * cosSurface / r2);
+    }
+    return irradiance;
+}
+#endif
