@@ -86,7 +86,12 @@ class SceneGpu:
         self.ranges = scene.material_ranges()
         # Anisotropic filtering is nearly free on a GPU but doubled the G-buffer and shadow passes of
         # the Sibenik cathedral on llvmpipe (138 -> 62 ms at 800x800).
-        self.anisotropy = 1.0 if "llvmpipe" in str(ctx.info["GL_RENDERER"]) else 8.0
+        software = "llvmpipe" in str(ctx.info["GL_RENDERER"])
+        self.anisotropy = 1.0 if software else 8.0
+        # The same for blending two mip levels: on llvmpipe a bilinear fetch from the nearer level took
+        # Sibenik's 512x512 G-buffer from 29 to 26 ms (a third of it was the albedo fetch),
+        # for images within a percent (the sunlit Sibenik's indirect mean within the spread of its seeds).
+        self.minification = moderngl.LINEAR_MIPMAP_NEAREST if software else moderngl.LINEAR_MIPMAP_LINEAR
         self.textures = [self._upload_texture(m.texture) for m in scene.materials]
         self.cutout = [m.texture is not None and int(m.texture[..., 3].min()) < 128 for m in scene.materials]
         self.chunks = DrawChunks(scene.positions, self.ranges, self.cutout)
@@ -169,7 +174,7 @@ class SceneGpu:
         data = np.ascontiguousarray(image[::-1])
         texture = self.ctx.texture((image.shape[1], image.shape[0]), 4, data.tobytes(), internal_format=SRGB8_ALPHA8)
         texture.build_mipmaps()
-        texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        texture.filter = (self.minification, moderngl.LINEAR)
         texture.anisotropy = self.anisotropy
         return texture
 
