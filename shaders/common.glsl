@@ -33,9 +33,20 @@ uint hashUint(uint v) {
 
 float hashFloat(uint v) { return float(hashUint(v) >> 8) * (1.0 / 16777216.0); }
 
-// acos through atan: llvmpipe's acos is off by up to 1.6e-4 rad, this by 3.5e-6. The spot falloff is
-// linear in the angle, so its accuracy is the light's accuracy near the cutoff.
+// acos as sqrt(1 - |c|) times a degree-7 polynomial (Abramowitz & Stegun 4.4.46, |error| <= 2e-8 rad
+// in exact arithmetic; in float, a few 1e-7). llvmpipe's acos is off by up to 1.6e-4 rad, and its atan,
+// used here before (3.5e-6), took 4 of the 44 ms of direct light and composition at 800x800. The
+// spot falloff is linear in the angle, so its accuracy is the light's accuracy near the cutoff.
 float preciseAcos(float c) {
-    c = clamp(c, -1.0, 1.0);
-    return atan(sqrt(max(1.0 - c * c, 0.0)), c);
+    float x = min(abs(c), 1.0);
+    float p = -0.0012624911;
+    p = p * x + 0.0066700901;
+    p = p * x - 0.0170881256;
+    p = p * x + 0.0308918810;
+    p = p * x - 0.0501743046;
+    p = p * x + 0.0889789874;
+    p = p * x - 0.2145988016;
+    p = p * x + 1.5707963050;
+    float a = sqrt(1.0 - x) * p;
+    return c < 0.0 ? PI - a : a;
 }
