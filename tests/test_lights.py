@@ -83,6 +83,11 @@ def test_several_lights_add_up_and_share_the_vpl_budget_by_flux(plane):
     np.testing.assert_allclose(together, sum(alone_direct), rtol=1e-4, atol=1e-7)
     combined = render(plane, lights, view="final", vpl_count=128)
     assert combined.linear.mean() == pytest.approx(sum(a.mean() for a in alone), rel=0.02)
+    # The composition shades direct light itself (shaders/direct.glsl), a point light's cube faces
+    # included: final - indirect is the direct pass's image.
+    indirect = render(plane, lights, view="indirect", vpl_count=128).linear
+    direct_128 = render(plane, lights, view="direct", vpl_count=128).linear
+    np.testing.assert_allclose(combined.linear - indirect, direct_128, rtol=1e-5, atol=1e-6)
     # Each VPL carries 1 / N of the RSM's luminance flux, so each light gets VPLs in proportion to
     # its share of the reflected flux; every VPL's flux is that of one light's tile.
     rsm = plane.read_slot("rsm.flux")[..., :3].astype(np.float64)
