@@ -1,7 +1,7 @@
 // Direct light of every light at a G-buffer pixel: E0 = sum over lights of I f(theta) V max(0, n.w) / r^2
 // (spot, point; f = 1 for a point light) or E V max(0, n.w) (directional); L0 = rho / pi * E0. Shared
 // by the direct view's pass (direct.frag) and the composition (compose.glsl), which shades direct light
-// itself: on llvmpipe a full-screen pass's fetches and stores alone cost about as much as its lights.
+// itself: one full-screen pass and one float target fewer per frame.
 #ifndef DIRECT_GLSL
 #define DIRECT_GLSL
 #ifndef MULTI_VIEW_LIGHTS

@@ -3,8 +3,9 @@ for spot and point lights, E V max(0, n.w) for directional ones; L0 = rho / pi E
 
 Reads the G-buffer and ``shadow.depth`` (each light's tiles); writes ``direct.radiance``
 (W / (sr m^2), linear RGB) for the direct view. The composition (compose.py) shades direct light
-itself, so the final and indirect views do not run this pass: on llvmpipe the pass's own G-buffer
-fetches and store were 10 of its 13.5 ms in Sibenik at 512x512.
+itself, so the final and indirect views do not run this pass: with a one-view light's uniform view
+index (direct.glsl), direct light and presentation went from 22.6-23.0 to 18.2-19.1 ms per camera-only
+frame at 512x512 on llvmpipe.
 """
 
 from __future__ import annotations
