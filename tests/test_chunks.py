@@ -19,7 +19,7 @@ def test_culled_and_ordered_draws_give_the_same_gbuffer(renderer, monkeypatch):
     chunked = renderer.render(parse_request({**base, **near}), read_linear=True).linear
     scene_gpu = renderer.scene(SIBENIK, None)
     frame = renderer.last_frame
-    drawn = scene_gpu.chunks.ordered(frame.view_projection, frame.eye)
+    drawn = scene_gpu.chunks.ordered(frame.view_projection)
     assert 0 < len(drawn) < len(scene_gpu.chunks.chunks), "a view that leaves some of the cathedral out"
     renderer.render(parse_request({**base, **other}))  # the G-buffer reruns for the next camera
     monkeypatch.setattr(GBufferPass, "view", lambda self, frame: None)  # every triangle, material order
@@ -37,8 +37,25 @@ def test_chunks_behind_the_eye_are_culled_and_the_rest_come_nearest_first():
     f, near, far = 1.0 / np.tan(np.radians(30.0)), 0.1, 100.0  # a camera at the origin looking down -z
     depth = ((far + near) / (near - far), 2 * far * near / (near - far))
     projection = np.array([[f, 0, 0, 0], [0, f, 0, 0], [0, 0, *depth], [0, 0, -1, 0]])
-    order = [c.material for c in chunks.ordered(projection, np.zeros(3))]
+    order = [c.material for c in chunks.ordered(projection)]
     assert order == [3, 0, 2]  # the opaque ones nearest first, then the cut-out one; the one behind culled
+
+
+def test_a_chunk_that_reaches_far_comes_after_one_that_ends_near():
+    # A long floor strip from z = -0.5 to -40 and a small triangle at z = -3 above it: the floor's box is
+    # nearer at its near end, but the small one hides part of it, so it is drawn first; in an
+    # orthographic view down -z as in a perspective one.
+    floor = [[-1.0, -1.0, -0.5], [1.0, -1.0, -0.5], [0.0, -1.0, -40.0]]
+    small = [[-0.2, 0.0, -3.0], [0.2, 0.0, -3.0], [0.0, 0.3, -3.0]]
+    positions = np.array([floor, small], dtype=np.float32)
+    chunks = DrawChunks(positions, [(0, 0, 1), (1, 1, 1)], [False, False])
+    f, near, far = 1.0 / np.tan(np.radians(45.0)), 0.1, 100.0
+    depth = ((far + near) / (near - far), 2 * far * near / (near - far))
+    perspective = np.array([[f, 0, 0, 0], [0, f, 0, 0], [0, 0, *depth], [0, 0, -1, 0]])
+    orthographic = np.array([[0.2, 0, 0, 0], [0, 0.2, 0, 0], [0, 0, -2 / (far - near), -(far + near) / (far - near)],
+                             [0, 0, 0, 1]])
+    for view in (perspective, orthographic):
+        assert [c.material for c in chunks.ordered(view)] == [1, 0]
 
 
 def test_the_light_views_culled_and_ordered_are_the_same_maps(renderer, monkeypatch):

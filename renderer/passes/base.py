@@ -105,17 +105,10 @@ class SceneRasterPass(RenderPass):
             set_uniforms(program, **self.uniforms(frame))
         frame.scene_gpu.draw(self.program, self.cutout_program, self.view(frame))
 
-    def view(self, frame: Frame) -> tuple[np.ndarray, np.ndarray] | None:
-        """The view-projection and eye this pass draws with, to cull and order the scene's chunks by
+    def view(self, frame: Frame) -> np.ndarray | None:
+        """The view-projection this pass draws with, to cull and order the scene's chunks by
         (renderer/scenes/chunks.py); None draws every triangle in material order."""
         return None
-
-
-def near_centre(view_projection: np.ndarray) -> np.ndarray:
-    """The centre of a view's near plane in world space: the point its draws are ordered from (a
-    perspective view's eye, nearly; an orthographic one's has none)."""
-    point = np.linalg.solve(view_projection, np.array([0.0, 0.0, -1.0, 1.0]))
-    return point[:3] / point[3]
 
 
 class LightAtlasPass(SceneRasterPass):
@@ -140,7 +133,7 @@ class LightAtlasPass(SceneRasterPass):
             view_projection = frame.light_views[index].view_projection
             # Nearest first here too: in material order, with fewer (merged) draws, a spot's RSM of Sibenik /
             # Sponza took 24 / 29 ms against 15 / 19 (overdraw costs more than the draw calls).
-            frame.scene_gpu.draw(*programs, view=(view_projection, near_centre(view_projection)))
+            frame.scene_gpu.draw(*programs, view=view_projection)
 
     def release(self) -> None:
         self.framebuffer.release()

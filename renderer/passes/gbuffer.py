@@ -33,5 +33,5 @@ class GBufferPass(SceneRasterPass):
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         return {"uViewProjection": frame.view_projection, "uEyePosition": tuple(frame.eye)}
 
-    def view(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
-        return frame.view_projection, frame.eye
+    def view(self, frame: Frame) -> np.ndarray:
+        return frame.view_projection

@@ -1,6 +1,6 @@
 """The scene's draws in chunks: each material range split into runs of at most CHUNK_TRIANGLES
 consecutive triangles with their box, so a camera draw skips the chunks outside its frustum and draws
-the others nearest first.
+the others nearest first, ordered by how far each box reaches from the eye.
 
 Why: in the big scenes the camera's G-buffer was most of a camera-only frame, and most of it shading
 fragments that a nearer surface later covered (Sibenik's overdraw in material order) or geometry out
@@ -48,11 +48,18 @@ class DrawChunks:
         high = positions.max(axis=1).astype(np.float64)
         self.low, self.high = np.minimum.reduceat(low, starts), np.maximum.reduceat(high, starts)
 
-    def ordered(self, view_projection: np.ndarray, eye: np.ndarray, nearest_first: bool = True) -> list[Chunk]:
+    def ordered(self, view_projection: np.ndarray, nearest_first: bool = True) -> list[Chunk]:
         """The chunks that can be in view of `view_projection` ((4, 4), row-major, clip = M @ [p, 1]):
-        the opaque ones, then the cut-out ones, each nearest `eye` first (or in material order), with
+        the opaque ones, then the cut-out ones, each nearest first (or in material order), with
         chunks that follow each other in the buffer merged into one draw (a draw call costs about 40 us
-        on llvmpipe: hundreds per pass were a tenth of a light-drag preview)."""
+        on llvmpipe: hundreds per pass were a tenth of a light-drag preview).
+
+        Nearest first means by the depth of the box's farthest corner along the view: a chunk that
+        reaches far (a stretch of floor or wall from the eye into the distance) comes after the ones
+        that end near, which hide most of it. Ordered by each box's nearest point, such a chunk came
+        first and was shaded where nearer chunks drawn later covered it: fragments shaded per covered
+        pixel after the early depth test, 512x512, three views each, Sibenik 1.49-1.75 -> 1.22-1.29,
+        Sponza 2.19-2.64 -> 1.41-1.65 (G-buffer 43 -> 40 ms and 54 -> 47 ms at 800x800)."""
         if not self.chunks:
             return []
         corners = np.stack([np.where(np.array([(i >> axis) & 1 for axis in range(3)], dtype=bool),
@@ -62,8 +69,11 @@ class DrawChunks:
         outside = ((x < -w).all(1) | (x > w).all(1) | (y < -w).all(1) | (y > w).all(1) | (z < -w).all(1)
                    | (z > w).all(1))
         if nearest_first:
-            nearest = np.linalg.norm(np.clip(eye, self.low, self.high) - eye, axis=1)  # 0: a box around the eye
-            order = np.lexsort((nearest, self.cutout))
+            # The view's depth: w for a perspective view (the distance along its axis), z for an
+            # orthographic one (w = 1 everywhere); either grows away from the eye.
+            orthographic = not np.any(view_projection[3, :3])
+            reach = (z if orthographic else w).max(axis=1)
+            order = np.lexsort((reach, self.cutout))
         else:
             order = np.lexsort((np.arange(len(self.chunks)), self.cutout))
         runs: list[Chunk] = []

@@ -191,18 +191,18 @@ class SceneGpu:
         return self._vaos[key]
 
     def draw(self, opaque: moderngl.Program, cutout: moderngl.Program,
-             view: tuple[np.ndarray, np.ndarray] | None = None, nearest_first: bool = True) -> None:
+             view: np.ndarray | None = None, nearest_first: bool = True) -> None:
         """Draw every material range with its albedo and texture: the opaque materials first with
         `opaque`, then those with cut-outs with `cutout` (the variant that discards). A shader that can
         discard turns off llvmpipe's early depth test for its whole draw, so every fragment of the
         overdraw was shaded: Sibenik's 800x800 G-buffer took 83 ms, 17 ms of it geometry. With `view`
-        (a view-projection matrix and its eye), only the chunks in view, nearest first or in material order
+        (a view-projection matrix), only the chunks in view, nearest first or in material order
         (chunks.py)."""
         if view is None:
             draws = [(self.cutout[m], m, first, count) for want in (False, True) for m, first, count in self.ranges
                      if self.cutout[m] == want]
         else:
-            chunks = self.chunks.ordered(*view, nearest_first)
+            chunks = self.chunks.ordered(view, nearest_first)
             draws = [(self.cutout[c.material], c.material, c.first, c.count) for c in chunks]
         bound: tuple[bool, int] | None = None
         for is_cutout, material_index, first, count in draws:
