@@ -59,7 +59,8 @@ class DrawChunks:
         that end near, which hide most of it. Ordered by each box's nearest point, such a chunk came
         first and was shaded where nearer chunks drawn later covered it: fragments shaded per covered
         pixel after the early depth test, 512x512, three views each, Sibenik 1.49-1.75 -> 1.22-1.29,
-        Sponza 2.19-2.64 -> 1.41-1.65 (G-buffer 43 -> 40 ms and 54 -> 47 ms at 800x800)."""
+        Sponza 2.19-2.64 -> 1.41-1.65; the G-buffer at 800x800, frames alternating in one process,
+        Sibenik 55.1 -> 50.5 ms and Sponza 55.7 -> 53.3 ms (at 512x512 Sibenik 30.6 -> 26.1)."""
         if not self.chunks:
             return []
         corners = np.stack([np.where(np.array([(i >> axis) & 1 for axis in range(3)], dtype=bool),
