@@ -160,16 +160,19 @@ class RenderRequest:
     base_dir: str | None = field(default=None, compare=False)
 
     @property
-    def light_view_count(self) -> int:
-        """Shadow-map / RSM tiles of the lights (a light without a type is the scene's spot)."""
+    def light_view_counts(self) -> tuple[int, ...]:
+        """Shadow-map / RSM tiles of each light (a light without a type is the scene's spot)."""
         lights = self.lights if self.lights is not None else (self.light,)
-        return sum(view_count(dict(light)) for light in lights)
+        return tuple(view_count(dict(light)) for light in lights)
+
+    @property
+    def light_view_count(self) -> int:
+        return sum(self.light_view_counts)
 
     @property
     def multi_view_lights(self) -> bool:
         """Whether a light has several views (a point light's cube faces): the view then depends on the point."""
-        lights = self.lights if self.lights is not None else (self.light,)
-        return any(view_count(dict(light)) > 1 for light in lights)
+        return max(self.light_view_counts, default=1) > 1
 
     def resolve_camera(self, default: Camera) -> Camera:
         """The scene's default camera with this request's camera fields applied."""
