@@ -1,7 +1,8 @@
 // Composition, shared by the compose pass and the present pass of the final view (which fuses it):
 // L = L0 + L1 (the first two terms of the Neumann series) with L0 = rho / pi * E0, shaded here
-// (direct.glsl), and L1 = rho / pi * E1. E1 is the VPLs' far parts plus their near parts (near_field.frag, full resolution; at k > 4 the blur has added them at
-// the gathered pixels, uNearFull 0). When the far parts were gathered at
+// (direct.glsl), and L1 = rho / pi * E1. E1 is the VPLs' far parts plus their near parts
+// (near_field.frag, full resolution; at k > 4 the blur has added them at the gathered pixels,
+// uNearFull 0). When the far parts were gathered at
 // 1/s resolution (UPSAMPLE), they are upsampled with joint bilateral weights: the four nearest
 // low-resolution samples, bilinear weights times a depth and normal similarity to this pixel, so
 // indirect light does not leak across edges.
