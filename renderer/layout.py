@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from functools import cache
 from typing import TYPE_CHECKING, Any
 
-from renderer.core.records import VPL_STRIDE_BYTES
+from renderer.core.records import VPL_STRIDE_BYTES, VPL_TEXELS
 from renderer.methods import method
 
 if TYPE_CHECKING:
@@ -54,8 +54,8 @@ class Slot:
 
     name: str
     format: str  # a key of TEXTURE_FORMATS, "depth", or "ssbo"
-    size: str  # size class: screen, indirect, indirect_interleaved, shadow, rsm, atlas, vpl, atlas_words,
-    # rsm_texels, near_bins
+    size: str  # size class: screen, indirect, indirect_interleaved, shadow, rsm, atlas, vpl, vpl_texels,
+    # atlas_words, rsm_texels, near_bins
     doc: str
     view: str | None = None
 
@@ -127,6 +127,7 @@ class Layout:
             "shadow": self.light_atlas(self.shadow_map_size),
             "rsm": self.light_atlas(self.rsm_size),
             "atlas": self.atlas_size,
+            "vpl_texels": (VPL_TEXELS, self.total_vpls),  # a row per VPL (records.py)
         }
         return sizes[size_class]
 
@@ -211,7 +212,8 @@ def layout_of(request: RenderRequest) -> Layout:
 # Which request field sizes each slot size class (the field named when memory is over its bound).
 SIZE_CLASS_FIELDS = {"screen": "width", "indirect": "width", "indirect_interleaved": "width", "shadow":
                      "shadow_map_size", "rsm": "rsm_size", "atlas": "ism_size", "atlas_words": "ism_size",
-                     "rsm_texels": "rsm_size", "points": "point_count", "vpl": "vpl_count", "near_bins": "width"}
+                     "rsm_texels": "rsm_size", "points": "point_count", "vpl": "vpl_count", "vpl_texels": "vpl_count",
+                     "near_bins": "width"}
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,9 @@
 // Ceiling of the gather (renderer/tools/throughput.py): the same loop shape as indirect.frag, LOOP VPLs per
-// pixel read from the same SSBO, with the work removed: one record load and an add per iteration
+// pixel read from the same records' texture, with the work removed: one record load and an add per iteration
 // (FETCH 1: plus one texelFetch from an atlas, the ISM lookup's memory access without its maths).
 #include "common.glsl"
 
-layout(std430, binding = 0) readonly buffer VplLights { Vpl vplLights[]; };
+uniform sampler2D vplTexels;
 uniform int uLoop;
 uniform int uStride;
 #if FETCH
@@ -17,7 +17,8 @@ void main() {
     vec3 sum = vec3(0.0);
     for (int j = 0; j < uLoop; ++j) {
         int i = min(j * uStride + (pixel.x & 3), uLoop * uStride - 1);  // no integer division, as in the gather
-        sum += vplLights[i].position.xyz;
+        Vpl light = vplFromTexels(vplTexels, i);
+        sum += light.position.xyz + light.normal.xyz + light.flux.rgb;  // the whole record, as the gather
 #if FETCH
         sum.x += texelFetch(atlas, (pixel + ivec2(j * 13, j * 7)) & ivec2(1023), 0).r;
 #endif

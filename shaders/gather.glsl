@@ -15,7 +15,7 @@
 #include "ism.glsl"
 #include "near.glsl"
 
-layout(std430, binding = 0) readonly buffer VplLights { Vpl vplLights[]; };
+uniform sampler2D vplTexels;  // the VPL records, a row each (vplFromTexels)
 
 uniform float uRMin2;        // r_min^2, m^2
 

@@ -48,7 +48,7 @@ void main() {
     bool split = nearCount <= uint(NEAR_TILE_CAPACITY);
     vec3 irradiance = vec3(0.0);
     for (int i = group; i < uTotalVpls; i += stride) {
-        Vpl light = vplLights[i];
+        Vpl light = vplFromTexels(vplTexels, i);
         float r;
         vec3 e = vplIrradiance(i, light, x, n, pixel, r);
         irradiance += split ? e * (1.0 - nearWeight(r, nearRadius(light.position.xyz))) : e;

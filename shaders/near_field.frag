@@ -30,7 +30,7 @@ void main() {
     int list = nearList(tile);
     for (uint j = 0u; j < count; ++j) {
         int i = int(nearBins[list + int(j)]);
-        Vpl light = vplLights[i];
+        Vpl light = vplFromTexels(vplTexels, i);
         float weight = nearWeight(distance(x, light.position.xyz), nearRadius(light.position.xyz));
         if (weight == 0.0) continue;
         float r;

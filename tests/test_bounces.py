@@ -51,6 +51,20 @@ def test_each_generation_is_lit_by_the_one_before(renderer):
     np.testing.assert_allclose(vpls["position"][n:], cloud.positions[point_index[n:]], atol=1e-5)
 
 
+def test_the_gathers_texels_are_the_records_of_every_generation(renderer):
+    """The gather and the near field read the records from ``vpl.texels`` (a row per VPL): it must hold
+    vpl.all as the bounce pass left it, later generations' flux included, frame after frame."""
+    from renderer.core.records import VPL_FLOATS
+    for seed in (0, 1):
+        renderer.render(parse_request({**BASE, "method": "ism", "bounces": 3, "seed": seed}))
+        resources = renderer.pipeline.resources
+        records = np.frombuffer(resources.buffer("vpl.all").read(), np.float32).reshape(-1, VPL_FLOATS)
+        texels = np.frombuffer(resources.texture("vpl.texels").read(), np.float32).reshape(-1, VPL_FLOATS)
+        assert records.shape == (3 * 64, VPL_FLOATS)
+        assert records[64:, 8:11].sum() > 0  # the later generations' flux is there to compare
+        np.testing.assert_array_equal(texels, records)
+
+
 def test_a_generation_carries_what_the_scene_reflects_of_the_one_before(renderer):
     """Conservation: the flux of generation 1 estimates the flux generation 0 delivers to the scene's
     surfaces times their albedo (the point cloud integrates it by area). The second generation of a

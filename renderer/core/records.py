@@ -16,6 +16,10 @@ from renderer.lights import DIRECTIONAL, MAX_LIGHT_VIEWS, MAX_LIGHTS, POINT, SPO
 VPL_FIELDS = ("position", "normal", "flux")
 VPL_FLOATS = 4 * len(VPL_FIELDS)
 VPL_STRIDE_BYTES = 4 * VPL_FLOATS
+# The same records as an rgba32f texture, a row per VPL and a texel per field (BouncePass writes it
+# from the buffer), for the fragment shaders that loop over VPLs: llvmpipe loads a storage buffer in
+# a fragment shader lane by lane, a texel fetch as one vector fetch (the gather 3x faster).
+VPL_TEXELS = len(VPL_FIELDS)
 
 # Work-group sizes of the compute passes (measured on llvmpipe; see each pass).
 ISM_SPLAT_LOCAL_SIZE = 256
@@ -50,6 +54,13 @@ def glsl_header() -> str:
         "struct Vpl {",
         members,
         "};",
+        f"#define VPL_TEXELS {VPL_TEXELS}",
+        "// VPL i from the records' texture (renderer/core/records.py: VPL_TEXELS).",
+        "Vpl vplFromTexels(sampler2D records, int i) {",
+        "    Vpl light;",
+        *(f"    light.{name} = texelFetch(records, ivec2({column}, i), 0);" for column, name in enumerate(VPL_FIELDS)),
+        "    return light;",
+        "}",
         "#endif",
     ])
 

@@ -5,6 +5,7 @@ the later ones on area-uniform subsets of the point cloud, and the ISM splat mak
 generation's ISMs in its one dispatch. This pass then computes generation g's flux from generation
 g - 1 through g - 1's ISMs (bounce_flux.comp), g = 1 .. B - 1 in order, into ``vpl.all``; the gather
 sums over every generation, so the indirect view is the sum of all bounces. With B = 1 it copies.
+It also writes the records into ``vpl.texels``, which the gather and the near field read.
 """
 
 from __future__ import annotations
@@ -28,7 +29,9 @@ class BouncePass(RenderPass):
     depends = ("gather",)  # r_min and the ISM bias
     kept = True
 
-    outputs = (Slot("vpl.all", "ssbo", "vpl", "VPL records of every generation with their flux (W)"),)
+    outputs = (Slot("vpl.all", "ssbo", "vpl", "VPL records of every generation with their flux (W)"),
+               Slot("vpl.texels", "rgba32f", "vpl_texels",
+                    "the same records as texels, a row per VPL, for the fragment shaders' loops (records.py)"))
 
     def __init__(self, visibility: str | None) -> None:
         """`visibility`: the per-VPL paraboloid depth maps (``ism.filled``, ``ir.depth``), or None."""
@@ -36,6 +39,9 @@ class BouncePass(RenderPass):
         self.inputs = ("vpl.lights", "points.albedo") + ((visibility,) if visibility else ())
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
+        if layout.total_vpls > gpu.ctx.info["GL_MAX_TEXTURE_SIZE"]:
+            raise RuntimeError(f"{layout.total_vpls} VPLs are more rows than this GL's textures hold "
+                               f"({gpu.ctx.info['GL_MAX_TEXTURE_SIZE']})")
         self.ctx = gpu.ctx
         self.layout = layout
         # The slope term stays the shader's default for every method (the exact texels' one is the method's).
@@ -43,6 +49,11 @@ class BouncePass(RenderPass):
                                                                **method(layout.method).depth_test_defines(slope=False)})
 
     def execute(self, frame: Frame, resources: Resources) -> None:
+        self._bounce(frame, resources)
+        self.ctx.memory_barrier()  # the texture is read from the buffer (a pixel unpack) after the writes
+        resources.texture("vpl.texels").write(resources.buffer("vpl.all"))
+
+    def _bounce(self, frame: Frame, resources: Resources) -> None:
         layout = self.layout
         self.ctx.copy_buffer(resources.buffer("vpl.all"), resources.buffer("vpl.lights"))
         if layout.bounces == 1:

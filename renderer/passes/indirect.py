@@ -1,7 +1,7 @@
 """Indirect light (method step "deferred indirect shading"): every pixel gathers its VPL group, with
 ISM visibility (method ``ism``), exact shadow-map visibility (``ir``) or none (``rsm``).
 
-Reads the G-buffer, ``vpl.all`` (every VPL generation) and, with visibility, ``ism.filled`` or ``ir.depth``; writes
+Reads the G-buffer, ``vpl.texels`` (every VPL generation) and, with visibility, ``ism.filled`` or ``ir.depth``; writes
 ``indirect.interleaved``: one-bounce irradiance E1 (W/m^2) estimated from the pixel's interleaved
 group, scaled to all VPLs, of the VPLs' far parts (the near parts are renderer/passes/near_field.py's).
 The blur pass turns it into a full estimate.
@@ -46,7 +46,6 @@ class IndirectPass(GatherPass):
         }
 
     def draw(self, frame: Frame, resources: Resources) -> None:
-        resources.buffer("vpl.all").bind_to_storage_buffer(0)
         resources.buffer("near.bins").bind_to_storage_buffer(1)
         k = frame.interleave
         sub_size = sub_image_size(self.layout, k)

@@ -123,7 +123,7 @@ class GatherPass(FullscreenPass):
         """`visibility`: the slot of the per-VPL paraboloid depth maps (``ism.filled``, ``ir.depth``), or
         None for no indirect visibility."""
         self.visibility = visibility
-        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.all", "near.bins") + (
+        self.inputs = ("gbuffer.position", "gbuffer.normal", "vpl.texels", "near.bins") + (
             (visibility,) if visibility else ())
 
     def defines(self, layout: Layout) -> dict[str, object]:
@@ -133,7 +133,8 @@ class GatherPass(FullscreenPass):
 
     def textures(self, frame: Frame, resources: Resources) -> dict[str, moderngl.Texture]:
         textures = {"gbufferPosition": resources.texture("gbuffer.position"),
-                    "gbufferNormal": resources.texture("gbuffer.normal")}
+                    "gbufferNormal": resources.texture("gbuffer.normal"),
+                    "vplTexels": resources.texture("vpl.texels")}
         if self.visibility is not None:
             textures["ismFilled"] = resources.texture(self.visibility)  # one lookup for ISMs and exact maps
         return textures
@@ -172,7 +173,6 @@ class NearFieldPass(GatherPass):
             super().execute(frame, resources)
 
     def draw(self, frame: Frame, resources: Resources) -> None:
-        resources.buffer("vpl.all").bind_to_storage_buffer(0)
         resources.buffer("near.bins").bind_to_storage_buffer(1)
         columns, rows = self.layout.near_tiles
         self.framebuffer.viewport = (0, 0, *self.target(frame))

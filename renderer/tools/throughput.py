@@ -68,15 +68,15 @@ def ceilings(renderer: Any) -> dict[str, float]:
     width, height = layout.indirect_size
     target = ctx.texture((width, height), 4, dtype="f4")
     framebuffer = ctx.framebuffer([target])
-    vpls = renderer.pipeline.resources.buffer("vpl.all")
+    vpls = renderer.pipeline.resources.texture("vpl.texels")
     atlas = ctx.texture((1024, 1024), 1, dtype="f4")
     loop = max(1, layout.total_vpls // frame.interleave**2)
     for fetch in (False, True):
         program = shaders.program("fullscreen.vert", "ceiling_gather.frag", {"FETCH": fetch})
         vao = ctx.vertex_array(program, [])
-        vpls.bind_to_storage_buffer(0)
         atlas.use(0)
-        set_uniforms(program, uLoop=loop, uStride=frame.interleave**2, atlas=0)
+        vpls.use(1)
+        set_uniforms(program, uLoop=loop, uStride=frame.interleave**2, atlas=0, vplTexels=1)
 
         def draw(vao: moderngl.VertexArray = vao) -> None:
             framebuffer.use()
