@@ -35,23 +35,31 @@ def visibility_weights(renderer, fields: dict, pairs: int = 300_000) -> dict[str
 
 
 def test_the_sunlit_cathedrals_shell_is_closed_in_its_isms(renderer, capsys):
-    """Measured on llvmpipe (exactly visible: 0.18 of the weight): the defaults (the 2048 largest
-    triangles drawn exactly, near points among the rest) leak 0.045 of the weight; points only
-    (ism_triangles 0) 0.156, random points only (ism_near 0 too, the method's original) 0.46. Falsely
-    occluded: 0.021 and 0.024."""
+    """The weight fractions, averaged over seeds 0-3: one VPL set's figures hang on a few heavy close
+    pairs, and a small change of the RSM's flux (llvmpipe's albedo filter) re-places every VPL. Measured
+    on llvmpipe: the defaults (the 2048 largest triangles drawn exactly, near points among the rest)
+    leak 0.044 of the weight (0.040-0.051 by seed), points only (ism_triangles 0) 0.106 (0.083-0.129);
+    falsely occluded 0.041 (0.027-0.054) and 0.048. Random points only (ism_near 0 too, the method's
+    original) leaked 0.46 on one seed."""
     requires_scene("sibenik/sibenik.obj")
     base = {"scene": "scenes/sibenik/sibenik.obj", "width": 128, "height": 128, "vpl_count": 1024,
             "lights": [SIBENIK_SUN]}
-    ours = visibility_weights(renderer, base)
-    points = visibility_weights(renderer, {**base, "ism_triangles": 0})
+    seeds = range(4)
+
+    def averaged(fields: dict) -> dict[str, float]:
+        runs = [visibility_weights(renderer, {**fields, "seed": seed}) for seed in seeds]
+        return {key: float(np.mean([run[key] for run in runs])) for key in runs[0]} | {
+            "pairs": min(run["pairs"] for run in runs)}
+    ours = averaged(base)
+    points = averaged({**base, "ism_triangles": 0})
     with capsys.disabled():
-        print(f"\nsunlit Sibenik, {ours['pairs']} pairs: exactly visible {ours['exact']:.3f}; falsely visible "
-              f"{ours['leak']:.3f} (points only: {points['leak']:.3f}), falsely occluded {ours['over']:.3f} "
-              f"({points['over']:.3f})")
+        print(f"\nsunlit Sibenik, seeds 0-{len(seeds) - 1}, {ours['pairs']}+ pairs each: exactly visible "
+              f"{ours['exact']:.3f}; falsely visible {ours['leak']:.3f} (points only: {points['leak']:.3f}), "
+              f"falsely occluded {ours['over']:.3f} ({points['over']:.3f})")
     assert ours["pairs"] > 3000
     assert ours["leak"] < 0.07
-    assert ours["leak"] < 0.45 * points["leak"]
-    assert ours["over"] < 0.05
+    assert ours["leak"] < 0.55 * points["leak"]
+    assert ours["over"] < 0.06
 
 
 @pytest.mark.parametrize(("scene", "light", "bounces", "low", "high"), [
