@@ -24,6 +24,7 @@ class RenderPool:
         self.workers = workers
         self.devices = devices
         self._streams = [0] * len(workers)
+        self._rest = [0] * len(workers)  # REST requests given each worker and not yet answered
         self._lock = threading.Lock()
 
     def __iter__(self) -> Iterator[RenderWorker]:
@@ -50,12 +51,24 @@ class RenderPool:
             self._streams[index] = max(self._streams[index] - 1, 0)
 
     def for_rest(self) -> RenderWorker:
-        """The worker a REST render goes to: an idle one if any, else the one with the fewest waiting."""
-        def load(i: int) -> tuple[int, int, int, int]:
+        """The worker a REST render goes to: an idle one if any, else the one with the fewest waiting.
+        It counts as the worker's until release_rest: requests that arrive together are all given a
+        worker before any has queued its job (the handler awaits the body and the scene first), and
+        they all found the first worker idle (four concurrent renders on one process, none on the other)."""
+        def load(i: int) -> tuple[bool, bool, int, int]:
             worker = self.workers[i]
-            return (not (worker.alive and worker.process.alive), worker.busy, worker.waiting(), self._streams[i])
+            return (not (worker.alive and worker.process.alive), worker.busy or self._rest[i] > 0,
+                    worker.waiting() + self._rest[i], self._streams[i])
         with self._lock:
-            return self.workers[min(range(len(self.workers)), key=load)]
+            index = min(range(len(self.workers)), key=load)
+            self._rest[index] += 1
+            return self.workers[index]
+
+    def release_rest(self, worker: RenderWorker) -> None:
+        """A REST request given `worker` by for_rest was answered."""
+        with self._lock:
+            index = self.workers.index(worker)
+            self._rest[index] = max(self._rest[index] - 1, 0)
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def start(self) -> None:

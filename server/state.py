@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -61,6 +62,11 @@ def get_pool(connection: HTTPConnection) -> RenderPool:
     return pool
 
 
-def get_worker(connection: HTTPConnection) -> RenderWorker:
-    """The worker a REST request renders on: whichever is free now."""
-    return get_pool(connection).for_rest()
+def get_worker(connection: HTTPConnection) -> Iterator[RenderWorker]:
+    """The worker a REST request renders on: whichever is free now, held for it until it is answered."""
+    pool = get_pool(connection)
+    worker = pool.for_rest()
+    try:
+        yield worker
+    finally:
+        pool.release_rest(worker)

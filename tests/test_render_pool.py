@@ -56,12 +56,18 @@ def test_two_render_processes_are_listed_and_split_the_streams(pair):
 
 
 def test_concurrent_rest_renders_use_both_processes(pair):
+    """Four renders sent at once: each process gets some. The server gives a request its worker before
+    the request has queued its job, so the pool holds the worker for it until it is answered (else all
+    four found the first process idle, as CI saw once)."""
     before = [row["frames_rendered"] for row in health(pair)["render_processes"]]
     answers: list[int] = []
+    start = threading.Barrier(4)
 
     def post() -> None:
-        body = {**SMALL, "width": 128, "height": 128, "vpl_count": 64, "samples": 2}
-        answers.append(httpx.post(f"{pair.url}/api/render", json=body, timeout=120).status_code)
+        body = {**SMALL, "width": 128, "height": 128, "vpl_count": 64, "samples": 4}
+        with httpx.Client(timeout=120) as client:
+            start.wait(30)
+            answers.append(client.post(f"{pair.url}/api/render", json=body).status_code)
 
     clients = [threading.Thread(target=post) for _ in range(4)]
     for client in clients:
