@@ -58,8 +58,8 @@ def test_the_sunlit_cathedrals_shell_is_closed_in_its_isms(renderer, capsys):
               f"falsely occluded {ours['over']:.3f} ({points['over']:.3f})")
     assert ours["pairs"] > 3000
     assert ours["leak"] < 0.07
-    assert ours["leak"] < 0.55 * points["leak"]
-    assert ours["over"] < 0.06
+    assert ours["leak"] < 0.45 * points["leak"]
+    assert ours["over"] < 0.05
 
 
 @pytest.mark.parametrize(("scene", "light", "bounces", "low", "high"), [
