@@ -12,6 +12,7 @@ layout(local_size_x = 64) in;
 
 layout(std430, binding = 0) buffer VplAll { Vpl vpls[]; };
 layout(std430, binding = 4) readonly buffer PointAlbedos { vec4 pointAlbedos[]; };
+uniform sampler2D vplTexels;  // vpls as the generation before left them (records.py: the loop's loads)
 
 uniform int uFirst;        // the first VPL of this generation
 uniform int uVplCount;     // VPLs per generation
@@ -35,7 +36,7 @@ void main() {
     vec3 n = me.normal.xyz;
     vec3 irradiance = vec3(0.0);
     for (int i = uFirst - uVplCount; i < uFirst; ++i) {
-        Vpl light = vpls[i];
+        Vpl light = vplFromTexels(vplTexels, i);
         vec3 d = x - light.position.xyz;
         float r2 = dot(d, d);
         vec3 w = d * inversesqrt(max(r2, 1e-20));

@@ -49,19 +49,24 @@ class BouncePass(RenderPass):
                                                                **method(layout.method).depth_test_defines(slope=False)})
 
     def execute(self, frame: Frame, resources: Resources) -> None:
-        self._bounce(frame, resources)
+        layout = self.layout
+        self.ctx.copy_buffer(resources.buffer("vpl.all"), resources.buffer("vpl.lights"))
+        if layout.bounces > 1:
+            self._bounce(frame, resources)
+        self._publish(resources)
+
+    def _publish(self, resources: Resources) -> None:
+        """``vpl.texels`` from ``vpl.all`` as it is now."""
         self.ctx.memory_barrier()  # the texture is read from the buffer (a pixel unpack) after the writes
         resources.texture("vpl.texels").write(resources.buffer("vpl.all"))
 
     def _bounce(self, frame: Frame, resources: Resources) -> None:
         layout = self.layout
-        self.ctx.copy_buffer(resources.buffer("vpl.all"), resources.buffer("vpl.lights"))
-        if layout.bounces == 1:
-            return
         self.ctx.memory_barrier()
         resources.buffer("vpl.all").bind_to_storage_buffer(0)
         resources.buffer("points.albedo").bind_to_storage_buffer(4)
-        uniforms = {"uVplCount": layout.vpl_count, "uRMin2": frame.r_min**2,
+        resources.texture("vpl.texels").use(1)
+        uniforms = {"uVplCount": layout.vpl_count, "uRMin2": frame.r_min**2, "vplTexels": 1,
                     "uAreaPerVpl": frame.scene_gpu.points.area_per_point * layout.point_count / layout.vpl_count}
         if self.visibility is not None:
             atlas = resources.texture(self.visibility)
@@ -70,6 +75,7 @@ class BouncePass(RenderPass):
             uniforms.update(frame.ism_uniforms(), visibilityAtlas=0)
         set_uniforms(self.shader, **uniforms)
         for generation in range(1, layout.bounces):  # each from the one before: in order
+            self._publish(resources)  # the generation before, with its flux, for the loop's loads
             set_uniforms(self.shader, uFirst=generation * layout.vpl_count)
             self.shader.run(-(-layout.vpl_count // GROUP))
             self.ctx.memory_barrier()
