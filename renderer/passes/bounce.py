@@ -5,7 +5,8 @@ the later ones on area-uniform subsets of the point cloud, and the ISM splat mak
 generation's ISMs in its one dispatch. This pass then computes generation g's flux from generation
 g - 1 through g - 1's ISMs (bounce_flux.comp), g = 1 .. B - 1 in order, into ``vpl.all``; the gather
 sums over every generation, so the indirect view is the sum of all bounces. With B = 1 it copies.
-It also writes the records into ``vpl.texels``, which the gather and the near field read.
+It also writes the records into ``vpl.texels``, which the gather, the near field and the next
+generation's loop read.
 """
 
 from __future__ import annotations
