@@ -32,7 +32,7 @@
 layout(local_size_x = ISM_SPLAT_LOCAL_SIZE) in;
 
 layout(std430, binding = 0) readonly buffer ScenePoints { vec4 scenePoints[]; };
-layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };
+uniform sampler2D vplTexels;  // vpl.lights, a row per VPL (renderer/passes/ism_splat.py)
 layout(std430, binding = 2) buffer IsmWords { uint ismWords[]; };
 #if TILE_LIST
 // Only the listed VPLs' tiles (a stream's persisting VPLs keep theirs): y indexes the list.
@@ -86,7 +86,7 @@ uint mortonRank(vec3 p, uint count) {
 void main() {
     uint vpl = gl_GlobalInvocationID.x;
     if (vpl >= uint(uTotalVpls)) return;
-    vplRanks[vpl] = mortonRank(vplLights[vpl].position.xyz, uint(uPointCount));
+    vplRanks[vpl] = mortonRank(vplFromTexels(vplTexels, int(vpl)).position.xyz, uint(uPointCount));
 }
 #else
 void main() {
@@ -97,7 +97,7 @@ void main() {
     uint vpl = gl_GlobalInvocationID.y;
 #endif
     if (j >= uint(uPointsPerIsm) || vpl >= uint(uTotalVpls)) return;
-    Vpl light = vplLights[vpl];
+    Vpl light = vplFromTexels(vplTexels, int(vpl));
     if (light.position.w == 0.0) return;
     uint count = uint(uPointCount);
     uint pointIndex;

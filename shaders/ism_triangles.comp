@@ -17,13 +17,13 @@
 
 layout(local_size_x = ISM_SPLAT_LOCAL_SIZE) in;
 
-layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };
+uniform sampler2D vplTexels;  // vpl.lights, a row per VPL (renderer/passes/ism_splat.py)
 layout(std430, binding = 2) buffer IsmWords { uint ismWords[]; };
 #if TILE_LIST
 layout(std430, binding = 3) readonly buffer TileList { uint tileList[]; };
 #endif
-// Per triangle a corner and the edges from it to the other two, world space (renderer/scenes/gpu.py).
-layout(std430, binding = 4) readonly buffer LargeTriangles { vec4 largeTriangles[]; };
+// A row per triangle: a corner and the edges from it to the other two, world space (renderer/scenes/gpu.py).
+uniform sampler2D largeTriangles;
 
 uniform int uTotalVpls;
 uniform int uTriangleCount;  // entries of largeTriangles
@@ -47,14 +47,15 @@ void main() {
     uint vpl = gl_GlobalInvocationID.y;
 #endif
     if (j >= uint(uTriangleCount) || vpl >= uint(uTotalVpls)) return;
-    Vpl light = vplLights[vpl];
+    Vpl light = vplFromTexels(vplTexels, int(vpl));
     if (light.position.w == 0.0) return;
     vec3 o = light.position.xyz;
     vec3 t, b;
     vplBasis(light.normal.xyz, t, b);
     vec3 n = light.normal.xyz;
-    vec3 p = largeTriangles[3u * j].xyz - o, edge1 = largeTriangles[3u * j + 1u].xyz,
-         edge2 = largeTriangles[3u * j + 2u].xyz;
+    vec3 p = texelFetch(largeTriangles, ivec2(0, int(j)), 0).xyz - o,
+         edge1 = texelFetch(largeTriangles, ivec2(1, int(j)), 0).xyz,
+         edge2 = texelFetch(largeTriangles, ivec2(2, int(j)), 0).xyz;
     vec3 q[3];
     q[0] = vec3(dot(p, t), dot(p, b), dot(p, n));
     vec3 e1 = vec3(dot(edge1, t), dot(edge1, b), dot(edge1, n));

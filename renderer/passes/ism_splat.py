@@ -19,11 +19,12 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+import moderngl
 import numpy as np
 
 from renderer.core.gl import set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
-from renderer.core.records import ISM_SPLAT_LOCAL_SIZE
+from renderer.core.records import ISM_SPLAT_LOCAL_SIZE, VPL_TEXELS
 from renderer.core.sampling import splat_seed
 
 if TYPE_CHECKING:
@@ -42,6 +43,7 @@ NEAR_LEVELS = 4  # Morton runs of 4^l stride around each VPL (shaders/ism_splat.
 # ism_triangles at most, each of at least this share of the area an ISM point stands for (smaller
 # ones are covered by their points as well as the method covers anything).
 LARGE_TRIANGLE_SHARE = 1 / 16
+VPL_TEXELS_UNIT, TRIANGLES_UNIT = 0, 1  # the splat's texture units (its shaders sample nothing else)
 PLANE_EPSILON = 1e-4  # of the scene diagonal: a VPL this close to a triangle's plane is not occluded by it
 
 
@@ -86,6 +88,9 @@ class IsmSplatPass(RenderPass):
             gpu.shaders.compute("ism_triangles.comp", {"TILE_LIST": listed}) for listed in (0, 1))
         self.ranks = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
+        # vpl.lights as texels (records.py): llvmpipe loads a storage buffer lane by lane.
+        self.vpl_texels = gpu.ctx.texture((VPL_TEXELS, layout.total_vpls), 4, dtype="f4")
+        self.vpl_texels.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.layout = layout
         self.atlas_owner: tuple[int, object] | None = None  # whose VPLs' tiles the atlas holds
         words = resources.buffer("ism.words")
@@ -113,7 +118,8 @@ class IsmSplatPass(RenderPass):
             frame.vpl_history.splatted = tiles  # what the pull-push redoes
         if tiles == []:
             return
-        resources.buffer("vpl.lights").bind_to_storage_buffer(1)
+        self.vpl_texels.write(resources.buffer("vpl.lights"))
+        self.vpl_texels.use(VPL_TEXELS_UNIT)
         resources.buffer("ism.words").bind_to_storage_buffer(2)
         if tiles is not None:
             self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
@@ -148,10 +154,10 @@ class IsmSplatPass(RenderPass):
             uPointsPerIsm=per_ism, uNearPoints=near,
             uFarRadius=math.sqrt(far_area / math.pi), uNearRadius=math.sqrt(points.area_per_point / math.pi),
             uMortonLow=points.morton_low, uMortonScale=points.morton_scale,
-            uSeed=splat_seed(frame.seed, frame.sample),
+            uSeed=splat_seed(frame.seed, frame.sample), vplTexels=VPL_TEXELS_UNIT,
         )
         self.ranks.bind_to_storage_buffer(6)
-        set_uniforms(self.rank_shader, uTotalVpls=layout.total_vpls, uPointCount=count,
+        set_uniforms(self.rank_shader, uTotalVpls=layout.total_vpls, uPointCount=count, vplTexels=VPL_TEXELS_UNIT,
                      uMortonLow=points.morton_low, uMortonScale=points.morton_scale)
         self.rank_shader.run(-(-layout.total_vpls // ISM_SPLAT_LOCAL_SIZE))
         self.ctx.memory_barrier()
@@ -166,8 +172,9 @@ class IsmSplatPass(RenderPass):
         if triangles is None:
             return
         shader = self.triangle_list_shader if listed else self.triangle_shader
-        triangles.bind_to_storage_buffer(4)
+        triangles.use(TRIANGLES_UNIT)
         set_uniforms(shader, **frame.ism_uniforms(), uTotalVpls=self.layout.total_vpls, uTriangleCount=count,
+                     vplTexels=VPL_TEXELS_UNIT, largeTriangles=TRIANGLES_UNIT,
                      uPlaneEpsilon=PLANE_EPSILON * scene_gpu.scene.diagonal)
         shader.run(-(-count // ISM_SPLAT_LOCAL_SIZE), vpls)
         self.ctx.memory_barrier()
@@ -175,3 +182,4 @@ class IsmSplatPass(RenderPass):
     def release(self) -> None:
         self.tile_list.release()
         self.ranks.release()
+        self.vpl_texels.release()

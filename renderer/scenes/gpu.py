@@ -103,7 +103,7 @@ class SceneGpu:
         self._tessellated: moderngl.Buffer | None = None
         self._tessellated_vaos: dict[int, moderngl.VertexArray] = {}
         # (count, min_area) -> the large triangles' ids and their records (None: to be made from positions)
-        self._large: dict[tuple[int, float], tuple[np.ndarray, moderngl.Buffer | None]] = {}
+        self._large: dict[tuple[int, float], tuple[np.ndarray, moderngl.Texture | None]] = {}
         # (count, min_area) -> the cloud's points not on those triangles: indices and Morton order, count
         self._ism_points: dict[tuple[int, float], tuple[moderngl.Buffer | None, moderngl.Buffer | None, int]] = {}
 
@@ -162,9 +162,9 @@ class SceneGpu:
         self._ism_points.clear()
 
     def _release_large(self) -> None:
-        for key, (ids, buffer) in self._large.items():
-            if buffer is not None:
-                buffer.release()
+        for key, (ids, texture) in self._large.items():
+            if texture is not None:
+                texture.release()
             self._large[key] = (ids, None)
 
     def _upload_texture(self, image: np.ndarray | None) -> moderngl.Texture:
@@ -227,10 +227,11 @@ class SceneGpu:
             self._tessellated_vaos[key] = self.ctx.vertex_array(program, [(self._tessellated, "3f", "inPosition")])
         return self._tessellated_vaos[key], self._tessellated.size // 12
 
-    def large_triangles(self, count: int, min_area: float) -> tuple[moderngl.Buffer | None, int]:
+    def large_triangles(self, count: int, min_area: float) -> tuple[moderngl.Texture | None, int]:
         """The scene's `count` largest triangles of at least `min_area` m^2 (rest areas: an object's move
-        keeps them), as it stands now, for the ISM splat (shaders/ism_triangles.comp): per triangle a
-        corner and both edges from it, vec4 each; in Morton order of their centres, so a work group's
+        keeps them), as it stands now, for the ISM splat (shaders/ism_triangles.comp): an rgba32f texture,
+        a row per triangle of a corner and both edges from it (a texel fetch, not a storage buffer's
+        lane-by-lane load, on llvmpipe); in Morton order of their centres, so a work group's
         lanes hold neighbours, which one VPL sees alike. (None, 0) when there are none."""
         key = (count, min_area)
         if key not in self._large:
@@ -243,18 +244,19 @@ class SceneGpu:
             span = float(np.ptp(centres, axis=0).max()) if len(ids) else 0.0
             order = np.argsort(morton_codes(centres, low, MORTON_CELLS / max(span, 1e-12)), kind="stable")
             self._large[key] = (ids[order], None)
-        ids, buffer = self._large[key]
+        ids, texture = self._large[key]
         if len(ids) == 0:
             return None, 0
-        if buffer is None:
+        if texture is None:
             corners = self.positions[ids].astype(np.float64)
             records = np.zeros((len(ids), 3, 4), dtype=np.float32)
             records[:, 0, :3] = corners[:, 0]
             records[:, 1, :3] = corners[:, 1] - corners[:, 0]
             records[:, 2, :3] = corners[:, 2] - corners[:, 0]
-            buffer = self.ctx.buffer(records.tobytes())
-            self._large[key] = (ids, buffer)
-        return buffer, len(ids)
+            texture = self.ctx.texture((3, len(ids)), 4, records.tobytes(), dtype="f4")
+            texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._large[key] = (ids, texture)
+        return texture, len(ids)
 
     def set_points(self, points: PointCloud, seed: int) -> None:
         """Upload the point cloud's samples (triangle id and barycentrics, one 16-byte record each);
