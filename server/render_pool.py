@@ -46,9 +46,7 @@ class RenderPool:
             return self.workers[index]
 
     def release_stream(self, worker: RenderWorker) -> None:
-        with self._lock:
-            index = self.workers.index(worker)
-            self._streams[index] = max(self._streams[index] - 1, 0)
+        self._release(self._streams, worker)
 
     def for_rest(self) -> RenderWorker:
         """The worker a REST render goes to: an idle one if any, else the one with the fewest waiting.
@@ -66,9 +64,13 @@ class RenderPool:
 
     def release_rest(self, worker: RenderWorker) -> None:
         """A REST request given `worker` by for_rest was answered."""
+        self._release(self._rest, worker)
+
+    def _release(self, counts: list[int], worker: RenderWorker) -> None:
+        """One fewer of `counts` (streams or REST requests) on `worker`."""
         with self._lock:
             index = self.workers.index(worker)
-            self._rest[index] = max(self._rest[index] - 1, 0)
+            counts[index] = max(counts[index] - 1, 0)
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def start(self) -> None:
