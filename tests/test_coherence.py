@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from renderer.core import coherence
 from renderer.metrics import relative_rmse
 from renderer.request import parse_request
 from renderer.tools.temporal import largest_jump, light_path, run_path
@@ -145,3 +146,65 @@ def test_a_historys_first_frame_is_the_frame_without_history(renderer):
     assert np.array_equal(renderer.render(request, history="first").linear, plain)
     renderer.render(request.with_overrides(samples=4), accumulation="first-mean", history="first")
     assert np.array_equal(renderer.render(request, history="first").linear, plain)
+
+
+def test_kept_nearest_vpls_are_the_k_d_trees_answer(monkeypatch):
+    """A texel keeps its last nearest VPLs only while they provably still are (coherence.py, point 5):
+    along surface points that slide, jump in places, and VPLs that move, leave and arrive, every
+    frame's cells equal those of the tree asked afresh, and most texels are not asked again."""
+    rng = np.random.default_rng(7)
+    size, count = 48, 40
+    grid = np.stack(np.meshgrid(np.linspace(0, 2, size), np.linspace(0, 2, size)), axis=-1)
+
+    def rsm(t: int) -> coherence.RsmTiles:
+        position = np.zeros((1, size, size, 3))
+        position[0, ..., :2] = grid + 0.004 * t  # the light slides: every texel's point moves a little
+        position[0, ..., 2] = np.where(grid[..., 0] > 1.0 + 0.05 * t, 0.5, 0.0)  # a step: points that jump
+        normal = np.zeros_like(position)
+        normal[..., 2] = 1.0
+        flux = np.ones_like(position) * rng.uniform(0.5, 1.0, (1, size, size, 1))
+        flux[0, :3] = 0.0  # unlit texels come and go with the flux
+        return coherence.RsmTiles(position, normal, flux, views=[])
+
+    kept, fresh = (coherence.CoherentVpls(count, seed=0) for _ in range(2))
+    start = np.c_[rng.uniform(0, 2, (count, 2)), np.zeros(count)]
+    for vpls in (kept, fresh):
+        vpls.alive[:] = True
+        vpls.positions = start.copy()
+        vpls.normals = np.tile([0.0, 0.0, 1.0], (count, 1))
+        vpls.age[:] = coherence.FADE_FRAMES
+    asked = []
+    for t in range(10):
+        texels = coherence._lit_texels(rsm(t), 0.1, count)
+        if t in (3, 6):  # VPLs move, leave and arrive, as the update's replacements do
+            moved = rng.choice(count, 4, replace=False)
+            for vpls in (kept, fresh):
+                vpls.positions[moved[:2], :2] += 0.3
+                vpls.alive[moved[2]] = t == 6
+                vpls.changed[moved] = True
+        kept.asked = 0
+        monkeypatch.setattr(coherence, "REUSE_NEIGHBOURS", True)
+        ours = kept._cells(texels)
+        monkeypatch.setattr(coherence, "REUSE_NEIGHBOURS", False)
+        tree = fresh._cells(texels)
+        np.testing.assert_array_equal(ours.slots, tree.slots)
+        np.testing.assert_allclose(ours.weights, tree.weights, rtol=1e-12, atol=1e-15)
+        asked.append(kept.asked / len(texels.flux))
+    assert asked[0] == 1.0 and max(asked[1:3]) < 0.5, asked  # the first frame asks every texel
+
+
+def test_keeping_nearest_vpls_changes_no_frame(renderer, monkeypatch):
+    """The persisting set's records along a light path, with the kept answers and with the tree asked
+    for every texel, are the same bit for bit (several lights, so texels of several views)."""
+    base = {**SMALL, "view": "indirect", "lights": LIGHTS["spot and point"]}
+    records = {}
+    for reuse in (True, False):
+        monkeypatch.setattr(coherence, "REUSE_NEIGHBOURS", reuse)
+        records[reuse] = []
+        for t, light in enumerate(light_path(renderer, SMALL, 6)):
+            lights = [{**base["lights"][0], **light}, {**base["lights"][1], "position": [0.1 + 0.01 * t, 0.4, 0.2]}]
+            request = parse_request({**base, "lights": lights})
+            renderer.render(request, history=f"reuse-{reuse}")
+            records[reuse].append(renderer.coherent_vpls(f"reuse-{reuse}", request).records.copy())
+    for ours, tree in zip(records[True], records[False], strict=True):
+        assert np.array_equal(ours, tree)

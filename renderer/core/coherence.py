@@ -19,6 +19,11 @@ across its frames:
    cells holding the most flux (too sparse), at a texel drawn in proportion to flux there.
 4. **Only new VPLs need ISMs.** The slots whose VPL changed are ``pending``: the ISM splat and
    pull-push redo only those tiles (a kept VPL's tile is bit-identical to a fresh splat of it).
+5. **The nearest VPLs of a texel are kept while they provably hold.** A texel sees nearly the same
+   surface point from frame to frame, so its last answer is checked before the k-d tree is asked: if
+   none of its VPLs moved, and every other VPL is still farther than the farthest of them (the bound
+   from the last query, less how far the texel's point moved, and the new VPLs' own distances), the
+   answer is the tree's (:class:`_Neighbours`).
 
 The random numbers come from the seed and the frame count, so the same sequence of controls gives
 the same frames. Later bounce generations sit on cloud points fixed by the seed: they persist as
@@ -49,6 +54,7 @@ FADE_FRAMES = 8  # a new VPL's cell grows to its full size over this many frames
 FLUX_EASING = 0.5  # how far a kept VPL's flux moves toward this frame's each frame (1: at once)
 FADE_START = 4.0  # a new VPL's distances count this many times over in its first frame
 ADOPT_FRAMES = 8  # a drag's first frames go from the fresh set's flux to the cells' over this many
+REUSE_NEIGHBOURS = True  # keep each texel's nearest VPLs while they provably hold (False: ask the tree always)
 
 
 @dataclass
@@ -95,12 +101,16 @@ class CoherentVpls:
     adopted_offset: np.ndarray | None = None  # its difference from the cells' flux, taken at adoption
     since_adopted: int = 0
     previous_flux: np.ndarray | None = None  # the last frame's flux per VPL, eased (see _smoothed)
+    neighbours: _Neighbours | None = None  # the last answer of each texel's nearest VPLs
+    changed: np.ndarray = field(init=False)  # slots whose VPL moved, left or came since that answer
+    asked: int = 0  # texels this update asked the k-d tree for (the others kept their answer)
 
     def __post_init__(self) -> None:
         self.positions = np.zeros((self.vpl_count, 3))
         self.normals = np.zeros((self.vpl_count, 3))
         self.alive = np.zeros(self.vpl_count, dtype=bool)
         self.age = np.zeros(self.vpl_count, dtype=np.int64)
+        self.changed = np.zeros(self.vpl_count, dtype=bool)
 
     def adopt(self, records: np.ndarray, rsm: RsmTiles | None = None, diagonal: float = 0.0) -> None:
         """Start from a fresh set, (vpl_count, 12) float32 records as the VPL pass drew them: the
@@ -112,6 +122,7 @@ class CoherentVpls:
         self.normals = records[:, 4:7].astype(np.float64)
         self.age = np.full(self.vpl_count, FADE_FRAMES, dtype=np.int64)  # nothing to fade in against
         self.pending = set(range(self.vpl_count))
+        self.neighbours = None
         self.records = records.copy()
         self.adopted_flux = np.where(self.alive[:, None], records[:, 8:11], 0.0).astype(np.float64)
         self.adopted_offset = None
@@ -132,6 +143,7 @@ class CoherentVpls:
         no VPL yet, or so many went dark (the light moved far since) that it starts afresh (adopt)."""
         rng = np.random.default_rng([self.seed, self.step])
         self.step += 1
+        self.asked = 0
         old_alive, old_positions = self.alive.copy(), self.positions.copy()
         texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal, self.vpl_count)
         if not self.alive.any():
@@ -139,6 +151,7 @@ class CoherentVpls:
         cells: _Cells | None = None
         if len(texels.flux) == 0:
             self.alive[:] = False
+            self.neighbours = None
         else:
             cells = self._cells(texels)
             cell = cells.sum(texels.luminance, self.vpl_count)
@@ -146,13 +159,14 @@ class CoherentVpls:
                 return None
             self._replace(texels, cells.nearest, cell, rng)
         moved = (self.alive != old_alive) | np.any(self.positions != old_positions, axis=1)
+        self.changed |= moved
         self.pending |= set(np.flatnonzero(moved).tolist())
         self.age = np.where(moved, 0, self.age + 1)
         if len(texels.flux) and moved.any():
             cells = self._cells(texels)
         flux = np.zeros((self.vpl_count, 3)) if cells is None else cells.sum(texels.flux, self.vpl_count)
         self.last = {"kept": int((old_alive & ~moved).sum()), "changed": int(moved.sum()),
-                     "empty": int((~self.alive).sum())}
+                     "empty": int((~self.alive).sum()), "texels": len(texels.flux), "asked": self.asked}
         self.records = self._records(self._blend_from_adopted(self._smoothed(flux, moved), moved))
         return self.records
 
@@ -243,21 +257,76 @@ class CoherentVpls:
     def _cells(self, texels: _Texels) -> _Cells:
         """Each lit texel's share of the live VPLs nearest to its surface point (in position and normal):
         its CELL_NEIGHBOURS nearest with weights (1 - d / d_last)^2, the last neighbour's weight zero, so a
-        texel's flux moves between cells gradually as the texel slides (a hard partition would flip it)."""
+        texel's flux moves between cells gradually as the texel slides (a hard partition would flip it).
+        Arrays are (k, T), a row per rank: numpy reduces across rows far faster than along short ones."""
         live = np.flatnonzero(self.alive)
         k = min(CELL_NEIGHBOURS, len(live))
-        distances, nearest = cKDTree(self._features(live, texels.normal_weight)).query(
-            texels.features, k=k, workers=-1)  # both cores: the GPU waits on this update
-        distances, nearest = distances.reshape(len(texels.flux), k), nearest.reshape(len(texels.flux), k)
+        distances, nearest = self._nearest(texels, live, k)
         if k == 1:
-            return _Cells(live[nearest], np.ones_like(distances))
+            return _Cells(nearest, np.ones_like(distances))
         # A new VPL counts as farther while it fades in, so its cell grows over FADE_FRAMES frames.
-        young = np.clip(1.0 - self.age[live] / FADE_FRAMES, 0.0, 1.0)
+        young = np.clip(1.0 - self.age / FADE_FRAMES, 0.0, 1.0)
         scaled = distances * (1.0 + (FADE_START - 1.0) * young[nearest])
-        weights = np.square(np.clip(1.0 - scaled / np.maximum(distances[:, -1:], 1e-30), 0.0, 1.0))
-        weights[distances[:, -1] <= 0.0] = 0.0
-        weights[:, 0] = np.where(weights.sum(axis=1) > 0, weights[:, 0], 1.0)  # coincident points: the nearest
-        return _Cells(live[nearest], weights / weights.sum(axis=1, keepdims=True))
+        weights = np.square(np.clip(1.0 - scaled / np.maximum(distances[-1], 1e-30), 0.0, 1.0))
+        weights[:, distances[-1] <= 0.0] = 0.0
+        weights[0] = np.where(weights.sum(axis=0) > 0, weights[0], 1.0)  # coincident points: the nearest
+        return _Cells(nearest, weights / weights.sum(axis=0))
+
+    def _nearest(self, texels: _Texels, live: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(k, T) distances and slots of each texel's k nearest live VPLs, nearest first, in the space of
+        `features`: the last frame's answer where it provably still holds (point 5 above), the k-d tree's
+        elsewhere (asked for k + 1, whose last is the bound the next frame checks against)."""
+        count = len(texels.ids)
+        vpl_features = self._features(np.arange(self.vpl_count), texels.normal_weight)
+        texel_columns = np.ascontiguousarray(texels.features.T)
+        distances, slots = np.empty((k, count)), np.empty((k, count), dtype=np.int64)
+        outside = np.full(count, np.inf)  # no other live VPL is nearer than this
+        ask = np.ones(count, dtype=bool)
+        last = self.neighbours
+        if REUSE_NEIGHBOURS and last is not None and last.fits(texels, k) and len(last.ids):
+            rows, kept = last.rows(texels.ids)
+            if self.changed.any():  # an answer with a VPL that moved or left is asked again
+                unmoved = ~self.changed[last.slots[:, kept]].any(axis=0)
+                rows, kept = rows[unmoved], kept[unmoved]
+            candidates = last.slots[:, kept]
+            found, moved = np.zeros(candidates.shape), np.zeros(len(rows))
+            for column, values, then in zip(texel_columns, vpl_features.T, last.features, strict=True):
+                now = column[rows]
+                difference = values[candidates]
+                difference -= now
+                found += np.square(difference, out=difference)
+                now -= then[kept]
+                moved += np.square(now, out=now)
+            np.sqrt(found, out=found)
+            bound = last.outside[kept] - np.sqrt(moved, out=moved)
+            arrived = np.flatnonzero(self.changed & self.alive)
+            if len(arrived):  # a VPL placed since is another VPL the answer must be nearer than
+                bound = np.minimum(bound, lower_distance(texel_columns[:, rows], vpl_features[arrived]))
+            # Every answer checked is written, and those that do not hold are asked below (overwritten).
+            unsorted = np.flatnonzero((found[1:] < found[:-1]).any(axis=0))  # few: the order rarely changes
+            if len(unsorted):
+                order = np.argsort(found[:, unsorted], axis=0, kind="stable")
+                found[:, unsorted] = np.take_along_axis(found[:, unsorted], order, axis=0)
+                candidates[:, unsorted] = np.take_along_axis(candidates[:, unsorted], order, axis=0)
+            every = len(rows) == count  # then rows is 0, 1, ..., count - 1
+            target = slice(None) if every else rows
+            distances[:, target], slots[:, target], outside[target] = found, candidates, bound
+            ask[target] = found[-1] >= bound  # the farthest of the k is the largest
+        asked = np.flatnonzero(ask)
+        if len(asked):
+            wanted = min(k + 1, len(live))
+            tree_distances, tree_nearest = cKDTree(vpl_features[live]).query(
+                texels.features[asked], k=wanted, workers=-1)  # both cores: the GPU waits on this update
+            tree_distances = tree_distances.reshape(len(asked), wanted).T
+            tree_nearest = live[tree_nearest.reshape(len(asked), wanted).T]
+            distances[:, asked], slots[:, asked] = tree_distances[:k], tree_nearest[:k]
+            if wanted > k:
+                outside[asked] = tree_distances[k]
+        self.neighbours = _Neighbours(texels.ids, texel_columns, slots, outside, k, texels.grid,
+                                      texels.normal_weight)
+        self.changed[:] = False
+        self.asked += len(asked)
+        return distances, slots
 
     def _records(self, flux: np.ndarray) -> np.ndarray:
         records = np.zeros((self.vpl_count, 12), dtype=np.float32)
@@ -284,19 +353,19 @@ class CoherentVpls:
 
 @dataclass(frozen=True)
 class _Cells:
-    """(T, K) slots and weights (rows summing to 1) of each lit texel's flux among the VPLs."""
+    """(K, T) slots and weights (columns summing to 1) of each lit texel's flux among the VPLs."""
 
     slots: np.ndarray
     weights: np.ndarray
 
     @property
     def nearest(self) -> np.ndarray:
-        return self.slots[:, 0]
+        return self.slots[0]
 
     def sum(self, values: np.ndarray, count: int) -> np.ndarray:
         """(T,) or (T, C) per-texel values summed into (count,) or (count, C) per-slot values."""
         if values.ndim == 1:
-            return np.bincount(self.slots.ravel(), weights=(self.weights * values[:, None]).ravel(), minlength=count)
+            return np.bincount(self.slots.ravel(), weights=(self.weights * values).ravel(), minlength=count)
         return np.stack([self.sum(values[:, c], count) for c in range(values.shape[1])], axis=1)
 
 
@@ -313,6 +382,47 @@ class _Texels:
     features: np.ndarray
     anchor_position: np.ndarray  # where a new VPL in that block goes: a texel's own surface point
     anchor_normal: np.ndarray
+    ids: np.ndarray  # (T,) ascending: each one's index in `grid` (the same texel or block every frame)
+    grid: tuple[int, ...]  # (views, rows, columns) of the texels or blocks
+
+
+@dataclass(frozen=True)
+class _Neighbours:
+    """Each texel's answer from the last update: its k nearest slots ((k, T), nearest first) and a lower
+    bound on the distance of every other live VPL then, for the point it saw then (`features`, (D, T)).
+
+    Why the answer can be kept: if the texel's point moved by delta since, its k VPLs did not move
+    and every other VPL was at least `outside` away, the others are now at least outside - delta away
+    (the triangle inequality), and VPLs placed since at least their own distance. When all k lie
+    nearer than that, they are still the k nearest: the tree would give the same answer."""
+
+    ids: np.ndarray
+    features: np.ndarray
+    slots: np.ndarray
+    outside: np.ndarray
+    k: int
+    grid: tuple[int, ...]
+    normal_weight: float
+
+    def fits(self, texels: _Texels, k: int) -> bool:
+        return self.k == k and self.grid == texels.grid and self.normal_weight == texels.normal_weight
+
+    def rows(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rows of `ids` that this answer holds a texel for, their rows here)."""
+        at = np.minimum(np.searchsorted(self.ids, ids), len(self.ids) - 1)
+        rows = np.flatnonzero(self.ids[at] == ids)
+        return rows, at[rows]
+
+
+def lower_distance(columns: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """(N,) a lower bound on the distance from each point of `columns` (D, N) to the nearest of `others`
+    (M, D): the least |q|^2 - 2 p.q over q, plus |p|^2 (one matrix product, not N x M x D differences),
+    less a margin for its rounding."""
+    squared_others = np.square(others).sum(axis=1)
+    least = ((-2.0 * others) @ columns + squared_others[:, None]).min(axis=0)
+    squared_points = np.square(columns).sum(axis=0)
+    margin = 1e-9 * (squared_points + squared_others.max()) + 1e-300
+    return np.sqrt(np.maximum(least + squared_points - margin, 0.0))
 
 
 def features(position: np.ndarray, normal: np.ndarray, normal_weight: float) -> np.ndarray:
@@ -354,8 +464,9 @@ def _lit_texels(rsm: RsmTiles, normal_weight: float, vpl_count: int) -> _Texels:
         block_normal = summed(normal * weight)[lit]
         block_normal /= np.maximum(np.linalg.norm(block_normal, axis=-1, keepdims=True), 1e-300)
         return _Texels(block_position, block_normal, block_flux[lit], block_luminance[lit], normal_weight,
-                       features(block_position, block_normal, normal_weight), anchor_position, anchor_normal)
+                       features(block_position, block_normal, normal_weight), anchor_position, anchor_normal,
+                       np.ravel_multi_index((v, by, bx), lit.shape), lit.shape)
     lit = luminance > 0
     position, normal = position[lit], normal[lit]
     return _Texels(position, normal, flux[lit], luminance[lit], normal_weight,
-                   features(position, normal, normal_weight), position, normal)
+                   features(position, normal, normal_weight), position, normal, np.flatnonzero(lit), lit.shape)
