@@ -7,6 +7,12 @@
 #ifndef MULTI_VIEW_LIGHTS
 #define MULTI_VIEW_LIGHTS 1  // the general case; renderer/passes/direct.py: direct_defines
 #endif
+// With one view per light the layout fixes how many lights there are (renderer/passes/direct.py), so
+// the loop over them has constant bounds and unrolls, and each light's view is the light's own index:
+// llvmpipe then loads their uniforms once, not lane by lane. 0: the count is uLightCount.
+#ifndef LIGHT_COUNT
+#define LIGHT_COUNT 0
+#endif
 #include "common.glsl"
 #include "lights.glsl"
 
@@ -53,8 +59,9 @@ float shadowVisibility(int light, vec3 x, vec3 n, vec3 w, float cosSurface, floa
     return shadowLookup(lightViewOf(light, p), p);  // the offset may cross into a neighbouring cube face
 #else
     // Every light has one view, so the view is the same at every pixel: llvmpipe then loads its
-    // uniforms once, not lane by lane (about 2 of Sibenik's 13 ms of direct light at 512x512).
-    int view = uLightFirstView[light];
+    // uniforms once, not lane by lane (about 2 of Sibenik's 13 ms of direct light at 512x512). The
+    // views are laid out in light order (Frame.light_uniforms), so it is the light's index.
+    int view = light;
     return shadowLookup(view, shadowLookupPoint(view, x, n, w, cosSurface, r2));
 #endif
 }
@@ -62,7 +69,11 @@ float shadowVisibility(int light, vec3 x, vec3 n, vec3 w, float cosSurface, floa
 // E0 at world point x with unit normal n (facing the camera), W / m^2.
 vec3 directIrradiance(vec3 x, vec3 n) {
     vec3 irradiance = vec3(0.0);
+#if LIGHT_COUNT > 0
+    for (int light = 0; light < LIGHT_COUNT; ++light) {
+#else
     for (int light = 0; light < uLightCount; ++light) {
+#endif
         vec3 w;
         float r2;
         vec3 intensity = lightToward(light, x, w, r2);

@@ -275,7 +275,9 @@ def set_uniforms(program: Any, **values: Any) -> None:
     """Set the uniforms a program has; names the compiler optimised away are skipped.
 
     A (4, 4) array is a row-major matrix (written column-major for GLSL), another array a vector;
-    bytes are written as they are (a uniform array, packed to its full declared length).
+    bytes are written as they are (a uniform array, packed to its full declared length), as far as
+    the program kept the array: a shader that reads only its first elements (a loop over lights with
+    constant bounds, unrolled) has a shorter one.
     """
     import numpy as np  # here, not at the top: `python -m renderer.core.gl` runs without numpy
 
@@ -285,7 +287,8 @@ def set_uniforms(program: Any, **values: Any) -> None:
         if name not in program:
             continue
         if isinstance(value, bytes):
-            program[name].write(value)
+            uniform = program[name]
+            uniform.write(value[:uniform.array_length * uniform.element_size])
         elif isinstance(value, np.ndarray) and value.shape == (4, 4):
             program[name].write(gl_matrix(value))
         elif isinstance(value, np.ndarray):

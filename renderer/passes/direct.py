@@ -47,8 +47,12 @@ def compare_shadow_depth(resources: Resources) -> None:
 
 
 def direct_defines(layout: Layout) -> dict[str, object]:
-    """The defines of direct.glsl: whether a light's view depends on the point (a point light's cube)."""
-    return {"MULTI_VIEW_LIGHTS": layout.multi_view_lights}
+    """The defines of direct.glsl: whether a light's view depends on the point (a point light's cube),
+    and else how many lights there are (one view each), so its loop over them unrolls: at 512x512 on
+    llvmpipe the present pass took 20.3-22.0 against 21.7-22.6 ms (the box, Sponza; the two programs
+    alternated in one process), the same values bit for bit."""
+    return {"MULTI_VIEW_LIGHTS": layout.multi_view_lights,
+            "LIGHT_COUNT": 0 if layout.multi_view_lights else layout.light_views}
 
 
 def direct_uniforms(frame: Frame, layout: Layout) -> dict[str, Any]:
