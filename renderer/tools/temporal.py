@@ -7,13 +7,16 @@ the flicker. Also reported: the mean frame-to-frame change (RMS of x[t+1] - x[t]
 largest jump of the image mean, the same second difference of the mean over the mean (the light's
 own smooth change of brightness is no jump: the direct light's mean changes by ~1% a frame on the
 box's path, its largest jump is 0.04%, as in issue 18's table), the frame times with the per-pass
-breakdown, and how many VPLs each frame re-splatted. ``fresh`` draws a new VPL set every frame (a
+breakdown, how many VPLs each frame re-splatted, and the share of the lit RSM texels whose nearest
+VPLs the k-d tree was asked for (the others kept their last answer). ``fresh`` draws a new VPL set every frame (a
 request without history); ``coherent`` keeps a stream's persisting set (renderer/core/coherence.py).
 
 A coherent row also gives the largest jump of its VPLs' total flux, which is the RSM's reflected flux
 (conserved every frame): that much of the image mean's jump is the RSM's own sampling of the scene
 (its texels see thin geometry or miss it as the light slides), whichever VPLs carry the flux. In
-Sibenik a 256² RSM's total kinks by up to 0.5% a frame, a 1024² RSM's by 0.1%.
+Sibenik a 256² RSM's total kinks by up to 0.5% a frame, a 1024² RSM's by 0.1%. The direct light's
+own mean kinks there by 0.7-0.8% with a shadow map of 512², 1024² or 4096² alike (measured along the
+same path), so that kink is the image's, not the shadow map's sampling.
 """
 
 from __future__ import annotations
@@ -76,7 +79,7 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
              key: str = "temporal", reference_spp: int = 0) -> dict[str, Any]:
     """Render the path's indirect and direct views; the figures, frame times and pass breakdowns; with
     `reference_spp`, the indirect light's error against Mitsuba 3 at the middle and last frames."""
-    indirect, direct, frame_ms, passes, resplatted, flux = [], [], [], [], [], []
+    indirect, direct, frame_ms, passes, resplatted, flux, asked = [], [], [], [], [], [], []
     history = f"{key}-{id(base)}" if coherent else None
     path = light_path(renderer, base, frames)
     for light in path:
@@ -88,6 +91,7 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
         if coherent:
             vpls = renderer.coherent_vpls(history, request)
             resplatted.append(vpls.last.get("changed", 0))
+            asked.append(vpls.last.get("asked", 0) / max(vpls.last.get("texels", 0), 1))
             flux.append(float(vpls.records[:, 8:11].sum()) if vpls.records is not None else 0.0)
         direct.append(renderer.render(parse_request({**base, "light": light, "view": "direct"})).linear)
     steady = passes[2:] or passes  # the first frames compile shaders and fill the set
@@ -105,6 +109,7 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
         "reference_error": errors,
         "frame_ms": round(float(np.median(frame_ms[2:] or frame_ms)), 1), "passes": breakdown,
         "resplatted": resplatted, "images": indirect,
+        "asked": round(float(np.median(asked[2:] or asked)), 4) if coherent else None,
         "flux_jump": round(largest_jump(flux), 5) if coherent else None,
     }
 
@@ -130,8 +135,8 @@ def temporal_table(rows: list[dict[str, Any]], device: str, fields: dict[str, An
     lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame{given}, {device}",
              "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | RSM flux's jump "
              "| direct flicker | direct's largest mean jump | frame ms | re-splatted per frame "
-             "| indirect error vs Mitsuba (mid, last) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| texels asked the k-d tree | indirect error vs Mitsuba (mid, last) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         splats = "all" if r["vpls"] == "fresh" else f"{np.median(r['resplatted'][2:] or r['resplatted']):.0f}"
         lines.append(f"| {r['scene']} | {r['vpl_count']} | {r['vpls']} | {r['indirect']['flicker']:.3f} | "
@@ -139,5 +144,6 @@ def temporal_table(rows: list[dict[str, Any]], device: str, fields: dict[str, An
                      f"{'-' if r.get('flux_jump') is None else format(r['flux_jump'], '.2%')} | "
                      f"{r['direct']['flicker']:.3f} | {r['direct']['largest_mean_jump']:.2%} | "
                      f"{r['frame_ms']:.0f} | {splats} | "
+                     f"{'-' if r.get('asked') is None else format(r['asked'], '.0%')} | "
                      f"{', '.join(f'{e:.3f}' for e in r['reference_error']) or '-'} |")
     return "\n".join(lines)
