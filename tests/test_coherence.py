@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from renderer.core import coherence
+from renderer.core import coherence, nearest
 from renderer.metrics import relative_rmse
 from renderer.request import parse_request
 from renderer.tools.temporal import largest_jump, light_path, run_path
@@ -149,7 +149,7 @@ def test_a_historys_first_frame_is_the_frame_without_history(renderer):
 
 
 def test_kept_nearest_vpls_are_the_k_d_trees_answer(monkeypatch):
-    """A texel keeps its last nearest VPLs only while they provably still are (coherence.py, point 5):
+    """A texel keeps its last nearest VPLs only while they provably still are (renderer/core/nearest.py):
     along surface points that slide, jump in places, and VPLs that move, leave and arrive, every
     frame's cells equal those of the tree asked afresh, and most texels are not asked again."""
     rng = np.random.default_rng(7)
@@ -183,9 +183,9 @@ def test_kept_nearest_vpls_are_the_k_d_trees_answer(monkeypatch):
                 vpls.alive[moved[2]] = t == 6
                 vpls.changed[moved] = True
         kept.asked = 0
-        monkeypatch.setattr(coherence, "REUSE_NEIGHBOURS", True)
+        monkeypatch.setattr(nearest, "REUSE", True)
         ours = kept._cells(texels)
-        monkeypatch.setattr(coherence, "REUSE_NEIGHBOURS", False)
+        monkeypatch.setattr(nearest, "REUSE", False)
         tree = fresh._cells(texels)
         np.testing.assert_array_equal(ours.slots, tree.slots)
         np.testing.assert_allclose(ours.weights, tree.weights, rtol=1e-12, atol=1e-15)
@@ -199,7 +199,7 @@ def test_keeping_nearest_vpls_changes_no_frame(renderer, monkeypatch):
     base = {**SMALL, "view": "indirect", "lights": LIGHTS["spot and point"]}
     records = {}
     for reuse in (True, False):
-        monkeypatch.setattr(coherence, "REUSE_NEIGHBOURS", reuse)
+        monkeypatch.setattr(nearest, "REUSE", reuse)
         records[reuse] = []
         for t, light in enumerate(light_path(renderer, SMALL, 6)):
             lights = [{**base["lights"][0], **light}, {**base["lights"][1], "position": [0.1 + 0.01 * t, 0.4, 0.2]}]

@@ -19,11 +19,9 @@ across its frames:
    cells holding the most flux (too sparse), at a texel drawn in proportion to flux there.
 4. **Only new VPLs need ISMs.** The slots whose VPL changed are ``pending``: the ISM splat and
    pull-push redo only those tiles (a kept VPL's tile is bit-identical to a fresh splat of it).
-5. **The nearest VPLs of a texel are kept while they provably hold.** A texel sees nearly the same
-   surface point from frame to frame, so its last answer is checked before the k-d tree is asked: if
-   none of its VPLs moved, and every other VPL is still farther than the farthest of them (the bound
-   from the last query, less how far the texel's point moved, and the new VPLs' own distances), the
-   answer is the tree's (:class:`_Neighbours`).
+5. **A texel's nearest VPLs are kept while they provably hold** (renderer/core/nearest.py): a texel
+   sees nearly the same surface point from frame to frame, so it asks the k-d tree only when its last
+   answer may have changed.
 
 The random numbers come from the seed and the frame count, so the same sequence of controls gives
 the same frames. Later bounce generations sit on cloud points fixed by the seed: they persist as
@@ -37,8 +35,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from renderer.core.nearest import Neighbours, Query, nearest_vpls
 from renderer.lights import LightView
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -54,7 +52,6 @@ FADE_FRAMES = 8  # a new VPL's cell grows to its full size over this many frames
 FLUX_EASING = 0.5  # how far a kept VPL's flux moves toward this frame's each frame (1: at once)
 FADE_START = 4.0  # a new VPL's distances count this many times over in its first frame
 ADOPT_FRAMES = 8  # a drag's first frames go from the fresh set's flux to the cells' over this many
-REUSE_NEIGHBOURS = True  # keep each texel's nearest VPLs while they provably hold (False: ask the tree always)
 
 
 @dataclass
@@ -101,7 +98,7 @@ class CoherentVpls:
     adopted_offset: np.ndarray | None = None  # its difference from the cells' flux, taken at adoption
     since_adopted: int = 0
     previous_flux: np.ndarray | None = None  # the last frame's flux per VPL, eased (see _smoothed)
-    neighbours: _Neighbours | None = None  # the last answer of each texel's nearest VPLs
+    neighbours: Neighbours | None = None  # the last answer of each texel's nearest VPLs
     changed: np.ndarray = field(init=False)  # slots whose VPL moved, left or came since that answer
     asked: int = 0  # texels this update asked the k-d tree for (the others kept their answer)
 
@@ -258,10 +255,14 @@ class CoherentVpls:
         """Each lit texel's share of the live VPLs nearest to its surface point (in position and normal):
         its CELL_NEIGHBOURS nearest with weights (1 - d / d_last)^2, the last neighbour's weight zero, so a
         texel's flux moves between cells gradually as the texel slides (a hard partition would flip it).
-        Arrays are (k, T), a row per rank: numpy reduces across rows far faster than along short ones."""
-        live = np.flatnonzero(self.alive)
-        k = min(CELL_NEIGHBOURS, len(live))
-        distances, nearest = self._nearest(texels, live, k)
+        Arrays are (k, T), a row per rank (renderer/core/nearest.py)."""
+        k = min(CELL_NEIGHBOURS, int(self.alive.sum()))
+        query = Query(texels.features, texels.ids, texels.grid, texels.normal_weight)
+        distances, nearest, self.neighbours, asked = nearest_vpls(
+            query, self._features(np.arange(self.vpl_count), texels.normal_weight), self.alive, self.changed, k,
+            self.neighbours)
+        self.changed[:] = False
+        self.asked += asked
         if k == 1:
             return _Cells(nearest, np.ones_like(distances))
         # A new VPL counts as farther while it fades in, so its cell grows over FADE_FRAMES frames.
@@ -271,62 +272,6 @@ class CoherentVpls:
         weights[:, distances[-1] <= 0.0] = 0.0
         weights[0] = np.where(weights.sum(axis=0) > 0, weights[0], 1.0)  # coincident points: the nearest
         return _Cells(nearest, weights / weights.sum(axis=0))
-
-    def _nearest(self, texels: _Texels, live: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(k, T) distances and slots of each texel's k nearest live VPLs, nearest first, in the space of
-        `features`: the last frame's answer where it provably still holds (point 5 above), the k-d tree's
-        elsewhere (asked for k + 1, whose last is the bound the next frame checks against)."""
-        count = len(texels.ids)
-        vpl_features = self._features(np.arange(self.vpl_count), texels.normal_weight)
-        texel_columns = np.ascontiguousarray(texels.features.T)
-        distances, slots = np.empty((k, count)), np.empty((k, count), dtype=np.int64)
-        outside = np.full(count, np.inf)  # no other live VPL is nearer than this
-        ask = np.ones(count, dtype=bool)
-        last = self.neighbours
-        if REUSE_NEIGHBOURS and last is not None and last.fits(texels, k) and len(last.ids):
-            rows, kept = last.rows(texels.ids)
-            if self.changed.any():  # an answer with a VPL that moved or left is asked again
-                unmoved = ~self.changed[last.slots[:, kept]].any(axis=0)
-                rows, kept = rows[unmoved], kept[unmoved]
-            candidates = last.slots[:, kept]
-            found, moved = np.zeros(candidates.shape), np.zeros(len(rows))
-            for column, values, then in zip(texel_columns, vpl_features.T, last.features, strict=True):
-                now = column[rows]
-                difference = values[candidates]
-                difference -= now
-                found += np.square(difference, out=difference)
-                now -= then[kept]
-                moved += np.square(now, out=now)
-            np.sqrt(found, out=found)
-            bound = last.outside[kept] - np.sqrt(moved, out=moved)
-            arrived = np.flatnonzero(self.changed & self.alive)
-            if len(arrived):  # a VPL placed since is another VPL the answer must be nearer than
-                bound = np.minimum(bound, lower_distance(texel_columns[:, rows], vpl_features[arrived]))
-            # Every answer checked is written, and those that do not hold are asked below (overwritten).
-            unsorted = np.flatnonzero((found[1:] < found[:-1]).any(axis=0))  # few: the order rarely changes
-            if len(unsorted):
-                order = np.argsort(found[:, unsorted], axis=0, kind="stable")
-                found[:, unsorted] = np.take_along_axis(found[:, unsorted], order, axis=0)
-                candidates[:, unsorted] = np.take_along_axis(candidates[:, unsorted], order, axis=0)
-            every = len(rows) == count  # then rows is 0, 1, ..., count - 1
-            target = slice(None) if every else rows
-            distances[:, target], slots[:, target], outside[target] = found, candidates, bound
-            ask[target] = found[-1] >= bound  # the farthest of the k is the largest
-        asked = np.flatnonzero(ask)
-        if len(asked):
-            wanted = min(k + 1, len(live))
-            tree_distances, tree_nearest = cKDTree(vpl_features[live]).query(
-                texels.features[asked], k=wanted, workers=-1)  # both cores: the GPU waits on this update
-            tree_distances = tree_distances.reshape(len(asked), wanted).T
-            tree_nearest = live[tree_nearest.reshape(len(asked), wanted).T]
-            distances[:, asked], slots[:, asked] = tree_distances[:k], tree_nearest[:k]
-            if wanted > k:
-                outside[asked] = tree_distances[k]
-        self.neighbours = _Neighbours(texels.ids, texel_columns, slots, outside, k, texels.grid,
-                                      texels.normal_weight)
-        self.changed[:] = False
-        self.asked += len(asked)
-        return distances, slots
 
     def _records(self, flux: np.ndarray) -> np.ndarray:
         records = np.zeros((self.vpl_count, 12), dtype=np.float32)
@@ -384,45 +329,6 @@ class _Texels:
     anchor_normal: np.ndarray
     ids: np.ndarray  # (T,) ascending: each one's index in `grid` (the same texel or block every frame)
     grid: tuple[int, ...]  # (views, rows, columns) of the texels or blocks
-
-
-@dataclass(frozen=True)
-class _Neighbours:
-    """Each texel's answer from the last update: its k nearest slots ((k, T), nearest first) and a lower
-    bound on the distance of every other live VPL then, for the point it saw then (`features`, (D, T)).
-
-    Why the answer can be kept: if the texel's point moved by delta since, its k VPLs did not move
-    and every other VPL was at least `outside` away, the others are now at least outside - delta away
-    (the triangle inequality), and VPLs placed since at least their own distance. When all k lie
-    nearer than that, they are still the k nearest: the tree would give the same answer."""
-
-    ids: np.ndarray
-    features: np.ndarray
-    slots: np.ndarray
-    outside: np.ndarray
-    k: int
-    grid: tuple[int, ...]
-    normal_weight: float
-
-    def fits(self, texels: _Texels, k: int) -> bool:
-        return self.k == k and self.grid == texels.grid and self.normal_weight == texels.normal_weight
-
-    def rows(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(rows of `ids` that this answer holds a texel for, their rows here)."""
-        at = np.minimum(np.searchsorted(self.ids, ids), len(self.ids) - 1)
-        rows = np.flatnonzero(self.ids[at] == ids)
-        return rows, at[rows]
-
-
-def lower_distance(columns: np.ndarray, others: np.ndarray) -> np.ndarray:
-    """(N,) a lower bound on the distance from each point of `columns` (D, N) to the nearest of `others`
-    (M, D): the least |q|^2 - 2 p.q over q, plus |p|^2 (one matrix product, not N x M x D differences),
-    less a margin for its rounding."""
-    squared_others = np.square(others).sum(axis=1)
-    least = ((-2.0 * others) @ columns + squared_others[:, None]).min(axis=0)
-    squared_points = np.square(columns).sum(axis=0)
-    margin = 1e-9 * (squared_points + squared_others.max()) + 1e-300
-    return np.sqrt(np.maximum(least + squared_points - margin, 0.0))
 
 
 def features(position: np.ndarray, normal: np.ndarray, normal_weight: float) -> np.ndarray:
