@@ -150,8 +150,9 @@ def test_a_historys_first_frame_is_the_frame_without_history(renderer):
 
 def test_kept_nearest_vpls_are_the_k_d_trees_answer(monkeypatch):
     """A texel keeps its last nearest VPLs only while they provably still are (renderer/core/nearest.py):
-    along surface points that slide, jump in places, and VPLs that move, leave and arrive, every
-    frame's cells equal those of the tree asked afresh, and most texels are not asked again."""
+    along surface points that slide, jump in places, texels that go dark and come back lit, and VPLs
+    that move, leave and come back, every frame's cells equal those of the tree asked afresh, and most
+    texels are not asked again."""
     rng = np.random.default_rng(7)
     size, count = 48, 40
     grid = np.stack(np.meshgrid(np.linspace(0, 2, size), np.linspace(0, 2, size)), axis=-1)
@@ -163,7 +164,7 @@ def test_kept_nearest_vpls_are_the_k_d_trees_answer(monkeypatch):
         normal = np.zeros_like(position)
         normal[..., 2] = 1.0
         flux = np.ones_like(position) * rng.uniform(0.5, 1.0, (1, size, size, 1))
-        flux[0, :3] = 0.0  # unlit texels come and go with the flux
+        flux[0, 2 * t % 12:2 * t % 12 + 3] = 0.0  # a dark band that moves: texels go dark and come back
         return coherence.RsmTiles(position, normal, flux, views=[])
 
     kept, fresh = (coherence.CoherentVpls(count, seed=0) for _ in range(2))
@@ -173,15 +174,16 @@ def test_kept_nearest_vpls_are_the_k_d_trees_answer(monkeypatch):
         vpls.positions = start.copy()
         vpls.normals = np.tile([0.0, 0.0, 1.0], (count, 1))
         vpls.age[:] = coherence.FADE_FRAMES
+    moved, left = rng.choice(count, 3, replace=False), rng.choice(count, 1)
     asked = []
     for t in range(10):
         texels = coherence._lit_texels(rsm(t), 0.1, count)
-        if t in (3, 6):  # VPLs move, leave and arrive, as the update's replacements do
-            moved = rng.choice(count, 4, replace=False)
+        if t in (3, 6):  # VPLs move, one leaves (t = 3) and comes back elsewhere (t = 6), as replacements do
             for vpls in (kept, fresh):
-                vpls.positions[moved[:2], :2] += 0.3
-                vpls.alive[moved[2]] = t == 6
-                vpls.changed[moved] = True
+                vpls.positions[moved, :2] += 0.3 if t == 3 else -0.5
+                vpls.alive[left] = t == 6
+                vpls.positions[left] = [1.0, 1.0, 0.1 * t]
+                vpls.changed[np.r_[moved, left]] = True
         kept.asked = 0
         monkeypatch.setattr(nearest, "REUSE", True)
         ours = kept._cells(texels)
@@ -191,6 +193,53 @@ def test_kept_nearest_vpls_are_the_k_d_trees_answer(monkeypatch):
         np.testing.assert_allclose(ours.weights, tree.weights, rtol=1e-12, atol=1e-15)
         asked.append(kept.asked / len(texels.flux))
     assert asked[0] == 1.0 and max(asked[1:3]) < 0.5, asked  # the first frame asks every texel
+
+
+@pytest.mark.parametrize("vpl_count, size, views", [(40, 48, 1), (64, 32, 7), (16, 128, 2), (3, 32, 2)])
+def test_updates_with_kept_nearest_vpls_give_the_records_of_the_tree(monkeypatch, vpl_count, size, views):
+    """The persisting set's update (no GL: a synthetic RSM of sliding, stepped surfaces under a spot
+    cone that slides, so texels come and go and VPLs go dark and are replaced) gives the same records
+    bit for bit whether texels keep their nearest VPLs or ask the tree every time; per-texel cells and
+    blocks (16 VPLs on 2 x 128²), several views, fewer VPLs than a cell's neighbours."""
+    grid = np.stack(np.meshgrid(np.linspace(0, 2, size), np.linspace(0, 2, size)), axis=-1)
+    albedo = np.random.default_rng(1).uniform(0.5, 1.0, (views, size, size, 1))
+
+    def rsm(t: int) -> coherence.RsmTiles:
+        position, normal = np.zeros((views, size, size, 3)), np.zeros((views, size, size, 3))
+        for v in range(views):
+            position[v, ..., :2] = grid + 0.003 * t * (v + 1)
+            position[v, ..., 2] = np.where(grid[..., 0] > 1.0 + 0.03 * t, 0.5, 0.0) + v
+            normal[v, ..., 2] = 1.0
+            normal[v, ..., 0] = np.where(grid[..., 1] > 1.2 - 0.02 * t, 0.6, 0.0)
+        normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+        r = np.linalg.norm(grid - [1.0 + 0.04 * t, 1.0], axis=-1)  # the cone slides: texels come and go
+        flux = np.where(r < 0.8, 1.5 - r, 0.0)[None, ..., None] * albedo * np.ones(3)
+        return coherence.RsmTiles(position, normal, flux, views=[None] * views)
+
+    first = rsm(0)
+    lit = np.argwhere(first.luminance > 0)
+    pick = tuple(lit[np.random.default_rng(2).choice(len(lit), vpl_count, replace=False)].T)
+    start = np.zeros((vpl_count, 12), np.float32)
+    start[:, 0:3], start[:, 3], start[:, 4:7], start[:, 8:11] = first.position[pick], 1.0, first.normal[pick], 0.01
+    records, replaced, partly = {}, 0, False
+    for reuse in (True, False):
+        monkeypatch.setattr(nearest, "REUSE", reuse)
+        vpls = coherence.CoherentVpls(vpl_count, seed=3)
+        vpls.adopt(start, first, 3.0)
+        records[reuse] = []
+        for t in range(1, 20):
+            frame = rsm(t)
+            out = vpls.update(frame, 3.0)
+            if out is None:  # too many went dark: a fresh start, as the VPL pass does
+                vpls.adopt(start, frame, 3.0)
+            records[reuse].append(None if out is None else out.copy())
+            if reuse and out is not None:
+                replaced += vpls.last["changed"]
+                partly |= 0 < vpls.last["asked"] < vpls.last["texels"]
+    if vpl_count > coherence.CELL_NEIGHBOURS:  # else every VPL is every texel's neighbour: nothing to ask
+        assert replaced > 0 and partly  # VPLs moved, and some texels kept their answers
+    for ours, tree in zip(records[True], records[False], strict=True):
+        assert (ours is None) == (tree is None) and (ours is None or np.array_equal(ours, tree))
 
 
 def test_keeping_nearest_vpls_changes_no_frame(renderer, monkeypatch):

@@ -141,7 +141,7 @@ class CoherentVpls:
         rng = np.random.default_rng([self.seed, self.step])
         self.step += 1
         self.asked = 0
-        old_alive, old_positions = self.alive.copy(), self.positions.copy()
+        old_alive, old_positions, old_normals = self.alive.copy(), self.positions.copy(), self.normals.copy()
         texels = _lit_texels(rsm, NORMAL_WEIGHT * diagonal, self.vpl_count)
         if not self.alive.any():
             return None
@@ -155,7 +155,8 @@ class CoherentVpls:
             if (self.alive & (cell <= 0.0)).sum() > STALE_FRACTION * self.vpl_count:
                 return None
             self._replace(texels, cells.nearest, cell, rng)
-        moved = (self.alive != old_alive) | np.any(self.positions != old_positions, axis=1)
+        moved = ((self.alive != old_alive) | np.any(self.positions != old_positions, axis=1)
+                 | np.any(self.normals != old_normals, axis=1))
         self.changed |= moved
         self.pending |= set(np.flatnonzero(moved).tolist())
         self.age = np.where(moved, 0, self.age + 1)

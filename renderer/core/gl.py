@@ -288,6 +288,9 @@ def set_uniforms(program: Any, **values: Any) -> None:
             continue
         if isinstance(value, bytes):
             uniform = program[name]
+            if len(value) % uniform.element_size:  # packed for another type: refuse, never cut
+                raise ValueError(f"{name}: {len(value)} bytes are no whole number of {uniform.element_size}-byte "
+                                 "elements")
             uniform.write(value[:uniform.array_length * uniform.element_size])
         elif isinstance(value, np.ndarray) and value.shape == (4, 4):
             program[name].write(gl_matrix(value))

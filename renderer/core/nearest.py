@@ -69,24 +69,24 @@ def nearest_vpls(query: Query, vpl_features: np.ndarray, alive: np.ndarray, chan
     outside = np.full(count, np.inf)  # no other live VPL is nearer than this
     ask = np.ones(count, dtype=bool)
     if REUSE and last is not None and last.fits(query.grid, query.normal_weight, k):
-        rows, kept = last.rows(query.ids)
+        rows, then_rows = last.rows(query.ids)
         if changed.any():  # an answer with a VPL that moved or left is asked again
-            unmoved = ~changed[last.slots[:, kept]].any(axis=0)
-            rows, kept = rows[unmoved], kept[unmoved]
-        candidates = last.slots[:, kept]
-        found, moved = np.zeros(candidates.shape), np.zeros(len(rows))
+            unmoved = ~changed[last.slots[:, then_rows]].any(axis=0)
+            rows, then_rows = rows[unmoved], then_rows[unmoved]
+        candidates = last.slots[:, then_rows]
+        found, drift = np.zeros(candidates.shape), np.zeros(len(rows))
         for column, values, then in zip(columns, vpl_features.T, last.features, strict=True):
             now = column[rows]
             difference = values[candidates]  # (k, T, D) temporaries cost 4x this loop over D
             difference -= now
             found += np.square(difference, out=difference)
-            now -= then[kept]
-            moved += np.square(now, out=now)
+            now -= then[then_rows]
+            drift += np.square(now, out=now)
         np.sqrt(found, out=found)
-        bound = last.outside[kept] - np.sqrt(moved, out=moved)
+        bound = last.outside[then_rows] - np.sqrt(drift, out=drift)
         arrived = np.flatnonzero(changed & alive)
         if len(arrived):  # a VPL placed since is another VPL the answer must be nearer than
-            bound = np.minimum(bound, lower_distance(columns[:, rows], vpl_features[arrived]))
+            bound = np.minimum(bound, nearest_distance(query.features[rows], vpl_features[arrived]))
         # Every answer checked is written, and those that do not hold are asked below (overwritten).
         unsorted = np.flatnonzero((found[1:] < found[:-1]).any(axis=0))  # few: the order rarely changes
         if len(unsorted):
@@ -95,7 +95,9 @@ def nearest_vpls(query: Query, vpl_features: np.ndarray, alive: np.ndarray, chan
             candidates[:, unsorted] = np.take_along_axis(candidates[:, unsorted], order, axis=0)
         target = slice(None) if len(rows) == count else rows  # all rows: 0, 1, ..., count - 1
         distances[:, target], slots[:, target], outside[target] = found, candidates, bound
-        ask[target] = found[-1] >= bound  # the farthest of the k is the largest
+        # Held: the farthest of the k (the largest) is nearer than any other VPL can be. Written so that
+        # a non-finite distance asks (the tree then refuses it) instead of being kept.
+        ask[target] = ~(found[-1] < bound)
     asked = np.flatnonzero(ask)
     if len(asked):
         wanted = min(k + 1, len(live))
@@ -110,12 +112,9 @@ def nearest_vpls(query: Query, vpl_features: np.ndarray, alive: np.ndarray, chan
     return distances, slots, answer, len(asked)
 
 
-def lower_distance(columns: np.ndarray, others: np.ndarray) -> np.ndarray:
-    """(N,) a lower bound on the distance from each point of `columns` (D, N) to the nearest of `others`
-    (M, D): the least |q|^2 - 2 p.q over q, plus |p|^2 (one matrix product, not N x M x D differences),
-    less a margin for its rounding."""
-    squared_others = np.square(others).sum(axis=1)
-    least = ((-2.0 * others) @ columns + squared_others[:, None]).min(axis=0)
-    squared_points = np.square(columns).sum(axis=0)
-    margin = 1e-9 * (squared_points + squared_others.max()) + 1e-300
-    return np.sqrt(np.maximum(least + squared_points - margin, 0.0))
+def nearest_distance(points: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """(N,) a lower bound on the distance from each of `points` (N, D) to the nearest of `others` (M, D):
+    a k-d tree's, in O(N + M) memory (a dense N x M matrix of VPLs placed in a frame against every
+    texel ran to gigabytes at 4096 VPLs and a 1024² RSM), less a relative 1e-12 for its rounding."""
+    distance, _ = cKDTree(others).query(points, k=1, workers=-1)
+    return distance * (1.0 - 1e-12)

@@ -7,8 +7,9 @@ the flicker. Also reported: the mean frame-to-frame change (RMS of x[t+1] - x[t]
 largest jump of the image mean, the same second difference of the mean over the mean (the light's
 own smooth change of brightness is no jump: the direct light's mean changes by ~1% a frame on the
 box's path, its largest jump is 0.04%, as in issue 18's table), the frame times with the per-pass
-breakdown, how many VPLs each frame re-splatted, and the share of the lit RSM texels whose nearest
-VPLs the k-d tree was asked for (the others kept their last answer). ``fresh`` draws a new VPL set every frame (a
+breakdown, how many VPLs each frame re-splatted, and the k-d tree's queries per lit RSM texel (for
+their nearest VPLs; a texel whose last answer still holds asks none, and an update with replacements
+asks twice: up to 2). ``fresh`` draws a new VPL set every frame (a
 request without history); ``coherent`` keeps a stream's persisting set (renderer/core/coherence.py).
 
 A coherent row also gives the largest jump of its VPLs' total flux, which is the RSM's reflected flux
@@ -91,7 +92,8 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
         if coherent:
             vpls = renderer.coherent_vpls(history, request)
             resplatted.append(vpls.last.get("changed", 0))
-            asked.append(vpls.last.get("asked", 0) / max(vpls.last.get("texels", 0), 1))
+            if vpls.last.get("texels"):  # an update (an adopting frame asks the tree for every texel)
+                asked.append(vpls.last["asked"] / vpls.last["texels"])
             flux.append(float(vpls.records[:, 8:11].sum()) if vpls.records is not None else 0.0)
         direct.append(renderer.render(parse_request({**base, "light": light, "view": "direct"})).linear)
     steady = passes[2:] or passes  # the first frames compile shaders and fill the set
@@ -109,7 +111,7 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
         "reference_error": errors,
         "frame_ms": round(float(np.median(frame_ms[2:] or frame_ms)), 1), "passes": breakdown,
         "resplatted": resplatted, "images": indirect,
-        "asked": round(float(np.median(asked[2:] or asked)), 4) if coherent else None,
+        "asked": round(float(np.median(asked[2:] or asked)), 4) if coherent and asked else None,
         "flux_jump": round(largest_jump(flux), 5) if coherent else None,
     }
 
@@ -135,7 +137,7 @@ def temporal_table(rows: list[dict[str, Any]], device: str, fields: dict[str, An
     lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame{given}, {device}",
              "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | RSM flux's jump "
              "| direct flicker | direct's largest mean jump | frame ms | re-splatted per frame "
-             "| texels asked the k-d tree | indirect error vs Mitsuba (mid, last) |",
+             "| tree queries per lit texel | indirect error vs Mitsuba (mid, last) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         splats = "all" if r["vpls"] == "fresh" else f"{np.median(r['resplatted'][2:] or r['resplatted']):.0f}"
