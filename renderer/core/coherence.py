@@ -258,9 +258,9 @@ class CoherentVpls:
         texel's flux moves between cells gradually as the texel slides (a hard partition would flip it).
         Arrays are (k, T), a row per rank (renderer/core/nearest.py)."""
         k = min(CELL_NEIGHBOURS, int(self.alive.sum()))
-        query = Query(texels.features, texels.ids, texels.grid, texels.normal_weight)
+        query = texels.query
         distances, nearest, self.neighbours, asked = nearest_vpls(
-            query, self._features(np.arange(self.vpl_count), texels.normal_weight), self.alive, self.changed, k,
+            query, self._features(np.arange(self.vpl_count), query.normal_weight), self.alive, self.changed, k,
             self.neighbours)
         self.changed[:] = False
         self.asked += asked
@@ -318,18 +318,15 @@ class _Cells:
 @dataclass(frozen=True)
 class _Texels:
     """The lit texels of every view, flattened: (T, 3) position, normal and flux, (T,) luminance, and
-    (T, 6) the points the cells are made in (position, and the normal times `normal_weight` metres)."""
+    the nearest-VPL query of their cells (the points they are made in, the texels' ids)."""
 
     position: np.ndarray
     normal: np.ndarray
     flux: np.ndarray
     luminance: np.ndarray
-    normal_weight: float
-    features: np.ndarray
+    query: Query
     anchor_position: np.ndarray  # where a new VPL in that block goes: a texel's own surface point
     anchor_normal: np.ndarray
-    ids: np.ndarray  # (T,) ascending: each one's index in `grid` (the same texel or block every frame)
-    grid: tuple[int, ...]  # (views, rows, columns) of the texels or blocks
 
 
 def features(position: np.ndarray, normal: np.ndarray, normal_weight: float) -> np.ndarray:
@@ -370,10 +367,11 @@ def _lit_texels(rsm: RsmTiles, normal_weight: float, vpl_count: int) -> _Texels:
         block_position = summed(position * weight)[lit] / np.maximum(summed(weight)[lit], 1e-300)
         block_normal = summed(normal * weight)[lit]
         block_normal /= np.maximum(np.linalg.norm(block_normal, axis=-1, keepdims=True), 1e-300)
-        return _Texels(block_position, block_normal, block_flux[lit], block_luminance[lit], normal_weight,
-                       features(block_position, block_normal, normal_weight), anchor_position, anchor_normal,
-                       np.ravel_multi_index((v, by, bx), lit.shape), lit.shape)
+        query = Query(features(block_position, block_normal, normal_weight),
+                      np.ravel_multi_index((v, by, bx), lit.shape), lit.shape, normal_weight)
+        return _Texels(block_position, block_normal, block_flux[lit], block_luminance[lit], query, anchor_position,
+                       anchor_normal)
     lit = luminance > 0
     position, normal = position[lit], normal[lit]
-    return _Texels(position, normal, flux[lit], luminance[lit], normal_weight,
-                   features(position, normal, normal_weight), position, normal, np.flatnonzero(lit), lit.shape)
+    query = Query(features(position, normal, normal_weight), np.flatnonzero(lit), lit.shape, normal_weight)
+    return _Texels(position, normal, flux[lit], luminance[lit], query, position, normal)

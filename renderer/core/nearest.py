@@ -48,8 +48,9 @@ class Neighbours:
 
 @dataclass(frozen=True)
 class Query:
-    """One frame's texels: (T, D) `features` (the points their cells are made in), (T,) ascending
-    `ids` in `grid`, and the normal weight the features were made with."""
+    """One frame's texels: (T, D) `features` (the points their cells are made in: position, and the
+    normal times `normal_weight` metres), (T,) ascending `ids`, each one's index in `grid` (the same
+    texel or block every frame: (views, rows, columns))."""
 
     features: np.ndarray
     ids: np.ndarray
