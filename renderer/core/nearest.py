@@ -15,6 +15,7 @@ Arrays are (k, T), a row per rank: numpy reduces across rows far faster than alo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -57,6 +58,11 @@ class Query:
     grid: tuple[int, ...]
     normal_weight: float
 
+    @cached_property
+    def columns(self) -> np.ndarray:
+        """(D, T) the features a row per dimension, made once: an update with replacements asks twice."""
+        return np.ascontiguousarray(self.features.T)
+
 
 def nearest_vpls(query: Query, vpl_features: np.ndarray, alive: np.ndarray, changed: np.ndarray, k: int,
                  last: Neighbours | None) -> tuple[np.ndarray, np.ndarray, Neighbours, int]:
@@ -65,7 +71,7 @@ def nearest_vpls(query: Query, vpl_features: np.ndarray, alive: np.ndarray, chan
     `changed` (V,): the slots whose VPL moved, left or came since `last`."""
     count = len(query.ids)
     live = np.flatnonzero(alive)
-    columns = np.ascontiguousarray(query.features.T)
+    columns = query.columns
     distances, slots = np.empty((k, count)), np.empty((k, count), dtype=np.int64)
     outside = np.full(count, np.inf)  # no other live VPL is nearer than this
     ask = np.ones(count, dtype=bool)
