@@ -284,28 +284,31 @@ def set_uniforms(program: Any, **values: Any) -> None:
     from renderer.maths import gl_matrix
 
     for name, value in values.items():
-        if name not in program:
+        # moderngl's Program has no __contains__: `name in program` walks every member through a
+        # generator, which made setting uniforms about 7 ms of a Sponza light-drag preview.
+        uniform = program.get(name, None)
+        if uniform is None:
             continue
         if isinstance(value, bytes):
-            uniform = program[name]
             if len(value) % uniform.element_size:  # packed for another type: refuse, never cut
                 raise ValueError(f"{name}: {len(value)} bytes are no whole number of {uniform.element_size}-byte "
                                  "elements")
             uniform.write(value[:uniform.array_length * uniform.element_size])
         elif isinstance(value, np.ndarray) and value.shape == (4, 4):
-            program[name].write(gl_matrix(value))
+            uniform.write(gl_matrix(value))
         elif isinstance(value, np.ndarray):
-            program[name].value = tuple(float(v) for v in value)
+            uniform.value = tuple(float(v) for v in value)
         else:
-            program[name].value = value
+            uniform.value = value
 
 
 def bind_textures(program: Any, textures: dict[str, moderngl.Texture], first_unit: int = 0) -> None:
     """Bind sampler uniforms by name to consecutive texture units."""
     for unit, (name, texture) in enumerate(textures.items(), start=first_unit):
-        if name in program:
+        uniform = program.get(name, None)
+        if uniform is not None:
             texture.use(unit)
-            program[name].value = unit
+            uniform.value = unit
 
 
 def main(argv: Sequence[str] | None = None) -> int:

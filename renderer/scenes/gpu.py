@@ -209,9 +209,10 @@ class SceneGpu:
             program = cutout if is_cutout else opaque
             if bound != (is_cutout, material_index):  # a material's uniforms and texture once per run
                 set_uniforms(program, uAlbedo=tuple(self.scene.materials[material_index].albedo))
-                if "uAlbedoTexture" in program:
+                sampler = program.get("uAlbedoTexture", None)
+                if sampler is not None:
                     self.textures[material_index].use(ALBEDO_TEXTURE_UNIT)
-                    program["uAlbedoTexture"].value = ALBEDO_TEXTURE_UNIT
+                    sampler.value = ALBEDO_TEXTURE_UNIT
                 bound = (is_cutout, material_index)
             self.vertex_array(program).render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
 
