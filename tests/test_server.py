@@ -370,6 +370,28 @@ def test_rest_renders_the_reference_method(client):
 
 
 @needs_mitsuba
+def test_a_reference_fitted_to_the_path_budget_still_gives_the_frames_metrics():
+    """A view too big for the path budget at its reference_spp gets a reference with fewer samples per
+    pixel (as Fit's 640x640 does: 163 of 256); the frames must find that one and say its spp."""
+    settings = Settings(stream_width=64, stream_height=64, stream_vpl_count=16, max_clients=2,
+                        idle_refine_ms=50, allowed_hosts=["testserver"], max_reference_paths=64 * 64 * 32)
+    with TestClient(create_app(settings)) as fitted, fitted.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        ws.send_text(json.dumps({"max_samples": 2, "reference_spp": 64, "reference": True}))
+        replies = {}
+        while "reference" not in replies:  # frames, then the reference's two messages
+            message = ws.receive()
+            if message.get("text") and (reply := json.loads(message["text"]))["type"] in ("started", "reference"):
+                replies[reply["type"]] = reply
+        assert replies["started"]["reference_spp"] == 32 and replies["reference"]["status"] == "ready"
+        ws.send_text(json.dumps({"exposure": 0.5}))  # a frame surely after the reference (never a wait)
+        _, stats = receive_until(ws, lambda s: s["settings"].get("exposure") == 0.5, limit=4)
+        assert stats["metrics"] is not None, "the frames did not find the fitted reference"
+        assert stats["reference_spp"] == 32 and stats["settings"]["reference_spp"] == 64
+        assert 0 < stats["metrics"]["rel_rmse"] < 2
+
+
+@needs_mitsuba
 def test_the_stream_carries_metrics_once_a_reference_exists_and_streams_the_reference(client):
     with client.websocket_connect("/api/stream") as ws:
         assert ws.receive_json()["type"] == "hello"

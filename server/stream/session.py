@@ -44,7 +44,14 @@ from server.stream.protocol import (
     receive_text,
     stats_message,
 )
-from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, fit_paths, path_traced
+from server.stream.reference import (
+    ProgressiveReference,
+    ViewReference,
+    chunk_request,
+    fit_paths,
+    fit_reference_spp,
+    path_traced,
+)
 from server.worker import RenderWorker, WorkerStopping
 
 log = logging.getLogger(__name__)
@@ -211,7 +218,13 @@ class StreamSession:
         vpls, bounces, tile = (data.get(key, FIELDS[key].default) for key in ("vpl_count", "bounces", "ism_tile"))
         if all(type(v) is int for v in (vpls, bounces, tile)) and tile >= vpls * bounces:
             data.pop("ism_tile")
-        return build_request(self.state, data)
+        request = build_request(self.state, data)
+        if path_traced(request.method):
+            return request
+        # The frames find their reference in the cache by its samples per pixel: those the view's
+        # reference was path traced with (ViewReference.start fits them to the path budget), not the
+        # control's (at Fit's 640x640, 163 of 256: the frames never carried metrics).
+        return fit_reference_spp(request, self.settings.max_reference_paths)
 
     @property
     def accumulating(self) -> bool:
