@@ -385,3 +385,25 @@ def test_the_reconstruction_figures_are_those_of_the_definition():
     figures = compare(default, full)
     assert figures["worst_block"] == pytest.approx(1.0)
     assert figures["rmse"] == pytest.approx(np.sqrt(16 / 64**2))
+
+
+def test_the_reconstruction_bias_floor_recovers_a_known_bias():
+    """With RMSEs that follow b^2 + v / n exactly the floor is b; pure noise gives 0; a single count
+    above 1 gives no floor. Rows of another VPL count stay apart."""
+    from renderer.tools.reconstruction import bias_floors, bias_table
+
+    def row(samples: int, rmse: float, vpl_count: int = 256) -> dict:
+        return {"scene": "s", "size": 64, "vpl_count": vpl_count, "samples": samples, "rmse": rmse}
+
+    bias, variance = 0.135, 0.17
+    rows = [row(n, float(np.sqrt(bias**2 + variance / n))) for n in (1, 16, 64)]
+    rows += [row(n, float(np.sqrt(0.2 / n)), vpl_count=1024) for n in (16, 64)]
+    rows += [{**row(16, 0.3), "size": 128}]
+    floors = {f["vpl_count"]: f for f in bias_floors(rows)}
+    assert set(floors) == {256, 1024}
+    assert floors[256]["samples"] == (16, 64)
+    assert floors[256]["bias_floor"] == pytest.approx(bias, rel=1e-9)
+    assert floors[256]["at_most"] == pytest.approx(np.sqrt(bias**2 + variance / 64))
+    assert floors[1024]["bias_floor"] == pytest.approx(0.0, abs=1e-6)
+    assert "| s | 64 | 256 | 16, 64 | 0.135 |" in bias_table(list(floors.values()))
+    assert bias_table([]) == ""

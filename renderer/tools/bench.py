@@ -213,6 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--reconstruction", action="store_true",
                         help="the defaults' indirect view against the full gather after 1 and 16 samples "
                              "(see renderer/tools/reconstruction.py); --size sets the size(s), default 512 and 800")
+    parser.add_argument("--reconstruction-samples", type=int, action="append", metavar="N",
+                        help="--reconstruction sample count(s) instead of 1 and 16; two above 1 add the bias floor")
     parser.add_argument("--passes", action="store_true",
                         help="per-pass throughput in its own unit beside a measured ceiling "
                              "(renderer/tools/throughput.py)")
@@ -250,6 +252,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.frames < 1 or args.warmup < 0:
         print("error: --frames must be >= 1 and --warmup >= 0", file=sys.stderr)
         return 2
+    for count in args.reconstruction_samples or ():
+        try:
+            parse_request({"samples": count})
+        except RequestError as exc:
+            print(f"error: --reconstruction-samples: {exc}", file=sys.stderr)
+            return 2
     if args.rsm_size is not None:  # checked before the GL context is made
         try:
             parse_request({"rsm_size": args.rsm_size})
@@ -276,14 +284,16 @@ def main(argv: list[str] | None = None) -> int:
             args.json.write_text(json.dumps({"device": device, "temporal": temporal}, indent=1))
         return 0
     if args.reconstruction:
-        from renderer.tools.reconstruction import reconstruction_rows, reconstruction_table
+        from renderer.tools.reconstruction import bias_floors, bias_table, reconstruction_rows, reconstruction_table
 
         names = args.scene or ["cornell_box", "sibenik"]
         scenes = [(name, scene) for name in names if (scene := scene_argument(name)) is not None]
-        found = reconstruction_rows(renderer, scenes, args.size or [512, 800], list(args.vpls or (256, 1024)))
-        print(reconstruction_table(found, device))
+        found = reconstruction_rows(renderer, scenes, args.size or [512, 800], list(args.vpls or (256, 1024)),
+                                    tuple(sorted(set(args.reconstruction_samples or (1, 16)))))
+        floors = bias_floors(found)
+        print(reconstruction_table(found, device) + bias_table(floors))
         if args.json:
-            args.json.write_text(json.dumps({"device": device, "reconstruction": found}, indent=1))
+            args.json.write_text(json.dumps({"device": device, "reconstruction": found, "bias": floors}, indent=1))
         return 0
     if args.baseline:
         from renderer.tools.baseline import worktree

@@ -7,6 +7,13 @@ gather at 1 / indirect_scale, the blur and the upsampling) against the same requ
 relative RMSE between the two, and over 4 x 4 blocks |default - full| / mean, the 99.9th percentile
 and the worst block. No reference is needed: both use the same VPLs, so their difference is the
 reconstruction's alone.
+
+That difference is a bias (the smoothing of the upsampling and the blur, which accumulation keeps)
+plus noise (both images' sampling, which it averages away). With two sample counts n1 < n2 (e.g.
+``--reconstruction-samples 16 --reconstruction-samples 64``) the table also gives the bias floor:
+if the squared difference is b^2 + v / n, b^2 = (n2 d2^2 - n1 d1^2) / (n2 - n1). Stratified samples
+converge faster than 1/n, which makes this an underestimate, and the difference at n2 an overestimate:
+the bias lies between the two.
 """
 
 from __future__ import annotations
@@ -58,4 +65,35 @@ def reconstruction_table(rows: list[dict[str, Any]], device: str) -> str:
     for r in rows:
         lines.append(f"| {r['scene']} | {r['size']} | {r['vpl_count']} | {r['samples']} | {r['rmse']:.3f} | "
                      f"{r['p999_block']:.2f} | {r['worst_block']:.2f} | {r['default_ms']:.0f}, {r['full_ms']:.0f} |")
+    return "\n".join(lines)
+
+
+def bias_floors(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per scene, size and VPL count with two sample counts above 1: the bias floor between the two
+    largest, from their relative RMSEs (see the module docstring)."""
+    groups: dict[tuple[str, int, int], dict[int, float]] = {}
+    for r in rows:
+        groups.setdefault((r["scene"], r["size"], r["vpl_count"]), {})[r["samples"]] = r["rmse"]
+    floors = []
+    for (scene, size, vpl_count), by_count in groups.items():
+        counts = sorted(n for n in by_count if n > 1)
+        if len(counts) < 2:
+            continue
+        n1, n2 = counts[-2], counts[-1]
+        squared = (n2 * by_count[n2] ** 2 - n1 * by_count[n1] ** 2) / (n2 - n1)
+        floors.append({"scene": scene, "size": size, "vpl_count": vpl_count, "samples": (n1, n2),
+                       "bias_floor": float(np.sqrt(max(squared, 0.0))), "at_most": by_count[n2]})
+    return floors
+
+
+def bias_table(floors: list[dict[str, Any]]) -> str:
+    if not floors:
+        return ""
+    lines = ["", "The reconstruction's bias (what accumulation keeps), between the two largest sample counts:", "",
+             "| scene | size | VPLs | samples | bias floor, at least (1/n noise) | at most (RMSE at the larger) |",
+             "|---|---|---|---|---|---|"]
+    for f in floors:
+        n1, n2 = f["samples"]
+        lines.append(f"| {f['scene']} | {f['size']} | {f['vpl_count']} | {n1}, {n2} | {f['bias_floor']:.3f} | "
+                     f"{f['at_most']:.3f} |")
     return "\n".join(lines)
