@@ -513,6 +513,30 @@ def test_a_shared_url_with_one_bad_value_shows_the_rest_of_its_view(page, server
         context.close()
 
 
+def test_a_shared_url_size_is_applied_whole_and_shown_in_its_shape(page, server_url):
+    # A refused width must not leave the height applied (a stretched 512x256 frame under a "512²"
+    # select); a shared non-square view is shown in its own shape and named as it is.
+    context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
+    other = context.new_page()
+    try:
+        other.goto(f"{server_url}/#width=-5&height=96&vpl_count=32")
+        stats = wait_for_stats(other, "s => !s.preview && s.settings.vpl_count === 32", timeout_ms=60000)
+        assert stats["width"] == stats["height"] != 96
+        assert other.evaluate("window.ism.lastError.field") == "width"
+        other.goto("about:blank")
+        other.goto(f"{server_url}/#width=128&height=64")
+        wait_for_stats(other, "s => !s.preview && s.width === 128 && s.height === 64", timeout_ms=60000)
+        other.wait_for_function("document.querySelector('.frame').dataset.shape === '128/64'")
+        assert other.eval_on_selector("#resolution", "e => e.value") == "128x64"
+        assert "128×64" in other.eval_on_selector("#resolution", "e => e.selectedOptions[0].textContent")
+        box = other.eval_on_selector(".frame", "e => [e.clientWidth, e.clientHeight]")
+        assert abs(box[0] / box[1] - 2.0) < 0.02, box
+        view = other.eval_on_selector("#view", "e => [e.clientWidth, e.clientHeight, e.width, e.height]")
+        assert view[2:] == [128, 64] and abs(view[0] / view[1] - 2.0) < 0.02, view
+    finally:
+        context.close()
+
+
 def test_a_shared_url_restores_the_same_view_and_frame(page, server_url):
     page.evaluate("window.scrollTo(0, 0)")
     page.eval_on_selector("#vpl_count", "e => { e.value = 5; e.dispatchEvent(new Event('input')); }")

@@ -80,8 +80,11 @@ let startControls = null;
 onFlush((controls) => { if (state.client.sent === 1) startControls = controls; });
 
 function resendApart(controls) {
-  const { scene, ...rest } = controls;
-  const parts = [...(scene === undefined ? [] : [{ scene }]), ...Object.entries(rest).map(([key, value]) => ({ [key]: value }))];
+  const { scene, width, height, ...rest } = controls;
+  // The size is one part: a refused width must not leave the height applied (a stretched frame).
+  const size = Object.fromEntries(Object.entries({ width, height }).filter(([, value]) => value !== undefined));
+  const parts = [...(scene === undefined ? [] : [{ scene }]), ...(Object.keys(size).length ? [size] : []),
+    ...Object.entries(rest).map(([key, value]) => ({ [key]: value }))];
   if (parts.length > 1) for (const part of parts) state.client.send(part);
 }
 
@@ -137,9 +140,22 @@ function drawWith(stats) {
 }
 
 function showFrame(frame) {
+  fitFrameBox(frame);
   state.frameAt = performance.now();
   state.frames += 1;
   canvas.dataset.frameId = String(frame.frameId);
   canvas.dataset.frames = String(state.frames);
   canvas.dataset.format = String(frame.format);  // 1 JPEG, 2 PNG (a still buffer view)
+}
+
+// The frame's box takes the frame's shape (the page's own sizes are square; a shared view may not be),
+// inside the square the stage gives it, so the image is never stretched and the marks stay on it.
+function fitFrameBox(frame) {
+  const box = canvas.parentElement;
+  const shape = `${frame.width}/${frame.height}`;
+  if (box.dataset.shape === shape) return;
+  box.dataset.shape = shape;
+  box.style.aspectRatio = `${frame.width} / ${frame.height}`;
+  box.style.width = frame.height > frame.width ? `${(100 * frame.width) / frame.height}%` : "";
+  box.style.margin = frame.height > frame.width ? "0 auto" : "";
 }

@@ -16,7 +16,11 @@ export function setup() {
     return views.includes($("viewmode").value) ? { method: $("method").value } : { method: $("method").value, view: "final" };
   }, () => { showMethod(); showViews($("method").value); });
   bind("viewmode", () => ({ view: $("viewmode").value }), () => { $("gi").checked = $("viewmode").value !== "direct"; });
-  bind("resolution", () => { const side = frameSide(); sentSide = side; return { width: side, height: side }; });
+  bind("resolution", () => {
+    const [width, height] = frameSize();
+    sentSide = width;
+    return { width, height };
+  });
   bind("exposure", () => ({ exposure: Number($("exposure").value) }), showOutputs);
   $("gi").addEventListener("change", () => {
     const view = $("gi").checked ? "final" : "direct";
@@ -53,18 +57,22 @@ function showViews(method) {
 
 // What a new stream starts with (not the exposure: the scene's own applies).
 export function controls() {
-  const side = frameSide();
-  if ($("resolution").value === "fit") sentSide = side;
-  return { width: side, height: side, method: $("method").value };
+  const [width, height] = frameSize();
+  if ($("resolution").value === "fit") sentSide = width;
+  return { width, height, method: $("method").value };
 }
 
 // The panel from the settings in force (a shared URL, a refusal, a cancel, a settled frame).
 export function restore(settings) {
-  const fits = $("resolution").value === "fit" && settings.width === (sentSide ?? frameSide());
+  const fits = $("resolution").value === "fit" && settings.width === (sentSide ?? frameSide())
+    && (!settings.height || settings.height === settings.width);
   if (settings.width && !fits) {
-    // A size Fit did not ask for (a shared view keeps its size: the same frame bit for bit): a fixed choice.
-    const value = String(settings.width);
-    if (![...$("resolution").options].some((o) => o.value === value)) $("resolution").add(new Option(`${value}²`, value));
+    // A size Fit did not ask for (a shared view keeps its size: the same frame bit for bit): a fixed
+    // choice, named as it is (a shared view may be W x H; the page's own sizes are square).
+    const square = !settings.height || settings.height === settings.width;
+    const value = square ? String(settings.width) : `${settings.width}x${settings.height}`;
+    const label = square ? `${value}²` : `${settings.width}×${settings.height}`;
+    if (![...$("resolution").options].some((o) => o.value === value)) $("resolution").add(new Option(label, value));
     $("resolution").value = value;
   }
   for (const [id, key] of [["method", "method"], ["exposure", "exposure"], ["scene", "scene"]]) {
@@ -102,9 +110,15 @@ export const on = {
 // 16, at least 64) capped by the server's fit_max_side, so a phone and a HiDPI screen get sharp frames.
 function frameSide() {
   const chosen = $("resolution").value;
-  if (chosen !== "fit") return Number(chosen);
+  if (chosen !== "fit") return Number(chosen.split("x")[0]);
   const devicePixels = $("view").clientWidth * (window.devicePixelRatio || 1);
   return Math.max(64, Math.min(fitMaxSide, Math.round(devicePixels / 16) * 16));
+}
+
+// The frame's [width, height]: the chosen size ("W" for a square, "WxH" as a shared view had it), or Fit's side.
+function frameSize() {
+  const [width, height] = $("resolution").value.split("x").map(Number);
+  return height ? [width, height] : [frameSide(), frameSide()];
 }
 
 function sendFitSide() {
