@@ -157,6 +157,13 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
     )
 
 
+def scene_info(defaults: dict[str, Any]) -> dict[str, Any]:
+    """The scene's part of a frame's info (credits, objects, light presets, as the render process's
+    frames carry them) from the scene's defaults: for the frames made elsewhere (path traced)."""
+    return {"credits": defaults.get("credits", ""), "objects": list(defaults.get("objects", [])),
+            "light_presets": dict(defaults.get("light_presets", {}))}
+
+
 def round_passes(passes: dict[str, float]) -> dict[str, float | None]:
     """Per-pass milliseconds for JSON: NaN (an unreliable timer query) becomes null."""
     return {k: (round(v, 3) if v == v else None) for k, v in passes.items()}

@@ -72,9 +72,11 @@ class ProgressiveReference:
         self.state = state
         self.sum: np.ndarray | None = None
 
-    async def frame(self, request: RenderRequest, quality: int, accumulation: Accumulation | None) -> Rendered:
+    async def frame(self, request: RenderRequest, quality: int, accumulation: Accumulation | None,
+                    scene_info: dict[str, Any] | None = None) -> Rendered:
         """One chunk path traced, added to the view's mean unless `accumulation` is None (a preview)
-        or its view changed meanwhile, and encoded off the event loop."""
+        or its view changed meanwhile, and encoded off the event loop; `scene_info` (credits, objects,
+        light presets) goes into its info as the render process's frames carry it."""
         started = time.perf_counter()
         generation = accumulation.generation if accumulation is not None else None
         image = (await reference_components(self.state, request))[request.view].astype(np.float64)
@@ -89,7 +91,7 @@ class ProgressiveReference:
         display = to_display(image.astype(np.float32), True, request.exposure, request.tone_map)
         jpeg = await asyncio.to_thread(encode_jpeg, display, quality)
         return Rendered(jpeg, request.width, request.height, {}, ["reference"], (time.perf_counter() - started) * 1e3,
-                        {"samples": spp, "reference_spp": spp})
+                        {**(scene_info or {}), "samples": spp, "reference_spp": spp})
 
 
 class ViewReference:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import asyncio
 import itertools
 import logging
-import math
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -28,11 +27,12 @@ from fastapi import WebSocket
 from renderer.methods import DEFAULT_METHOD, RADIANCE_VIEWS, accumulates
 from renderer.request import FIELDS, RenderRequest, RequestError
 from server.render_process import Output, RenderStopped
-from server.requests import build_request, scene_defaults
+from server.requests import scene_defaults
 from server.state import AppState
 from server.stream import geometry
 from server.stream.accumulation import Accumulation
 from server.stream.controls import CONTROLS, Controls, display_only, moves
+from server.stream.frame_request import frame_request
 from server.stream.protocol import (
     FrameRate,
     encode_message,
@@ -42,16 +42,10 @@ from server.stream.protocol import (
     pack_frame,
     parse_message,
     receive_text,
+    scene_info,
     stats_message,
 )
-from server.stream.reference import (
-    ProgressiveReference,
-    ViewReference,
-    chunk_request,
-    fit_paths,
-    fit_reference_spp,
-    path_traced,
-)
+from server.stream.reference import ProgressiveReference, ViewReference, chunk_request, path_traced
 from server.worker import RenderWorker, WorkerStopping
 
 log = logging.getLogger(__name__)
@@ -96,6 +90,9 @@ class StreamSession:
         self.first_shown = 0.0  # when the last still view's first frame was delivered
         self.accumulation = Accumulation()
         self.progressive = ProgressiveReference(state)  # the mean of a path-traced method's frames
+        # What the stats say of the scene (its credits, objects and light presets): the render process
+        # puts them in its frames' info; a path-traced frame, made elsewhere, takes them from here.
+        self.scene_info: dict[str, Any] = {}
         self.view_reference = ViewReference(state)  # the reference control's
         # The controls of the last full-quality frame delivered, and its samples (what cancel returns to).
         self.last_good: tuple[Controls, int] | None = None
@@ -135,6 +132,7 @@ class StreamSession:
         defaults = await self.scene_defaults(self.controls.scene_of(message))
         controls = self.controls.apply(message, defaults)
         self.controls = controls.resolved(self.request(controls), defaults)  # the request raises naming the field
+        self.scene_info = scene_info(defaults)
         self.accumulation.change(display_only(message))
         self.interactive = bool(message.get("interactive", False)) or moves(message)
         if message.get("reference"):
@@ -196,35 +194,8 @@ class StreamSession:
         return found.outline(controls.object, controls.objects)
 
     def request(self, controls: Controls, preview: bool = False) -> RenderRequest:
-        """The render request of `controls` within the server's bounds (raises naming the field); a
-        preview's at the reduced resolution and VPL count."""
-        data = controls.request_fields()
-        if path_traced(data.get("method") or DEFAULT_METHOD):  # the largest frame the path budget allows
-            fit_paths(data, self.settings.max_reference_paths)
-        if preview:
-            divisor = self.settings.preview_divisor
-            data["width"] = max(16, int(data.get("width", 512)) // divisor)
-            data["height"] = max(16, int(data.get("height", 512)) // divisor)
-            data["vpl_count"] = min(int(data.get("vpl_count", 256)), self.settings.preview_vpl_count)
-            data["near_field"] = 0.0  # 2-4 ms of a 40-90 ms preview; a drag's frames hide creases' detail anyway
-            # The light's maps shrink with the frame: a light drag reruns them every frame, and in the big
-            # scenes they were most of a preview's time (Sibenik: shadow 24 + RSM 36 of 114 ms).
-            for key in ("shadow_map_size", "rsm_size"):
-                size = int(data.get(key) or FIELDS[key].default)
-                least = max(int(FIELDS[key].lo or 1), 1 << math.isqrt(data["vpl_count"] - 1).bit_length())
-                data[key] = max(least, 1 << (max(size // divisor, 1).bit_length() - 1))  # a power of two
-        # A tile the atlas no longer has (fewer VPLs, a preview): the whole atlas. Bad values are the
-        # request's to refuse, naming their field.
-        vpls, bounces, tile = (data.get(key, FIELDS[key].default) for key in ("vpl_count", "bounces", "ism_tile"))
-        if all(type(v) is int for v in (vpls, bounces, tile)) and tile >= vpls * bounces:
-            data.pop("ism_tile")
-        request = build_request(self.state, data)
-        if path_traced(request.method):
-            return request
-        # The frames find their reference in the cache by its samples per pixel: those the view's
-        # reference was path traced with (ViewReference.start fits them to the path budget), not the
-        # control's (at Fit's 640x640, 163 of 256: the frames never carried metrics).
-        return fit_reference_spp(request, self.settings.max_reference_paths)
+        """The render request of `controls` (server/stream/frame_request.py)."""
+        return frame_request(self.state, controls, preview)
 
     @property
     def accumulating(self) -> bool:
@@ -264,7 +235,8 @@ class StreamSession:
         future: asyncio.Future
         if reference:
             future = asyncio.ensure_future(self.progressive.frame(request, quality,
-                                                                  None if preview else self.accumulation))
+                                                                  None if preview else self.accumulation,
+                                                                  self.scene_info))
         else:  # a still buffer view goes lossless (its values are data, not a picture)
             lossless = not preview and request.view not in RADIANCE_VIEWS
             # While the user drags, the stream's VPLs persist from frame to frame, so a light drag moves them
@@ -358,6 +330,7 @@ class StreamSession:
     async def run(self) -> None:
         defaults = await self.scene_defaults(self.controls.scene)
         self.controls = self.controls.for_scene(self.controls.scene, defaults)
+        self.scene_info = scene_info(defaults)
         await self.ws.send_text(hello_message(self.state.scenes.listing(), self.worker.device, self.settings,
                                               self.controls.settings(), defaults.get("objects", []),
                                               defaults.get("light_presets", {})))
