@@ -120,3 +120,5 @@ def test_a_visibility_map_view_shows_one_samples_maps_not_a_mean_over_samples(re
     assert four.info["samples"] == 1 and np.array_equal(four.linear, one.linear)
     normals = renderer.render(parse_request({**base, "view": "gbuffer.normal", "samples": 4}))
     assert normals.info["samples"] == 4  # a buffer that a mean over jittered samples anti-aliases
+    dots = renderer.render(parse_request({**base, "view": "vpl.positions", "samples": 4}))  # one set of VPLs
+    assert dots.info["samples"] == 1 and not accumulates("vpl.positions")

@@ -105,8 +105,10 @@ VISIBILITY_MAP_VIEWS = tuple(dict.fromkeys(view for m in METHODS.values() for vi
 
 
 def accumulates(view: str) -> bool:
-    """Whether samples of `view` average into a meaningful image (not the per-VPL maps)."""
-    return view not in VISIBILITY_MAP_VIEWS
+    """Whether samples of `view` average into a meaningful image: not the per-VPL maps, and not the
+    VPLs as dots (every sample draws other VPLs: a mean over 64 samples showed 64 sets of dots under a
+    label of 256 VPLs)."""
+    return view not in VISIBILITY_MAP_VIEWS and view not in OVERLAY_VIEWS
 
 
 def method(name: str) -> Method:
