@@ -178,6 +178,9 @@ def test_a_still_view_shows_its_accumulation_progress(page):
 
 
 def test_compare_mode_draws_a_second_method_behind_a_draggable_split(page):
+    method = page.eval_on_selector("#method", "e => e.value")  # no comparing a method with itself
+    assert page.eval_on_selector(f"#compare_mode option[value='{method}']", "o => o.disabled")
+    assert not page.eval_on_selector("#compare_mode option[value='rsm']", "o => o.disabled")
     page.select_option("#compare_mode", "rsm")
     page.wait_for_function("window.ism.compare && window.ism.compare.lastStats && "
                            "window.ism.compare.lastStats.settings.method === 'rsm'", timeout=30000)

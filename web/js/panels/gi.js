@@ -84,6 +84,11 @@ function showUsed(settings) {
     label.classList.toggle("unused", unused);
     if (unused) label.dataset.unusedBy = `not used by ${name}`; else delete label.dataset.unusedBy;
   }
+  // Comparing a method with itself shows nothing: the method in force is no choice (a comparison
+  // already running with it stays selected).
+  for (const option of $("compare_mode").options) {
+    if ("method" in option.dataset) option.disabled = option.value === name && !option.selected;
+  }
 }
 
 export const on = {
