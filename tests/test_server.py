@@ -408,5 +408,6 @@ def test_the_stream_carries_metrics_once_a_reference_exists_and_streams_the_refe
         _, second = receive_until(ws, lambda s: s["samples"] == 32)
         assert first["samples"] == 16 and second["ran"] == ["reference"]
         # A path-traced frame says what the scene offers, as a raster frame does (the page's light presets).
-        assert first["scene_light_presets"] == stats["scene_light_presets"] and "default" in first["scene_light_presets"]
+        presets = first["scene_light_presets"]
+        assert presets == stats["scene_light_presets"] and "default" in presets
         assert first["scene_objects"] == stats["scene_objects"] != [] and first["credits"] == stats["credits"]
