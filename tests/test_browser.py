@@ -99,7 +99,8 @@ def test_the_page_loads_and_runs_without_a_console_error(page, server_url):
     context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
     fresh = context.new_page()
     errors: list[str] = []
-    fresh.on("console", lambda message: errors.append(message.text) if message.type == "error" else None)
+    # Warnings too: Chromium warns of a canvas read back without willReadFrequently (the contrast stretch).
+    fresh.on("console", lambda message: errors.append(message.text) if message.type in ("error", "warning") else None)
     fresh.on("pageerror", lambda error: errors.append(f"uncaught: {error}"))
     try:
         fresh.goto(server_url)
@@ -115,6 +116,8 @@ def test_the_page_loads_and_runs_without_a_console_error(page, server_url):
                                              "e.dispatchEvent(new Event('input')); }")
         fresh.press("#view", "ArrowLeft")
         wait_for_stats(fresh, "s => !s.preview && s.settings.view === 'direct'")
+        fresh.select_option("#viewmode", "gbuffer.normal")  # still frames of a buffer view are stretched
+        wait_for_stats(fresh, "s => !s.preview && s.settings.view === 'gbuffer.normal' && s.samples >= 2")
         fresh.wait_for_timeout(300)
         assert errors == []
     finally:

@@ -38,7 +38,9 @@ export async function drawFrame(target, frame) {
     target.width = frame.width;
     target.height = frame.height;
   }
-  target.getContext("2d").drawImage(bitmap, 0, 0);
+  // A still buffer view's contrast stretch reads the pixels back (stretch.js): say so when the
+  // context is made (its first getContext), as Chromium asks.
+  target.getContext("2d", { willReadFrequently: true }).drawImage(bitmap, 0, 0);
   bitmap.close();
 }
 
