@@ -733,6 +733,9 @@ def test_the_path_tracer_renders_within_the_path_budget_and_counts_its_spp(page)
     fps = page.inner_text("#fps")
     assert "spp" in fps and "VPLs" not in fps and "path budget" in fps, fps
     assert "spp" in page.inner_text("#progress_text") and "/ 4096" in page.inner_text("#progress_text")
+    # The samples slider (frames of a raster method) says what counts instead, and is off.
+    assert page.eval_on_selector("#max_samples", "e => e.disabled")
+    assert "4096 spp" in page.eval_on_selector("#max_samples", "e => e.closest('label').dataset.unusedBy")
     # Stop holds the accumulation where it is.
     page.click("#progress_stop")
     page.wait_for_timeout(3000)
@@ -742,6 +745,7 @@ def test_the_path_tracer_renders_within_the_path_budget_and_counts_its_spp(page)
     send_controls(page, "{reference_spp: 256}")
     page.select_option("#method", "ism")
     wait_for_stats(page, "s => !s.preview && s.settings.method === 'ism'")
+    assert not page.eval_on_selector("#max_samples", "e => e.disabled")
 
 
 @pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")

@@ -75,7 +75,8 @@ export function restore(settings) {
 // points, the reference uses no VPLs) are disabled, saying so, so the panel does not offer what does nothing.
 function showUsed(settings) {
   const name = setting(settings, "method");
-  const ignores = new Set(((state.hello?.methods || []).find((m) => m.name === name) || {}).ignores || []);
+  const described = (state.hello?.methods || []).find((m) => m.name === name) || {};
+  const ignores = new Set(described.ignores || []);
   for (const input of document.querySelectorAll("#section_gi [data-field]")) {
     const unused = ignores.has(input.dataset.field);
     input.disabled = unused;
@@ -84,6 +85,14 @@ function showUsed(settings) {
     label.classList.toggle("unused", unused);
     if (unused) label.dataset.unusedBy = `not used by ${name}`; else delete label.dataset.unusedBy;
   }
+  // A path-traced view accumulates up to reference_spp samples per pixel, not max_samples frames.
+  const traced = described.kind === "path_traced";
+  const samples = $("max_samples");
+  samples.disabled = traced;
+  const label = samples.closest("label");
+  label.classList.toggle("unused", traced);
+  if (traced) label.dataset.unusedBy = `${name} accumulates ${setting(settings, "reference_spp")} spp (reference_spp)`;
+  else delete label.dataset.unusedBy;
   // Comparing a method with itself shows nothing: the method in force is no choice (a comparison
   // already running with it stays selected).
   for (const option of $("compare_mode").options) {
