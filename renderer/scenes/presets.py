@@ -51,9 +51,11 @@ SCENE_PRESETS = {
         exposure=1.5,
         # The sun 35 degrees up in the south: through the clerestory windows onto the north wall and the
         # floor, the rest of the nave lit by their bounce (ISM indirect 1.11x Mitsuba's at 128x128, 1024
-        # VPLs; its ISMs leaked 1.57x before each took its near points from the Morton order).
+        # VPLs; its ISMs leaked 1.57x before each took its near points from the Morton order). At the
+        # scene's exposure, 80 W/m^2 shows the nave in the bounce light (at 20, 65% of a 320x320 frame's
+        # pixels were under 20 of 255, the sunlit patches 0.7% white; at 80, 37% and 1.6%).
         light_presets={"sun": {"type": "directional", "direction": [0.0, -0.574, 0.819],
-                               "irradiance": [20.0, 20.0, 20.0]}},
+                               "irradiance": [80.0, 80.0, 80.0]}},
     ),
     "sponza": ScenePreset(
         Camera((-13.0, 2.0, 0.0), (0.0, 3.5, 0.0), fov_y=60.0),
