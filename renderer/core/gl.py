@@ -285,7 +285,7 @@ def set_uniforms(program: Any, **values: Any) -> None:
 
     for name, value in values.items():
         # moderngl's Program has no __contains__: `name in program` walks every member through a
-        # generator, which made setting uniforms about 7 ms of a Sponza light-drag preview.
+        # generator, about 3% of a Sponza light-drag preview (100.0 -> 97.1 ms with get()).
         uniform = program.get(name, None)
         if uniform is None:
             continue
