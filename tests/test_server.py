@@ -405,8 +405,11 @@ def test_the_stream_carries_metrics_once_a_reference_exists_and_streams_the_refe
         assert 0 < stats["metrics"]["flip"] < 1 and stats["reference_spp"] == 16
         ws.send_text(json.dumps({"method": "reference", "reference_spp": 32}))
         _, first = receive_until(ws, lambda s: s["settings"].get("method") == "reference" and not s["preview"])
-        _, second = receive_until(ws, lambda s: s["samples"] == 32)
-        assert first["samples"] == 16 and second["ran"] == ["reference"]
+        counts = [first["samples"]]
+        while counts[-1] < 32:  # its chunks double from 1 spp, as the raster samples do, then 16 each
+            _, stats_now = receive_until(ws, lambda s: not s["preview"])
+            counts.append(stats_now["samples"])
+        assert counts == [1, 2, 4, 8, 16, 32] and stats_now["ran"] == ["reference"]
         # A path-traced frame says what the scene offers, as a raster frame does (the page's light presets).
         presets = first["scene_light_presets"]
         assert presets == stats["scene_light_presets"] and "default" in presets

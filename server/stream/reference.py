@@ -20,6 +20,7 @@ import numpy as np
 
 from renderer.display import to_display
 from renderer.methods import PATH_TRACED, method
+from renderer.reference import SEED_STRIDE
 from renderer.request import FIELDS, RenderRequest, RequestError
 from server.encode import encode_jpeg
 from server.reference_jobs import reference_components
@@ -29,7 +30,7 @@ from server.stream.accumulation import Accumulation
 from server.stream.protocol import MIN_FITTED_SPP, encode_message
 
 PREVIEW_SPP = 4  # samples per pixel of a drag's frames
-CHUNK_SPP = 16  # samples per pixel of each chunk of a still view
+CHUNK_SPP = 16  # samples per pixel of a still view's chunks, once it has as many
 
 
 def path_traced(name: str) -> bool:
@@ -59,10 +60,19 @@ def fit_reference_spp(request: RenderRequest, max_paths: float) -> RenderRequest
 
 
 def chunk_request(request: RenderRequest, samples: int, preview: bool) -> RenderRequest:
-    """The request of the next chunk of a view that has `samples` per pixel so far."""
-    spp = PREVIEW_SPP if preview else min(CHUNK_SPP, request.reference_spp)
-    chunk = 0 if preview else samples // CHUNK_SPP
-    return request.with_overrides(reference_spp=spp, seed=(request.seed * 1009 + chunk) % 2**31)
+    """The request of the next chunk of a view that has `samples` per pixel so far.
+
+    A still view's chunks double from 1 spp up to CHUNK_SPP (1, 1, 2, 4, 8, 16, 16, ...), as the raster
+    path's samples do, and the last one stops at ``reference_spp``: the first path-traced frame shows
+    in a sixteenth of a whole chunk's time (Cornell at 640x640 on two cores: 16 spp took 5.3 s, and
+    the last raster frame stood under the new method until then). The chunk of samples [s, s + n) is
+    seeded seed * 1009 + SEED_STRIDE * s: split on workers, its parts take the seeds SEED_STRIDE apart
+    after it (renderer/reference.py: split_plan), so no two samples of a view share a seed."""
+    if preview:
+        spp, start = PREVIEW_SPP, 0
+    else:
+        spp, start = max(1, min(CHUNK_SPP, samples, request.reference_spp - samples)), samples
+    return request.with_overrides(reference_spp=spp, seed=(request.seed * 1009 + SEED_STRIDE * start) % 2**31)
 
 
 class ProgressiveReference:
