@@ -29,7 +29,6 @@ import logging
 import os
 import subprocess
 import sys
-import tempfile
 from collections.abc import Sequence
 from functools import cache, lru_cache
 from pathlib import Path
@@ -37,9 +36,9 @@ from typing import Any
 
 import numpy as np
 
+from renderer.reference_scene import integrator, loaded_scene
 from renderer.request import RenderRequest, parse_request
 from renderer.scenes import BUILTIN_SCENES, Scene, load_scene, resolve_scene_path
-from renderer.scenes.objects import moved_geometry, object_centres, resolve_objects
 
 log = logging.getLogger(__name__)
 
@@ -84,115 +83,24 @@ def choose_variant() -> str:
     raise ReferenceUnavailable(f"no Mitsuba variant of {VARIANTS} runs on this machine")
 
 
-# -- the scene in Mitsuba's terms ---------------------------------------------------------------------
-def _write_ply(path: Path, positions: np.ndarray, normals: np.ndarray | None, uvs: np.ndarray | None) -> None:
-    """A triangle soup (T, 3, 3) as a binary PLY, three vertices per triangle."""
-    vertices = [positions.reshape(-1, 3)]
-    names = ["x", "y", "z"]
-    if normals is not None:
-        vertices.append(normals.reshape(-1, 3))
-        names += ["nx", "ny", "nz"]
-    if uvs is not None:
-        vertices.append(uvs.reshape(-1, 2))
-        names += ["u", "v"]
-    data = np.ascontiguousarray(np.concatenate(vertices, axis=1), dtype="<f4")
-    count = len(positions)
-    faces = np.empty(count, dtype=[("n", "u1"), ("i", "<i4", 3)])
-    faces["n"] = 3
-    faces["i"] = np.arange(3 * count, dtype=np.int32).reshape(-1, 3)
-    header = ["ply", "format binary_little_endian 1.0", f"element vertex {len(data)}",
-              *[f"property float {n}" for n in names], f"element face {count}",
-              "property list uchar int vertex_indices", "end_header"]
-    with path.open("wb") as out:
-        out.write(("\n".join(header) + "\n").encode())
-        out.write(data.tobytes())
-        out.write(faces.tobytes())
-
-
-def _write_texture(path: Path, texture: np.ndarray, albedo: tuple[float, float, float]) -> None:
-    """The material's albedo times its sRGB texture, baked into one sRGB PNG (rows top first)."""
-    from PIL import Image
-
-    from renderer.display import encode_srgb
-
-    rgb = texture[..., :3].astype(np.float64) / 255.0
-    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4) * np.asarray(albedo)
-    Image.fromarray(np.round(encode_srgb(linear) * 255).astype(np.uint8)).save(path)
-
-
-def _bsdf(scene: Scene, index: int, folder: Path) -> dict[str, Any]:
-    material = scene.materials[index]
-    if material.texture is None:
-        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(material.albedo)}}
-    texture_path = folder / f"albedo_{index}.png"
-    _write_texture(texture_path, material.texture, material.albedo)
-    bsdf: dict[str, Any] = {"type": "diffuse", "reflectance": {"type": "bitmap", "filename": str(texture_path),
-                                                               "filter_type": "bilinear"}}
-    alpha = material.texture[..., 3]
-    if int(alpha.min()) < 128:  # a cut-out, like the rasteriser's alpha test
-        from PIL import Image
-
-        alpha_path = folder / f"alpha_{index}.png"
-        Image.fromarray(np.where(alpha >= 128, 255, 0).astype(np.uint8)).save(alpha_path)
-        bsdf = {"type": "mask", "opacity": {"type": "bitmap", "filename": str(alpha_path), "raw": True,
-                                            "filter_type": "nearest"}, "bsdf": bsdf}
-    return bsdf
-
-
-def scene_dict(scene: Scene, request: RenderRequest, folder: Path, spp: int, max_depth: int) -> dict[str, Any]:
-    """The request as a Mitsuba scene description (files of the meshes and textures in `folder`)."""
-    import mitsuba as mi
-
-    camera = request.resolve_camera(scene.default_camera)
-    lights = request.resolve_lights(scene.default_light)
-    # Moved objects: the same transforms as the rasteriser's vertex buffer (renderer/scenes/objects.py).
-    positions, normals = moved_geometry(scene, resolve_objects(scene, request.object_transforms()),
-                                        object_centres(scene))
-    smooth = not np.allclose(scene.normals, scene.normals[:, :1], atol=1e-6)
-    description: dict[str, Any] = {
-        "type": "scene",
-        "integrator": {"type": "path", "max_depth": max_depth, "hide_emitters": True},
-        "camera": {
-            "type": "perspective", "fov": camera.fov_y, "fov_axis": "y",
-            "to_world": mi.ScalarTransform4f().look_at(origin=list(camera.position), target=list(camera.target),
-                                                       up=list(camera.up)),
-            "film": {"type": "hdrfilm", "width": request.width, "height": request.height, "pixel_format": "rgb",
-                     "rfilter": {"type": "box"}},
-            "sampler": {"type": "independent", "sample_count": spp, "seed": request.seed},
-        },
-        **{f"light_{i}": light.emitter() for i, light in enumerate(lights)},
-    }
-    for index, first, count in scene.material_ranges():
-        path = folder / f"mesh_{index}_{first}.ply"
-        textured = scene.materials[index].texture is not None
-        triangles = slice(first, first + count)
-        uvs = scene.uvs[triangles] if textured else None
-        _write_ply(path, positions[triangles], normals[triangles] if smooth else None, uvs)
-        description[f"mesh_{index}_{first}"] = {"type": "ply", "filename": str(path), "face_normals": not smooth,
-                                                "bsdf": _bsdf(scene, index, folder)}
-    return description
-
-
 def _render_depth(scene: Scene, request: RenderRequest, spp: int, max_depth: int, variant: str) -> np.ndarray:
     import mitsuba as mi
 
-    mi.set_variant(variant)
-    with tempfile.TemporaryDirectory(prefix="ism-reference-") as folder:
-        loaded = mi.load_dict(scene_dict(scene, request, Path(folder), spp, max_depth))
-        image = np.array(mi.render(loaded, spp=spp, seed=request.seed + 7919 * max_depth), dtype=np.float32)
-    return image[..., :3]
+    loaded = loaded_scene(scene, request, variant)
+    image = mi.render(loaded, integrator=integrator(max_depth), spp=spp, seed=request.seed + 7919 * max_depth)
+    return np.array(image, dtype=np.float32)[..., :3]
 
 
 def render_final(request: RenderRequest, scene: Scene | None = None) -> np.ndarray:
     """Only the direct + one-bounce image (max_depth 3), for timing against the rasteriser."""
-    scene = scene if scene is not None else load_scene(request.scene, request.base_dir)
+    scene = scene if scene is not None else _scene_of(request)
     return _render_depth(scene, request, request.reference_spp, DEPTH_DIRECT + request.bounces, choose_variant())
 
 
 def render_components(request: RenderRequest, scene: Scene | None = None) -> dict[str, np.ndarray]:
     """``direct``, ``final`` (direct + one bounce) and ``indirect`` radiance, (H, W, 3) float32, row 0
     at the top, at ``request.reference_spp`` samples per pixel. Blocking: run it in a worker process."""
-    scene = scene if scene is not None else load_scene(request.scene, request.base_dir)
+    scene = scene if scene is not None else _scene_of(request)
     variant = choose_variant()
     spp = request.reference_spp
     direct = _render_depth(scene, request, spp, DEPTH_DIRECT, variant)
@@ -284,9 +192,9 @@ def split_plan(spp: int, seed: int, chunks: int) -> list[tuple[int, int]]:
 
 
 @lru_cache(maxsize=2)
-def _chunk_scene(name: str, base_dir: str | None, stamp: str) -> Scene:
-    """A worker's loaded scene, kept for its next chunks (`stamp`: the file's size and time, so an
-    edited file is loaded again)."""
+def _parsed_scene(name: str, base_dir: str | None, stamp: str) -> Scene:
+    """A process's parsed scene, kept for its next references and chunks (`stamp`: the file's size and
+    time, so an edited file is loaded again): parsing Sibenik's OBJ takes about a second."""
     return load_scene(name, base_dir)
 
 
@@ -297,6 +205,10 @@ def _scene_stamp(name: str, base_dir: str | None) -> str:
     return f"{stat.st_size}:{stat.st_mtime_ns}"
 
 
+def _scene_of(request: RenderRequest) -> Scene:
+    return _parsed_scene(request.scene, request.base_dir, _scene_stamp(request.scene, request.base_dir))
+
+
 def render_chunk(data: dict[str, Any], base_dir: str | None, spp: int, seed: int, final_only: bool = False,
                  scene: Scene | None = None) -> dict[str, np.ndarray]:
     """One chunk of a split reference: the request (as plain JSON data, parsed here) at `spp` samples and
@@ -304,7 +216,7 @@ def render_chunk(data: dict[str, Any], base_dir: str | None, spp: int, seed: int
     plain data. ``final`` only, or ``direct``, ``final`` and ``indirect``, (H, W, 3) float32."""
     request = parse_request({**data, "reference_spp": spp, "seed": seed}, base_dir=base_dir)
     if scene is None:
-        scene = _chunk_scene(request.scene, request.base_dir, _scene_stamp(request.scene, request.base_dir))
+        scene = _scene_of(request)
     if final_only:
         return {"final": render_final(request, scene)}
     return render_components(request, scene)

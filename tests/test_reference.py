@@ -104,3 +104,22 @@ def test_the_disk_cache_returns_what_was_rendered(tmp_path):
     for name in ("final", "direct", "indirect"):
         np.testing.assert_array_equal(first[name], again[name])
     np.testing.assert_allclose(first["final"], first["direct"] + first["indirect"], atol=1e-6)
+
+
+def test_chunks_of_one_view_share_the_loaded_scene_and_a_new_view_loads_its_own():
+    """The stream's reference adds a chunk a frame: the scene is converted and loaded once per view,
+    not per chunk (reference_scene.py), and each chunk still draws its own samples."""
+    from renderer import reference_scene
+
+    request = parse_request({"width": 16, "height": 16, "reference_spp": 2, "seed": 0})
+    first = render_components(request)["final"]
+    loaded = reference_scene._last.scene
+    second = render_components(request.with_overrides(seed=4, reference_spp=1))["final"]
+    assert reference_scene._last.scene is loaded and not np.array_equal(first, second)
+    # Whatever the loaded scene depends on loads a new one: the camera, the lights, a moved object.
+    for changes in ({"camera": {"position": [0.3, 0.27, 0.9], "target": [0.27, 0.27, 0.27]}},
+                    {"light": {"type": "point", "position": [0.27, 0.5, 0.27], "intensity": [1, 1, 1]}},
+                    {"objects": {"tall_block": {"translate": [0.02, 0, 0]}}}):
+        render_components(parse_request({"width": 16, "height": 16, "reference_spp": 1, **changes}))
+        assert reference_scene._last.scene is not loaded
+        loaded = reference_scene._last.scene
