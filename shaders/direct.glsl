@@ -36,9 +36,11 @@ float shadowLookup(int view, vec3 p) {
     vec2 coord = (origin + inTile) * atlasTexel;
     float depth = clamp(ndc.z, 0.0, 1.0);
     float lit = 0.0;
+    // textureLod: the callers reach this past per-pixel branches, where implicit derivatives are
+    // undefined (GLSL 4.30, 8.9); the atlas has one level, so the values are the same bit for bit.
     for (int i = 0; i < 4; ++i) {
         vec2 offset = (vec2(i & 1, i >> 1) - 0.5) * atlasTexel;
-        lit += texture(shadowDepth, vec3(coord + offset, depth));
+        lit += textureLod(shadowDepth, vec3(coord + offset, depth), 0.0);
     }
     return lit * 0.25;
 }
