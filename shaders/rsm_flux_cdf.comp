@@ -24,7 +24,8 @@ shared vec4 chunkOffsets[CHUNKS];
 
 vec4 fluxAndLuminance(uint m) {
     vec3 flux = texelFetch(rsmFlux, rsmAtlasTexel(m, uRsmSize, uRsmTilesPerRow), 0).rgb;
-    return vec4(flux, luminance(flux));
+    precise vec4 value = vec4(flux, luminance(flux));
+    return value;
 }
 
 void main() {
@@ -36,13 +37,13 @@ void main() {
         uint c = thread + k * THREADS;
         uint first = min(c * chunk, texels);
         uint end = min(first + chunk, texels);
-        vec4 sum = vec4(0.0);
+        precise vec4 sum = vec4(0.0);
         for (uint m = first; m < end; ++m) sum += fluxAndLuminance(m);
         chunkOffsets[c] = sum;
     }
     barrier();
     if (thread == 0u) {  // exclusive scan of the chunk sums, 1024 adds
-        vec4 running = vec4(0.0);
+        precise vec4 running = vec4(0.0);
         for (uint t = 0u; t < CHUNKS; ++t) {
             vec4 chunkSum = chunkOffsets[t];
             chunkOffsets[t] = running;
@@ -56,12 +57,15 @@ void main() {
         uint end = min(first + chunk, texels);
         // offset + (the chunk's own running sum from 0), not offset + a + b + ...: the chunk's last
         // entry is then exactly the next chunk's offset, so a texel without flux never reads as lit
-        // (the equal-flux search would put a VPL on it: no geometry, a NaN normal).
+        // (the equal-flux search would put a VPL on it: no geometry, a NaN normal). That needs this
+        // loop's sums bit-equal to the first loop's: `precise` keeps a compiler from evaluating the
+        // two copies differently (fused or reordered; GLSL 4.30, 4.7), which llvmpipe never does.
         vec4 offset = chunkOffsets[c];
-        vec4 running = vec4(0.0);
+        precise vec4 running = vec4(0.0);
         for (uint m = first; m < end; ++m) {
             running += fluxAndLuminance(m);
-            cdf[m] = offset + running;
+            precise vec4 entry = offset + running;
+            cdf[m] = entry;
         }
     }
 }
