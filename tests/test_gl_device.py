@@ -20,6 +20,7 @@ from renderer.core.gl import (
     EglDevice,
     GLContextError,
     choose_device,
+    gpu_devices,
     requested_device,
 )
 
@@ -37,6 +38,13 @@ def test_a_cuda_device_wins_wherever_it_is_listed():
     assert choose_device(devices(SOFTWARE, CUDA)).index == 1
     assert choose_device(devices(HARDWARE, SOFTWARE, CUDA, CUDA)).index == 2
     assert CUDA_EXTENSION in choose_device(devices(SOFTWARE, CUDA)).reason
+
+
+def test_a_clusters_gpus_are_the_cuda_devices_when_there_are_any():
+    """Beside NVIDIA's device, Mesa lists one on the same DRM node with no driver behind it."""
+    assert [d.index for d in gpu_devices(devices(HARDWARE, CUDA, SOFTWARE, CUDA))] == [1, 3]
+    assert [d.index for d in gpu_devices(devices(HARDWARE, SOFTWARE, HARDWARE))] == [0, 2]
+    assert gpu_devices(devices(SOFTWARE)) == []
 
 
 def test_without_cuda_the_first_hardware_device_then_the_first():

@@ -163,6 +163,15 @@ def summarize(devices: Sequence[EglDevice]) -> str:
                      for d in devices)
 
 
+def gpu_devices(devices: Sequence[EglDevice]) -> list[EglDevice]:
+    """The GPUs to put one worker on each: the CUDA (NVIDIA) devices when any is listed, else those
+    that are not software rasterisers. Beside NVIDIA's own device, Mesa lists one for the render node
+    nvidia-drm makes, with no Mesa driver behind it (eglInitialize fails there, or it falls back to
+    software), so the other hardware devices are left out then."""
+    cuda = [d for d in devices if d.kind == "cuda"]
+    return cuda or [d for d in devices if d.kind != "software"]
+
+
 def choose_device(devices: Sequence[EglDevice], requested: int | None = None,
                   require_gpu: bool = False) -> DeviceChoice:
     """The device to create the context on: `requested` if given, else the first CUDA (NVIDIA) device,

@@ -7,10 +7,11 @@ own :class:`~renderer.renderer.Renderer` lazily, on a thread of its own that own
 thread per context, as the renderer asks, whatever thread Dask runs a task on). The same
 :func:`render_case` runs in this process for a serial sweep, so both paths render the same way.
 
-A *device* is an EGL device as :func:`renderer.core.gl.egl_devices` lists it: the GPUs (CUDA or other
-hardware devices) when there are any, else the one the context would choose (here llvmpipe, one
-device). ``ISM_EGL_DEVICE`` set: that one. A local cluster pins worker k to device k mod #devices
-through a :class:`DevicePlugin`; workers of an existing scheduler use their own ``ISM_EGL_DEVICE``.
+A *device* is an EGL device as :func:`renderer.core.gl.egl_devices` lists it: the GPUs
+(:func:`renderer.core.gl.gpu_devices`: the CUDA ones, else other hardware devices) when there are any,
+else the one the context would choose (here llvmpipe, one device). ``ISM_EGL_DEVICE`` set: that one.
+A local cluster pins worker k to device k mod #devices through a :class:`DevicePlugin`; workers of an
+existing scheduler use their own ``ISM_EGL_DEVICE``.
 """
 
 from __future__ import annotations
@@ -39,14 +40,13 @@ COMPONENTS = ("final", "direct", "indirect")  # the views a path-traced referenc
 
 def render_devices(environ: Mapping[str, str] = os.environ) -> list[int]:
     """The EGL device indices to put one worker on each (see the module docstring)."""
-    from renderer.core.gl import choose_device, egl_devices, requested_device
+    from renderer.core.gl import choose_device, egl_devices, gpu_devices, requested_device
 
     requested = requested_device(environ)
     if requested is not None:
         return [requested]
     devices = egl_devices()
-    gpus = [d.index for d in devices if d.kind != "software"]
-    return gpus or [choose_device(devices).index]
+    return [d.index for d in gpu_devices(devices)] or [choose_device(devices).index]
 
 
 def worker_count(workers: int | str) -> int:
