@@ -4,7 +4,8 @@
 #include "ism.glsl"
 
 layout(local_size_x = ISM_QUERY_LOCAL_SIZE) in;
-// Per query: xyz point, w VPL id (int bits); then xyz the receiver's normal.
+// Per query: xyz point, w VPL id (as a float: exact up to 2^24, and no denormal int bits to flush);
+// then xyz the receiver's normal.
 layout(std430, binding = 0) readonly buffer Queries { vec4 queries[]; };
 layout(std430, binding = 1) readonly buffer VplLights { Vpl vplLights[]; };
 layout(std430, binding = 2) writeonly buffer Results { uint results[]; };
@@ -19,7 +20,7 @@ uniform float uDepthBias;
 void main() {
     uint q = gl_GlobalInvocationID.x;
     if (q >= uint(uQueryCount)) return;
-    int vpl = floatBitsToInt(queries[2u * q].w);
+    int vpl = int(queries[2u * q].w);
     vec3 point = queries[2u * q].xyz;
     vec3 normal = queries[2u * q + 1u].xyz;
     Vpl light = vplLights[vpl];

@@ -30,7 +30,7 @@ def query_ism_visibility(renderer: Renderer, vpl_ids: np.ndarray, points: np.nda
     shader = renderer.shaders.compute("ism_query.comp", described.depth_test_defines())
     queries = np.zeros((count, 2, 4), dtype=np.float32)
     queries[:, 0, :3] = points
-    queries[:, 0, 3] = np.asarray(vpl_ids, dtype=np.int32).view(np.float32)  # bit-cast, read as int
+    queries[:, 0, 3] = np.asarray(vpl_ids, dtype=np.float32)  # ids as floats (ism_query.comp)
     queries[:, 1, :3] = normals
     query_buffer = ctx.buffer(queries.tobytes())
     result_buffer = ctx.buffer(reserve=4 * count)
