@@ -27,8 +27,9 @@ uniform int uShadowTilesPerRow;
 // lookup point p. Taps stay inside the view's own tile (the cone, cube face or scene box lies inside it).
 float shadowLookup(int view, vec3 p) {
     vec4 clip = uViewProjection[view] * vec4(p, 1.0);
-    if (clip.w <= 0.0) return 0.0;
-    vec3 ndc = clip.xyz / clip.w * 0.5 + 0.5;
+    // No early return behind the view (w <= 0): a select at the end. The return made llvmpipe run
+    // the taps below under a branch, 4-5 ms of a 19 ms present pass at 512x512; the values are the same.
+    vec3 ndc = clip.xyz / max(clip.w, 1e-30) * 0.5 + 0.5;
     float tile = float(uShadowTile);
     vec2 inTile = clamp(ndc.xy * tile, 1.0, tile - 1.0);
     vec2 origin = vec2(atlasTileOrigin(view, uShadowTilesPerRow, uShadowTile));
@@ -42,7 +43,7 @@ float shadowLookup(int view, vec3 p) {
         vec2 offset = (vec2(i & 1, i >> 1) - 0.5) * atlasTexel;
         lit += textureLod(shadowDepth, vec3(coord + offset, depth), 0.0);
     }
-    return lit * 0.25;
+    return clip.w > 0.0 ? lit * 0.25 : 0.0;
 }
 
 // The lookup point moves one texel footprint along the normal, and toward the light (a pure depth
