@@ -154,6 +154,35 @@ def test_bench_passes_prints_throughput_beside_ceilings(tmp_path):
 
 
 
+def test_shader_ab_reruns_one_pass_with_each_folders_programs(tmp_path):
+    """`python -m renderer.tools.shader_ab` (in a process of its own: it makes its own GL context):
+    each folder's programs are built from its own files (a broken variant fails naming its file), and
+    it prints a median per folder."""
+    import shutil
+
+    from renderer.core.shaders import SHADER_DIR
+
+    def shader_ab(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "renderer.tools.shader_ab", "--rounds", "2", "--request",
+                               '{"width": 32, "height": 32, "vpl_count": 16, "point_count": 2000}', *args],
+                              capture_output=True, text=True, timeout=300)
+
+    variant = tmp_path / "variant"
+    shutil.copytree(SHADER_DIR, variant)
+    result = shader_ab("--pass", "present", str(SHADER_DIR), str(variant))
+    assert result.returncode == 0, result.stderr[-2000:]
+    lines = result.stdout.splitlines()
+    assert len(lines) == 2 and lines[0].startswith(f"{SHADER_DIR}: present median") and "(1.00x the first)" in lines[0]
+    assert lines[1].startswith(f"{variant}: present median")
+    (variant / "present.frag").write_text((variant / "present.frag").read_text().replace("void main() {",
+                                                                                        "void main() { broken;"))
+    result = shader_ab("--pass", "present", str(SHADER_DIR), str(variant))
+    assert result.returncode != 0 and "present.frag" in result.stderr
+    result = shader_ab("--pass", "nonesuch", str(SHADER_DIR))
+    assert result.returncode != 0 and "no pass 'nonesuch'" in result.stderr
+    assert shader_ab("--pass", "present", str(tmp_path)).returncode == 2  # not a shader folder
+
+
 def test_bench_baseline_measures_each_row_on_another_commit_and_prints_the_ratio(tmp_path):
     """`--baseline REV` runs REV's own bench in a temporary worktree, row by row beside this tree's, and
     leaves no worktree behind; REV here is 6a9f17c, whose bench lived at renderer/bench.py and had no
