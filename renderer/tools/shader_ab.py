@@ -24,10 +24,20 @@ from typing import Any
 from renderer.request import RenderRequest, parse_request
 
 
+def _holds_programs(value: Any) -> bool:
+    import moderngl
+
+    if isinstance(value, (moderngl.Program, moderngl.ComputeShader, moderngl.VertexArray)):
+        return True
+    if isinstance(value, dict):
+        value = list(value.values())
+    return isinstance(value, (list, tuple)) and any(_holds_programs(item) for item in value)
+
+
 def program_attributes(render_pass: Any) -> dict[str, Any]:
-    """The programs and vertex arrays a pass made in its setup (one, or a list of them)."""
-    return {name: value for name, value in vars(render_pass).items()
-            if name.endswith(("program", "programs", "vao", "vaos"))}
+    """The pass's attributes that hold its programs, compute shaders and vertex arrays (alone, or in a
+    list, tuple or dict), as its setup made them: what is swapped between the variants."""
+    return {name: value for name, value in vars(render_pass).items() if _holds_programs(value)}
 
 
 def compare_shaders(request: RenderRequest, pass_name: str, folders: Sequence[Path], rounds: int = 12,
