@@ -122,13 +122,13 @@ void main() {
         for (int x = first.x; x <= last.x; ++x) {
             vec2 st = (vec2(x, y) + 0.5) / float(uTileSize) * 2.0 - 1.0;
             float s2 = dot(st, st);
-            if (s2 >= 1.0) continue;
             // Texel st looks along W = (2 st, 1 - |st|^2), of length 1 + |st|^2 (ism_splat.comp).
             vec3 w = vec3(2.0 * st, 1.0 - s2);
             float d = dot(w, toD), u = dot(w, toU), v = dot(w, toV);
-            if (d <= 0.0 || u < 0.0 || v < 0.0 || u + v > d) continue;
-            ivec2 at = origin + ivec2(x, y);
-            atomicMin(ismWords[at.y * uAtlasWidth + at.x], ismDepthWord(along / d * (1.0 + s2) * uDepthScale, true));
+            if (s2 < 1.0 && d > 0.0 && u >= 0.0 && v >= 0.0 && u + v <= d) {
+                ivec2 at = origin + ivec2(x, y);
+                atomicMin(ismWords[at.y * uAtlasWidth + at.x], ismDepthWord(along / d * (1.0 + s2) * uDepthScale, true));
+            }
         }
     }
 }
