@@ -181,6 +181,9 @@ def test_shader_ab_reruns_one_pass_with_each_folders_programs(tmp_path):
     result = shader_ab("--pass", "nonesuch", str(SHADER_DIR))
     assert result.returncode != 0 and "no pass 'nonesuch'" in result.stderr
     assert shader_ab("--pass", "present", str(tmp_path)).returncode == 2  # not a shader folder
+    bad = subprocess.run([sys.executable, "-m", "renderer.tools.shader_ab", "--pass", "present", "--request",
+                          "{\"width\": -5}", str(SHADER_DIR)], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--request: width" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_bench_baseline_measures_each_row_on_another_commit_and_prints_the_ratio(tmp_path):

@@ -21,6 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from renderer.core.shaders import ShaderError
+from renderer.errors import RequestError
 from renderer.request import RenderRequest, parse_request
 
 
@@ -92,8 +94,17 @@ def main(argv: Sequence[str] | None = None) -> None:
             parser.error(f"{folder} is not a shader folder (no common.glsl)")
     if not 1 <= args.rounds <= 1000:
         parser.error("--rounds must be 1 to 1000")
-    request = parse_request({"width": 512, "height": 512, "vpl_count": 256, **json.loads(args.request)})
-    times = compare_shaders(request, args.pass_name, args.folders, args.rounds)
+    try:
+        fields = json.loads(args.request)
+        if not isinstance(fields, dict):
+            raise ValueError("must be a JSON object")
+        request = parse_request({"width": 512, "height": 512, "vpl_count": 256, **fields})
+    except (ValueError, RequestError) as exc:  # JSONDecodeError is a ValueError
+        parser.error(f"--request: {exc}")
+    try:
+        times = compare_shaders(request, args.pass_name, args.folders, args.rounds)
+    except (ValueError, ShaderError) as exc:  # no such pass, or a variant that does not compile
+        raise SystemExit(f"shader_ab: {exc}") from None
     first = statistics.median(times[str(args.folders[0])])
     for folder, values in times.items():
         median = statistics.median(values)
