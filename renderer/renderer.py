@@ -356,9 +356,10 @@ class Renderer:
         return images
 
     def _read_outputs(self, read_linear: bool) -> dict[str, np.ndarray]:
-        out = {"display": self.read_slot("present.display")[..., :3]}
+        assert self.pipeline is not None
+        out = {"display": self.pipeline.read_rgb("present.display")}
         if read_linear:
-            out["linear"] = np.ascontiguousarray(self.read_slot("present.linear")[..., :3])
+            out["linear"] = self.pipeline.read_rgb("present.linear")
         return out
 
     # -- reading slots back (tests, diagnostics) ----------------------------------------------------

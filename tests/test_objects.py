@@ -64,6 +64,27 @@ def test_points_follow_the_moved_triangles(renderer):
     assert np.allclose(points[~on_block, :3], cloud.positions[~on_block], atol=1e-6)
 
 
+def test_the_drawn_indexed_vertices_are_the_soup_and_move_with_their_objects(renderer):
+    # The rasterising passes draw Scene.shared_vertices: every triangle must get its own three
+    # vertices back, bit for bit, and a vertex may stand for uses in one object only.
+    scene = load_scene("cornell_box")
+    first, indices = scene.shared_vertices
+    soup = np.concatenate([scene.positions, scene.normals, scene.uvs], axis=2).reshape(-1, 8)
+    assert len(first) < len(soup) and indices.dtype == np.uint32 and len(indices) == len(soup)
+    np.testing.assert_array_equal(soup[first][indices], soup)
+    owners = np.repeat(scene.object_ids, 3)
+    np.testing.assert_array_equal(owners[first][indices], owners)
+    assert np.all(np.diff(first) > 0)  # in order of first use
+    renderer.render(parse_request({"width": 16, "height": 16, "vpl_count": 4, "objects": MOVE}))
+    gpu = renderer.scene("cornell_box")
+    drawn = np.frombuffer(gpu.draw_vertices.read(), np.float32).reshape(-1, 8)
+    transforms = resolve_objects(scene, parse_request({"objects": MOVE}).object_transforms())
+    positions, normals = moved_geometry(scene, transforms, object_centres(scene))
+    moved = np.concatenate([positions, normals, scene.uvs], axis=2).reshape(-1, 8)
+    np.testing.assert_array_equal(drawn[indices], moved)
+    assert not np.array_equal(moved, soup)
+
+
 def test_moving_an_object_reruns_the_scene_passes_and_a_camera_move_does_not_redo_the_points(renderer):
     base = parse_request({"width": 32, "height": 32, "vpl_count": 16, "point_count": 2000})
     renderer.render(base)

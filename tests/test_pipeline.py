@@ -203,3 +203,13 @@ def test_every_slot_is_priced_by_a_request_field(name):
 
     assert {slot.size for slot in method_slots(name)} <= set(SIZE_CLASS_FIELDS)
     assert estimate(parse_request({"method": name})).memory_bytes >= 0
+
+
+def test_the_rgb_readback_is_the_slots_first_three_channels_top_row_first(renderer):
+    result = renderer.render(parse_request({"width": 48, "height": 32, "vpl_count": 16}))
+    for name, image in (("present.linear", result.linear), ("present.display", result.display)):
+        rgb = renderer.pipeline.read_rgb(name)
+        assert rgb.shape == (32, 48, 3) and rgb.flags.c_contiguous
+        np.testing.assert_array_equal(rgb, renderer.read_slot(name)[..., :3])
+        np.testing.assert_array_equal(rgb, image)
+    assert not np.array_equal(result.linear, result.linear[::-1])  # so the row order is tested

@@ -344,5 +344,18 @@ class Pipeline:
         data = np.frombuffer(texture.read(), dtype=dtype).reshape(texture.height, texture.width, components)
         return data[::-1] if flip else data
 
+    def read_rgb(self, name: str) -> np.ndarray:
+        """A colour texture slot's first three channels as a contiguous (H, W, 3) array, top row first.
+        glReadPixels drops the fourth channel as it copies: slicing [..., :3] out of the four-channel
+        read in numpy took 2 ms at 512x512 (a strided copy) against 0.5 ms for this, on every frame."""
+        texture: moderngl.Texture = self.resources[name]
+        dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[texture.dtype]
+        framebuffer = self.gpu.ctx.framebuffer([texture])
+        try:
+            data = framebuffer.read(components=3, dtype=texture.dtype)
+        finally:
+            framebuffer.release()
+        return np.frombuffer(data, dtype=dtype).reshape(texture.height, texture.width, 3)[::-1].copy()
+
     def release(self) -> None:
         self.release_resources()

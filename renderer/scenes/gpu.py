@@ -77,7 +77,12 @@ class SceneGpu:
         self.ctx = ctx
         self.scene = scene
         self.uid = next(_uids)  # never reused, unlike id(): a new scene is never taken for an old one
+        # The soup (T * 3 vertices: the points pass reads triangles from it), and the same vertices
+        # indexed (Scene.shared_vertices), which the rasterising passes draw.
         self.vertex_buffer = ctx.buffer(self._vertex_bytes(scene.positions, scene.normals))
+        self._shared, indices = scene.shared_vertices
+        self.draw_vertices = ctx.buffer(self._vertex_bytes(scene.positions, scene.normals, self._shared))
+        self.draw_indices = ctx.buffer(indices.tobytes())
         self.vertices_version = 1
         self.positions = scene.positions  # as drawn: moved by the current object transforms
         self.bounds = scene.bounds
@@ -107,8 +112,10 @@ class SceneGpu:
         # (count, min_area) -> the cloud's points not on those triangles: indices and Morton order, count
         self._ism_points: dict[tuple[int, float], tuple[moderngl.Buffer | None, moderngl.Buffer | None, int]] = {}
 
-    def _vertex_bytes(self, positions: np.ndarray, normals: np.ndarray) -> bytes:
+    def _vertex_bytes(self, positions: np.ndarray, normals: np.ndarray, rows: np.ndarray | None = None) -> bytes:
         vertices = np.concatenate([positions, normals, self.scene.uvs], axis=2).reshape(-1, 8)
+        if rows is not None:
+            vertices = vertices[rows]
         return np.ascontiguousarray(vertices, dtype=np.float32).tobytes()
 
     def set_objects(self, transforms: dict[int, ObjectTransform]) -> None:
@@ -120,6 +127,7 @@ class SceneGpu:
             self._object_centres = object_centres(self.scene)
         positions, normals = moved_geometry(self.scene, transforms, self._object_centres)
         self.vertex_buffer.write(self._vertex_bytes(positions, normals))
+        self.draw_vertices.write(self._vertex_bytes(positions, normals, self._shared))
         self.positions = positions
         self.chunks.set_positions(positions)
         flat = positions.reshape(-1, 3).astype(np.float64)
@@ -186,8 +194,8 @@ class SceneGpu:
         key = program.glo
         if key not in self._vaos:
             self._vaos[key] = self.ctx.vertex_array(
-                program, [(self.vertex_buffer, "3f 3f 2f", "inPosition", "inNormal", "inUV")], skip_errors=True
-            )
+                program, [(self.draw_vertices, "3f 3f 2f", "inPosition", "inNormal", "inUV")],
+                index_buffer=self.draw_indices, index_element_size=4, skip_errors=True)
         return self._vaos[key]
 
     def draw(self, opaque: moderngl.Program, cutout: moderngl.Program,
@@ -284,6 +292,7 @@ class SceneGpu:
             self._tessellated.release()
         for texture in self.textures:
             texture.release()
-        self.vertex_buffer.release()
+        for buffer in (self.vertex_buffer, self.draw_vertices, self.draw_indices):
+            buffer.release()
         if self.point_buffer is not None:
             self.point_buffer.release()
