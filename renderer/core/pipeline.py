@@ -40,6 +40,7 @@ __all__ = ["VIEW_MAPPINGS", "Gpu", "Layout", "Pipeline", "RenderPass", "Resource
 
 # Slots that come from the scene rather than from a pass.
 SCENE_INPUTS = ("scene.vertices", "scene.points")
+TEXTURE_DTYPES = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}  # moderngl's dtype -> numpy's
 
 class Resources:
     """Named GL resources of one pipeline: textures and buffers by slot name."""
@@ -339,7 +340,7 @@ class Pipeline:
         if isinstance(item, moderngl.Buffer):
             return np.frombuffer(item.read(), dtype=np.float32)
         texture: moderngl.Texture = item
-        dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[texture.dtype] if not texture.depth else np.float32
+        dtype = TEXTURE_DTYPES[texture.dtype] if not texture.depth else np.float32
         components = 1 if texture.depth else texture.components
         data = np.frombuffer(texture.read(), dtype=dtype).reshape(texture.height, texture.width, components)
         return data[::-1] if flip else data
@@ -349,7 +350,7 @@ class Pipeline:
         glReadPixels drops the fourth channel as it copies: slicing [..., :3] out of the four-channel
         read in numpy took 2 ms at 512x512 (a strided copy) against 0.5 ms for this, on every frame."""
         texture: moderngl.Texture = self.resources[name]
-        dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[texture.dtype]
+        dtype = TEXTURE_DTYPES[texture.dtype]
         framebuffer = self.gpu.ctx.framebuffer([texture])
         try:
             data = framebuffer.read(components=3, dtype=texture.dtype)
