@@ -79,9 +79,10 @@ class SceneGpu:
         self.uid = next(_uids)  # never reused, unlike id(): a new scene is never taken for an old one
         # The soup (T * 3 vertices: the points pass reads triangles from it), and the same vertices
         # indexed (Scene.shared_vertices), which the rasterising passes draw.
-        self.vertex_buffer = ctx.buffer(self._vertex_bytes(scene.positions, scene.normals))
+        rows = scene.vertex_rows()
         self._shared, indices = scene.shared_vertices
-        self.draw_vertices = ctx.buffer(self._vertex_bytes(scene.positions, scene.normals, self._shared))
+        self.vertex_buffer = ctx.buffer(rows.tobytes())
+        self.draw_vertices = ctx.buffer(rows[self._shared].tobytes())
         self.draw_indices = ctx.buffer(indices.tobytes())
         self.vertices_version = 1
         self.positions = scene.positions  # as drawn: moved by the current object transforms
@@ -112,12 +113,6 @@ class SceneGpu:
         # (count, min_area) -> the cloud's points not on those triangles: indices and Morton order, count
         self._ism_points: dict[tuple[int, float], tuple[moderngl.Buffer | None, moderngl.Buffer | None, int]] = {}
 
-    def _vertex_bytes(self, positions: np.ndarray, normals: np.ndarray, rows: np.ndarray | None = None) -> bytes:
-        vertices = np.concatenate([positions, normals, self.scene.uvs], axis=2).reshape(-1, 8)
-        if rows is not None:
-            vertices = vertices[rows]
-        return np.ascontiguousarray(vertices, dtype=np.float32).tobytes()
-
     def set_objects(self, transforms: dict[int, ObjectTransform]) -> None:
         """Move objects (by index) to their transforms; a no-op when nothing changed. The vertex buffer
         is rewritten, so every pass that draws the scene reruns (its version changes)."""
@@ -126,8 +121,9 @@ class SceneGpu:
         if self._object_centres is None:
             self._object_centres = object_centres(self.scene)
         positions, normals = moved_geometry(self.scene, transforms, self._object_centres)
-        self.vertex_buffer.write(self._vertex_bytes(positions, normals))
-        self.draw_vertices.write(self._vertex_bytes(positions, normals, self._shared))
+        rows = self.scene.vertex_rows(positions, normals)
+        self.vertex_buffer.write(rows.tobytes())
+        self.draw_vertices.write(rows[self._shared].tobytes())
         self.positions = positions
         self.chunks.set_positions(positions)
         flat = positions.reshape(-1, 3).astype(np.float64)

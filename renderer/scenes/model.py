@@ -113,6 +113,14 @@ class Scene:
         p = self.positions.astype(np.float64)
         return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
 
+    def vertex_rows(self, positions: np.ndarray | None = None, normals: np.ndarray | None = None) -> np.ndarray:
+        """(T * 3, 8) float32 soup vertices, position, normal and uv each, as the GPU buffers hold them:
+        of this scene's triangles, or of `positions` and `normals` (objects moved) with its uvs."""
+        positions = self.positions if positions is None else positions
+        normals = self.normals if normals is None else normals
+        rows = np.concatenate([positions, normals, self.uvs], axis=2).reshape(-1, 8)
+        return np.ascontiguousarray(rows, dtype=np.float32)
+
     @cached_property
     def shared_vertices(self) -> tuple[np.ndarray, np.ndarray]:
         """The soup as indexed vertices, for drawing: (V,) the soup vertex (of T * 3) that stands for each
@@ -120,7 +128,7 @@ class Scene:
         only where position, normal, uv and object are equal bit for bit, so a moved object moves every
         use of a vertex alike. llvmpipe shades a vertex once per use in a soup: indexed, Sponza's 199,335
         soup vertices are 66,336 (its whole scene drawn at 512x512, 20.8 -> 16.0 ms)."""
-        soup = np.concatenate([self.positions, self.normals, self.uvs], axis=2).reshape(-1, 8).astype(np.float32)
+        soup = self.vertex_rows()
         keys = np.empty((len(soup), 9), np.uint32)
         keys[:, :8] = soup.view(np.uint32)
         keys[:, 8] = np.repeat(self.object_ids, 3)
