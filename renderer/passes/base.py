@@ -73,6 +73,7 @@ class SceneRasterPass(RenderPass):
     fragment: ClassVar[str]
     size_class: ClassVar[str]
     polygon_offset: ClassVar[tuple[float, float]] = (0.0, 0.0)
+    cull_one_sided: ClassVar[bool] = False  # cull one-sided materials' back faces (Material.double_sided)
 
     def uniforms(self, frame: Frame) -> dict[str, Any]:
         raise NotImplementedError
@@ -103,7 +104,7 @@ class SceneRasterPass(RenderPass):
         """One draw of the scene; light passes draw once per light view into their atlas tiles."""
         for program in (self.program, self.cutout_program):
             set_uniforms(program, **self.uniforms(frame))
-        frame.scene_gpu.draw(self.program, self.cutout_program, self.view(frame))
+        frame.scene_gpu.draw(self.program, self.cutout_program, self.view(frame), cull_one_sided=self.cull_one_sided)
 
     def view(self, frame: Frame) -> np.ndarray | None:
         """The view-projection this pass draws with, to cull and order the scene's chunks by

@@ -22,6 +22,9 @@ class GBufferPass(SceneRasterPass):
     depends = ("camera",)
     fragment = "gbuffer.frag"
     size_class = "screen"
+    # The camera sees a one-sided surface from its front only; the lights' passes keep both sides, so
+    # such a wall still occludes light from behind (no leak).
+    cull_one_sided = True
     outputs = (
         Slot("gbuffer.position", "rgba32f", "screen", "world position (m), w = 1 where geometry is", "position"),
         Slot("gbuffer.normal", "rgba32f", "screen", "unit normal toward the camera, w distance from the eye (m)",

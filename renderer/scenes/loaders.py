@@ -89,7 +89,9 @@ def _material_of(visual: object, exact_kd: dict[str, tuple[float, float, float]]
     name = str(getattr(material, "name", None) or "default")
     albedo: tuple[float, float, float] = (0.8, 0.8, 0.8)
     image = None
+    double_sided = True  # an OBJ knows no sides: both are shaded
     if material is not None and hasattr(material, "baseColorFactor"):  # glTF PBR
+        double_sided = bool(getattr(material, "doubleSided", False))  # glTF's default is one-sided
         factor = material.baseColorFactor
         if factor is not None:
             factor = np.asarray(factor, dtype=np.float64)
@@ -104,7 +106,7 @@ def _material_of(visual: object, exact_kd: dict[str, tuple[float, float, float]]
         elif getattr(material, "diffuse", None) is not None:
             albedo = tuple(float(c) / 255.0 for c in material.diffuse[:3])  # type: ignore[assignment]
         image = getattr(material, "image", None)
-    return Material(name, albedo, _texture_array(image))
+    return Material(name, albedo, _texture_array(image), double_sided)
 
 
 def load_scene_file(path: Path, limits: SceneLimits | None = None) -> Scene:
@@ -183,7 +185,9 @@ def _load_checked(path: Path, obj: ObjSummary | None) -> Scene:
         normals = mesh.vertex_normals @ normal_matrix.T
         uv = getattr(mesh.visual, "uv", None)
         uv = np.zeros((len(mesh.vertices), 2)) if uv is None or len(uv) != len(mesh.vertices) else uv
-        faces = mesh.faces
+        # A mirroring transform turns counter-clockwise faces clockwise (glTF: the determinant's sign
+        # gives the winding); reversed, every front face is counter-clockwise in world space.
+        faces = mesh.faces if np.linalg.det(transform[:3, :3]) >= 0 else mesh.faces[:, ::-1]
         owner = object_of(geometry_name) if object_names else str(node) if obj is None else key[0]
         parts.append((index_of[key], vertices[faces], normals[faces], np.asarray(uv)[faces], owner))
     if not parts:

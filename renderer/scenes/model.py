@@ -59,11 +59,16 @@ def set_scene_limits(limits: SceneLimits) -> None:
 
 @dataclass
 class Material:
-    """A Lambertian material: linear albedo, optionally times an sRGB texture (HxWx4 uint8)."""
+    """A Lambertian material: linear albedo, optionally times an sRGB texture (HxWx4 uint8).
+
+    ``double_sided`` False: the surface is seen from its front only (counter-clockwise), as a glTF
+    material without ``doubleSided`` is, and the camera's G-buffer culls its back faces. The lights'
+    maps and the ISMs still draw both sides, so a one-sided wall seen from behind by a light occludes."""
 
     name: str
     albedo: tuple[float, float, float]
     texture: np.ndarray | None = None
+    double_sided: bool = True
 
 
 @dataclass
