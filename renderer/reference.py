@@ -44,7 +44,7 @@ log = logging.getLogger(__name__)
 
 VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
 CACHE_DIR = Path(os.environ.get("ISM_REFERENCE_CACHE", Path.home() / ".cache" / "ism-gi" / "reference"))
-CACHE_VERSION = 1  # bump when the conversion changes what a cached image means
+CACHE_VERSION = 2  # bump when the conversion changes what a cached image means (2: twosided)
 DEPTH_DIRECT = 2  # max_depth of the direct light; each bounce adds one
 _PROBE = (
     "import mitsuba as mi; mi.set_variant({variant!r}); "
@@ -122,7 +122,7 @@ def cache_key(request: RenderRequest, scene: Scene | None = None) -> str:
         source = f"{Path(request.scene).resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
     if scene is not None:  # an in-memory scene: its geometry and materials themselves
         digest = hashlib.sha256(scene.positions.tobytes())
-        digest.update(json.dumps([(m.name, m.albedo) for m in scene.materials]).encode())
+        digest.update(json.dumps([(m.name, m.albedo, m.double_sided) for m in scene.materials]).encode())
         source += digest.hexdigest()
     text = json.dumps({"v": CACHE_VERSION, "source": source, **fields}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]

@@ -20,6 +20,7 @@ import numpy as np
 
 from renderer.request import RenderRequest
 from renderer.scenes import Scene
+from renderer.scenes.model import Material
 from renderer.scenes.objects import moved_geometry, object_centres, resolve_objects
 
 _last = threading.local()  # .source, .view, .scene: not shared between threads (a scene's sampler)
@@ -62,12 +63,9 @@ def _write_texture(path: Path, texture: np.ndarray, albedo: tuple[float, float, 
 
 def _bsdf(scene: Scene, index: int, folder: Path) -> dict[str, Any]:
     material = scene.materials[index]
+    bsdf = _sided(material, _diffuse(material, index, folder))
     if material.texture is None:
-        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(material.albedo)}}
-    texture_path = folder / f"albedo_{index}.png"
-    _write_texture(texture_path, material.texture, material.albedo)
-    bsdf: dict[str, Any] = {"type": "diffuse", "reflectance": {"type": "bitmap", "filename": str(texture_path),
-                                                               "filter_type": "bilinear"}}
+        return bsdf
     alpha = material.texture[..., 3]
     if int(alpha.min()) < 128:  # a cut-out, like the rasteriser's alpha test
         from PIL import Image
@@ -77,6 +75,22 @@ def _bsdf(scene: Scene, index: int, folder: Path) -> dict[str, Any]:
         bsdf = {"type": "mask", "opacity": {"type": "bitmap", "filename": str(alpha_path), "raw": True,
                                             "filter_type": "nearest"}, "bsdf": bsdf}
     return bsdf
+
+
+def _diffuse(material: Material, index: int, folder: Path) -> dict[str, Any]:
+    if material.texture is None:
+        return {"type": "diffuse", "reflectance": {"type": "rgb", "value": list(material.albedo)}}
+    texture_path = folder / f"albedo_{index}.png"
+    _write_texture(texture_path, material.texture, material.albedo)
+    return {"type": "diffuse", "reflectance": {"type": "bitmap", "filename": str(texture_path),
+                                               "filter_type": "bilinear"}}
+
+
+def _sided(material: Material, bsdf: dict[str, Any]) -> dict[str, Any]:
+    """Mitsuba's diffuse reflects on its front side only and is black from behind. The rasteriser
+    shades both sides of a double-sided material (Material.double_sided: OBJ's, the built-in box's)
+    and culls a one-sided one's back faces, so only the double-sided are wrapped in ``twosided``."""
+    return {"type": "twosided", "bsdf": bsdf} if material.double_sided else bsdf
 
 
 def scene_dict(scene: Scene, request: RenderRequest, folder: Path) -> dict[str, Any]:

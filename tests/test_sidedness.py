@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from renderer.reference import cached_components, mitsuba_installed
 from renderer.request import parse_request
 from renderer.scenes import load_scene_file
 
@@ -79,3 +80,26 @@ def test_the_camera_culls_a_one_sided_back_face_which_still_casts_its_shadow(ren
     assert far.min() > 0 and near.min() > far.max()
     assert seen[(False, "direct")].max() == 0.0
     assert seen[(True, "direct")].min() > 0.0
+
+
+@pytest.mark.skipif(not mitsuba_installed(), reason="Mitsuba 3 is not installed (extra 'reference')")
+def test_the_reference_sees_the_same_sides_as_the_rasteriser(renderer, tmp_path):
+    """Mitsuba's diffuse is black from behind; a double-sided material is wrapped in twosided, so its
+    back face is lit as the G-buffer shades it. A one-sided wall seen from behind is black in the
+    reference and culled by the rasteriser, which then sees the shadowed square behind it: black too.
+    Tolerance: the direct light's mean at the centre within 10% (16 spp, 16 samples)."""
+    request = {"width": 32, "height": 32, "vpl_count": 16, "samples": 16, "reference_spp": 16, "view": "direct",
+               "camera": {"position": [0, 0, 3], "target": [0, 0, 0], "fov_y": 40},
+               "light": {"type": "spot", "position": [0, 0, 2.5], "target": [0, 0, -1], "cutoff_deg": 80,
+                         "beam_deg": 70, "intensity": [5, 5, 5]}}
+    centre = (slice(13, 19), slice(13, 19))
+    for double_sided in (False, True):
+        name = f"ref{int(double_sided)}.glb"
+        _write_scene(tmp_path / name, double_sided)
+        parsed = parse_request({**request, "scene": name}, base_dir=tmp_path)
+        reference = cached_components(parsed, load_scene_file(tmp_path / name), cache_dir=None)["direct"][centre]
+        ours = renderer.render(parsed).linear[centre]
+        if double_sided:
+            assert reference.mean() > 0.05 and ours.mean() == pytest.approx(reference.mean(), rel=0.1)
+        else:
+            assert reference.max() == 0.0 and ours.max() == 0.0
