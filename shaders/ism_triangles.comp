@@ -1,5 +1,5 @@
 // The scene's largest triangles into every VPL's paraboloid ISM, exactly, after the point splat
-// (ism_splat.comp) and before the pull-push: invocation (j, i) handles large triangle j of VPL i.
+// (ism_splat.comp) and before the pull-push: an invocation handles large triangle j of VPL i.
 //
 // Why: a wall that spans metres stands for a handful of points in each ISM, so from a VPL near it the
 // pull-push fills the gaps between them with whatever lies behind it, and light leaks through the
@@ -12,6 +12,7 @@
 // triangle test at the texel centre, as the disks' ray-plane test), so coverage and depth are exact
 // at the texel centres the lookup reads. The footprint is the exact box of the triangle clipped to the
 // hemisphere: the paraboloid map is a stereographic projection, so a straight edge maps to a circular arc.
+// Invocation (j, i) lies along (x, y), or (y, x) with VPLS_ALONG_X: see main().
 #include "common.glsl"
 #include "ism.glsl"
 
@@ -26,6 +27,7 @@ layout(std430, binding = 3) readonly buffer TileList { uint tileList[]; };
 uniform sampler2D largeTriangles;
 
 uniform int uTotalVpls;
+uniform int uVplRows;  // VPLS_ALONG_X: the VPLs this dispatch splats (all, or the entries of tileList)
 uniform int uTriangleCount;  // entries of largeTriangles
 uniform int uTileSize;
 uniform int uTilesPerRow;
@@ -40,13 +42,22 @@ vec2 paraboloidOf(vec3 q) {
 }
 
 void main() {
-    uint j = gl_GlobalInvocationID.x;
-#if TILE_LIST
-    uint vpl = tileList[gl_GlobalInvocationID.y];
+    // Lanes next to each other run in one SIMD row on a CPU rasteriser, which loops for the largest
+    // footprint among them. With few triangles (the Cornell box's 30) neighbouring VPLs share a
+    // triangle and see footprints alike; with many, neighbouring triangles (by area) do.
+#if VPLS_ALONG_X
+    uint j = gl_GlobalInvocationID.y, row = gl_GlobalInvocationID.x;
+    if (row >= uint(uVplRows)) return;
 #else
-    uint vpl = gl_GlobalInvocationID.y;
+    uint j = gl_GlobalInvocationID.x, row = gl_GlobalInvocationID.y;  // y < uVplRows: the dispatch's
 #endif
-    if (j >= uint(uTriangleCount) || vpl >= uint(uTotalVpls)) return;
+    if (j >= uint(uTriangleCount)) return;
+#if TILE_LIST
+    uint vpl = tileList[row];
+#else
+    uint vpl = row;
+#endif
+    if (vpl >= uint(uTotalVpls)) return;
     Vpl light = vplFromTexels(vplTexels, int(vpl));
     if (light.position.w == 0.0) return;
     vec3 o = light.position.xyz;

@@ -288,6 +288,22 @@ def test_isms_without_points_keep_their_holes_and_skip_the_pyramid(renderer):
     assert renderer.scene_gpu(parse_request({"scene": "plane_small"})).ism_points(2048, 0.0)[0] is None
 
 
+def test_the_triangle_splat_gives_the_same_words_in_either_dispatch_order(renderer, monkeypatch):
+    """The box's 30 large triangles are splatted with the VPLs along x (a SIMD row's lanes share a
+    triangle), Sibenik's 2048 the other way round; both orders must make every ISM the same, bit for bit."""
+    import renderer.passes.ism_splat as ism_splat
+
+    request = parse_request({"width": 48, "height": 48, "vpl_count": 64, "view": "ism.raw"})
+    atlases = []
+    for below in (ism_splat.VPLS_ALONG_X_BELOW, 0):
+        monkeypatch.setattr(ism_splat, "VPLS_ALONG_X_BELOW", below)
+        while renderer.pipelines:  # a new pipeline: every pass runs again
+            renderer.pipelines.popitem()[1].release()
+        atlases.append(renderer.render(request).linear)
+    assert (atlases[0] > 0).mean() > 0.5  # mostly covered: the box's walls
+    np.testing.assert_array_equal(atlases[0], atlases[1])
+
+
 def test_zero_intensity_gives_zero_light(renderer):
     for view in ("final", "direct", "indirect"):
         result = renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": 16, "view": view,

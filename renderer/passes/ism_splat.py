@@ -45,6 +45,9 @@ NEAR_LEVELS = 4  # Morton runs of 4^l stride around each VPL (shaders/ism_splat.
 LARGE_TRIANGLE_SHARE = 1 / 16
 VPL_TEXELS_UNIT, TRIANGLES_UNIT = 0, 1  # the splat's texture units (its shaders sample nothing else)
 PLANE_EPSILON = 1e-4  # of the scene diagonal: a VPL this close to a triangle's plane is not occluded by it
+# Fewer large triangles than this: the triangle splat's invocations lie VPL by VPL along x (see
+# splat_triangles); a work group's worth, so a group never holds fewer triangles than lanes.
+VPLS_ALONG_X_BELOW = ISM_SPLAT_LOCAL_SIZE
 
 
 def large_triangle_limits(frame: Frame, layout: Layout) -> tuple[int, float]:
@@ -84,8 +87,10 @@ class IsmSplatPass(RenderPass):
             "FAR_SPLAT_RADIUS": FAR_SPLAT_RADIUS, "NEAR_SPLAT_RADIUS": NEAR_SPLAT_RADIUS,
             "NEAR_LEVELS": NEAR_LEVELS, "TILE_LIST": listed, "STAGE_RANK": 0}) for listed in (0, 1))
         self.rank_shader = gpu.shaders.compute("ism_splat.comp", {"TILE_LIST": 0, "STAGE_RANK": 1})
-        self.triangle_shader, self.triangle_list_shader = (
-            gpu.shaders.compute("ism_triangles.comp", {"TILE_LIST": listed}) for listed in (0, 1))
+        # (listed, VPLs along x) -> the program; see splat_triangles.
+        self.triangle_shaders = {(listed, along_x): gpu.shaders.compute(
+            "ism_triangles.comp", {"TILE_LIST": int(listed), "VPLS_ALONG_X": int(along_x)})
+            for listed in (False, True) for along_x in (False, True)}
         self.ranks = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         # vpl.lights as texels (records.py): llvmpipe loads a storage buffer lane by lane.
@@ -171,12 +176,19 @@ class IsmSplatPass(RenderPass):
         triangles, count = scene_gpu.large_triangles(*large)
         if triangles is None:
             return
-        shader = self.triangle_list_shader if listed else self.triangle_shader
+        # Few triangles: the VPLs along x, so a SIMD row's lanes share a triangle (the box's 30 at
+        # 800x800 with 1024 VPLs: this pass 69.5 -> 59.0 ms on llvmpipe, alternated; with Sibenik's
+        # 2048 triangles that way round it went 563 -> 682 ms). The words are the same either way.
+        vpls_along_x = count < VPLS_ALONG_X_BELOW
+        shader = self.triangle_shaders[(listed, vpls_along_x)]
         triangles.use(TRIANGLES_UNIT)
         set_uniforms(shader, **frame.ism_uniforms(), uTotalVpls=self.layout.total_vpls, uTriangleCount=count,
-                     vplTexels=VPL_TEXELS_UNIT, largeTriangles=TRIANGLES_UNIT,
+                     uVplRows=vpls, vplTexels=VPL_TEXELS_UNIT, largeTriangles=TRIANGLES_UNIT,
                      uPlaneEpsilon=PLANE_EPSILON * scene_gpu.scene.diagonal)
-        shader.run(-(-count // ISM_SPLAT_LOCAL_SIZE), vpls)
+        if vpls_along_x:
+            shader.run(-(-vpls // ISM_SPLAT_LOCAL_SIZE), count)
+        else:
+            shader.run(-(-count // ISM_SPLAT_LOCAL_SIZE), vpls)
         self.ctx.memory_barrier()
 
     def release(self) -> None:
