@@ -44,7 +44,7 @@ vec2 paraboloidOf(vec3 q) {
 void main() {
     // Lanes next to each other run in one SIMD row on a CPU rasteriser, which loops for the largest
     // footprint among them. With few triangles (the Cornell box's 30) neighbouring VPLs share a
-    // triangle and see footprints alike; with many, neighbouring triangles (by area) do.
+    // triangle and see footprints alike; with many, neighbouring triangles (in Morton order) do.
 #if VPLS_ALONG_X
     uint j = gl_GlobalInvocationID.y, row = gl_GlobalInvocationID.x;
     if (row >= uint(uVplRows)) return;

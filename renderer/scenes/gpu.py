@@ -203,7 +203,7 @@ class SceneGpu:
         overdraw was shaded: Sibenik's 800x800 G-buffer took 83 ms, 17 ms of it geometry. With `view`
         (a view-projection matrix), only the chunks in view, nearest first or in material order
         (chunks.py). With `cull_one_sided`, the back faces of one-sided materials are culled (the
-        camera's view: Sponza's are all one-sided, and its G-buffer shaded 24.7 -> 18.7 ms at 512x512);
+        camera's view: Sponza's are all one-sided, and its G-buffer went 29.5 -> 22.0 ms at 512x512);
         face culling is left off after the draw."""
         if view is None:
             draws = [(self.cutout[m], m, first, count) for want in (False, True) for m, first, count in self.ranges
