@@ -19,8 +19,7 @@ from typing import Any
 import numpy as np
 
 from renderer.request import RenderRequest
-from renderer.scenes import Scene
-from renderer.scenes.model import Material
+from renderer.scenes import Material, Scene
 from renderer.scenes.objects import moved_geometry, object_centres, resolve_objects
 
 _last = threading.local()  # .source, .view, .scene: not shared between threads (a scene's sampler)
