@@ -4,12 +4,13 @@
 // 2x2 fine texels (a quarter of the invocations of a texel-per-invocation scheme).
 //   STAGE_PULL:  fine level k -> coarse k+1, the mean of the valid texels of each 2x2 block. With
 //                FROM_WORDS the fine level is the splat's word buffer: it is resolved into ism.raw
-//                on the way, and reset to "empty" for the next frame.
+//                on the way (the splat empties the words before it splats: ism_splat.py).
 //   STAGE_PUSH:  holes of fine level k take the bilinear value of the filled coarse level k+1
 //                (weights 9/16, 3/16, 3/16, 1/16 of the four nearest coarse texels of the tile).
-//   RESOLVE_ONLY (with STAGE_PULL and FROM_WORDS): the words resolved into ism.raw and ism.filled
-//                alike, no pyramid: ISMs without points (every surface drawn exactly) have no gaps
-//                to fill, only holes where nothing is, which the depth test takes as unoccluded.
+//   RESOLVE_ONLY (with STAGE_PULL, FROM_WORDS and TILE_LIST): the listed tiles' words resolved into
+//                ism.filled, no pyramid: ISMs without points (every surface drawn exactly) have no gaps
+//                to fill, only holes where nothing is, which the depth test takes as unoccluded. With
+//                every tile splatted the words are copied instead, and ism.raw is a copy (pullpush.py).
 //   TILE_LIST:   only the listed tiles (a stream's persisting VPLs keep the rest): z indexes the list,
 //                (x, y) the coarse texel within that tile.
 #include "records.glsl"
@@ -17,12 +18,12 @@
 
 layout(local_size_x = PULLPUSH_LOCAL_SIZE, local_size_y = PULLPUSH_LOCAL_SIZE) in;
 
-#define EMPTY_WORD 0xffffffffu
-
 #if STAGE_PULL
 #if FROM_WORDS
-layout(std430, binding = 0) buffer IsmWords { uint ismWords[]; };
+layout(std430, binding = 0) readonly buffer IsmWords { uint ismWords[]; };
+#if !RESOLVE_ONLY
 layout(r32f, binding = 0) uniform writeonly image2D outRaw;
+#endif
 uniform int uAtlasWidth;
 #else
 layout(r32f, binding = 0) uniform readonly image2D inFine;
@@ -61,13 +62,11 @@ void main() {
     for (int i = 0; i < 4; ++i) {
         ivec2 f = 2 * c + ivec2(i & 1, i >> 1);
 #if FROM_WORDS
-        uint index = uint(f.y * uAtlasWidth + f.x);
-        uint word = ismWords[index];
-        ismWords[index] = EMPTY_WORD;
-        float d = word == EMPTY_WORD ? -1.0 : uintBitsToFloat(word);
-        imageStore(outRaw, f, vec4(d));
+        float d = uintBitsToFloat(ismWords[uint(f.y * uAtlasWidth + f.x)]);  // -1: ISM_EMPTY_WORD
 #if RESOLVE_ONLY
         imageStore(outFilled, f, vec4(d));
+#else
+        imageStore(outRaw, f, vec4(d));
 #endif
 #else
         float d = imageLoad(inFine, f).r;

@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from conftest import plane_scene
+from conftest import plane_scene, requires_scene
 
-from renderer.core.records import pack_vpls
+from renderer.core.records import ISM_EMPTY_WORD, pack_vpls
 from renderer.metrics import box_filter
 from renderer.request import parse_request
 
@@ -256,7 +256,7 @@ def _hand_written_isms(renderer, ism_triangles):
     depth[16, tile + 16] = np.nan
     # tile 2 stays empty; tile 3 has one valid texel only
     depth[tile + 3, tile + 5] = 0.6
-    words = np.where(np.isnan(depth), np.uint32(0xFFFFFFFF), depth.view(np.uint32)).astype(np.uint32)
+    words = np.where(np.isnan(depth), np.uint32(ISM_EMPTY_WORD), depth.view(np.uint32)).astype(np.uint32)
     resources.buffer("ism.words").write(words.tobytes())
     passes = renderer.pipeline.by_name
     passes["pullpush"].execute(frame, resources)
@@ -302,6 +302,43 @@ def test_the_triangle_splat_gives_the_same_words_in_either_dispatch_order(render
         atlases.append(renderer.render(request).linear)
     assert (atlases[0] > 0).mean() > 0.5  # mostly covered: the box's walls
     np.testing.assert_array_equal(atlases[0], atlases[1])
+
+
+def test_the_device_fill_and_copy_write_every_word_and_texel(renderer):
+    from renderer.core.gl_calls import copy_texture, fill_buffer
+
+    ctx = renderer.ctx
+    buffer = ctx.buffer(np.arange(3 * 1024, dtype=np.uint32).tobytes())
+    source = ctx.texture((96, 40), 1, np.random.default_rng(3).random(96 * 40, dtype=np.float32).tobytes(), dtype="f4")
+    target, other = ctx.texture((96, 40), 1, dtype="f4"), ctx.texture((40, 96), 1, dtype="f4")
+    try:
+        fill_buffer(buffer, 0xFFFFFFF0)
+        assert np.all(np.frombuffer(buffer.read(), dtype=np.uint32) == 0xFFFFFFF0)
+        copy_texture(source, target)
+        assert target.read() == source.read()
+        with pytest.raises(ValueError, match="copy_texture"):
+            copy_texture(source, other)
+    finally:
+        for item in (buffer, source, target, other):
+            item.release()
+
+
+@pytest.mark.parametrize("scene", ["cornell_box", "sibenik/sibenik.obj"])
+def test_the_pull_push_reads_the_splat_words_without_using_them_up(renderer, scene):
+    """The splat empties the words before it splats; the pull-push only reads them, so it can rerun on
+    the same words (the box: exact ISMs, resolved once and ism.raw copied; Sibenik: the pyramid)."""
+    name = scene if scene == "cornell_box" else str(requires_scene(scene))
+    renderer.render(parse_request({"scene": name, "width": 48, "height": 48, "vpl_count": 64, "view": "ism.filled"}))
+    pipeline, frame = renderer.pipeline, renderer.last_frame
+    first = [pipeline.read_slot(slot, flip=False).copy() for slot in ("ism.raw", "ism.filled")]
+    assert (first[1] >= 0).mean() > 0.3
+    if scene == "cornell_box":
+        np.testing.assert_array_equal(first[0], first[1])  # exact ISMs: nothing to fill
+    else:
+        assert (first[0] < 0).sum() > (first[1] < 0).sum()  # the pyramid filled holes
+    pipeline.by_name["pullpush"].execute(frame, pipeline.resources)
+    for slot, before in zip(("ism.raw", "ism.filled"), first, strict=True):
+        np.testing.assert_array_equal(pipeline.read_slot(slot, flip=False), before)
 
 
 def test_zero_intensity_gives_zero_light(renderer):

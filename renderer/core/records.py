@@ -27,6 +27,12 @@ PULLPUSH_LOCAL_SIZE = 8  # 8 x 8 invocations, each a 2x2 block
 ISM_QUERY_LOCAL_SIZE = 64
 POINTS_LOCAL_SIZE = 64
 
+# An ISM atlas word no splat wrote (ism.words: the float bits of depth / scene diagonal, atomicMin'd):
+# the bits of -1.0, the atlas' hole value. As an unsigned word it lies above every positive float's
+# bits, so any splat replaces it, and the words read as floats are the atlas itself (pullpush.py).
+# The splat fills the words with it before it splats.
+ISM_EMPTY_WORD = 0xBF800000
+
 # The point cloud's Morton order (renderer/scenes/points.py), searched by the ISM splat: 10 bits per
 # axis over the cloud's box, codes (x | y << 1 | z << 2 interleaved) in 30 bits.
 MORTON_BITS = 10
@@ -44,6 +50,7 @@ def glsl_header() -> str:
         f"#define PULLPUSH_LOCAL_SIZE {PULLPUSH_LOCAL_SIZE}",
         f"#define ISM_QUERY_LOCAL_SIZE {ISM_QUERY_LOCAL_SIZE}",
         f"#define POINTS_LOCAL_SIZE {POINTS_LOCAL_SIZE}",
+        f"#define ISM_EMPTY_WORD {ISM_EMPTY_WORD:#x}u",
         f"#define MORTON_CELLS {MORTON_CELLS}",
         f"#define MAX_LIGHTS {MAX_LIGHTS}",
         f"#define MAX_LIGHT_VIEWS {MAX_LIGHT_VIEWS}",

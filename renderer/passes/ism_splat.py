@@ -4,7 +4,7 @@ depth map, all VPLs in one compute dispatch.
 Reads ``points.position``, ``points.normal`` (each point is splatted as a disk facing its normal), the
 cloud's Morton order (each VPL's near points; a first dispatch finds each VPL's place in it) and
 ``vpl.lights``; writes ``ism.words``, the atlas as 32-bit words (float bits of depth / scene
-diagonal, 0xffffffff = empty) filled with atomicMin. Tile i of the atlas, at
+diagonal, ISM_EMPTY_WORD = none) filled with atomicMin. Tile i of the atlas, at
 (i mod tiles_per_row, i div tiles_per_row) * ism_size, is VPL i's ISM. With a stream's persisting VPL
 set whose tiles the atlas holds, only the tiles of the VPLs that changed are splatted (and, after
 this pass, pulled and pushed): the set's ``splatted`` says which (None: all).
@@ -23,8 +23,9 @@ import moderngl
 import numpy as np
 
 from renderer.core.gl import set_uniforms
+from renderer.core.gl_calls import fill_buffer
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
-from renderer.core.records import ISM_SPLAT_LOCAL_SIZE, VPL_TEXELS
+from renderer.core.records import ISM_EMPTY_WORD, ISM_SPLAT_LOCAL_SIZE, VPL_TEXELS
 from renderer.core.sampling import splat_seed
 
 if TYPE_CHECKING:
@@ -76,8 +77,8 @@ class IsmSplatPass(RenderPass):
     depends = ("seed",)
     kept = True
     inputs = ("points.position", "points.normal", "vpl.lights", "scene.vertices")
-    # The words are consumed: the pull-push pass resets each word it resolves, so it must run after
-    # every splat (it does: it reads no other input, so it reruns exactly when this pass ran).
+    # The words are emptied here before each splat (fill_buffer: on the device, under a millisecond for
+    # 16 MB on llvmpipe, where the pull-push resetting each word it read cost it about 12%).
     outputs = (Slot("ism.words", "ssbo", "atlas_words", "ISM atlas depth bits, atomicMin target"),)
 
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
@@ -98,9 +99,6 @@ class IsmSplatPass(RenderPass):
         self.vpl_texels.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.layout = layout
         self.atlas_owner: tuple[int, object] | None = None  # whose VPLs' tiles the atlas holds
-        words = resources.buffer("ism.words")
-        # Empty once here; from then on the pull-push resolve resets every word it reads.
-        words.write(np.full(words.size // 4, 0xFFFFFFFF, dtype=np.uint32).tobytes())
 
     def tiles_to_splat(self, frame: Frame) -> list[int] | None:
         """The tiles this frame must splat: None for all, or a persisting set's changed VPLs when the
@@ -125,7 +123,9 @@ class IsmSplatPass(RenderPass):
             return
         self.vpl_texels.write(resources.buffer("vpl.lights"))
         self.vpl_texels.use(VPL_TEXELS_UNIT)
-        resources.buffer("ism.words").bind_to_storage_buffer(2)
+        words = resources.buffer("ism.words")
+        fill_buffer(words, ISM_EMPTY_WORD)  # all of it: the pull-push reads only the tiles splatted now
+        words.bind_to_storage_buffer(2)
         if tiles is not None:
             self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
             self.tile_list.bind_to_storage_buffer(3)

@@ -10,8 +10,13 @@ over (tile texels, listed tiles), the same arithmetic per texel, so each tile co
 
 ISMs without points (every point of the scene lies on a large triangle that ism_splat draws exactly:
 the Cornell box) have holes only where nothing is, which the depth test takes as unoccluded, so the
-pyramid is skipped: the first dispatch resolves the words into ``ism.raw`` and ``ism.filled`` alike
-(the box at 800x800 with 1024 VPLs: 43 ms of pull-push on llvmpipe, now the resolve's few).
+pyramid is skipped: the words are copied into ``ism.filled`` as they are (their bits are the depths,
+an empty word -1.0's) and ``ism.raw`` is a copy of that, both on the device; a persisting set's few
+tiles are resolved by one dispatch instead. The box at 800x800 with 1024 VPLs: 43 ms of pull-push on
+llvmpipe, then 26-47 ms for a resolve that stored both images and reset each word, now see
+docs/bench-llvmpipe.md.
+
+The words are only read here: the splat empties them before it splats, so this pass could rerun.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import moderngl
 import numpy as np
 
 from renderer.core.gl import set_uniforms
+from renderer.core.gl_calls import copy_texture
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 from renderer.core.records import PULLPUSH_LOCAL_SIZE
 from renderer.passes.ism_splat import ism_has_points
@@ -83,11 +89,16 @@ class PullPushPass(RenderPass):
         resources.buffer("ism.words").bind_to_storage_buffer(0)
         raw.bind_to_image(0, read=False, write=True)
         if not ism_has_points(frame, self.layout):  # exact ISMs: nothing to fill (see the docstring)
-            filled.bind_to_image(1, read=False, write=True)
-            set_uniforms(resolve, uAtlasWidth=self.layout.atlas_size[0])
-            run(resolve, self.levels[0].size, self.layout.ism_size // 2)
+            if tiles is None:
+                # The words' bits are the atlas' floats (an empty word is -1.0's): a copy on the device.
+                filled.write(resources.buffer("ism.words"), alignment=4)
+            else:  # the other tiles' words are empty, their atlas tiles kept
+                filled.bind_to_image(1, read=False, write=True)
+                set_uniforms(resolve, uAtlasWidth=self.layout.atlas_size[0])
+                run(resolve, self.levels[0].size, self.layout.ism_size // 2)
+            copy_texture(filled, raw)  # the whole atlas: every tile's raw stays its filled one
             return
-        # Pull, first level: resolve the splat words into ism.raw (resetting them) and average 2x2.
+        # Pull, first level: resolve the splat words into ism.raw and average 2x2.
         self.levels[0].bind_to_image(1, read=False, write=True)
         set_uniforms(first_pull, uAtlasWidth=self.layout.atlas_size[0])
         run(first_pull, self.levels[0].size, self.layout.ism_size // 2)
