@@ -269,6 +269,8 @@ def test_stream_reports_bad_messages_and_goes_on(client):
         assert ws.receive_json()["type"] == "hello"
         receive_frame(ws)
         for bad, field in (("not json", "message"), ('{"vpl_count": 0}', "vpl_count"), ('{"warp": 9}', "warp"),
+                           ('{"vpl_count": -5}', "vpl_count"), ('{"bounces": -1}', "bounces"),
+                           ('{"vpl_count": -5, "orbit": [0.1, 0], "interactive": true}', "vpl_count"),
                            ('{"light": {"cutoff_deg": 200}}', "light.cutoff_deg"), ('{"scene": "../x.obj"}', "scene"),
                            ('{"orbit": [1]}', "orbit"), ('{"quality": 0}', "quality")):
             expect_error(ws, bad, field)
