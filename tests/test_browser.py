@@ -6,6 +6,7 @@ import contextlib
 import importlib.util
 import math
 import os
+import random
 import shutil
 from pathlib import Path
 
@@ -216,6 +217,26 @@ def test_measuring_against_the_reference_shows_the_error_and_the_error_view(page
     assert page.is_visible("#errorbar")
     page.select_option("#compare_mode", "")
     assert not page.is_visible("#errorbar")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")
+def test_an_error_view_of_an_unmeasured_view_brings_its_numbers_and_its_bar_lies_clear_of_the_jobs(page):
+    x = 0.27 + random.random() * 0.01  # a view no earlier run left a reference of (they stay cached on disk)
+    wait_for_stats(page, "s => !s.preview")
+    camera = f"{{position: [{x}, 0.27, -0.8]}}"
+    send_controls(page, f"{{reference_spp: 16, exposure: 0.37, max_samples: 64, camera: {camera}}}")
+    wait_for_stats(page, "s => !s.preview && s.settings.exposure === 0.37 && !s.metrics", timeout_ms=60000)
+    page.select_option("#compare_mode", "error")
+    page.wait_for_function("document.getElementById('compare').dataset.errorView === '1'", timeout=120000)
+    # The stream measures the view against the reference the error view just made: numbers, not "no reference".
+    page.wait_for_function("document.getElementById('metrics').textContent.includes('rel RMSE')", timeout=30000)
+    # The colour bar is the job stack's last row: nothing (the accumulation's progress and its Stop) under it.
+    send_controls(page, f"{{camera: {{position: [{x + 0.001}, 0.27, -0.8]}}}}")
+    page.wait_for_function("!document.getElementById('progress').hidden", timeout=30000)
+    bar, progress = page.locator("#errorbar").bounding_box(), page.locator("#progress").bounding_box()
+    assert bar["y"] >= progress["y"] + progress["height"] - 0.5, (bar, progress)  # a row of its own, below
+    page.select_option("#compare_mode", "")
+    send_controls(page, "{exposure: 0, max_samples: 8}")
 
 
 def test_lights_can_be_added_retyped_dragged_and_removed(page):
@@ -515,6 +536,23 @@ def test_a_shared_url_with_one_bad_value_shows_the_rest_of_its_view(page, server
         assert stats["settings"]["lights"][0]["cutoff_deg"] > 0
         assert "cutoff_deg" in other.evaluate("window.ism.lastError.field")
         assert other.eval_on_selector("#vpl_count", "e => e.value") == "6"  # log2 64: the panel shows it
+    finally:
+        context.close()
+
+
+def test_a_shared_url_with_two_bad_values_names_both_and_keeps_fit(page, server_url):
+    # Found walking the page as a new user: only the last refusal was shown, and the refused first
+    # message's size in force (the server's default) turned Fit into a fixed size.
+    context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
+    other = context.new_page()
+    try:
+        other.goto(f"{server_url}/#method=foo&view=bar&vpl_count=64")
+        wait_for_stats(other, "s => !s.preview && s.settings.vpl_count === 64", timeout_ms=60000)
+        other.wait_for_function("document.getElementById('error_text').textContent.includes('view:')", timeout=10000)
+        text = other.inner_text("#error_text")
+        assert "method: must be one of" in text and "'foo'" in text and "'bar'" in text, text
+        assert other.eval_on_selector("#resolution", "e => e.value") == "fit"
+        assert "frame " in other.inner_text("#fps") and " ms" in other.inner_text("#fps")  # this frame's ms, named
     finally:
         context.close()
 

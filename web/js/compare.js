@@ -8,7 +8,7 @@ import { StreamClient, drawFrame } from "./connection.js";
 import { $ } from "./dom.js";
 import { endJob, startJob } from "./jobs.js";
 import { showError } from "./overlay.js";
-import { onFlush } from "./send.js";
+import { onFlush, send } from "./send.js";
 import { fittedReferenceSpp, setting, settingsInForce, state } from "./store.js";
 
 const LEFT_OUT = ["method", "reference"];  // the compared stream keeps its method and measures nothing
@@ -192,6 +192,10 @@ async function showErrorView(mode) {
   endJob("errorview");
   if (abort.signal.aborted) return;  // the user moved on meanwhile
   errorFor = key;
+  // The error view's reference is in the server's cache now: the stream measures the view against it
+  // (a cache hit, no new path tracing), so the overlay's numbers come with the picture instead of the
+  // last frame's "no reference for this view".
+  if (!state.lastStats?.metrics) send({ reference: true });
   showErrorBar(view);
   const target = $("compare");
   target.width = bitmap.width;

@@ -40,8 +40,9 @@ function dispatch(message) {
   for (const module of modules) module.on?.[message.type]?.(message);
 }
 
-function restore(settings) {
-  for (const panel of panels) panel.restore?.(settings);
+// `source`: "shared" (a URL's view), "refused", "cancelled" or "settled" (what the panels may change).
+function restore(settings, source) {
+  for (const panel of panels) panel.restore?.(settings, source);
 }
 
 // A stream closed by the server or the network: say so until the next stream's hello (the attempts are
@@ -64,7 +65,7 @@ function start() {
     const own = Object.assign({}, ...panels.map((panel) => panel.controls?.() || {}));
     const names = share.sharedNames();
     if (!names.has("width") && !names.has("height")) Object.assign(shared, { width: own.width, height: own.height });
-    restore(shared);
+    restore(shared, "shared");
     const { light, ...controls } = shared;
     send(controls);
   } else {
@@ -88,12 +89,21 @@ function resendApart(controls) {
   if (parts.length > 1) for (const part of parts) state.client.send(part);
 }
 
-// A refusal in words: what was not applied and why; the controls go back to what is in force.
+// A refusal in words: what was not applied and why; the controls go back to what is in force. The
+// refusals of a first message's parts, resent apart, are shown together (a URL with two bad values
+// names both).
+let apart = null;  // while those parts are answered: { until: the last part's message number, refused: [...] }
 function refuse(message) {
   state.lastError = { field: message.field, message: message.message };
-  overlay.showError(`Not applied: ${message.message}. The controls show the settings in force.`);
-  if (message.settings) restore(message.settings);
-  if (startControls && message.messages === 1) resendApart(startControls);
+  if (apart && message.messages > apart.until) apart = null;
+  if (apart) apart.refused.push(message.message);
+  const shown = apart ? apart.refused : [message.message];
+  overlay.showError(`Not applied: ${shown.join("; ")}. The controls show the settings in force.`);
+  if (message.settings) restore(message.settings, "refused");
+  if (startControls && message.messages === 1) {
+    resendApart(startControls);
+    apart = { until: state.client.sent, refused: [] };
+  }
   startControls = null;
 }
 
@@ -112,6 +122,7 @@ state.client = new StreamClient({
     }
     if (message.type === "stats") {
       if (message.messages >= 1) startControls = null;  // answered
+      if (apart && message.messages >= apart.until) apart = null;
       state.lastStats = message;
       state.recentStats.push(message);
       if (state.recentStats.length > STATS_KEPT) state.recentStats.shift();
@@ -119,8 +130,8 @@ state.client = new StreamClient({
     dispatch(message);
     if (message.type === "hello") start();  // the selects are filled from the hello first
     if (message.type === "error") refuse(message);
-    if (message.type === "cancelled") restore(message.settings);
-    if (message.type === "stats" && !message.preview && settled()) restore(message.settings);
+    if (message.type === "cancelled") restore(message.settings, "cancelled");
+    if (message.type === "stats" && !message.preview && settled()) restore(message.settings, "settled");
     if (message.type === "stats") drawWith(message);
   },
   onFrame(frame) { arrived.set(frame.frameId, frame); },  // drawn when its stats (right behind it) say what it is

@@ -69,13 +69,17 @@ function showStats(stats) {
   const { settings } = stats;
   if (stats.settings.scene && !stats.preview) state.loading = null;
   const pathTraced = methodOf(setting(settings, "method"))?.kind === "path_traced";
-  const work = pathTraced ? `${stats.samples} spp` : `${stats.vpl_count} VPLs`;
+  const work = pathTraced ? `${stats.samples} spp` : `${stats.vpl_count} VPL${stats.vpl_count === 1 ? "" : "s"}`;
   const scaled = stats.width !== settings.width || stats.height !== settings.height;
   const size = scaled && !stats.preview ? `${stats.width}x${stats.height} (path budget; of ${settings.width}x${settings.height})`
     : `${stats.width}x${stats.height}`;
-  $("fps").textContent = `${stats.fps.toFixed(1)} fps · ${stats.render_ms.toFixed(0)} ms · ${size} · ${work}` +
-    `${stats.preview ? " · preview" : ""}`;
-  $("fps").title = [stats.latency_ms == null ? "" : `input to frame ${stats.latency_ms.toFixed(0)} ms`,
+  // Two different numbers, so both are named: the rate counts the last frames delivered (previews
+  // among them) over the time spent waiting for them; the milliseconds are this frame's render alone.
+  $("fps").textContent = `${stats.fps.toFixed(1)} fps · frame ${stats.render_ms.toFixed(0)} ms · ${size} · ` +
+    `${work}${stats.preview ? " · preview" : ""}`;
+  $("fps").title = ["fps: the last frames delivered (previews too) over the time spent waiting for them",
+    `frame: this frame's render time${stats.preview ? " (a preview)" : ""}`,
+    stats.latency_ms == null ? "" : `input to frame ${stats.latency_ms.toFixed(0)} ms`,
     stats.bytes ? `${(stats.bytes / 1024).toFixed(0)} KB a frame` : ""].filter(Boolean).join(" · ");
   drawFrameTimes();
   showPasses(stats.passes);

@@ -62,10 +62,12 @@ export function controls() {
   return { width, height, method: $("method").value };
 }
 
-// The panel from the settings in force (a shared URL, a refusal, a cancel, a settled frame).
-export function restore(settings) {
-  const fits = $("resolution").value === "fit" && settings.width === (sentSide ?? frameSide())
-    && (!settings.height || settings.height === settings.width);
+// The panel from the settings in force (`source`: a shared URL, a refusal, a cancel, a settled frame).
+// Fit is the user's choice: only a shared view's own size replaces it (a refused first message, or a
+// frame still of the size before a resize, is not one: Fit stays, and sends its side as it does).
+export function restore(settings, source = "settled") {
+  const fits = $("resolution").value === "fit" && (source !== "shared" || (settings.width === (sentSide ?? frameSide())
+    && (!settings.height || settings.height === settings.width)));
   if (settings.width && !fits) {
     // A size Fit did not ask for (a shared view keeps its size: the same frame bit for bit): a fixed
     // choice, named as it is (a shared view may be W x H; the page's own sizes are square).
