@@ -46,12 +46,15 @@ def gl_matrix(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(m.T, dtype=np.float32).tobytes()
 
 
-def near_far(eye: np.ndarray, bounds: np.ndarray) -> tuple[float, float]:
-    """Depth range that holds the whole scene box seen from `eye`."""
-    diagonal = float(np.linalg.norm(bounds[1] - bounds[0]))
+def near_far(eye: np.ndarray, bounds: np.ndarray, scale: float | None = None) -> tuple[float, float]:
+    """Depth range that holds the whole scene box seen from `eye`. `scale`: the scene's own size (its
+    diagonal before any object moved; default the box's). An object moved far away stretches the box
+    and the far plane, not the near plane: with the box's diagonal the Cornell box with a block 1000 m
+    away got a 2 m near plane, 0.8 m behind which the camera sat, and rendered black."""
+    diagonal = float(np.linalg.norm(bounds[1] - bounds[0])) if scale is None else scale
     far_point = np.maximum(np.abs(bounds[0] - eye), np.abs(bounds[1] - eye))
     far = float(np.linalg.norm(far_point)) * 1.01 + 1e-3
-    near = max(far * 1e-4, diagonal * 2e-3, 1e-4)
+    near = max(far * 1e-6, diagonal * 2e-3, 1e-4)
     return near, far
 
 

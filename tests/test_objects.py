@@ -47,6 +47,24 @@ def test_a_moved_block_renders_like_a_scene_built_with_the_block_moved(renderer)
     assert np.abs(moved - expected).mean() < 0.02 * expected.mean()
 
 
+@pytest.mark.parametrize("light", [None, {"type": "point", "position": [0.278, 0.5, 0.28]}])
+def test_a_block_moved_to_the_edge_of_the_range_leaves_the_rest_of_the_frame_as_with_it_just_out_of_view(
+        renderer, light):
+    # The near planes came from the box of the scene as drawn: a block 1000 m away made the camera's 2 m,
+    # with the camera 0.8 m from the box, and the frame came back black (found scripting the REST API).
+    # Now they come from the scene's own size (renderer/maths.py: near_far).
+    base = {"width": 48, "height": 48, "vpl_count": 64, **({"light": light} if light else {})}
+    frames = {}
+    for x in (400, 10000, -10000):
+        request = parse_request({**base, "objects": {"tall_block": {"translate": [x, 0, 0]}}})
+        frames[x] = renderer.render(request).linear
+        direct = renderer.render(request.with_overrides(view="direct")).linear
+        assert direct.mean() > 0.1, (x, direct.mean())
+    assert frames[400].mean() > 0.15
+    for x in (10000, -10000):
+        np.testing.assert_allclose(frames[x], frames[400], rtol=1e-3, atol=1e-4)
+
+
 def test_points_follow_the_moved_triangles(renderer):
     scene = load_scene("cornell_box")
     base = {"width": 32, "height": 32, "vpl_count": 16, "point_count": 2000, "seed": 3}

@@ -156,7 +156,8 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0,
     camera = request.resolve_camera(scene.default_camera)
     lights = request.resolve_lights(scene.default_light)
     eye = np.array(camera.position, dtype=np.float64)
-    near, far = near_far(eye, scene_gpu.bounds)  # the bounds of the scene as drawn (objects moved)
+    # The scene's box as drawn (objects moved) for the far plane, its own size for the near one.
+    near, far = near_far(eye, scene_gpu.bounds, scene.diagonal)
     jitter = pixel_jitter(sample)
     view_projection = jittered(perspective(camera.fov_y, request.width / request.height, near, far), jitter,
                                request.width, request.height) @ look_at(eye, np.array(camera.target),
@@ -165,7 +166,8 @@ def build_frame(request: RenderRequest, scene_gpu: SceneGpu, sample: int = 0,
     return Frame(
         layout=layout_of(request), scene_gpu=scene_gpu, view=request.view, camera=camera, eye=eye,
         view_projection=view_projection, lights=lights,
-        light_views=tuple(view for i, light in enumerate(lights) for view in light.views(i, scene_gpu.bounds)),
+        light_views=tuple(view for i, light in enumerate(lights)
+                          for view in light.views(i, scene_gpu.bounds, scene.diagonal)),
         seed=request.seed,
         r_min=sample_r_min(request.r_min if request.r_min is not None else R_MIN_FRACTION * diagonal, sample),
         ism_bias=request.ism_bias if request.ism_bias is not None else (

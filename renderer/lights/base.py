@@ -70,7 +70,9 @@ class LightType:
         """Raise :class:`RequestError` naming the field for a light that cannot be rendered."""
         check_vectors(name, {key: getattr(self, key) for key in self.vectors})
 
-    def views(self, index: int, bounds: np.ndarray) -> list[LightView]:
+    def views(self, index: int, bounds: np.ndarray, scale: float | None = None) -> list[LightView]:
+        """The light's shadow-map views of the scene box `bounds` (as drawn); `scale`: the scene's own
+        size, for the near plane (maths.near_far)."""
         raise NotImplementedError
 
     def record(self) -> dict[str, Any]:
@@ -102,8 +104,8 @@ def check_vectors(name: str, vectors: dict[str, Vec3]) -> None:
 
 
 def perspective_view(light: int, position: np.ndarray, forward: np.ndarray, up: np.ndarray, fov_deg: float,
-                     bounds: np.ndarray) -> LightView:
-    near, far = near_far(position, bounds)
+                     bounds: np.ndarray, scale: float | None = None) -> LightView:
+    near, far = near_far(position, bounds, scale)
     view_projection = perspective(fov_deg, 1.0, near, far) @ look_at(position, position + forward, up)
     return LightView(light, view_projection, tan_half_fov=math.tan(math.radians(fov_deg) / 2.0),
                      depth_range=(near, far))

@@ -54,7 +54,8 @@ class DirectionalLight(LightType):
         direction = np.array(self.direction, dtype=np.float64)
         return direction / np.linalg.norm(direction)
 
-    def views(self, index: int, bounds: np.ndarray) -> list[LightView]:
+    def views(self, index: int, bounds: np.ndarray, scale: float | None = None) -> list[LightView]:
+        # Orthographic, fitted to the box: no near plane to keep in front of anything.
         forward = self.unit_direction
         centre = (bounds[0] + bounds[1]) / 2.0
         view = look_at(centre - forward, centre, any_up(forward))

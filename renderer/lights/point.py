@@ -44,9 +44,10 @@ class PointLight(LightType):
     def defaults_from(cls, scene_light: Any) -> dict[str, Any]:
         return {"position": scene_light.position, "intensity": scene_light.intensity}
 
-    def views(self, index: int, bounds: np.ndarray) -> list[LightView]:
+    def views(self, index: int, bounds: np.ndarray, scale: float | None = None) -> list[LightView]:
         position = np.array(self.position, dtype=np.float64)
-        return [perspective_view(index, position, np.array(f), np.array(u), 90.0, bounds) for f, u in CUBE_FACES]
+        return [perspective_view(index, position, np.array(f), np.array(u), 90.0, bounds, scale)
+                for f, u in CUBE_FACES]
 
     def record(self) -> dict[str, Any]:
         return {"type": POINT, "position": self.position, "axis": (0.0, 0.0, 1.0), "intensity": self.intensity,

@@ -58,9 +58,10 @@ class SpotLight(LightType):
         axis = np.array(self.target, dtype=np.float64) - np.array(self.position, dtype=np.float64)
         return axis / np.linalg.norm(axis)
 
-    def views(self, index: int, bounds: np.ndarray) -> list[LightView]:
+    def views(self, index: int, bounds: np.ndarray, scale: float | None = None) -> list[LightView]:
         position = np.array(self.position, dtype=np.float64)
-        return [perspective_view(index, position, self.axis, any_up(self.axis), 2.0 * self.cutoff_deg, bounds)]
+        return [perspective_view(index, position, self.axis, any_up(self.axis), 2.0 * self.cutoff_deg, bounds,
+                                 scale)]
 
     def record(self) -> dict[str, Any]:
         return {"type": SPOT, "position": self.position, "axis": tuple(self.axis.tolist()),
