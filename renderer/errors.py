@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 MAX_QUOTED = 60  # characters of a bad value or name that an error message repeats
 
 
@@ -19,6 +21,12 @@ class RequestError(ValueError):
         super().__init__(f"{field_name}: {message}")
         self.field = field_name
         self.reason = message
+
+    @property
+    def location(self) -> list[str]:
+        """The field as a path of names and list indices, as pydantic's ``loc`` has it (the REST replies'
+        ``detail[].loc``): ``lights[0].cutoff_deg`` -> ``["lights", "0", "cutoff_deg"]``."""
+        return [part for part in re.split(r"[.\[\]]+", self.field) if part]
 
 
 class NonFiniteImage(RuntimeError):

@@ -80,7 +80,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # The message as the project built it: no path in it, and nothing of the client's rewritten (a
         # guessed path must get the answer any unknown name gets).
         return JSONResponse(status_code=getattr(exc, "status", 422), content={"detail": [
-            {"loc": exc.field.split("."), "msg": exc.reason, "type": "value_error"}]})
+            {"loc": exc.location, "msg": exc.reason, "type": "value_error"}]})
 
     @app.exception_handler(QueueFull)
     @app.exception_handler(RenderStopped)

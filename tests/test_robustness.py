@@ -145,11 +145,13 @@ def test_bodies_are_bounded_and_errors_are_short_and_pathless(server):
 
 
 @pytest.mark.parametrize(("body", "field"), [
-    ({"camera": {"position": [1e308, 0, 0], "target": [-1e308, 0, 0]}}, ["camera", "position[0]"]),
+    ({"camera": {"position": [1e308, 0, 0], "target": [-1e308, 0, 0]}}, ["camera", "position", "0"]),
     ({"camera": {"position": [0, 1, 0], "target": [0, 1, 0]}}, ["camera", "target"]),
     ({"camera": {"position": [0, 1, 0], "target": [0, 0, 0], "up": [0, 1, 0]}}, ["camera", "up"]),
     ({"light": {"position": [0.2, 0.5, 0.2], "target": [0.2, 0.5, 0.2]}}, ["light", "target"]),
-    ({"light": {"intensity": [1, 1e300, 1]}}, ["light", "intensity[1]"]),
+    ({"light": {"intensity": [1, 1e300, 1]}}, ["light", "intensity", "1"]),
+    ({"camera": {"position": ["a", 0, 0]}}, ["camera", "position", "0"]),  # pydantic's check: the same form
+    ({"lights": [{"type": "point", "cutoff_deg": 30}]}, ["lights", "0", "cutoff_deg"]),
 ])
 def test_non_finite_and_degenerate_geometry_gets_422_naming_the_field(server, body, field):
     reply = post(server, {**SMALL, **body})
