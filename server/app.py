@@ -70,6 +70,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await asyncio.to_thread(references.stop)
             await asyncio.to_thread(supervisor.stop)  # whatever child is left: terminated and reaped
 
+    BODY_ERRORS = {
+        "missing": "the body must be a JSON object of request fields ({} renders the defaults)",
+        "model_attributes_type": "the body must be a JSON object of request fields, sent as application/json",
+        "dict_type": "the body must be a JSON object of request fields, sent as application/json",
+    }
     app = FastAPI(title="ISM global illumination", version="0.2.0", lifespan=lifespan,
                   description="Real-time GI with imperfect shadow maps: REST renders and a WebSocket stream.")
     app.state.ism = state
@@ -97,6 +102,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # Names and messages only, cut short: a reply never echoes a client's (possibly huge) input.
         detail = [{"loc": [str(p)[:MAX_QUOTED] for p in e["loc"] if p != "body"], "msg": str(e["msg"])[:200],
                    "type": str(e["type"])} for e in exc.errors()[:MAX_ERRORS]]
+        for item in detail:  # the body as a whole: say what it must be, not pydantic's "Field required"
+            if not item["loc"] and item["type"] in BODY_ERRORS:
+                item["msg"] = BODY_ERRORS[item["type"]]
         if detail:  # the first refused field counts
             state.metrics.refused(".".join(detail[0]["loc"]) or None)  # type: ignore[union-attr]
         return JSONResponse(status_code=422, content={"detail": detail})

@@ -76,3 +76,17 @@ def test_the_readme_request_table_is_the_field_table():
     from renderer.request import describe_fields
 
     assert describe_fields() in README.read_text()
+
+
+def test_the_readme_lists_every_flag_of_the_render_command():
+    import re
+
+    from renderer.__main__ import build_parser
+
+    subparsers = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    flags = {option for action in subparsers.choices["render"]._actions for option in action.option_strings
+             if option.startswith("--") and option not in ("--help", "--output")}
+    text = README.read_text()
+    listed = set(re.findall(r"--[a-z][a-z-]*", text[text.index("## Rendering from the command line"):
+                                                   text.index("## The render request")]))
+    assert flags <= listed, sorted(flags - listed)

@@ -30,6 +30,7 @@ import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import Response
 
+from renderer.errors import quote
 from renderer.methods import RADIANCE_VIEWS, method
 from renderer.metrics import ERROR_VIEW_SCALE, compare, error_view
 from renderer.request import RequestError
@@ -87,11 +88,26 @@ async def flip_in_child(http: Request, pairs: dict[str, tuple[np.ndarray, np.nda
                                     **ERROR_REPLIES})
 async def compare_with_reference(
     body: RequestBody, http: Request, image: Literal["final", "direct", "indirect"] | None = Query(None),
-    error: Literal["relative", "flip"] = Query("relative", description=(
-        "the error view's measure (with image): the relative error's false colour, or the HDR-FLIP map")),
+    error: Literal["relative", "flip"] | None = Query(None, description=(
+        "the error view's measure (with image): the relative error's false colour (the default), or the "
+        "HDR-FLIP map")),
     state: AppState = Depends(get_state), worker: RenderWorker = Depends(get_worker),
 ) -> Any:
     """The request against its Mitsuba 3 reference (cached on disk once rendered)."""
+    # What this endpoint cannot honour is refused, not ignored: it measures the three radiance views
+    # and answers JSON, or with `image` that view's error view as a PNG.
+    for name in ("format", "quality"):
+        if name in body.model_fields_set:
+            raise RequestError(name, "POST /api/compare answers JSON, or with ?image= a PNG error view: "
+                                     "leave out format and quality")
+    view = getattr(body, "view", None)
+    if "view" in body.model_fields_set and view not in RADIANCE_VIEWS:
+        raise RequestError("view", f"POST /api/compare measures {', '.join(RADIANCE_VIEWS)} (?image= picks "
+                                   f"one for the error view), not {quote(view)}")
+    if error is not None and image is None:
+        raise RequestError("error", "picks the error view's measure: give it with ?image= (the JSON reply "
+                                    "has every measure)")
+    error = error or "relative"
     request = build_request(state, request_fields(body))
     if method(request.method).path_traced:
         raise RequestError("method", "compare a rasterised method (ism, ir or rsm) with the reference")
