@@ -95,7 +95,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if isinstance(exc, QueueFull):
             state.metrics.refused("queue")  # type: ignore[union-attr]
         prefix = "" if isinstance(exc, QueueFull) else "render stopped: "
-        return JSONResponse(status_code=503, content={"detail": prefix + str(exc)})
+        # A full queue drains in about a frame's time: a client may try again soon (RFC 9110, 10.2.3).
+        headers = {"Retry-After": "1"} if isinstance(exc, QueueFull) else None
+        return JSONResponse(status_code=503, content={"detail": prefix + str(exc)}, headers=headers)
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:

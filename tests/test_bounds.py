@@ -161,6 +161,7 @@ def test_the_reference_queue_is_bounded_and_its_deadline_stops_one(server):
     assert wait_for(lambda: health(server)["reference"]["waiting"] == 1, 30)
     third = post(server, {**LONG_REFERENCE, "seed": 12}, "/api/compare")
     assert third.status_code == 503 and "waiting" in third.json()["detail"], third.text
+    assert third.headers.get("retry-after") == "1"  # a full queue drains soon: try again
     first.join(REFERENCE_DEADLINE_S + 30)
     assert replies["first"].status_code == 503 and "longer than" in replies["first"].json()["detail"]
     second.join(REFERENCE_DEADLINE_S + 30)
