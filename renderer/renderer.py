@@ -25,10 +25,9 @@ from renderer.core.gl import check_gl_error, create_context, describe_context
 from renderer.core.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
 from renderer.core.records import unpack_vpls
 from renderer.core.shaders import ShaderLibrary
-from renderer.display import to_display
 from renderer.errors import NonFiniteImage
 from renderer.methods import accumulates, method
-from renderer.passes.present import OUTPUT_SLOTS
+from renderer.passes.present import OUTPUT_SLOTS, MeanPresenter
 from renderer.request import RenderRequest, RequestError
 from renderer.scenes import Scene, load_scene
 from renderer.scenes.gpu import SceneGpu
@@ -133,6 +132,7 @@ class Renderer:
         self._custom_scenes: dict[str, Scene] = {}
         self._loaded: OrderedDict[tuple[str, str | None], Scene] = OrderedDict()
         self._accumulations: OrderedDict[str, Accumulation] = OrderedDict()
+        self._presenter: MeanPresenter | None = None  # made at the first accumulated mean shown
         self._histories: OrderedDict[str, tuple[tuple[object, ...], CoherentVpls]] = OrderedDict()
         self.last_frame: Frame | None = None
 
@@ -284,7 +284,7 @@ class Renderer:
             last = build_frame(request, scene_gpu, state.next_sample - 1)
         radiance = self.pipeline_for(last.layout).views[request.view].view == "radiance"
         # A 1-sample mean just rendered keeps the GPU's own display image (bit-equal to a plain render).
-        display = state.first_display if state.count == 1 and fresh_first else to_display(
+        display = state.first_display if state.count == 1 and fresh_first else self._mean_display(
             mean, radiance, request.exposure, request.tone_map)
         result = self._result(last, display, mean if read_linear else None, PassTimings(passes), ran, state.count,
                               start)
@@ -379,7 +379,16 @@ class Renderer:
             vpls = {name: values[:count] for name, values in vpls.items()}
         return vpls
 
+    def _mean_display(self, mean: np.ndarray, radiance: bool, exposure: float, tone_map: str) -> np.ndarray:
+        """An accumulated mean's display image, by the present shader on the GPU (MeanPresenter)."""
+        if self._presenter is None:
+            self._presenter = MeanPresenter(self.ctx, self.shaders, self.gpu.idle_framebuffer)
+        return self._presenter.display(mean, radiance, exposure, tone_map)
+
     def release(self) -> None:
+        if self._presenter is not None:
+            self._presenter.release()
+            self._presenter = None
         for pipeline in self.pipelines.values():
             pipeline.release()
         self.pipelines.clear()

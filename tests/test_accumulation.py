@@ -75,6 +75,20 @@ def test_the_display_of_an_accumulated_image_is_its_tone_mapped_mean(renderer):
     assert np.abs(cpu.astype(int) - single.display.astype(int)).max() <= 1, "CPU and GPU display mappings agree"
 
 
+@pytest.mark.parametrize("fields", [{}, {"exposure": 1.3, "tone_map": "reinhard"}, {"view": "gbuffer.normal"}])
+def test_an_accumulated_mean_is_shown_by_the_present_shader_as_a_frame_is(renderer, fields):
+    # The mean goes back to the GPU for its display image (renderer.passes.present.MeanPresenter): a
+    # frame's own linear image comes out as that frame's display image, bit for bit.
+    request = parse_request({**BASE, **fields})
+    single = renderer.render(request)
+    radiance = request.view == "final"
+    shown = renderer._mean_display(single.linear, radiance, request.exposure, request.tone_map)
+    np.testing.assert_array_equal(shown, single.display)
+    mean = renderer.render(request.with_overrides(samples=3), accumulation=f"shown-{request.view}")
+    np.testing.assert_array_equal(mean.display, renderer._mean_display(mean.linear, radiance, request.exposure,
+                                                                       request.tone_map))
+
+
 def test_the_half_resolution_gather_visits_every_pixel_of_its_block():
     assert gather_offset(2, 0) == (1, 1), "a single frame gathers the block's centre pixel, as before"
     assert {gather_offset(2, s) for s in range(4)} == {(0, 0), (1, 0), (0, 1), (1, 1)}

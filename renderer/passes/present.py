@@ -123,3 +123,60 @@ class PresentPass(FullscreenPass):
         super().release()
         if self.composing_program is not None:
             self.composing_vao.release()
+
+
+class MeanPresenter:
+    """An accumulated mean shown as the present pass shows a frame: the mean (formed on the CPU) goes
+    back to the GPU and through present.frag's own exposure, tone map and sRGB encoding. The CPU twin
+    (renderer/display.py) took 8-15 ms at 512x512 on llvmpipe's 2 cores, most of it in the sRGB power,
+    for every accumulated frame shown and every exposure change of a still view; this is an upload,
+    one full-screen triangle and a read of the bytes. A 1-sample mean comes out as its frame's display
+    image, bit for bit (tested)."""
+
+    def __init__(self, ctx: moderngl.Context, shaders: Any, idle: moderngl.Framebuffer) -> None:
+        self.ctx = ctx
+        self.idle = idle  # bound while the targets are remade (see renderer.core.pipeline.Gpu)
+        self.program = shaders.program("fullscreen.vert", "present.frag", {})
+        self.vao = ctx.vertex_array(self.program, [])
+        self.size: tuple[int, int] | None = None
+        self.source: moderngl.Texture | None = None
+        self.targets: list[moderngl.Texture] = []
+        self.framebuffer: moderngl.Framebuffer | None = None
+
+    def _resize(self, size: tuple[int, int]) -> None:
+        if self.size == size:
+            return
+        self.idle.use()
+        self._release_targets()
+        self.source = self.ctx.texture(size, 3, dtype="f4")
+        self.source.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.targets = [self.ctx.texture(size, 4, dtype="f4"), self.ctx.texture(size, 4, dtype="f1")]
+        self.framebuffer = self.ctx.framebuffer(self.targets)
+        self.size = size
+
+    def display(self, mean: np.ndarray, radiance: bool, exposure: float, tone_map: str) -> np.ndarray:
+        """(H, W, 3) float32 linear, top row first -> (H, W, 3) uint8 sRGB, top row first."""
+        height, width = mean.shape[:2]
+        self._resize((width, height))
+        assert self.source is not None and self.framebuffer is not None
+        self.source.write(np.ascontiguousarray(mean[::-1], dtype=np.float32))
+        self.framebuffer.use()
+        self.ctx.disable(moderngl.DEPTH_TEST)
+        self.source.use(0)
+        # A radiance view gets exposure and the tone map; a buffer view's mean is mapped already, so it
+        # passes through as the albedo mapping does.
+        set_uniforms(self.program, sourceSlot=0, uMode=VIEW_MAPPINGS["radiance" if radiance else "albedo"],
+                     uExposure=2.0**exposure, uToneMap=TONE_MAP_CODES[tone_map], uSourceRect=(0.0, 0.0, 1.0, 1.0))
+        self.vao.render(moderngl.TRIANGLES, vertices=3)
+        data = self.framebuffer.read(components=3, dtype="f1", attachment=1)
+        return np.frombuffer(data, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
+
+    def _release_targets(self) -> None:
+        for item in (self.framebuffer, self.source, *self.targets):
+            if item is not None:
+                item.release()
+        self.framebuffer, self.source, self.targets, self.size = None, None, [], None
+
+    def release(self) -> None:
+        self._release_targets()
+        self.vao.release()
