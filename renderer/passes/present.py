@@ -128,9 +128,9 @@ class PresentPass(FullscreenPass):
 class MeanPresenter:
     """An accumulated mean shown as the present pass shows a frame: the mean (formed on the CPU) goes
     back to the GPU and through present.frag's own exposure, tone map and sRGB encoding. The CPU twin
-    (renderer/display.py) took 8-15 ms at 512x512 on llvmpipe's 2 cores, most of it in the sRGB power,
+    (renderer/display.py) took 24-32 ms at 512x512 on llvmpipe's 2 cores, most of it in the sRGB power,
     for every accumulated frame shown and every exposure change of a still view; this is an upload,
-    one full-screen triangle and a read of the bytes. A 1-sample mean comes out as its frame's display
+    one full-screen triangle and a read of the bytes (8 ms there). A 1-sample mean comes out as its frame's display
     image, bit for bit (tested)."""
 
     def __init__(self, ctx: moderngl.Context, shaders: Any, idle: moderngl.Framebuffer) -> None:
