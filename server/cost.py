@@ -43,13 +43,16 @@ def check_cost(request: RenderRequest, settings: Settings) -> Cost:
                                       f"{settings.max_sample_pixels:.3g} (ISM_MAX_SAMPLE_PIXELS)")
     cost = estimate(request)
     if cost.gather > settings.max_gather:
+        _samples_over(request, cost.gather, settings.max_gather, "the gather", "pixel-VPL evaluations",
+                      "ISM_MAX_GATHER")
         raise RequestError("vpl_count", f"the gather would be {cost.gather:.3g} pixel-VPL evaluations "
                                         f"(pixels x vpl_count / interleave^2 x samples), over this server's "
                                         f"{settings.max_gather:.3g} (ISM_MAX_GATHER): use fewer VPLs or "
                                         "pixels, or a larger interleave")
     if cost.splats > settings.max_splats:
+        _samples_over(request, cost.splats, settings.max_splats, "the ISM splat", "points", "ISM_MAX_SPLATS")
         raise RequestError("points_per_ism", f"the ISM splat would be {cost.splats:.3g} points "
-                                             f"(vpl_count x points_per_ism), over this server's "
+                                             f"(vpl_count x points_per_ism x samples), over this server's "
                                              f"{settings.max_splats:.3g} (ISM_MAX_SPLATS)")
     if cost.memory_bytes > settings.max_gpu_bytes:
         heaviest = max(cost.memory_by_field, key=lambda name: cost.memory_by_field[name])
@@ -57,3 +60,14 @@ def check_cost(request: RenderRequest, settings: Settings) -> Cost:
                                      f"({cost.memory_by_field[heaviest] / 2**20:.0f} MiB for {heaviest}), over "
                                      f"this server's {settings.max_gpu_bytes / 2**20:.0f} MiB (ISM_MAX_GPU_BYTES)")
     return cost
+
+
+def _samples_over(request: RenderRequest, total: float, bound: float, what: str, unit: str, variable: str) -> None:
+    """Raise naming `samples` when one sample of the request is within `bound` and only the samples
+    asked for in one request are over it (the page's error view asks for a still view's 256)."""
+    per_sample = total / request.samples
+    if request.samples > 1 and per_sample <= bound:
+        raise RequestError("samples", f"{request.samples} samples of {what} would be {total:.3g} {unit}, over "
+                                      f"this server's {bound:.3g} ({variable}): at most {int(bound // per_sample)} "
+                                      "samples in one request (a stream's still view accumulates more, a step "
+                                      "at a time)")

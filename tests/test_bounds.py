@@ -19,7 +19,7 @@ from live_helpers import health, wait_for, write_random_obj
 from websockets.sync.client import connect
 
 from renderer.errors import quote
-from renderer.request import parse_request
+from renderer.request import RequestError, parse_request
 from server.reference_cache import cache_path
 from server.reference_jobs import reference_available
 
@@ -98,6 +98,24 @@ def field_of(reply: httpx.Response) -> list:
 
 # -- the reference ------------------------------------------------------------------------------------
 @needs_mitsuba
+def test_a_request_over_a_bound_by_its_samples_alone_is_refused_naming_samples():
+    # The page's error view asks for a still view's samples (up to 256) in one request: over the splat
+    # bound that named points_per_ism, which the user never touched (found walking the page).
+    from server.cost import check_cost
+    from server.settings import Settings
+
+    settings = Settings(max_splats=2e8, max_gather=1e12)
+    fields = {"width": 64, "height": 64, "vpl_count": 256}
+    check_cost(parse_request({**fields, "samples": 128}), settings)
+    with pytest.raises(RequestError) as refused:
+        check_cost(parse_request({**fields, "samples": 256}), settings)
+    assert refused.value.field == "samples" and "at most 190 samples" in refused.value.reason, refused.value
+    with pytest.raises(RequestError) as refused:  # one sample over: the field that makes it so
+        check_cost(parse_request({**fields, "vpl_count": 4096, "points_per_ism": 65536, "point_count": 10**6}),
+                   settings)
+    assert refused.value.field == "points_per_ism"
+
+
 def test_compare_is_priced_like_the_reference_method(server):
     over = {"width": 64, "height": 64, "reference_spp": 65536}
     for path, body in (("/api/compare", over), ("/api/render", {**over, "method": "reference"})):

@@ -235,6 +235,10 @@ def test_an_error_view_of_an_unmeasured_view_brings_its_numbers_and_its_bar_lies
     page.wait_for_function("!document.getElementById('progress').hidden", timeout=30000)
     bar, progress = page.locator("#errorbar").bounding_box(), page.locator("#progress").bounding_box()
     assert bar["y"] >= progress["y"] + progress["height"] - 0.5, (bar, progress)  # a row of its own, below
+    assert page.locator("#errorbar i").bounding_box()["width"] >= 60  # its colour scale is there to read
+    label = page.locator("#label_compare").bounding_box()
+    assert label["y"] + label["height"] <= progress["y"] + 0.5, (label, progress)  # the halves' labels above
+    assert page.evaluate("getComputedStyle(document.getElementById('fps')).pointerEvents") == "auto"  # its title
     page.select_option("#compare_mode", "")
     send_controls(page, "{exposure: 0, max_samples: 8}")
 

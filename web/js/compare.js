@@ -42,6 +42,10 @@ export function setup() {
   });
   handle.addEventListener("pointerup", () => { splitting = false; });
   $("stale_recompute").addEventListener("click", () => setCompareMode(errorMode));
+  // The halves' labels sit just above the job rows (the colour bar is the last of them), however many.
+  const jobs = $("jobs");
+  new ResizeObserver(() => jobs.parentElement.style.setProperty("--jobs-height", `${jobs.offsetHeight}px`))
+    .observe(jobs);
 }
 
 export const on = {
@@ -187,6 +191,10 @@ async function showErrorView(mode) {
     bitmap = await fetchErrorView(body, image, view.measure, abort.signal);
   } catch (error) {
     endJob("errorview", abort.signal.aborted ? null : error.message);
+    if (!abort.signal.aborted) {  // refused or failed: the select says what is shown, which is no error view
+      $("compare_mode").value = "";
+      setCompareMode("");
+    }
     return;
   }
   endJob("errorview");

@@ -152,7 +152,10 @@ function showProgress(stats, pathTraced) {
     timing = ` · ${elapsed.toFixed(1)} s`;
     if (gained > 0) timing += `, about ${Math.ceil((elapsed * (target - stats.samples)) / gained)} s left`;
   }
-  $("progress_text").textContent = `${stats.samples} / ${target} ${pathTraced ? "spp" : "samples"}${timing}`;
+  const unit = pathTraced ? "spp" : "samples";
+  // A target lowered below what is accumulated keeps the samples: say so, not "21 / 4".
+  $("progress_text").textContent = stats.samples > target ? `${stats.samples} ${unit} (kept; ${target} asked)`
+    : `${stats.samples} / ${target} ${unit}${timing}`;
   $("progress_bar").style.width = `${Math.min(100, (100 * stats.samples) / Math.max(target, 1))}%`;
 }
 
