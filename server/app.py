@@ -36,6 +36,12 @@ from server.supervisor import Supervisor
 from server.worker import QueueFull, RenderWorker
 
 log = logging.getLogger(__name__)
+# pydantic's errors of a body as a whole, in words that say what it must be.
+BODY_ERRORS = {
+    "missing": "the body must be a JSON object of request fields ({} renders the defaults)",
+    "model_attributes_type": "the body must be a JSON object of request fields, sent as application/json",
+    "dict_type": "the body must be a JSON object of request fields, sent as application/json",
+}
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 MAX_ERRORS = 10  # items of a 422 reply
 
@@ -70,11 +76,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await asyncio.to_thread(references.stop)
             await asyncio.to_thread(supervisor.stop)  # whatever child is left: terminated and reaped
 
-    BODY_ERRORS = {
-        "missing": "the body must be a JSON object of request fields ({} renders the defaults)",
-        "model_attributes_type": "the body must be a JSON object of request fields, sent as application/json",
-        "dict_type": "the body must be a JSON object of request fields, sent as application/json",
-    }
     app = FastAPI(title="ISM global illumination", version="0.2.0", lifespan=lifespan,
                   description="Real-time GI with imperfect shadow maps: REST renders and a WebSocket stream.")
     app.state.ism = state

@@ -24,7 +24,7 @@ def frame_request(state: AppState, controls: Controls, preview: bool = False) ->
         divisor = settings.preview_divisor
         data["width"] = max(16, int(data.get("width", 512)) // divisor)
         data["height"] = max(16, int(data.get("height", 512)) // divisor)
-        data["vpl_count"] = min(int(data.get("vpl_count", 256)), settings.preview_vpl_count)  # < 1: refused below
+        data["vpl_count"] = min(int(data.get("vpl_count", 256)), settings.preview_vpl_count)
         data["near_field"] = 0.0  # 2-4 ms of a 40-90 ms preview; a drag's frames hide creases' detail anyway
         # The light's maps shrink with the frame: a light drag reruns them every frame, and in the big
         # scenes they were most of a preview's time (Sibenik: shadow 24 + RSM 36 of 114 ms).
@@ -32,9 +32,8 @@ def frame_request(state: AppState, controls: Controls, preview: bool = False) ->
             size = int(data.get(key) or FIELDS[key].default)
             least = max(int(FIELDS[key].lo or 1), 1 << math.isqrt(max(data["vpl_count"], 1) - 1).bit_length())
             data[key] = max(least, 1 << (max(size // divisor, 1).bit_length() - 1))  # a power of two
-    # A tile the atlas no longer has (fewer VPLs, a preview): the whole atlas. Bad values are the
-    # request's to refuse, naming their field.
-    # (A count under 1 is the request's to refuse: the tile is left as it is then.)
+    # A tile the atlas no longer has (fewer VPLs, a preview): the whole atlas. Bad values (a count
+    # under 1 too) are the request's to refuse, naming their field.
     vpls, bounces, tile = (data.get(key, FIELDS[key].default) for key in ("vpl_count", "bounces", "ism_tile"))
     if all(type(v) is int for v in (vpls, bounces, tile)) and min(vpls, bounces) >= 1 and tile >= vpls * bounces:
         data.pop("ism_tile")
