@@ -40,7 +40,8 @@ function dispatch(message) {
   for (const module of modules) module.on?.[message.type]?.(message);
 }
 
-// `source`: "shared" (a URL's view), "refused", "cancelled" or "settled" (what the panels may change).
+// `source`: where the settings come from, "shared" (a URL's view), "refused", "cancelled" or "settled"; a
+// panel may take them differently (the scene panel keeps Fit unless a shared view names a size).
 function restore(settings, source) {
   for (const panel of panels) panel.restore?.(settings, source);
 }
