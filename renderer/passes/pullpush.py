@@ -36,8 +36,7 @@ if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
 
-STAGES = ((1, 1, 0), (1, 0, 0), (0, 0, 0), (1, 1, 1))  # (STAGE_PULL, FROM_WORDS, RESOLVE_ONLY): the first
-# pull, the pulls, the pushes, and the resolve alone
+STAGES = ((1, 1), (1, 0), (0, 0))  # (STAGE_PULL, FROM_WORDS): the first pull, the pulls, the pushes
 
 
 def _groups(size: tuple[int, int]) -> tuple[int, int]:
@@ -56,8 +55,12 @@ class PullPushPass(RenderPass):
     def setup(self, gpu: Gpu, layout: Layout, resources: Resources) -> None:
         self.ctx = gpu.ctx
         self.variants = {listed: tuple(gpu.shaders.compute("pullpush.comp", {
-            "STAGE_PULL": pull, "FROM_WORDS": words, "RESOLVE_ONLY": resolve, "TILE_LIST": int(listed)})
-            for pull, words, resolve in STAGES) for listed in (False, True)}
+            "STAGE_PULL": pull, "FROM_WORDS": words, "RESOLVE_ONLY": 0, "TILE_LIST": int(listed)})
+            for pull, words in STAGES) for listed in (False, True)}
+        # The words resolved alone, for exact ISMs: only for listed tiles (with every tile splatted they
+        # are copied).
+        self.resolve = gpu.shaders.compute("pullpush.comp", {"STAGE_PULL": 1, "FROM_WORDS": 1, "RESOLVE_ONLY": 1,
+                                                             "TILE_LIST": 1})
         self.tile_list = gpu.ctx.buffer(reserve=4 * layout.total_vpls)
         self.layout = layout
         width, height = layout.atlas_size
@@ -72,7 +75,7 @@ class PullPushPass(RenderPass):
         tiles = frame.vpl_history.splatted if frame.vpl_history is not None else None
         if tiles == []:
             return
-        first_pull, pull, push, resolve = self.variants[tiles is not None]
+        first_pull, pull, push = self.variants[tiles is not None]
         if tiles is not None:
             self.tile_list.write(np.array(tiles, dtype=np.uint32).tobytes())
             self.tile_list.bind_to_storage_buffer(3)
@@ -87,18 +90,18 @@ class PullPushPass(RenderPass):
 
         raw, filled = resources.texture("ism.raw"), resources.texture("ism.filled")
         resources.buffer("ism.words").bind_to_storage_buffer(0)
-        raw.bind_to_image(0, read=False, write=True)
         if not ism_has_points(frame, self.layout):  # exact ISMs: nothing to fill (see the docstring)
             if tiles is None:
                 # The words' bits are the atlas' floats (an empty word is -1.0's): a copy on the device.
                 filled.write(resources.buffer("ism.words"), alignment=4)
             else:  # the other tiles' words are empty, their atlas tiles kept
                 filled.bind_to_image(1, read=False, write=True)
-                set_uniforms(resolve, uAtlasWidth=self.layout.atlas_size[0])
-                run(resolve, self.levels[0].size, self.layout.ism_size // 2)
+                set_uniforms(self.resolve, uAtlasWidth=self.layout.atlas_size[0])
+                run(self.resolve, self.levels[0].size, self.layout.ism_size // 2)
             copy_texture(filled, raw)  # the whole atlas: every tile's raw stays its filled one
             return
         # Pull, first level: resolve the splat words into ism.raw and average 2x2.
+        raw.bind_to_image(0, read=False, write=True)
         self.levels[0].bind_to_image(1, read=False, write=True)
         set_uniforms(first_pull, uAtlasWidth=self.layout.atlas_size[0])
         run(first_pull, self.levels[0].size, self.layout.ism_size // 2)
