@@ -513,13 +513,15 @@ def test_an_untouched_page_shares_no_point_settings_and_a_link_without_a_size_op
     try:
         other.goto(server_url)
         stats = wait_for_stats(other, "s => !s.preview", timeout_ms=60000)
-        other.wait_for_function("location.hash.length > 1")
+        # The URL follows each full frame (share.js, in the stats' own handler): an untouched page's
+        # names only what differs from a new stream, here nothing of the points (their defaults).
         names = {pair.split("=")[0] for pair in other.evaluate("location.hash").lstrip("#").split("&")}
-        assert "points_per_ism" not in names and "point_count" not in names, names  # untouched: their defaults
+        assert "points_per_ism" not in names and "point_count" not in names, names
+        assert "vpl_count" not in names, names  # the page starts at the server's stream_vpl_count
         narrow = context.new_page()  # Fit there is under the server's stream size (256 in these tests)
         narrow.set_viewport_size({"width": 240, "height": 700})
-        narrow.goto(f"{server_url}/#vpl_count=64")
-        shared = wait_for_stats(narrow, "s => !s.preview && s.settings.vpl_count === 64", timeout_ms=60000)
+        narrow.goto(f"{server_url}/#vpl_count=32")
+        shared = wait_for_stats(narrow, "s => !s.preview && s.settings.vpl_count === 32", timeout_ms=60000)
         fit = narrow.evaluate("Math.max(64, Math.min(256, Math.round(document.getElementById('view').clientWidth "
                               "* (window.devicePixelRatio || 1) / 16) * 16))")
         assert shared["settings"]["width"] == fit < stats["settings"]["width"], (fit, shared["settings"]["width"])
@@ -581,6 +583,50 @@ def test_a_shared_url_size_is_applied_whole_and_shown_in_its_shape(page, server_
         assert abs(box[0] / box[1] - 2.0) < 0.02, box
         view = other.eval_on_selector("#view", "e => [e.clientWidth, e.clientHeight, e.width, e.height]")
         assert view[2:] == [128, 64] and abs(view[0] / view[1] - 2.0) < 0.02, view
+    finally:
+        context.close()
+
+
+# The hello of a stream's first connection arrives HELD_MS late: controls set meanwhile must not go out
+# ahead of the page's first message (the view it starts from), which the server answers first.
+HOLD_HELLO = """(() => {
+  const Real = window.WebSocket;
+  window.WebSocket = class extends Real {
+    set onmessage(handler) {
+      let first = true;
+      super.onmessage = (event) => {
+        if (first && typeof event.data === "string") { first = false; setTimeout(() => handler(event), 1500); }
+        else handler(event);
+      };
+    }
+  };
+})();"""
+
+
+def test_controls_set_before_the_hello_go_with_the_first_message(page, server_url):
+    # A control moved while the page connects (or Fit's resize) used to leave as message 1; a shared
+    # view then went as message 2, and its refusal was not resent apart: vpl_count=32 was lost.
+    context = page.context.browser.new_context(viewport={"width": 1100, "height": 900})
+    context.add_init_script(HOLD_HELLO)
+    other = context.new_page()
+    try:
+        for fragment, exposure in (("#width=-5&height=96&vpl_count=32", 0), ("", 1)):
+            # Without a URL the page starts at the server's stream_vpl_count (64 here), not its own.
+            other.goto("about:blank")
+            other.goto(f"{server_url}/{fragment}")
+            other.wait_for_function("window.ism.client && window.ism.client.isOpen && !window.ism.hello")
+            other.eval_on_selector("#exposure", "e => { e.value = 1; e.dispatchEvent(new Event('input')); }")
+            other.wait_for_timeout(300)  # animation frames pass: nothing may be sent yet
+            assert other.evaluate("window.ism.client.sent") == 0
+            # A shared URL is the whole view (what it leaves out is a new stream's default), so the
+            # slider goes back to what is in force; without one the touch goes with the first message.
+            vpls = 32 if fragment else 64
+            stats = wait_for_stats(other, f"s => !s.preview && s.settings.vpl_count === {vpls} "
+                                          f"&& (s.settings.exposure || 0) === {exposure}", timeout_ms=60000)
+            assert stats["width"] == stats["height"] != 96
+            assert other.eval_on_selector("#exposure", "e => Number(e.value)") == exposure
+            if fragment:
+                assert other.evaluate("window.ism.lastError.field") == "width"
     finally:
         context.close()
 

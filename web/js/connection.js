@@ -70,6 +70,7 @@ export class StreamClient {
   }
 
   resetCounts() {
+    this.greeted = false;  // the server's hello came on this connection
     this.sent = 0;  // control messages sent on this connection
     this.answered = 0;  // ... of which the server has answered (its replies' `messages`)
     this.waitingSince = null;  // performance.now() of the oldest message not answered yet
@@ -87,6 +88,7 @@ export class StreamClient {
     socket.onmessage = (event) => {
       if (typeof event.data === "string") {
         const message = JSON.parse(event.data);
+        if (message.type === "hello") this.greeted = true;
         if (ANSWERS.has(message.type) && message.messages > this.answered) {
           this.answered = Math.min(message.messages, this.sent);
           this.waitingSince = this.waiting ? performance.now() : null;
@@ -113,6 +115,12 @@ export class StreamClient {
 
   get isOpen() {
     return this.socket !== null && this.socket.readyState === WebSocket.OPEN;
+  }
+
+  // Open and greeted: the page's first message (the view it starts from) goes once the hello is in,
+  // so nothing the page sets before can overtake it (it is merged into that message instead).
+  get ready() {
+    return this.isOpen && this.greeted;
   }
 
   // Send controls (an object, sent as JSON, or its text) if the socket is open; says whether it was.

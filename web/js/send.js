@@ -45,7 +45,7 @@ export function onFlush(listener) {
 
 function flush() {
   state.scheduled = false;
-  if (!state.client || !state.client.isOpen) return;
+  if (!state.client || !state.client.ready) return;  // kept in state.pending; start() sends it
   const controls = state.pending;
   if (Object.keys(controls).length === 0) return;
   state.client.send(controls);

@@ -120,7 +120,10 @@ export const on = {
     for (const method of hello.methods) {
       select.insertBefore(make("option", { value: method.name, "data-method": "" }, method.name), errorView);
     }
-    if (hello.settings.max_samples) restore({ max_samples: hello.settings.max_samples });  // the server's default
+    // The server's defaults for a new stream (its operator's ISM_STREAM_VPL_COUNT, ISM_MAX_SAMPLES):
+    // the sliders start there, else the page's first message would override them.
+    const { max_samples, vpl_count } = hello.settings;
+    restore({ max_samples, vpl_count });
     showUsed(hello.settings);
   },
 };
