@@ -45,6 +45,9 @@ def test_every_vpl_near_a_pixel_and_facing_it_is_in_its_tile_list(renderer, scal
         needed = set(np.flatnonzero(near.any(axis=0) & vpls["valid"]))
         listed = set(lists[tile, :counts[tile]].tolist())
         assert needed <= listed, f"tile {tile} lacks VPLs {sorted(needed - listed)[:5]}"
+        # In VPL order (near_sort.comp), not the atomics' order: the near field sums a list in its
+        # order, and the same request must give the same bits in another process.
+        assert (np.diff(lists[tile, :counts[tile]].astype(np.int64)) > 0).all(), f"tile {tile}'s list is out of order"
         checked += len(needed)
     assert checked > 30  # the box's creases have near VPLs (68 VPL-tile pairs at this size)
 

@@ -13,7 +13,7 @@ box at 256x256, k = 4, 16 samples, is 0.066 relative RMSE from the full gather w
 drag's frames) take none: it cost 2-4 ms of a 40-90 ms preview.
 
 The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs whose sphere can meet
-the tile's full-resolution pixels); the near-field pass draws a square over each tile that lists any
+the tile's full-resolution pixels, in VPL order, so the sums below come out the same in every run); the near-field pass draws a square over each tile that lists any
 (most list none) and walks the tile's list at every full-resolution pixel into ``indirect.near``,
 which the composition adds after the far parts' upsampling. So the near parts, the light that
 changes fastest, are neither interleaved, blurred nor upsampled. Drawn at the gathered pixels and
@@ -88,6 +88,7 @@ class NearBinsPass(RenderPass):
         self.layout = layout
         self.shader = gpu.shaders.compute("near_bins.comp", near_defines())
         self.bounds_shader = gpu.shaders.compute("near_bounds.comp", near_defines())
+        self.sort_shader = gpu.shaders.compute("near_sort.comp", near_defines())
         columns, rows = layout.near_tiles
         self.bounds = gpu.ctx.buffer(reserve=columns * rows * 32)  # per tile: min, max (vec4 each)
 
@@ -109,6 +110,9 @@ class NearBinsPass(RenderPass):
                      uScreenSize=(float(self.layout.width), float(self.layout.height)),
                      uScale=self.layout.indirect_scale)
         self.shader.run(-(-self.layout.total_vpls // GROUP))
+        self.ctx.memory_barrier()
+        set_uniforms(self.sort_shader, uTiles=(columns, rows))  # the lists in VPL order: the same bits every run
+        self.sort_shader.run(-(-columns * rows // GROUP))
         self.ctx.memory_barrier()
 
     def release(self) -> None:
