@@ -16,6 +16,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from fastapi_offline import FastAPIOffline
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from renderer.errors import MAX_QUOTED, RequestError
@@ -76,8 +77,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await asyncio.to_thread(references.stop)
             await asyncio.to_thread(supervisor.stop)  # whatever child is left: terminated and reaped
 
-    app = FastAPI(title="ISM global illumination", version="0.2.0", lifespan=lifespan,
-                  description="Real-time GI with imperfect shadow maps: REST renders and a WebSocket stream.")
+    # /docs and /redoc from the package's own copies of Swagger UI and ReDoc, not a CDN: a lab or a
+    # cluster without internet access gets its API pages too (FastAPI's own pages were blank there).
+    app = FastAPIOffline(title="ISM global illumination", version="0.2.0", lifespan=lifespan,
+                         description="Real-time GI with imperfect shadow maps: REST renders and a WebSocket stream.")
     app.state.ism = state
 
     @app.exception_handler(RequestError)

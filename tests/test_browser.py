@@ -977,3 +977,11 @@ def test_a_phone_gets_touch_hints_big_targets_and_a_turn_scaled_to_its_frame(pag
         yaw = math.degrees(math.atan2(abs(offset[0]), -offset[2]))
         assert yaw == pytest.approx(150 * 90 / width, abs=3), yaw
         assert all(0 < t < 0.56 for t in camera["target"]), "the pivot is inside the box"
+
+
+def test_the_api_docs_page_shows_the_endpoints(page, server_url):
+    # Swagger UI from the server's own copy (fastapi-offline): it renders the schema's operations.
+    with another_page(page, f"{server_url}/docs") as docs:
+        docs.wait_for_selector(".opblock", timeout=30000)
+        paths = docs.eval_on_selector_all(".opblock-summary-path", "els => els.map(e => e.textContent)")
+        assert any("/api/render" in p for p in paths), paths

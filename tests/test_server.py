@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import io
+import re
 import json
 import time
 
@@ -36,9 +37,19 @@ def test_health_scenes_and_docs(client):
     scenes = client.get("/api/scenes").json()
     names = [s["name"] for s in scenes["scenes"]]
     assert scenes["default"] == "cornell_box" and "cornell_box" in names
-    assert client.get("/docs").status_code == 200
     schema = client.get("/openapi.json").json()
     assert "/api/render" in schema["paths"]
+
+
+@pytest.mark.parametrize("page", ["/docs", "/redoc"])
+def test_the_api_pages_load_nothing_from_outside_the_server(client, page):
+    # A lab without internet access: every script, style sheet and icon of the page comes from here.
+    html = client.get(page)
+    assert html.status_code == 200
+    assets = re.findall(r'(?:src|href)="([^"]+)"', html.text) + re.findall(r"url: '([^']+)'", html.text)
+    assert assets and not [a for a in assets if "//" in a], assets
+    for asset in assets:
+        assert client.get(asset).status_code == 200, asset
 
 
 def test_render_returns_png_jpeg_and_npy(client):
