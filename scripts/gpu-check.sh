@@ -156,7 +156,7 @@ step imports 60 "$PY" -c '
 import importlib, sys
 required = "numpy moderngl glcontext trimesh PIL scipy rtree pytest tqdm".split()
 missing = []
-for name in required + "matplotlib flip_evaluator fastapi uvicorn pydantic_settings websockets prometheus_client".split():
+for name in required + "matplotlib flip_evaluator fastapi fastapi_offline uvicorn pydantic_settings websockets prometheus_client".split():
     try:
         module = importlib.import_module(name)
     except ImportError as exc:
@@ -224,7 +224,7 @@ if timeout 60 "$PY" -m renderer.tools.bench --help 2>/dev/null | grep -q -- '--t
 else
     skip temporal "python -m renderer.tools.bench has no --temporal yet (issue 18)"
 fi
-if ! "$PY" -c "import fastapi, uvicorn, pydantic_settings, websockets, prometheus_client" 2>/dev/null; then
+if ! "$PY" -c "import fastapi, fastapi_offline, uvicorn, pydantic_settings, websockets, prometheus_client" 2>/dev/null; then
     skip server "the server's packages are not installed (.whl/ without them: see --prepare)"
 else
     index=$("$PY" -c 'import json, sys; print(json.load(open(sys.argv[1]))["index"])' "$WORK/device.json")
