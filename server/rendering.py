@@ -8,13 +8,13 @@ import uuid
 from collections.abc import Awaitable
 from typing import Any, TypeVar
 
-from fastapi import HTTPException, Request
+from fastapi import Request
 from pydantic import BaseModel
 
 from renderer.request import RenderRequest
 from server.render_process import Output, Rendered
 from server.state import AppState
-from server.worker import QueueFull, RenderWorker, WorkerStopping
+from server.worker import RenderWorker
 
 T = TypeVar("T")
 
@@ -57,10 +57,9 @@ async def render_for_client(state: AppState, worker: RenderWorker, http: Request
     """One REST render through the worker; None when the client disconnected (its render is stopped).
     A stopped render raises RenderStopped or RenderProcessError (503, server/app.py)."""
     key = f"rest:{uuid.uuid4().hex}"
-    try:
-        future = asyncio.wrap_future(worker.submit(key, request, output, rest=True))
-    except (QueueFull, WorkerStopping) as exc:
-        raise HTTPException(status_code=503, detail=str(exc)) from None
+    # A full queue (QueueFull) and a stopping server (WorkerStopping, a RenderStopped) go to their 503
+    # handler in server/app.py, which counts the refusal and says when to try again.
+    future = asyncio.wrap_future(worker.submit(key, request, output, rest=True))
     rendered = await until_disconnected(http, future)
     if rendered is None:
         worker.cancel(key)  # stop its render between passes

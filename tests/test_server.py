@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import concurrent.futures
 import io
-import re
 import json
+import re
 import time
 
 import numpy as np
@@ -326,6 +326,24 @@ def test_four_clients_all_get_frames_and_a_dropped_one_stops_no_one(client):
         for s in sockets[1:]:
             s.__exit__(None, None, None)
     assert client.get("/api/health").json()["streams"] == 0
+
+
+def test_a_full_rest_queue_answers_503_with_retry_after_and_is_counted():
+    settings = Settings(stream_width=64, stream_height=64, rest_queue=1, allowed_hosts=["testserver"])
+    with TestClient(create_app(settings)) as busy:
+        blocker = busy.app.state.ism.worker.call("block", "sleep", 3.0, False)  # the render process is busy
+        time.sleep(0.2)
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            waiting = pool.submit(busy.post, "/api/render", json=SMALL)
+            deadline = time.monotonic() + 10
+            while busy.app.state.ism.worker.waiting() < 1 and time.monotonic() < deadline:
+                time.sleep(0.05)  # the first render waits in line behind the blocker
+            full = busy.post("/api/render", json=SMALL)
+            assert full.status_code == 503, full.text
+            assert full.headers["retry-after"] == "1" and "waiting" in full.json()["detail"]
+            assert re.search(r'ism_refusals_total\{field="queue"\} 1\.0', busy.get("/metrics").text)
+            assert waiting.result(60).status_code == 200  # the one in line still renders
+        assert blocker.result(30) == 3.0
 
 
 def test_worker_latest_wins_round_robin_and_error_isolation():
