@@ -30,7 +30,7 @@ from renderer.methods import accumulates, method
 from renderer.passes.present import OUTPUT_SLOTS, MeanPresenter
 from renderer.request import RenderRequest, RequestError
 from renderer.scenes import Scene, load_scene
-from renderer.scenes.gpu import SceneGpu
+from renderer.scenes.gpu import SceneGpu, exact_triangle_count
 from renderer.scenes.objects import pick_object, resolve_objects
 from renderer.scenes.points import sample_point_cloud
 from renderer.scenes.presets import light_presets
@@ -184,6 +184,7 @@ class Renderer:
         scene = self.scene_data(name, base_dir)
         return {"camera": asdict(scene.default_camera), "light": asdict(scene.default_light),
                 "exposure": scene.default_exposure, "credits": scene.credits, "triangles": scene.triangle_count,
+                "exact_triangles": exact_triangle_count(scene),
                 "objects": list(scene.object_names), "light_presets": light_presets(scene.name, scene.default_light)}
 
     def pick(self, request: RenderRequest, x: float, y: float) -> str | None:

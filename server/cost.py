@@ -9,10 +9,10 @@ cloud. A request over a bound is refused with 422 naming the field that weighs m
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from renderer.errors import RequestError
-from renderer.layout import Cost, estimate
+from renderer.layout import Cost, estimate, layout_of
 from renderer.methods import method
 from renderer.request import RenderRequest
 
@@ -27,8 +27,8 @@ def check_reference_cost(request: RenderRequest, settings: Settings) -> None:
     if paths > settings.max_reference_paths:
         fits = int(settings.max_reference_paths // pixels)
         remedy = f"at most {fits} spp at {request.width}x{request.height}, or" if fits >= 1 else "use"
-        raise RequestError("reference_spp", f"width x height x reference_spp = {paths:.3g} paths, over "
-                                            f"this server's {settings.max_reference_paths:.3g} "
+        raise RequestError("reference_spp", f"width x height x reference_spp = {paths:,} paths, over "
+                                            f"this server's {int(settings.max_reference_paths):,} "
                                             f"(ISM_MAX_REFERENCE_PATHS): {remedy} a smaller image")
 
 
@@ -60,6 +60,23 @@ def check_cost(request: RenderRequest, settings: Settings) -> Cost:
                                      f"({cost.memory_by_field[heaviest] / 2**20:.0f} MiB for {heaviest}), over "
                                      f"this server's {settings.max_gpu_bytes / 2**20:.0f} MiB (ISM_MAX_GPU_BYTES)")
     return cost
+
+
+def check_exact_cost(request: RenderRequest, defaults: dict[str, Any], settings: Settings) -> None:
+    """A method that rasterises the whole scene into every VPL's map (ir) within ISM_MAX_EXACT_TRIANGLES:
+    the scene's tessellated triangles (its defaults' ``exact_triangles``) x VPLs of every generation x
+    samples, else an error naming the field. (Sibenik's 75,113 x 256 VPLs take 9 s a sample on llvmpipe.)"""
+    if not method(request.method).draws_scene_per_vpl:
+        return
+    total = float(defaults.get("exact_triangles", 0)) * layout_of(request).total_vpls * request.samples
+    if total <= settings.max_exact_triangles:
+        return
+    _samples_over(request, total, settings.max_exact_triangles, "the exact shadow maps", "triangles",
+                  "ISM_MAX_EXACT_TRIANGLES")
+    raise RequestError("vpl_count", f"the exact shadow maps would rasterise {total:.3g} triangles (the scene's "
+                                    f"{defaults['exact_triangles']:,} tessellated x VPLs x samples), over this "
+                                    f"server's {settings.max_exact_triangles:.3g} (ISM_MAX_EXACT_TRIANGLES): use "
+                                    "fewer VPLs, or method ism")
 
 
 def _samples_over(request: RenderRequest, total: float, bound: float, what: str, unit: str, variable: str) -> None:

@@ -10,7 +10,7 @@ from typing import Any
 from renderer.errors import RequestError, quote
 from renderer.lights import Light, light_type
 from renderer.request import Camera, RenderRequest, parse_request
-from server.cost import check_cost
+from server.cost import check_cost, check_exact_cost
 from server.state import AppState
 
 
@@ -51,6 +51,7 @@ async def check_geometry(state: AppState, request: RenderRequest, key: str | Non
     request.resolve_camera(default_camera(defaults))
     request.resolve_lights(default_light(defaults))
     check_objects(request, defaults)
+    check_exact_cost(request, defaults, state.settings)  # needs the scene's triangles
 
 
 def check_objects(request: RenderRequest, defaults: dict[str, Any]) -> None:

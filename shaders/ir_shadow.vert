@@ -14,13 +14,15 @@ uniform int uTileSize;
 uniform int uTilesPerRow;
 uniform vec2 uAtlasSize;    // texels
 uniform float uDepthScale;  // 1 / scene diagonal
+uniform int uFirstVpl;      // the draw's first VPL: instance i draws VPL uFirstVpl + i (ir_shadow.py's batches)
 
 out vec3 vPosition;
 flat out vec3 vVplPosition;
 out float gl_ClipDistance[5];
 
 void main() {
-    Vpl light = vplLights[gl_InstanceID];
+    int vpl = uFirstVpl + gl_InstanceID;
+    Vpl light = vplLights[vpl];
     vec3 t, b;
     vec3 n = light.normal.xyz;
     vplBasis(n, t, b);
@@ -29,7 +31,7 @@ void main() {
     vec3 l = vec3(dot(v, t), dot(v, b), dot(v, n)) / dist;
     // Behind the tangent plane nothing is seen; max() keeps the division finite there (clipped anyway).
     vec2 uv = l.xy / max(1.0 + l.z, 1e-3);
-    vec2 texel = vec2(ismTileOrigin(gl_InstanceID, uTilesPerRow, uTileSize)) + (uv * 0.5 + 0.5) * float(uTileSize);
+    vec2 texel = vec2(ismTileOrigin(vpl, uTilesPerRow, uTileSize)) + (uv * 0.5 + 0.5) * float(uTileSize);
     gl_Position = vec4(texel / uAtlasSize * 2.0 - 1.0, clamp(dist * uDepthScale, 0.0, 1.0) * 2.0 - 1.0, 1.0);
     // The VPL's own surface (l.z = 0) must not be drawn: its triangles would span the whole disk, their
     // straight edges joining points on its rim. Surfaces that grazing are cut away with it.

@@ -89,12 +89,15 @@ void main() {
     vplRanks[vpl] = mortonRank(vplFromTexels(vplTexels, int(vpl)).position.xyz, uint(uPointCount));
 }
 #else
+uniform uint uFirstRow;  // the dispatch's first VPL row (ism_splat.py splats in batches of rows)
+
 void main() {
     uint j = gl_GlobalInvocationID.x;
+    uint row = gl_GlobalInvocationID.y + uFirstRow;
 #if TILE_LIST
-    uint vpl = tileList[gl_GlobalInvocationID.y];
+    uint vpl = tileList[row];
 #else
-    uint vpl = gl_GlobalInvocationID.y;
+    uint vpl = row;
 #endif
     if (j >= uint(uPointsPerIsm) || vpl >= uint(uTotalVpls)) return;
     Vpl light = vplFromTexels(vplTexels, int(vpl));

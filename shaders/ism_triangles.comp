@@ -41,15 +41,17 @@ vec2 paraboloidOf(vec3 q) {
     return q.xy / (length(q) + q.z);
 }
 
+uniform uint uFirstRow;  // the dispatch's first VPL row (ism_splat.py splats in batches of rows)
+
 void main() {
     // Lanes next to each other run in one SIMD row on a CPU rasteriser, which loops for the largest
     // footprint among them. With few triangles (the Cornell box's 30) neighbouring VPLs share a
     // triangle and see footprints alike; with many, neighbouring triangles (in Morton order) do.
 #if VPLS_ALONG_X
-    uint j = gl_GlobalInvocationID.y, row = gl_GlobalInvocationID.x;
+    uint j = gl_GlobalInvocationID.y, row = gl_GlobalInvocationID.x + uFirstRow;
     if (row >= uint(uVplRows)) return;
 #else
-    uint j = gl_GlobalInvocationID.x, row = gl_GlobalInvocationID.y;  // y < uVplRows: the dispatch's
+    uint j = gl_GlobalInvocationID.x, row = gl_GlobalInvocationID.y + uFirstRow;  // < uVplRows: the dispatch's
 #endif
     if (j >= uint(uTriangleCount)) return;
 #if TILE_LIST

@@ -213,3 +213,26 @@ def test_the_rgb_readback_is_the_slots_first_three_channels_top_row_first(render
         np.testing.assert_array_equal(rgb, renderer.read_slot(name)[..., :3])
         np.testing.assert_array_equal(rgb, image)
     assert not np.array_equal(result.linear, result.linear[::-1])  # so the row order is tested
+
+
+def test_long_passes_stop_between_their_batches_and_the_batches_change_no_pixel(renderer, monkeypatch):
+    # The gather in bands of rows, the ISM splats and ir's exact maps in batches of VPLs: a stop request
+    # is honoured between them (a client that leaves no longer waits out a 15 s draw), and the image is
+    # the same. The sphere's box has cloud points to splat; the built-in box only large triangles.
+    from renderer.errors import RenderCancelled
+    from renderer.passes import indirect, ir_shadow, ism_splat
+
+    cases = ({"interleave": 1}, {"method": "ir"}, {}, {"scene": "cornell/CornellBox-Sphere.obj"})
+    for fields in cases:
+        request = parse_request({"width": 64, "height": 64, "vpl_count": 64, "seed": 3, **fields})
+        whole = renderer.render(request).linear
+        monkeypatch.setattr(indirect, "BAND_EVALUATIONS", 64 * 64)  # a band of one row
+        monkeypatch.setattr(ir_shadow, "BATCH_TRIANGLES", 2880)  # one of the box's VPLs a batch
+        monkeypatch.setattr(ism_splat, "SPLAT_BATCH", 30)  # one VPL a dispatch (the box: 30 triangles)
+        renderer.render(request.with_overrides(seed=4))  # the next render reruns every pass
+        assert np.array_equal(renderer.render(request).linear, whole), fields
+        asked = []
+        stop = lambda: asked.append(1) or len(asked) > 30  # noqa: E731  (past the pipeline's own checks)
+        with pytest.raises(RenderCancelled, match="stopped in the (indirect|ir_shadow|ism_splat) pass"):
+            renderer.render(request.with_overrides(seed=5), should_stop=stop)
+        monkeypatch.undo()

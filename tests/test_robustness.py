@@ -121,14 +121,21 @@ def test_a_killed_render_process_is_restarted_and_the_frame_gets_an_error(server
     assert post(server, SMALL).status_code == 200
 
 
-def test_a_rest_client_that_goes_away_stops_its_render(server):
-    wait_idle(server)
+# ir's exact maps are one pass: the box's 2,880 tessellated triangles x 4096 VPLs take about 6 s here.
+LONG_IR = {"width": 32, "height": 32, "vpl_count": 4096, "method": "ir", "point_count": 5000}
+
+
+@pytest.mark.parametrize("body", [LONG, LONG_IR], ids=["ism", "ir"])
+def test_a_rest_client_that_goes_away_stops_its_render(server, body):
+    restarts = wait_idle(server)["render_process"]["restarts"]
     with pytest.raises(httpx.TimeoutException):
-        post(server, LONG, timeout=1.0)
+        post(server, body, timeout=1.0)
     started = time.monotonic()
-    wait_idle(server, timeout=30)
-    # Stopped well before its own deadline would have ended it (cancel, then kill after the grace).
+    state = wait_idle(server, timeout=30)
+    # Stopped well before its own deadline would have ended it, and by the stop request between passes
+    # (or ir's batches of VPLs), not by killing the render process after the grace.
     assert time.monotonic() - started < DEADLINE_S + 6
+    assert state["render_process"]["restarts"] == restarts, "the render process was killed"
 
 
 def test_bodies_are_bounded_and_errors_are_short_and_pathless(server):

@@ -97,6 +97,14 @@ class RenderPass:
     # Outputs worth a copy for a still view's first sample (kept.py): the light side, whose later samples
     # draw other VPLs. Only colour textures and buffers; setup must not rely on their contents.
     kept: ClassVar[bool] = False
+    # While the pass runs, the frame's stop request (else None): a pass that can run for seconds asks it
+    # between its batches and raises RenderCancelled (the exact maps of ir, one scene draw per VPL).
+    should_stop: Callable[[], bool] | None = None
+
+    def check_stop(self, progress: str) -> None:
+        """Raise RenderCancelled when the frame was asked to stop (between a long pass's batches)."""
+        if self.should_stop is not None and self.should_stop():
+            raise RenderCancelled(f"stopped in the {self.name} pass {progress}")
 
     def reads(self, view: str) -> tuple[str, ...]:
         """The slots this pass reads to show `view` (all its inputs, but for the present pass)."""
@@ -324,7 +332,11 @@ class Pipeline:
                 raise RenderCancelled(f"stopped before the {name} pass")
             if render_pass.kept and not first and name in self._live_first:
                 self._kept.save(name, self._ran_on[name], render_pass.outputs, versions, self.resources, self.layout)
-            self.timer.run(name, lambda p=render_pass: p.execute(frame, self.resources))
+            render_pass.should_stop = should_stop
+            try:
+                self.timer.run(name, lambda p=render_pass: p.execute(frame, self.resources))
+            finally:
+                render_pass.should_stop = None
             self._ran_on[name] = signature
             if render_pass.kept:
                 (self._live_first.add if first else self._live_first.discard)(name)

@@ -35,7 +35,9 @@ class Method:
     ``slope_texels``: the slope term of the paraboloid depth test (ism.glsl's ISM_SLOPE_TEXELS);
     ``exact_slope_texels``: the same for texels a large triangle was drawn into exactly (flagged in
     the depth's lowest bit; None: the flag is not used);
-    ``splats``: whether each VPL's map is splatted from ``points_per_ism`` cloud points."""
+    ``splats``: whether each VPL's map is splatted from ``points_per_ism`` cloud points;
+    ``draws_scene_per_vpl``: whether each VPL's map is the whole (tessellated) scene rasterised, which
+    the server bounds by ISM_MAX_EXACT_TRIANGLES."""
 
     name: str
     description: str
@@ -46,6 +48,7 @@ class Method:
     slope_texels: float = 0.0
     exact_slope_texels: float | None = None
     splats: bool = False
+    draws_scene_per_vpl: bool = False
     builder: str = ""  # "module:function" building the pass list (imported on first use)
 
     @property
@@ -92,7 +95,8 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("ir", "instant radiosity with exact visibility (Keller 1997): paraboloid shadow maps of the "
            "triangles per VPL", own_buffers=("ir.depth",), visibility="ir.depth",
            # exact maps hold the true nearest surface: a quarter of the ISMs' bias is enough
-           bias_fraction=0.0025, slope_texels=1.0, builder="renderer.methods.raster:build_ir"),
+           bias_fraction=0.0025, slope_texels=1.0, draws_scene_per_vpl=True,
+           builder="renderer.methods.raster:build_ir"),
     Method("rsm", "reflective shadow maps without indirect visibility (Dachsbacher and Stamminger 2005)",
            builder="renderer.methods.raster:build_rsm"),
     Method("reference", "Mitsuba 3 path tracing: the ground truth", kind=PATH_TRACED),

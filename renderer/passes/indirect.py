@@ -19,6 +19,13 @@ if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
 
+# VPL evaluations per draw at most: a larger group's sub-image is drawn in bands of rows, between which a
+# stop request is honoured (a 1024x1024 full gather of 1024 VPLs is one 15 s draw on llvmpipe otherwise,
+# and its client's leaving could only kill the render process). About half a second here. The stop is
+# asked (after waiting for the draws) once that many are queued: a frame of the usual sizes never waits.
+BAND_EVALUATIONS = 30_000_000
+
+
 def sub_image_size(layout: Layout, interleave: int) -> tuple[int, int]:
     """Size of one VPL group's deinterleaved sub-image: the indirect resolution over k, rounded up."""
     width, height = layout.indirect_size
@@ -49,10 +56,21 @@ class IndirectPass(GatherPass):
         resources.buffer("near.bins").bind_to_storage_buffer(1)
         k = frame.interleave
         sub_size = sub_image_size(self.layout, k)
-        # One draw per VPL group, each into its own sub-image.
+        # One draw per VPL group, each into its own sub-image (in bands of rows where it is large:
+        # gl_FragCoord is the window's, so a band's viewport changes no pixel's value).
+        per_row = sub_size[0] * -(-self.layout.total_vpls // (k * k))
+        band = max(1, min(sub_size[1], BAND_EVALUATIONS // max(per_row, 1)))
+        queued = 0  # evaluations drawn since the last stop check
         for gy in range(k):
             for gx in range(k):
-                self.framebuffer.viewport = (gx * sub_size[0], gy * sub_size[1], *sub_size)
                 set_uniforms(self.program, uGroup=(gx, gy))
-                super().draw(frame, resources)
+                for row in range(0, sub_size[1], band):
+                    rows = min(band, sub_size[1] - row)
+                    if queued and queued + rows * per_row > BAND_EVALUATIONS:
+                        self.framebuffer.ctx.finish()  # a GL call returns before its fragments are done
+                        self.check_stop(f"at VPL group {gx + k * gy}, row {row}")
+                        queued = 0
+                    self.framebuffer.viewport = (gx * sub_size[0], gy * sub_size[1] + row, sub_size[0], rows)
+                    super().draw(frame, resources)
+                    queued += rows * per_row
         self.framebuffer.viewport = (0, 0, *self.framebuffer.size)

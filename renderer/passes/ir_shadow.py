@@ -1,6 +1,6 @@
 """Exact per-VPL visibility (method ``ir``, classic instant radiosity; Keller 1997): every VPL's
-paraboloid shadow map rasterised from the scene's triangles, not points, all VPLs in one instanced
-draw into one atlas, the ISMs' layout and depth unit.
+paraboloid shadow map rasterised from the scene's triangles, not points, the VPLs as instances of a
+few draws (BATCH_TRIANGLES each) into one atlas, the ISMs' layout and depth unit.
 
 Reads the tessellated scene and ``vpl.lights``; writes ``ir.depth`` (distance / scene diagonal,
 -1 where nothing is seen). The paraboloid maps straight edges to curves, so the scene is drawn
@@ -21,6 +21,10 @@ if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
 CLIP_PLANES = 5  # the VPL's tangent plane and the four sides of its tile
+# Triangles drawn per batch of VPLs (at least one VPL a batch): between batches a stop request is
+# honoured, so a client that leaves stops the pass within about a second on llvmpipe (~0.5 us a
+# triangle) instead of holding the render process for the whole pass (Sibenik, 256 VPLs: 9 s).
+BATCH_TRIANGLES = 2_000_000
 
 
 class IrShadowPass(RenderPass):
@@ -51,9 +55,17 @@ class IrShadowPass(RenderPass):
         set_uniforms(self.program, uTileSize=uniforms["uTileSize"], uTilesPerRow=uniforms["uTilesPerRow"],
                      uDepthScale=uniforms["uDepthScale"], uAtlasSize=tuple(float(s) for s in layout.atlas_size))
         vao, vertices = frame.scene_gpu.tessellated(self.program)
-        vao.render(moderngl.TRIANGLES, vertices=vertices, instances=layout.total_vpls)
-        for plane in range(CLIP_PLANES):
-            self.ctx.disable_direct(0x3000 + plane)
+        batch = max(1, BATCH_TRIANGLES // max(vertices // 3, 1))
+        try:
+            for first in range(0, layout.total_vpls, batch):
+                if first:  # the batches before are done (a GL call returns before its fragments are)
+                    self.ctx.finish()
+                    self.check_stop(f"after {first} VPLs")
+                set_uniforms(self.program, uFirstVpl=first)
+                vao.render(moderngl.TRIANGLES, vertices=vertices, instances=min(batch, layout.total_vpls - first))
+        finally:
+            for plane in range(CLIP_PLANES):
+                self.ctx.disable_direct(0x3000 + plane)
 
     def release(self) -> None:
         self.framebuffer.release()

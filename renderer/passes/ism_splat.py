@@ -17,6 +17,7 @@ a few of an ISM's points stand for leaks light through the gaps the pull-push fi
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 import moderngl
@@ -49,6 +50,10 @@ PLANE_EPSILON = 1e-4  # of the scene diagonal: a VPL this close to a triangle's 
 # Fewer large triangles than this: the triangle splat's invocations lie VPL by VPL along x (see
 # splat_triangles); a work group's worth, so a group never holds fewer triangles than lanes.
 VPLS_ALONG_X_BELOW = ISM_SPLAT_LOCAL_SIZE
+# Invocations per dispatch at most (points, or large triangles, times VPLs): between the dispatches of a
+# larger splat a stop request is honoured. The bounds allow 2e8 point splats, about 25 s on llvmpipe in
+# one dispatch; 1e7 is about a second of it (Sibenik's 512x512 frame splats 5e5).
+SPLAT_BATCH = 10_000_000
 
 
 def large_triangle_limits(frame: Frame, layout: Layout) -> tuple[int, float]:
@@ -167,8 +172,20 @@ class IsmSplatPass(RenderPass):
         self.rank_shader.run(-(-layout.total_vpls // ISM_SPLAT_LOCAL_SIZE))
         self.ctx.memory_barrier()
         # x: the VPL's points, y: the VPL (total_vpls <= 12288, under the 65535 groups GL guarantees).
-        shader.run(-(-per_ism // ISM_SPLAT_LOCAL_SIZE), vpls)
+        for first, rows in self.batches(vpls, per_ism):
+            set_uniforms(shader, uFirstRow=first)
+            shader.run(-(-per_ism // ISM_SPLAT_LOCAL_SIZE), rows)
         self.ctx.memory_barrier()
+
+    def batches(self, vpls: int, per_vpl: int) -> Iterator[tuple[int, int]]:
+        """(first row, rows) of the dispatches that splat `vpls` rows of `per_vpl` invocations, at most
+        SPLAT_BATCH a dispatch; between them the stop request is asked (after waiting for them)."""
+        rows = max(1, SPLAT_BATCH // max(per_vpl, 1))
+        for first in range(0, vpls, rows):
+            if first:
+                self.ctx.finish()  # a dispatch returns before its invocations are done
+                self.check_stop(f"after {first} of {vpls} VPLs")
+            yield first, min(rows, vpls - first)
 
     def splat_triangles(self, frame: Frame, large: tuple[int, float], vpls: int, listed: bool) -> None:
         """The scene's largest triangles into the same tiles, exactly (shaders/ism_triangles.comp)."""
@@ -185,10 +202,12 @@ class IsmSplatPass(RenderPass):
         set_uniforms(shader, **frame.ism_uniforms(), uTotalVpls=self.layout.total_vpls, uTriangleCount=count,
                      uVplRows=vpls, vplTexels=VPL_TEXELS_UNIT, largeTriangles=TRIANGLES_UNIT,
                      uPlaneEpsilon=PLANE_EPSILON * scene_gpu.scene.diagonal)
-        if vpls_along_x:
-            shader.run(-(-vpls // ISM_SPLAT_LOCAL_SIZE), count)
-        else:
-            shader.run(-(-count // ISM_SPLAT_LOCAL_SIZE), vpls)
+        for first, rows in self.batches(vpls, count):
+            set_uniforms(shader, uFirstRow=first)
+            if vpls_along_x:
+                shader.run(-(-rows // ISM_SPLAT_LOCAL_SIZE), count)
+            else:
+                shader.run(-(-count // ISM_SPLAT_LOCAL_SIZE), rows)
         self.ctx.memory_barrier()
 
     def release(self) -> None:

@@ -12,19 +12,19 @@ box at 256x256, k = 4, 16 samples, is 0.066 relative RMSE from the full gather w
 (of 160-280 ms) on llvmpipe. Without interleaving (k = 1) there is no near field. Stream previews (a
 drag's frames) take none: it cost 2-4 ms of a 40-90 ms preview.
 
-The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs whose sphere can meet
-the tile's full-resolution pixels, in VPL order, so the sums below come out the same in every run); the near-field pass draws a square over each tile that lists any
-(most list none) and walks the tile's list at every full-resolution pixel into ``indirect.near``,
-which the composition adds after the far parts' upsampling. So the near parts, the light that
-changes fastest, are neither interleaved, blurred nor upsampled. Drawn at the gathered pixels and
-upsampled with the far parts, as they were, they left the spots along a crease in 2 x 2 blocks: the
-built-in box at 512x512, 256 VPLs, 16 samples, was 0.046 relative RMSE from the full gather, now 0.038
-(Sibenik 0.207, now 0.186), for 3-5 ms more at 512x512 on llvmpipe. At k > 4
-(FULL_RESOLUTION_MAX_INTERLEAVE) they are still drawn at the gathered pixels, and the blur adds them:
-there R_i is 32 pixels wide at near_field 2 (48 at 3) and every pixel cost twice the time for little
-gain. (Drawing a square per VPL instead cost more on llvmpipe, its rasteriser's cost per fragment, and
-walking the lists inside the deinterleaved gather more still: there a shader's lanes lie k pixels
-apart, in different tiles.)
+The bins pass lists the VPLs by screen tile (``near.bins``: each tile's VPLs whose sphere can meet the
+tile's full-resolution pixels, in VPL order, so the sums below come out the same in every run); the
+near-field pass draws a square over each tile that lists any (most list none) and walks the tile's list
+at every full-resolution pixel into ``indirect.near``, which the composition adds after the far parts'
+upsampling. So the near parts, the light that changes fastest, are neither interleaved, blurred nor
+upsampled. Drawn at the gathered pixels and upsampled with the far parts, as they were, they left the
+spots along a crease in 2 x 2 blocks: the built-in box at 512x512, 256 VPLs, 16 samples, was 0.046
+relative RMSE from the full gather, now 0.038 (Sibenik 0.207, now 0.186), for 3-5 ms more at 512x512 on
+llvmpipe. At k > 4 (FULL_RESOLUTION_MAX_INTERLEAVE) they are still drawn at the gathered pixels, and the
+blur adds them: there R_i is 32 pixels wide at near_field 2 (48 at 3) and every pixel cost twice the
+time for little gain. (Drawing a square per VPL instead cost more on llvmpipe, its rasteriser's cost per
+fragment, and walking the lists inside the deinterleaved gather more still: there a shader's lanes lie k
+pixels apart, in different tiles.)
 """
 
 from __future__ import annotations

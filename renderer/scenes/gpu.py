@@ -48,6 +48,20 @@ def tessellate(triangles: np.ndarray, max_edge: float) -> np.ndarray:
     return np.concatenate(done) if done else triangles[:0]
 
 
+def tessellated_count(triangles: np.ndarray, max_edge: float) -> int:
+    """How many triangles :func:`tessellate` makes of (T, 3, 3) `triangles`, without making them: each
+    split halves every edge, so a triangle whose longest edge is L becomes 4^ceil(log2(L / max_edge))."""
+    edges = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
+    levels = np.ceil(np.log2(np.maximum(edges, 1e-300) / max_edge)).clip(0, 16)
+    return int(min(np.sum(4.0 ** levels), MAX_TESSELLATED_TRIANGLES))
+
+
+def exact_triangle_count(scene: Scene) -> int:
+    """The triangles of the scene's exact shadow maps (SceneGpu.tessellated), objects at rest: what
+    method ir rasterises per VPL (the server prices it, server/cost.py)."""
+    return tessellated_count(scene.positions.astype(np.float64), TESSELLATION_FRACTION * scene.diagonal)
+
+
 def srgb_to_linear(value: np.ndarray) -> np.ndarray:
     return np.where(value <= 0.04045, value / 12.92, ((value + 0.055) / 1.055) ** 2.4)
 

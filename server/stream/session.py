@@ -26,6 +26,7 @@ from fastapi import WebSocket
 
 from renderer.methods import DEFAULT_METHOD, RADIANCE_VIEWS, accumulates
 from renderer.request import FIELDS, RenderRequest, RequestError
+from server.cost import check_exact_cost
 from server.render_process import Output, RenderStopped
 from server.requests import scene_defaults
 from server.state import AppState
@@ -131,7 +132,9 @@ class StreamSession:
             message = {"object": self.controls.object, **message}  # a selection: display only
         defaults = await self.scene_defaults(self.controls.scene_of(message))
         controls = self.controls.apply(message, defaults)
-        self.controls = controls.resolved(self.request(controls), defaults)  # the request raises naming the field
+        request = self.request(controls)  # raises naming the field
+        check_exact_cost(request, defaults, self.settings)  # ir's triangles, which only the scene knows
+        self.controls = controls.resolved(request, defaults)
         self.scene_info = scene_info(defaults)
         self.accumulation.change(display_only(message))
         self.interactive = bool(message.get("interactive", False)) or moves(message)
