@@ -49,10 +49,15 @@ float shadowLookup(int view, vec3 p) {
 // The lookup point moves one texel footprint along the normal, and toward the light (a pure depth
 // bias: it stays on the same shadow-map ray) by what a surface tilted by the incidence angle gains in
 // depth across the PCF radius. That removes acne at grazing angles without the light leaking of a
-// large constant bias.
+// large constant bias. The tilt counts up to tan = 2 (63 degrees): past it the normal offset, which
+// lies 1 / cos(i) texels off the surface along the light, holds the acne off up to about 82 degrees
+// (where a surface gets a seventh of the light), and a depth bias of up
+// to 15.5 texels (at tan = 10, as it was) lit a band under every occluder within reach, the sun's light
+// along the closed box's wall-ceiling seams, where the walls stand almost parallel to it (136 -> 28
+// such pixels at 128x128; Sponza's sunlit direct mean 1.092 -> 1.066 of Mitsuba's, Sibenik's the same).
 vec3 shadowLookupPoint(int view, vec3 x, vec3 n, vec3 w, float cosSurface, float r2) {
     float texelWorld = uViewTexel[view] * (uViewOrthographic[view] != 0 ? 1.0 : sqrt(r2));
-    float tanIncidence = min(sqrt(max(1.0 - cosSurface * cosSurface, 0.0)) / cosSurface, 10.0);
+    float tanIncidence = min(sqrt(max(1.0 - cosSurface * cosSurface, 0.0)) / cosSurface, 2.0);
     return x + n * texelWorld + w * ((1.5 * tanIncidence + 0.5) * texelWorld);
 }
 
