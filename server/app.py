@@ -13,10 +13,12 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from renderer.errors import MAX_QUOTED, RequestError
@@ -106,14 +108,31 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.exception_handler(RequestValidationError)
     async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
         # Names and messages only, cut short: a reply never echoes a client's (possibly huge) input.
+        errors = exc.errors()[:MAX_ERRORS]
         detail = [{"loc": [str(p)[:MAX_QUOTED] for p in e["loc"] if p != "body"], "msg": str(e["msg"])[:200],
-                   "type": str(e["type"])} for e in exc.errors()[:MAX_ERRORS]]
-        for item in detail:  # the body as a whole: say what it must be, not pydantic's "Field required"
-            if not item["loc"] and item["type"] in BODY_ERRORS:
+                   "type": str(e["type"])} for e in errors]
+        for item, error in zip(detail, errors, strict=True):
+            if item["type"] == "json_invalid":  # its loc is a character offset, not a field
+                reason = str((error.get("ctx") or {}).get("error", "")).split(":")[0][:80]
+                item["loc"], item["msg"] = [], (f"the body is not valid JSON ({reason or 'decode error'}, at "
+                                                      f"character {item['loc'][0] if item['loc'] else 0})")
+            elif not item["loc"] and item["type"] in BODY_ERRORS:  # the body as a whole: what it must be
                 item["msg"] = BODY_ERRORS[item["type"]]
         if detail:  # the first refused field counts
             state.metrics.refused(".".join(detail[0]["loc"]) or None)  # type: ignore[union-attr]
         return JSONResponse(status_code=422, content={"detail": detail})
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
+        # FastAPI answers a body json.loads cannot take for a reason other than its syntax (bytes that are
+        # not UTF-8, nesting past the recursion limit, an integer of over 4300 digits) with a bare 400:
+        # answered as any other body that is not JSON.
+        if exc.status_code == 400 and exc.detail == "There was an error parsing the body":
+            state.metrics.refused(None)  # type: ignore[union-attr]
+            return JSONResponse(status_code=422, content={"detail": [{
+                "loc": [], "type": "json_invalid",
+                "msg": "the body is not valid JSON (UTF-8, nested under 1000 levels, integers under 4300 digits)"}]})
+        return await http_exception_handler(request, exc)
 
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
     app.add_middleware(ReplicaHeader, name=settings.replica)

@@ -10,6 +10,7 @@ never share counters.
 
 from __future__ import annotations
 
+import functools
 import threading
 from typing import TYPE_CHECKING, Any
 
@@ -25,6 +26,10 @@ BUCKETS_S = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0
 MAX_FIELD = 64  # a refused field's label is cut to this (labels stay few and short) ...
 MAX_FIELDS = 64  # ... and past this many distinct fields the rest count as "other": a client's keys never
 # grow the exposition without bound
+# What a refusal may name besides the request's fields and the stream's controls; any other name (a
+# client's unknown key, a JSON decode's character offset) counts as "unknown", so junk keys neither make
+# series nor push the real names into "other".
+REFUSAL_NAMES = frozenset({"request", "camera", "light", "lights", "objects", "queue", "stream", "message", "body"})
 
 
 class Metrics:
@@ -65,6 +70,8 @@ class Metrics:
     def refused(self, field: str | None) -> None:
         """One refusal of `field` (its top-level name: ``objects.tallblock.scale`` counts as ``objects``)."""
         name = (field or "request").split(".")[0][:MAX_FIELD] or "request"
+        if name not in known_names():
+            name = "unknown"
         with self._lock:
             if name not in self._fields and len(self._fields) >= MAX_FIELDS:
                 name = "other"
@@ -90,3 +97,12 @@ class Metrics:
         self.queue.labels(name).set(waiting)
         self.restarts.labels(name).set(restarts)
         self.up.labels(name).set(1 if up else 0)
+
+
+@functools.cache
+def known_names() -> frozenset[str]:
+    """The names a refusal may count under (REFUSAL_NAMES, the request fields, the stream controls)."""
+    from renderer.request import FIELDS
+    from server.stream.controls import CONTROLS  # imported late: the stream imports the app's modules
+
+    return REFUSAL_NAMES | frozenset(FIELDS) | frozenset(CONTROLS)

@@ -94,6 +94,11 @@ def test_metrics_count_renders_refusals_and_queues(pair):
     assert 'ism_renders_total{kind="rest",method="ism"}' in text
     assert 'ism_render_seconds_bucket{le="60.0",method="ism"}' in text
     assert 'ism_refusals_total{field="vpl_count"} 1.0' in text
+    # A client's own key names make no series of their own (nor a JSON decode's character offset).
+    for junk in ("zz_junk_1", "zz_junk_2"):
+        assert httpx.post(f"{pair.url}/api/render", json={junk: 1}, timeout=60).status_code == 422
+    text = httpx.get(f"{pair.url}/metrics").text
+    assert "zz_junk" not in text and 'ism_refusals_total{field="unknown"} 2.0' in text
     assert 'ism_queue_depth{process="1"} 0.0' in text and 'ism_render_process_up{process="0"} 1.0' in text
     assert "ism_streams 0.0" in text
 

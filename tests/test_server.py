@@ -328,6 +328,17 @@ def test_four_clients_all_get_frames_and_a_dropped_one_stops_no_one(client):
     assert client.get("/api/health").json()["streams"] == 0
 
 
+@pytest.mark.parametrize("body", [b'{"scene": "\xff"}', b"[" * 50_000, b'{"width": 1' + b"0" * 5000 + b"}",
+                                  b'{"width": 64,', b"nope"], ids=["latin1", "deep", "digits", "truncated", "word"])
+def test_a_body_that_is_not_json_is_refused_alike_in_words(client, body):
+    # FastAPI answered some with a bare 400 "There was an error parsing the body", the truncated one
+    # with a character offset as the field's name (loc ["13"]).
+    reply = client.post("/api/render", content=body, headers={"content-type": "application/json"})
+    assert reply.status_code == 422, reply.text
+    [item] = reply.json()["detail"]
+    assert item["loc"] == [] and item["type"] == "json_invalid" and "not valid JSON" in item["msg"], item
+
+
 def test_a_full_rest_queue_answers_503_with_retry_after_and_is_counted():
     settings = Settings(stream_width=64, stream_height=64, rest_queue=1, allowed_hosts=["testserver"])
     with TestClient(create_app(settings)) as busy:
