@@ -65,6 +65,26 @@ def test_render_returns_png_jpeg_and_npy(client):
     assert radiance.shape == (48, 48, 3) and radiance.dtype == np.float32 and radiance.max() > 0
 
 
+def test_the_accept_header_is_read_with_its_q_values_and_nothing_of_the_encoding_is_ignored(client):
+    from server.routes.render import choose_format
+
+    assert choose_format(None, "application/x-npy;q=0.1, image/jpeg;q=0.9") == "jpeg"
+    assert choose_format(None, "image/jpeg;q=0, image/png") == "png"  # q=0: not this one
+    assert choose_format(None, "image/jpeg, application/x-npy") == "jpeg"  # a tie: the header's order
+    assert choose_format(None, "text/html, */*;q=0.8") == "png" and choose_format("npy", "image/jpeg") == "npy"
+    reply = client.post("/api/render", json=SMALL, headers={"Accept": "application/x-npy;q=0.1, image/jpeg;q=0.9"})
+    assert reply.headers["content-type"] == "image/jpeg"
+    for body, params, field in (({**SMALL, "quality": 50}, None, "quality"),
+                                ({**SMALL, "format": "npy", "quality": 50}, None, "quality"),
+                                (SMALL, {"format": "jpeg"}, "format")):
+        refused = client.post("/api/render", json=body, params=params)
+        assert refused.status_code == 422 and refused.json()["detail"][0]["loc"] == [field], refused.text
+    assert client.post("/api/render", json={**SMALL, "format": "jpeg", "quality": 50}).status_code == 200
+    # The document lists the three image types for a 200, and no JSON it never sends.
+    content = client.get("/openapi.json").json()["paths"]["/api/render"]["post"]["responses"]["200"]["content"]
+    assert set(content) == {"image/png", "image/jpeg", "application/x-npy"}, content
+
+
 def test_rest_npy_equals_a_direct_render(client, renderer):
     body = {**SMALL, "view": "final", "format": "npy", "light": {"intensity": [2, 1, 1]}}
     served = np.load(io.BytesIO(client.post("/api/render", json=body).content))

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Depends, Request
 from fastapi.responses import Response
 
 from renderer.display import to_display
+from renderer.errors import RequestError
 from renderer.methods import method
 from renderer.request import RenderRequest
 from server.encode import MEDIA_TYPES, encode_jpeg, encode_npy, encode_png
@@ -26,22 +27,46 @@ ACCEPT_FORMATS = {"image/png": "png", "image/jpeg": "jpeg", "application/x-npy":
 
 
 def choose_format(explicit: str | None, accept: str | None) -> str:
+    """The body's ``format``, else the Accept header's most preferred format (its q-values, ties in
+    the header's order; q=0 is "not this"), else png."""
     if explicit:
         return explicit
-    for part in (accept or "").split(","):
-        media = part.split(";")[0].strip().lower()
-        if media in ACCEPT_FORMATS:
-            return ACCEPT_FORMATS[media]
-    return "png"
+    offers: list[tuple[float, int, str]] = []
+    for order, part in enumerate((accept or "").split(",")):
+        media, *parameters = (item.strip().lower() for item in part.split(";"))
+        q = 1.0
+        for parameter in parameters:
+            name, _, value = parameter.partition("=")
+            if name.strip() == "q":
+                try:
+                    q = float(value)
+                except ValueError:
+                    q = 0.0  # a malformed weight: not a preference
+        if media in ACCEPT_FORMATS and 0.0 < q <= 1.0:
+            offers.append((-q, order, ACCEPT_FORMATS[media]))
+    return min(offers)[2] if offers else "png"
 
 
-@router.post("/render", responses={200: {"content": {m: {} for m in MEDIA_TYPES.values()},
-                                         "description": "the image"}, **ERROR_REPLIES})
+def check_encoding(http: Request, fmt: str, quality_set: bool) -> None:
+    """Nothing of the encoding is silently ignored: no query parameters (the body holds every
+    field), and ``quality`` only for JPEG."""
+    for name in http.query_params:
+        raise RequestError(name[:40], "POST /api/render reads no query parameters: send it as a field of the "
+                                      "JSON body (format and quality too)")
+    if quality_set and fmt != "jpeg":
+        raise RequestError("quality", f"is the JPEG quality: it does not apply to {fmt} (set format: jpeg, or "
+                                      "leave quality out)")
+
+
+@router.post("/render", response_class=Response,
+             responses={200: {"content": {m: {} for m in MEDIA_TYPES.values()}, "description": "the image"},
+                        **ERROR_REPLIES})
 async def render(body: RequestBody, http: Request, state: AppState = Depends(get_state),
                  worker: RenderWorker = Depends(get_worker)) -> Response:
     """Render one image. The body is the renderer's request format plus ``format`` and ``quality``.
     A client that disconnects stops its render."""
     fmt = choose_format(body.format, http.headers.get("accept"))
+    check_encoding(http, fmt, "quality" in body.model_fields_set)
     request = build_request(state, request_fields(body))
     await check_geometry(state, request)
     if method(request.method).path_traced:
