@@ -9,6 +9,7 @@ The per-pass time breakdown goes to stderr.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -135,5 +136,15 @@ def print_timings(request, result, device: dict[str, str]) -> None:  # type: ign
           "includes shader compilation)", file=sys.stderr)
 
 
+def run() -> int:
+    """main(), with a reader that closed the pipe early (``python -m renderer fields | head``) ending
+    the output quietly, as a Unix tool does, instead of with a traceback."""
+    try:
+        return main()
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return 0
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run())

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import re
 import signal
 import socket
 import threading
@@ -13,6 +14,8 @@ from collections.abc import Iterator
 from types import FrameType
 
 import uvicorn
+from pydantic import ValidationError
+from pydantic_settings import SettingsError
 
 from server.app import create_app
 from server.settings import Settings
@@ -29,7 +32,10 @@ def main() -> None:
     parser.add_argument("--port", type=int, help="port (default 8000, ISM_PORT)")
     args = parser.parse_args()
     overrides = {k: v for k, v in (("host", args.host), ("port", args.port)) if v is not None}
-    settings = Settings(**overrides)
+    try:
+        settings = Settings(**overrides)
+    except (ValidationError, SettingsError) as exc:  # a bad ISM_* variable: say which, in one line each
+        parser.exit(2, f"python -m server: {settings_error(exc)}\n")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     app = create_app(settings)
     # Keepalive pings every half read timeout, unanswered for as long: a stream that does not read is
@@ -44,6 +50,16 @@ def main() -> None:
     finally:
         if state.supervisor is not None:
             state.supervisor.stop()  # no child outlives the server, whatever happened to the lifespan
+
+
+def settings_error(exc: Exception) -> str:
+    """A settings error in words: the ISM_ variable and what it must be (pydantic's own report is a
+    page of traceback)."""
+    if isinstance(exc, ValidationError):
+        return "; ".join(f"ISM_{'_'.join(str(p) for p in e['loc']).upper()}: {e['msg']}" for e in exc.errors())
+    field = re.search(r'field "([^"]+)"', str(exc))
+    name = f"ISM_{field.group(1).upper()}" if field else "an ISM_ variable"
+    return f"{name}: not valid JSON (a list or object setting is written as JSON, e.g. '[\"/data/scenes\"]')"
 
 
 class StoppingServer(uvicorn.Server):

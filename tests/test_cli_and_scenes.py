@@ -4,8 +4,10 @@ pipeline's edge checks and shader error messages."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -228,3 +230,17 @@ def test_scene_defaults_load_a_scene_without_uploading_it(renderer, tmp_path):
     assert len(renderer._scenes) == gpu_scenes  # listing a scene evicts nothing from the GPU cache
     renderer.render(parse_request({"scene": str(obj), "width": 16, "height": 16, "vpl_count": 1,
                                    "point_count": 1000, "objects": {"second": {"translate": [0.1, 0, 0]}}}))
+
+
+def test_a_closed_pipe_ends_the_cli_quietly_and_a_bad_setting_is_named_in_one_line():
+    # `python -m renderer fields | head -1` printed a BrokenPipeError traceback; a bad ISM_ variable
+    # gave pydantic's page of traceback.
+    root = Path(__file__).resolve().parent.parent
+    piped = subprocess.run(f"{sys.executable} -m renderer fields | head -1", shell=True, cwd=root,
+                           capture_output=True, text=True, timeout=120)
+    assert piped.stdout.startswith("| field") and "Traceback" not in piped.stderr, piped.stderr
+    for variable, value, words in (("ISM_SCENE_DIRS", "notjson", "ISM_SCENE_DIRS: not valid JSON"),
+                                   ("ISM_MAX_PIXELS", "abc", "ISM_MAX_PIXELS: Input should be a valid integer")):
+        bad = subprocess.run([sys.executable, "-m", "server", "--port", "1"], cwd=root, capture_output=True,
+                             text=True, timeout=120, env={**os.environ, variable: value})
+        assert bad.returncode == 2 and words in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
