@@ -710,6 +710,25 @@ def test_switching_to_sponza_sets_the_light_controls_and_nudging_them_keeps_it_l
     wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
 
 
+def test_a_beam_moved_past_the_cutoff_pushes_the_cutoff_and_a_cutoff_below_the_beam_pulls_it(page):
+    # The beam snapped back to the cutoff without a word, which read as a broken slider.
+    page.evaluate("window.scrollTo(0, 0)")
+    wait_for_stats(page, "s => !s.preview")
+    set_value = "([id, v]) => { const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('input')); }"
+    page.evaluate(set_value, ["cutoff", 20])
+    light = wait_for_stats(page, "s => !s.preview && s.settings.light.cutoff_deg === 20")["settings"]["light"]
+    assert light["beam_deg"] <= 20
+    page.evaluate(set_value, ["beam", 50])
+    light = wait_for_stats(page, "s => !s.preview && s.settings.light.beam_deg === 50")["settings"]["light"]
+    assert light["cutoff_deg"] == 50
+    page.wait_for_function("Number(document.getElementById('cutoff').value) === 50")
+    page.evaluate(set_value, ["cutoff", 30])
+    light = wait_for_stats(page, "s => !s.preview && s.settings.light.cutoff_deg === 30")["settings"]["light"]
+    assert light["beam_deg"] == 30 and page.evaluate("window.ism.lastError") is None
+    page.select_option("#light_preset", "default")  # the scene's light again, for the tests after this one
+    wait_for_stats(page, "s => !s.preview && s.settings.light.cutoff_deg === 60")
+
+
 def test_two_light_sliders_moved_within_one_animation_frame_both_apply(page):
     # The page batches controls per animation frame; a light's fields are merged, not replaced, so the
     # cone's change is not lost to the intensity's that follows it in the same frame.

@@ -179,13 +179,18 @@ function makeSlider(name, field) {
 }
 
 // A field whose slider names another as its bound (slider.at_most: a spot's beam is at most its
-// cutoff) goes with that one, clamped to it: moving either slider keeps the pair valid.
+// cutoff) goes with that one, so the pair stays valid: the bound moved below the field pulls the
+// field down with it, the field moved past its bound pushes the bound up (a beam slider that snapped
+// back without a word was read as broken).
 function withBounds(fields) {
   for (const [name, slider] of Object.entries(sliders)) {
     const bound = slider.field.slider.at_most;
     if (!sliders[bound] || !(name in fields || bound in fields)) continue;
-    fields[bound] = sliders[bound].value();
-    fields[name] = Math.min(slider.value(), fields[bound]);
+    if (name in fields) {
+      fields[bound] = Math.max(sliders[bound].value(), fields[name]);
+    } else {
+      fields[name] = Math.min(slider.value(), fields[bound]);
+    }
   }
   return fields;
 }
