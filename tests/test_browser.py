@@ -248,6 +248,7 @@ def test_lights_can_be_added_retyped_dragged_and_removed(page):
     page.click("#light_add")
     stats = wait_for_stats(page, "s => s.settings.lights.length === 2")
     assert stats["settings"]["light_index"] == 1 and stats["settings"]["lights"][1]["type"] == "point"
+    added = stats["settings"]["lights"][1]
     page.wait_for_function("document.getElementById('light_select').options.length === 2")
     assert page.eval_on_selector("#light_type", "e => e.value") == "point"
     assert not page.is_visible("#cutoff")  # a point light has no cone
@@ -269,6 +270,14 @@ def test_lights_can_be_added_retyped_dragged_and_removed(page):
     page.mouse.up()
     wait_for_stats(page, f"s => !s.preview && s.settings.lights[1].direction[0] !== {before[0]}")
     page.select_option("#drag_mode", "orbit")
+    # Retyped back, the light is where it was as a point light and as bright, not the scene's default.
+    turned = page.evaluate("window.ism.lastStats.settings.lights[1]")
+    page.select_option("#light_type", "point")
+    point = wait_for_stats(page, "s => !s.preview && s.settings.lights[1].type === 'point'")["settings"]["lights"][1]
+    assert point == added, (point, added)
+    page.select_option("#light_type", "directional")
+    sun = wait_for_stats(page, "s => !s.preview && s.settings.lights[1].type === 'directional'")["settings"]["lights"][1]
+    assert sun == turned, (sun, turned)
     page.click("#light_remove")
     stats = wait_for_stats(page, "s => s.settings.lights.length === 1")
     assert stats["settings"]["lights"][0]["type"] == "spot"

@@ -20,9 +20,19 @@ let signature = null;  // what the controls were last set from (see syncLights)
 let sliders = {};  // field name -> { field, value() } of the sliders shown
 let presets = {};  // the scene's light presets: name -> a lights entry ("default": the scene's own light)
 const CUSTOM = "custom";  // the preset select's entry while the lights are none of the presets
+// The fields each light last had in force as each type, by scene, light and type: retyping a light
+// back (point, then directional, then point) brings back where it was and how bright, not the scene's
+// defaults for that type.
+const asTyped = new Map();
+let where = { scene: null, index: 0 };
+const typedKey = (scene, index, type) => `${scene}|${index}|${type}`;
 
 export function setup() {
-  bind("light_type", () => ({ light: { type: $("light_type").value }, interactive: false }));
+  bind("light_type", () => {
+    const type = $("light_type").value;
+    const before = asTyped.get(typedKey(where.scene, where.index, type));
+    return { light: before ? { ...before, type } : { type }, interactive: false };
+  });
   bind("light_select", () => ({ light_index: $("light_select").selectedIndex }));
   $("light_add").addEventListener("click", addLight);
   $("light_remove").addEventListener("click", removeLight);
@@ -92,6 +102,8 @@ function syncLights(settings, force = false) {
   lights = settings.lights || [settings.light];
   const index = settings.light_index || 0;
   light = lights[index];
+  where = { scene: settings.scene, index };
+  lights.forEach((each, i) => asTyped.set(typedKey(settings.scene, i, each.type), each));
   const now = `${settings.scene}|${index}|${lights.map((l) => l.type).join(",")}`;
   syncPreset();
   if (!force && now === signature) return;
