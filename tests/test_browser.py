@@ -539,6 +539,29 @@ def test_an_untouched_page_shares_no_point_settings_and_a_link_without_a_size_op
         context.close()
 
 
+def test_a_refused_shared_size_falls_back_to_fit_and_an_unreadable_link_says_so(page, server_url):
+    # #width=abc left the frame at the server's size under a select that said so, and Fit was lost;
+    # a fragment that could not be read showed the default view without a word.
+    context = page.context.browser.new_context(viewport={"width": 240, "height": 700})  # Fit under 256
+    narrow = context.new_page()
+    try:
+        for fragment in ("#width=abc", "#width=100000&height=100000&vpl_count=32"):
+            narrow.goto("about:blank")
+            narrow.goto(f"{server_url}/{fragment}")
+            fit = narrow.evaluate("Math.max(64, Math.min(256, Math.round(document.getElementById('view').clientWidth "
+                                  "* (window.devicePixelRatio || 1) / 16) * 16))")
+            stats = wait_for_stats(narrow, f"s => !s.preview && s.width === {fit}", timeout_ms=60000)
+            assert stats["height"] == fit and narrow.eval_on_selector("#resolution", "e => e.value") == "fit"
+            assert narrow.evaluate("window.ism.lastError.field") in ("width", "height")
+        assert stats["settings"]["vpl_count"] == 32  # the rest of the view still applies
+        narrow.goto("about:blank")
+        narrow.goto(f"{server_url}/#{{bad json")
+        wait_for_stats(narrow, "s => !s.preview", timeout_ms=60000)
+        assert "could not be read" in narrow.inner_text("#error")
+    finally:
+        context.close()
+
+
 def test_a_shared_url_with_one_bad_value_shows_the_rest_of_its_view(page, server_url):
     # The server applies a message all or nothing and the stream waits for the page's first one: the
     # bad value is refused in words, and the frame still comes, with the URL's other values.

@@ -62,6 +62,11 @@ function showReconnecting(event) {
 // with hold=1), so a reconnect shows the view the page had.
 function start() {
   const shared = share.sharedSettings();
+  if (!shared && location.hash.length > 1) {  // say so, rather than show the default view without a word
+    overlay.showError("Not applied: this link's view (the part after #) could not be read. The controls show "
+      + "the settings in force.");
+    state.lastError = { field: null, message: "the link's view could not be read" };
+  }
   if (shared) {
     const own = Object.assign({}, ...panels.map((panel) => panel.controls?.() || {}));
     const names = share.sharedNames();

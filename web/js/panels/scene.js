@@ -68,7 +68,9 @@ export function controls() {
 export function restore(settings, source = "settled") {
   const fits = $("resolution").value === "fit" && (source !== "shared" || (settings.width === (sentSide ?? frameSide())
     && (!settings.height || settings.height === settings.width)));
-  if (settings.width && !fits) {
+  const size = Number.isInteger(settings.width) && settings.width > 0 && (settings.height === undefined
+    || (Number.isInteger(settings.height) && settings.height > 0));
+  if (size && !fits) {
     // A size Fit did not ask for (a shared view keeps its size: the same frame bit for bit): a fixed
     // choice, named as it is (a shared view may be W x H; the page's own sizes are square).
     const square = !settings.height || settings.height === settings.width;
@@ -92,6 +94,14 @@ export function restore(settings, source = "settled") {
 }
 
 export const on = {
+  // A refused size (a shared URL's width=abc, or one over the server's limit) leaves the frame at the
+  // size in force: the page goes back to Fit and asks for its side, as a new page would.
+  error(message) {
+    if (message.field !== "width" && message.field !== "height") return;
+    $("resolution").value = "fit";
+    sentSide = undefined;
+    sendFitSide();
+  },
   hello(hello) {
     const scenes = hello.scenes.map((s) => [s.name, s.title || s.name]);
     fillSelect($("scene"), scenes, hello.settings.scene);
