@@ -761,6 +761,23 @@ def test_a_beam_moved_past_the_cutoff_pushes_the_cutoff_and_a_cutoff_below_the_b
     wait_for_stats(page, "s => !s.preview && s.settings.light.cutoff_deg === 60")
 
 
+def test_the_tone_map_is_a_control_and_the_frame_follows_it(page):
+    # The hello offered tone_map (its field's choices) but the page had no control for it.
+    page.evaluate("window.scrollTo(0, 0)")
+    options = page.eval_on_selector_all("#tone_map option", "os => os.map(o => o.value)")
+    assert options == ["aces", "reinhard", "clamp"], options
+    assert page.eval_on_selector("#tone_map", "e => e.value") == "aces"
+    wait_for_stats(page, "s => !s.preview")
+    page.wait_for_timeout(300)
+    before = canvas_pixels(page)
+    page.select_option("#tone_map", "clamp")
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.tone_map === 'clamp'")
+    page.wait_for_function(f"Number(document.getElementById('view').dataset.frameId) >= {stats['frame_id']}")
+    assert canvas_pixels(page) != before
+    page.select_option("#tone_map", "aces")
+    wait_for_stats(page, "s => !s.preview && s.settings.tone_map === 'aces'")
+
+
 def test_two_light_sliders_moved_within_one_animation_frame_both_apply(page):
     # The page batches controls per animation frame; a light's fields are merged, not replaced, so the
     # cone's change is not lost to the intensity's that follows it in the same frame.

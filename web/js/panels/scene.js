@@ -22,6 +22,7 @@ export function setup() {
     return { width, height };
   });
   bind("exposure", () => ({ exposure: Number($("exposure").value) }), showOutputs);
+  bind("tone_map", () => ({ tone_map: $("tone_map").value }));
   $("gi").addEventListener("change", () => {
     const view = $("gi").checked ? "final" : "direct";
     $("viewmode").value = view;
@@ -79,7 +80,7 @@ export function restore(settings, source = "settled") {
     if (![...$("resolution").options].some((o) => o.value === value)) $("resolution").add(new Option(label, value));
     $("resolution").value = value;
   }
-  for (const [id, key] of [["method", "method"], ["exposure", "exposure"], ["scene", "scene"]]) {
+  for (const [id, key] of [["method", "method"], ["exposure", "exposure"], ["tone_map", "tone_map"], ["scene", "scene"]]) {
     const value = setting(settings, key);
     if (value !== undefined && value !== null) $(id).value = value;
   }
@@ -114,6 +115,8 @@ export const on = {
     showMethod();
     showViews($("method").value);
     if (hello.limits?.fit_max_side) fitMaxSide = hello.limits.fit_max_side;
+    const toneMap = hello.fields?.tone_map;  // the display's tone maps, named by the request's field
+    if (toneMap?.choices) fillSelect($("tone_map"), toneMap.choices, hello.settings.tone_map || toneMap.default);
     sendFitSide();
   },
 };
