@@ -41,8 +41,9 @@ export function drawAtlas(context, stats, width, height) {
   context.textBaseline = "top";
   const { tiles, columns, rows } = atlasOf(stats);
   if ((stats.ism_tile ?? -1) >= 0) {
-    const text = `VPL ${stats.ism_tile} of ${tiles} · click: the whole atlas`;  // top right: the overlay is left
-    label(context, text, width - context.measureText(text).width - 8 * px, 8 * px, px);
+    const text = `VPL ${stats.ism_tile} of ${tiles} · click: the whole atlas`;
+    // Right-aligned, under the overlay's lines (its first line reaches across a small frame).
+    label(context, text, width - context.measureText(text).width - 8 * px, belowOverlay(context.canvas, height) + 4 * px, px);
     return true;
   }
   const [tileW, tileH] = [width / columns, height / rows];
@@ -60,6 +61,14 @@ export function drawAtlas(context, stats, width, height) {
     label(context, String(tile), column * tileW + 2 * px, height - (row + 1) * tileH + 2 * px, px);
   }
   return true;
+}
+
+// The overlay's bottom edge in the canvas's pixels (0 without one).
+function belowOverlay(canvas, height) {
+  const overlay = document.getElementById("overlay");
+  const box = canvas.getBoundingClientRect();
+  if (!overlay || !box.height) return 0;
+  return Math.max(0, (overlay.getBoundingClientRect().bottom - box.top) * (height / box.height));
 }
 
 function label(context, text, x, y, px) {

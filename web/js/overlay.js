@@ -11,7 +11,8 @@ import { methodOf, setting, state } from "./store.js";
 const PASS_COLOURS = {
   gbuffer: "#4e79a7", shadow: "#59a14f", direct: "#edc948", rsm: "#b07aa1", vpl: "#ff9da7",
   ism_splat: "#f28e2b", pullpush: "#e15759", indirect: "#76b7b2", blur: "#9c755f", compose: "#bab0ac",
-  vpl_overlay: "#d37295", present: "#8cd17d", readback: "#666",
+  vpl_overlay: "#d37295", present: "#8cd17d", readback: "#666", near_bins: "#2f5f5c", near_field: "#a0e0da",
+  bounce: "#c9a227", points: "#7f6a9e", ir_shadow: "#b5653a",
 };
 const SLOW_FRAME_MS = 300;  // controls unanswered this long show "rendering… 1.2 s" and a Cancel
 const ERROR_SHOWN_MS = 12000;
@@ -88,6 +89,7 @@ function showStats(stats) {
   showMetrics(stats, pathTraced);
   const legend = ((state.hello && state.hello.legends) || {})[setting(settings, "view")] || "";
   $("legend").textContent = legend;
+  $("legend").title = legend;  // one line cut short: the whole of it on hover (and under ▸)
   $("legend").hidden = !legend;
 }
 
@@ -111,6 +113,7 @@ function showPasses(passes) {
     const swatch = document.createElement("i");
     swatch.style.background = colour;
     const item = document.createElement("span");
+    item.className = "pass";  // the swatch and its name wrap together (white-space: nowrap)
     item.append(swatch, `${name} ${ms.toFixed(1)}`);
     legend.appendChild(item);
   }
