@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -134,7 +135,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 "msg": "the body is not valid JSON (UTF-8, nested under 1000 levels, integers under 4300 digits)"}]})
         return await http_exception_handler(request, exc)
 
-    app.add_middleware(BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     app.add_middleware(ReplicaHeader, name=settings.replica)
     # Outermost: a request for another host name (DNS rebinding) gets 400 before anything reads it.
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.trusted_hosts, www_redirect=False)
@@ -204,9 +205,10 @@ class BodyLimit:
     Content-Length or, chunked, as it streams in. The body is read here (at most `limit` bytes) and
     handed on whole: a route reading it itself would turn the error into a 400."""
 
-    def __init__(self, app: Callable[..., Awaitable[None]], limit: int) -> None:
+    def __init__(self, app: Callable[..., Awaitable[None]], limit: int, timeout_s: float = 30.0) -> None:
         self.app = app
         self.limit = limit
+        self.timeout_s = timeout_s  # the whole body within this, else 408: a half-sent body holds nothing long
 
     async def __call__(self, scope: dict[str, Any], receive: Callable[[], Awaitable[dict[str, Any]]],
                        send: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
@@ -218,8 +220,13 @@ class BodyLimit:
             await self._reject(send)
             return
         chunks, size = [], 0
+        deadline = time.monotonic() + self.timeout_s
         while True:
-            message = await receive()
+            try:
+                message = await asyncio.wait_for(receive(), max(0.0, deadline - time.monotonic()))
+            except TimeoutError:
+                await self._reject(send, 408, f"the request body did not arrive within {self.timeout_s:g} s")
+                return
             if message["type"] != "http.request":
                 return  # the client left before its body was in: nobody to answer
             chunks.append(message.get("body", b""))
@@ -240,9 +247,10 @@ class BodyLimit:
 
         await self.app(scope, replay, send)
 
-    async def _reject(self, send: Callable[[dict[str, Any]], Awaitable[None]]) -> None:
-        body = json.dumps({"detail": f"the request body is over {self.limit} bytes"}).encode()
-        await send({"type": "http.response.start", "status": 413,
+    async def _reject(self, send: Callable[[dict[str, Any]], Awaitable[None]], status: int = 413,
+                      detail: str | None = None) -> None:
+        body = json.dumps({"detail": detail or f"the request body is over {self.limit} bytes"}).encode()
+        await send({"type": "http.response.start", "status": status,
                     "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
                                 (b"connection", b"close")]})
         await send({"type": "http.response.body", "body": body})

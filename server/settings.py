@@ -74,6 +74,8 @@ class Settings(BaseSettings):
     max_reference_paths: float = Field(2.0**26, gt=0, description="pixels x reference_spp of a path-traced "
                                        "reference (2^26: 256x256 at 1024 spp)")
     max_body_bytes: int = Field(1 << 20, ge=1024, description="largest request body; more gets 413")
+    body_timeout_s: float = Field(30.0, gt=0, le=3600, description="a request body not all in after this "
+                                  "long gets 408 (a half-sent body holds its connection no longer)")
     allowed_hosts: list[str] | None = Field(None, description="Host names the server answers to (HTTP and the "
                                             "stream; others get 400); default: the bind address, localhost and "
                                             "127.0.0.1; [\"*\"]: any")

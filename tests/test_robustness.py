@@ -29,7 +29,7 @@ DEADLINE_S = 3.0
 def server(tmp_path_factory):
     scenes = tmp_path_factory.mktemp("scenes")
     (scenes / "broken.obj").write_text("this is not an OBJ file\n")
-    live = LiveServer(render_deadline_s=str(DEADLINE_S), scene_dirs=json.dumps([str(scenes)]),
+    live = LiveServer(render_deadline_s=str(DEADLINE_S), scene_dirs=json.dumps([str(scenes)]), body_timeout_s="1",
                       stream_width="48", stream_height="48", stream_vpl_count="16", idle_refine_ms="30")
     live.scene_dir = scenes
     yield live
@@ -136,6 +136,21 @@ def test_a_rest_client_that_goes_away_stops_its_render(server, body):
     # (or ir's batches of VPLs), not by killing the render process after the grace.
     assert time.monotonic() - started < DEADLINE_S + 6
     assert state["render_process"]["restarts"] == restarts, "the render process was killed"
+
+
+def test_a_half_sent_body_gets_408_within_the_body_timeout(server):
+    # A client that sends its headers and part of its body held the connection with no end.
+    import socket
+    from urllib.parse import urlparse
+
+    url = urlparse(server.url)
+    with socket.create_connection((url.hostname, url.port), timeout=10) as raw:
+        raw.sendall(b"POST /api/render HTTP/1.1\r\nHost: " + url.netloc.encode() + b"\r\ncontent-type: "
+                    b"application/json\r\ncontent-length: 100\r\n\r\n{\"width\":")
+        started = time.monotonic()
+        reply = raw.recv(4096).decode()
+    assert reply.startswith("HTTP/1.1 408") and "did not arrive within 1 s" in reply, reply[:200]
+    assert time.monotonic() - started < 5
 
 
 def test_bodies_are_bounded_and_errors_are_short_and_pathless(server):
