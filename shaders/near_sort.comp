@@ -14,10 +14,14 @@ void main() {
     uint count = nearBins[tile];
     if (count > uint(NEAR_TILE_CAPACITY)) return;  // an overflowed bin is not drawn
     int list = nearList(tile);
-    for (int j = 1; j < int(count); ++j) {
+    int n = int(count);
+    // In the invocation's own memory: the storage buffer is read and written lane by lane on llvmpipe.
+    uint sorted[NEAR_TILE_CAPACITY];
+    for (int j = 0; j < n; ++j) {
         uint vpl = nearBins[list + j];
         int i = j - 1;
-        for (; i >= 0 && nearBins[list + i] > vpl; --i) nearBins[list + i + 1] = nearBins[list + i];
-        nearBins[list + i + 1] = vpl;
+        for (; i >= 0 && sorted[i] > vpl; --i) sorted[i + 1] = sorted[i];
+        sorted[i + 1] = vpl;
     }
+    for (int j = 0; j < n; ++j) nearBins[list + j] = sorted[j];
 }
