@@ -17,7 +17,7 @@ import uvicorn
 from pydantic import ValidationError
 from pydantic_settings import SettingsError
 
-from server.app import create_app
+from server.app import SettingsProblem, create_app
 from server.settings import Settings
 from server.state import AppState
 from server.ws_protocol import stream_protocol
@@ -37,7 +37,10 @@ def main() -> None:
     except (ValidationError, SettingsError) as exc:  # a bad ISM_* variable: say which, in one line each
         parser.exit(2, f"python -m server: {settings_error(exc)}\n")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    app = create_app(settings)
+    try:
+        app = create_app(settings)
+    except SettingsProblem as exc:
+        parser.exit(2, f"python -m server: {exc}\n")
     # Keepalive pings every half read timeout, unanswered for as long: a stream that does not read is
     # closed within ISM_STREAM_READ_TIMEOUT_S (server/ws_protocol.py).
     ping_s = settings.stream_read_timeout_s / 2

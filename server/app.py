@@ -28,6 +28,7 @@ from server.metrics import Metrics
 from server.reference_jobs import References
 from server.render_pool import RenderPool
 from server.render_process import RenderProcess, RenderProcessError, RenderStopped
+from server.requests import build_request
 from server.routes import compare as compare_routes
 from server.routes import health as health_routes
 from server.routes import render as render_routes
@@ -58,6 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     scene_loads = SceneLoads(settings.scene_load_deadline_s)
     state = AppState(settings=settings, scenes=SceneCatalogue(settings.scene_dirs), supervisor=supervisor,
                      references=references, scene_loads=scene_loads, metrics=Metrics())
+    check_stream_defaults(state)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -151,6 +153,31 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
     app.openapi = lambda: openapi_with_scenes(app, list(state.scenes.entries))  # type: ignore[method-assign]
     return app
+
+
+class SettingsProblem(ValueError):
+    """The settings start no working server (python -m server says so in a line and exits 2)."""
+
+
+STREAM_SETTINGS = {"scene": "ISM_DEFAULT_SCENE", "width": "ISM_STREAM_WIDTH", "height": "ISM_STREAM_HEIGHT",
+                   "vpl_count": "ISM_STREAM_VPL_COUNT"}
+
+
+def check_stream_defaults(state: AppState) -> None:
+    """A new stream's first frame within the server's own bounds: a default scene it does not list, or a
+    default frame over ISM_MAX_PIXELS or a cost bound, started a server whose every stream failed."""
+    settings = state.settings
+    for folder in settings.scene_dirs:
+        if not folder.is_dir():
+            log.warning("ISM_SCENE_DIRS: %s is not a folder; its scenes are not listed", folder)
+    fields = {"scene": settings.default_scene, "width": settings.stream_width, "height": settings.stream_height,
+              "vpl_count": settings.stream_vpl_count}
+    try:
+        build_request(state, fields)
+    except RequestError as exc:
+        name = STREAM_SETTINGS.get(exc.field.split(".")[0])
+        where = name or "the stream's default frame (ISM_DEFAULT_SCENE, ISM_STREAM_WIDTH, _HEIGHT, _VPL_COUNT)"
+        raise SettingsProblem(f"{where}: {exc.reason}") from None
 
 
 def render_pool(settings: Settings, supervisor: Supervisor, metrics: Metrics | None = None) -> RenderPool:

@@ -21,7 +21,7 @@ def build_request(state: AppState, fields: dict[str, Any]) -> RenderRequest:
     fields["scene"] = state.scenes.resolve(fields.get("scene", state.settings.default_scene))
     request = parse_request(fields)
     if request.width * request.height > state.settings.max_pixels:
-        raise RequestError("width", f"width * height must be <= {state.settings.max_pixels}")
+        raise RequestError("width", f"width * height must be <= {state.settings.max_pixels} (ISM_MAX_PIXELS)")
     check_cost(request, state.settings)
     return request
 

@@ -32,7 +32,7 @@ class Settings(BaseSettings):
     port: int = Field(8000, ge=1, le=65535)
     scene_dirs: list[Path] = Field(default_factory=default_scene_dirs, description="folders searched for scenes")
     default_scene: str = "cornell_box"
-    max_pixels: int = Field(2048 * 2048, description="largest width * height a request may ask for")
+    max_pixels: int = Field(2048 * 2048, gt=0, description="largest width * height a request may ask for")
     max_clients: int = Field(16, ge=1, description="WebSocket streams served at once")
     max_clients_per_address: int = Field(8, ge=1, description="WebSocket streams of one client address at once "
                                          "(behind a proxy every client has the proxy's: raise it there)")

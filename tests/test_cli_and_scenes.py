@@ -239,8 +239,14 @@ def test_a_closed_pipe_ends_the_cli_quietly_and_a_bad_setting_is_named_in_one_li
     piped = subprocess.run(f"{sys.executable} -m renderer fields | head -1", shell=True, cwd=root,
                            capture_output=True, text=True, timeout=120)
     assert piped.stdout.startswith("| field") and "Traceback" not in piped.stderr, piped.stderr
+    # A default the stream cannot start from started a server whose every stream failed (1006, a
+    # traceback each) while /api/ready said 200: now it is refused at start, naming the variable.
     for variable, value, words in (("ISM_SCENE_DIRS", "notjson", "ISM_SCENE_DIRS: not valid JSON"),
-                                   ("ISM_MAX_PIXELS", "abc", "ISM_MAX_PIXELS: Input should be a valid integer")):
+                                   ("ISM_MAX_PIXELS", "abc", "ISM_MAX_PIXELS: Input should be a valid integer"),
+                                   ("ISM_DEFAULT_SCENE", "nope", "ISM_DEFAULT_SCENE: unknown scene 'nope'"),
+                                   ("ISM_MAX_SPLATS", "1000", "the stream's default frame"),
+                                   ("ISM_STREAM_WIDTH", "4096", "ISM_STREAM_WIDTH: width * height must be <=")):
+        env = {**os.environ, variable: value, "ISM_STREAM_HEIGHT": "4096" if variable == "ISM_STREAM_WIDTH" else "512"}
         bad = subprocess.run([sys.executable, "-m", "server", "--port", "1"], cwd=root, capture_output=True,
-                             text=True, timeout=120, env={**os.environ, variable: value})
+                             text=True, timeout=120, env=env)
         assert bad.returncode == 2 and words in bad.stderr and "Traceback" not in bad.stderr, bad.stderr

@@ -14,6 +14,7 @@ from urllib.parse import urlsplit
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
+from renderer.errors import RequestError
 from server.state import AppState, get_state
 from server.stream.session import StreamSession
 from server.worker import WorkerStopping
@@ -91,6 +92,9 @@ async def stream(websocket: WebSocket) -> None:
     except WorkerStopping as exc:  # the server stops or drains: the page reconnects (to another replica)
         await websocket.close(code=1012, reason="server draining" if state.is_draining else "server restarting")
         log.info("stream closed: %s", exc)
+    except RequestError as exc:  # it could not start: its default scene failed to load (a file gone bad)
+        log.warning("stream could not start: %s: %s", exc.field, exc.reason)
+        await websocket.close(code=1011, reason=f"{exc.field}: {exc.reason}"[:120])  # a close reason: 123 bytes
     except RuntimeError as exc:  # sending on a socket that closed meanwhile
         log.info("stream ended: %s", exc)
     finally:
