@@ -47,6 +47,9 @@ def main() -> None:
     config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="info",
                             ws=stream_protocol() or "auto", ws_max_size=settings.max_body_bytes,
                             ws_ping_interval=ping_s, ws_ping_timeout=ping_s, timeout_graceful_shutdown=SHUTDOWN_GRACE_S)
+    # A render process that cannot start is logged in a line (server/app.py); the lifespan's traceback of
+    # it, which uvicorn logs too, says nothing more.
+    logging.getLogger("uvicorn.error").addFilter(lambda record: "StartupFailed" not in record.getMessage())
     state: AppState = app.state.ism
     try:
         StoppingServer(config, state).run()
@@ -59,7 +62,14 @@ def settings_error(exc: Exception) -> str:
     """A settings error in words: the ISM_ variable and what it must be (pydantic's own report is a
     page of traceback)."""
     if isinstance(exc, ValidationError):
-        return "; ".join(f"ISM_{'_'.join(str(p) for p in e['loc']).upper()}: {e['msg']}" for e in exc.errors())
+        def name(loc: tuple) -> str:  # ISM_RENDER_DEVICES[0]: the list's item, not a variable of its own
+            return f"ISM_{str(loc[0]).upper()}" + "".join(f"[{part}]" for part in loc[1:])
+
+        def words(error: dict) -> str:
+            listed = error["type"] == "list_type"
+            hint = " (a list is written as JSON, e.g. '[\"localhost\"]' or '[0, 1]')" if listed else ""
+            return str(error["msg"]).removeprefix("Value error, ") + hint
+        return "; ".join(f"{name(e['loc'])}: {words(e)}" for e in exc.errors())
     field = re.search(r'field "([^"]+)"', str(exc))
     name = f"ISM_{field.group(1).upper()}" if field else "an ISM_ variable"
     return f"{name}: not valid JSON (a list or object setting is written as JSON, e.g. '[\"/data/scenes\"]')"

@@ -67,7 +67,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         state.pool = pool
         state.shutdown, state.draining, state.loop = asyncio.Event(), asyncio.Event(), asyncio.get_running_loop()
         try:
-            await asyncio.to_thread(pool.start)  # a render process takes a few seconds to start
+            try:
+                await asyncio.to_thread(pool.start)  # a render process takes a few seconds to start
+            except RenderProcessError as exc:  # no GL, a device that is not there: said in a line
+                log.error("%s", exc)
+                raise StartupFailed(str(exc)) from None
             for row in pool.status():
                 log.info("render process %d on %s", row["index"], row["device"].get("renderer"))
             # The built-in scenes and the default one, known before anyone asks (GET /api/scenes lists them).
@@ -157,6 +161,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 class SettingsProblem(ValueError):
     """The settings start no working server (python -m server says so in a line and exits 2)."""
+
+
+class StartupFailed(RuntimeError):
+    """A render process could not start (logged in a line; python -m server keeps its traceback out)."""
 
 
 STREAM_SETTINGS = {"scene": "ISM_DEFAULT_SCENE", "width": "ISM_STREAM_WIDTH", "height": "ISM_STREAM_HEIGHT",

@@ -120,7 +120,11 @@ def render_main(conn: Connection, cancel_conn: Connection, timing: str, limits: 
         set_scene_limits(limits)
         renderer = Renderer(timing=timing)
     except BaseException as exc:  # reported to the parent, which fails its start
-        conn.send(("failed", 0, f"{type(exc).__name__}: {exc}"))
+        message = f"{type(exc).__name__}: {exc}"
+        if device_index is not None:  # the operator set ISM_RENDER_DEVICES, not the variable gl.py reads
+            message = message.replace(f"ISM_EGL_DEVICE={device_index}",
+                                      f"ISM_RENDER_DEVICES names device {device_index}")
+        conn.send(("failed", 0, message))
         return
     conn.send(("ready", 0, renderer.device))
     cancel = CancelInbox(cancel_conn)

@@ -7,7 +7,7 @@ import socket
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from renderer.reference import CACHE_DIR
@@ -97,6 +97,26 @@ class Settings(BaseSettings):
     max_texture_side: int = Field(_LIMITS.max_texture_side, ge=1, description="largest side of a scene's texture")
     scene_load_deadline_s: float = Field(_LIMITS.load_s, gt=0, description="a scene still loading after this is "
                                          "refused (remembered until its file changes)")
+
+    @field_validator("allowed_hosts")
+    @classmethod
+    def _host_names(cls, hosts: list[str] | None) -> list[str] | None:
+        # A Host header is matched without its port: "localhost:8000" would refuse every request.
+        for host in hosts or []:
+            if ":" in host.strip("[]") and not host.startswith("["):
+                raise ValueError(f"{host!r}: a host name without its port (e.g. \"{host.split(':')[0]}\")")
+            if "/" in host:
+                raise ValueError(f"{host!r}: a host name, not a URL (e.g. \"demo.example\")")
+        return hosts
+
+    @field_validator("allowed_origins")
+    @classmethod
+    def _origins(cls, origins: list[str]) -> list[str]:
+        # An Origin header is scheme://host[:port]: "demo.example" would match no page.
+        for origin in origins:
+            if origin != "*" and not origin.startswith(("http://", "https://")):
+                raise ValueError(f"{origin!r}: an origin is scheme://host[:port], e.g. \"https://{origin}\"")
+        return origins
 
     @property
     def trusted_hosts(self) -> list[str]:

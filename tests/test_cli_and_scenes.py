@@ -245,8 +245,16 @@ def test_a_closed_pipe_ends_the_cli_quietly_and_a_bad_setting_is_named_in_one_li
                                    ("ISM_MAX_PIXELS", "abc", "ISM_MAX_PIXELS: Input should be a valid integer"),
                                    ("ISM_DEFAULT_SCENE", "nope", "ISM_DEFAULT_SCENE: unknown scene 'nope'"),
                                    ("ISM_MAX_SPLATS", "1000", "the stream's default frame"),
-                                   ("ISM_STREAM_WIDTH", "4096", "ISM_STREAM_WIDTH: width * height must be <=")):
+                                   ("ISM_STREAM_WIDTH", "4096", "ISM_STREAM_WIDTH: width * height must be <="),
+                                   ("ISM_ALLOWED_HOSTS", '["localhost:8000"]', "a host name without its port"),
+                                   ("ISM_ALLOWED_ORIGINS", '["demo.example"]', "an origin is scheme://host"),
+                                   ("ISM_RENDER_DEVICES", "0", "a list is written as JSON")):
         env = {**os.environ, variable: value, "ISM_STREAM_HEIGHT": "4096" if variable == "ISM_STREAM_WIDTH" else "512"}
         bad = subprocess.run([sys.executable, "-m", "server", "--port", "1"], cwd=root, capture_output=True,
                              text=True, timeout=120, env=env)
         assert bad.returncode == 2 and words in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+    # A device that is not there: one line naming the variable the operator set, no traceback.
+    bad = subprocess.run([sys.executable, "-m", "server", "--port", "8958"], cwd=root, capture_output=True, text=True,
+                         timeout=120, env={**os.environ, "ISM_RENDER_DEVICES": "[63]"})
+    assert bad.returncode != 0 and "ISM_RENDER_DEVICES names device 63, but EGL lists" in bad.stderr, bad.stderr
+    assert "Traceback" not in bad.stderr, bad.stderr
