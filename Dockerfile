@@ -5,20 +5,21 @@
 ARG BASE_IMAGE=debian:bookworm-slim
 FROM ${BASE_IMAGE}
 
-# Runtime only: Python, glvnd's libEGL with Mesa's EGL + llvmpipe, nothing to compile with
-# (moderngl, glcontext, numpy and Pillow come as manylinux wheels).
+# Runtime only: Python, glvnd's libEGL with Mesa's EGL + llvmpipe, libatomic for Mitsuba's drjit, nothing to
+# compile with (moderngl, glcontext, numpy, Pillow and Mitsuba come as manylinux wheels).
 RUN apt-get update \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
-      python3 python3-venv libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgles2 libglvnd0 \
+      python3 python3-venv libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgles2 libglvnd0 libatomic1 \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/archives/*
 
 WORKDIR /app
 COPY pyproject.toml README.md ./
-# Dependencies from pyproject.toml, less matplotlib (only the benchmark's plot needs it); the project
-# itself runs from /app (its shaders/ and web/ live beside the packages). Test suites of the
-# dependencies and pip's caches are dropped to keep the image small.
+# Dependencies from pyproject.toml, less matplotlib (only the benchmark's plot needs it), with the
+# reference extra (Mitsuba 3: the path-traced ground truth the page measures against and compares
+# with); the project itself runs from /app (its shaders/ and web/ live beside the packages). Test
+# suites of the dependencies and pip's caches are dropped to keep the image small.
 RUN python3 -m venv /opt/venv \
- && python3 -c "import tomllib; deps = tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']; print('\n'.join(d for d in deps if not d.startswith('matplotlib')))" \
+ && python3 -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb'))['project']; deps = p['dependencies'] + p['optional-dependencies']['reference']; print('\n'.join(d for d in deps if not d.startswith('matplotlib')))" \
       > /tmp/requirements.txt \
  && /opt/venv/bin/pip install --no-cache-dir --disable-pip-version-check -r /tmp/requirements.txt \
  && rm /tmp/requirements.txt \
@@ -30,7 +31,9 @@ COPY web ./web
 # The project's scenes (Cornell box OBJs, Sibenik, Sponza; credits in scenes/README.md).
 COPY scenes ./scenes
 
-RUN useradd --system --uid 10001 --home-dir /app --shell /usr/sbin/nologin ism
+# A home of its own that it can write (Mesa's shader cache, the reference cache: ~/.cache); a
+# read-only deployment mounts a volume there or sets HOME (deploy/k8s: HOME=/cache).
+RUN useradd --system --uid 10001 --create-home --home-dir /home/ism --shell /usr/sbin/nologin ism
 USER ism
 
 ENV ISM_HOST=0.0.0.0 \

@@ -57,9 +57,17 @@ class ReferenceUnavailable(RuntimeError):
 
 
 def mitsuba_installed() -> bool:
+    """Mitsuba 3 imports here. A broken install (drjit's extension missing a system library, e.g.
+    libatomic.so.1) fails with other errors than ImportError, and is as good as none: said once in the
+    log, and the reference is unavailable rather than a 500."""
     try:
         import mitsuba  # noqa: F401
     except ImportError:
+        return False
+    except Exception as exc:  # noqa: BLE001 - whatever its import raises, the reference is not there
+        if not getattr(mitsuba_installed, "warned", False):
+            mitsuba_installed.warned = True  # type: ignore[attr-defined]
+            log.warning("Mitsuba 3 is installed but does not import: %s: %s", type(exc).__name__, exc)
         return False
     return True
 

@@ -65,7 +65,7 @@ mount --bind /proc "$MOUNT/proc"
 mount --bind /sys "$MOUNT/sys"
 mount --bind /dev "$MOUNT/dev"
 # The image's own command, user and environment, as `podman run` would use them.
-chroot --userspec=10001:10001 "$MOUNT" /usr/bin/env -i PATH=/usr/bin:/bin HOME=/app \
+chroot --userspec=10001:10001 "$MOUNT" /usr/bin/env -i PATH=/usr/bin:/bin HOME=/home/ism \
     ISM_HOST=127.0.0.1 ISM_PORT="$PORT" ISM_SCENE_DIRS='[]' PYTHONUNBUFFERED=1 \
     /bin/sh -c 'cd /app && exec /opt/venv/bin/python -m server' >"$WORK/server.log" 2>&1 &
 SERVER_PID=$!
@@ -96,6 +96,12 @@ assert image.format == "PNG" and image.size == (160, 120), (image.format, image.
 pixels = np.asarray(image.convert("RGB"), dtype=np.float64)
 assert pixels.std() > 5 and pixels.mean() > 10, f"blank image: mean {pixels.mean():.1f}, std {pixels.std():.1f}"
 print(f"rendered: PNG {image.size[0]}x{image.size[1]}, mean {pixels.mean():.1f}, std {pixels.std():.1f}")
+# The image carries the path-traced reference (Mitsuba 3, scalar_rgb) the page measures against.
+body = json.dumps({"width": 32, "height": 32, "method": "reference", "reference_spp": 4, "format": "npy"}).encode()
+request = urllib.request.Request(f"{base}/api/render", body, {"Content-Type": "application/json"})
+reference = np.load(io.BytesIO(urllib.request.urlopen(request, timeout=300).read()))
+assert reference.shape == (32, 32, 3) and np.isfinite(reference).all() and reference.mean() > 0, reference.mean()
+print(f"reference: 32x32 at 4 spp, mean radiance {reference.mean():.3f}")
 PY
 }
 if ! check; then

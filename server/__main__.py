@@ -50,12 +50,23 @@ def main() -> None:
     # A render process that cannot start is logged in a line (server/app.py); the lifespan's traceback of
     # it, which uvicorn logs too, says nothing more.
     logging.getLogger("uvicorn.error").addFilter(lambda record: "StartupFailed" not in record.getMessage())
+    logging.getLogger("uvicorn.access").addFilter(not_a_probe)
     state: AppState = app.state.ism
     try:
         StoppingServer(config, state).run()
     finally:
         if state.supervisor is not None:
             state.supervisor.stop()  # no child outlives the server, whatever happened to the lifespan
+
+
+PROBES = ("/api/ready", "/api/health")
+
+
+def not_a_probe(record: logging.LogRecord) -> bool:
+    """False for a probe answered 200 (HAProxy asks /api/ready twice a second, Kubernetes both): the
+    access log keeps the requests of people and scripts, and every failed probe."""
+    args = record.args if isinstance(record.args, tuple) else ()
+    return not (len(args) >= 5 and args[2] in PROBES and args[4] == 200)
 
 
 def settings_error(exc: Exception) -> str:

@@ -20,10 +20,10 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from fastapi_offline import FastAPIOffline
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from renderer.errors import MAX_QUOTED, RequestError
 from renderer.scenes import BUILTIN_SCENES
+from server.hosts import HostCheck
 from server.metrics import Metrics
 from server.reference_jobs import References
 from server.render_pool import RenderPool
@@ -144,7 +144,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
     app.add_middleware(ReplicaHeader, name=settings.replica)
     # Outermost: a request for another host name (DNS rebinding) gets 400 before anything reads it.
-    app.add_middleware(TrustedHostMiddleware, allowed_hosts=settings.trusted_hosts, www_redirect=False)
+    app.add_middleware(HostCheck, allowed_hosts=settings.trusted_hosts, www_redirect=False)
     app.include_router(render_routes.router)
     app.include_router(health_routes.router)
     app.include_router(compare_routes.router)

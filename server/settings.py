@@ -13,8 +13,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from renderer.reference import CACHE_DIR
 from renderer.scenes import SCENES_DIR
 from renderer.scenes.loaders import SceneLimits
-
-LOOPBACK_HOSTS = ("localhost", "127.0.0.1")
+from server.hosts import default_hosts
 
 
 def default_scene_dirs() -> list[Path]:
@@ -78,7 +77,8 @@ class Settings(BaseSettings):
                                   "long gets 408 (a half-sent body holds its connection no longer)")
     allowed_hosts: list[str] | None = Field(None, description="Host names the server answers to (HTTP and the "
                                             "stream; others get 400); default: the bind address, localhost and "
-                                            "127.0.0.1; [\"*\"]: any")
+                                            "127.0.0.1 (bound to 0.0.0.0, the machine's name and address "
+                                            "too); [\"*\"]: any")
     allowed_origins: list[str] = Field(default_factory=list, description="Origins allowed to open the stream "
                                        "besides the server's own (e.g. [\"https://demo.example\"]; [\"*\"] for any)")
     # The path-traced reference (compare, the reference method, the page's measurement): one reference
@@ -123,7 +123,7 @@ class Settings(BaseSettings):
         """The Host names the server answers to."""
         if self.allowed_hosts is not None:
             return self.allowed_hosts
-        return list(dict.fromkeys([self.host, *LOOPBACK_HOSTS]))
+        return default_hosts(self.host)
 
     @property
     def replica(self) -> str:

@@ -129,9 +129,15 @@ def test_only_trusted_hosts_are_answered_http_and_stream(server):
     for host, expected in ((f"127.0.0.1:{port}", 200), (f"localhost:{port}", 200), (f"evil.example:{port}", 400),
                            ("evil.example", 400)):
         assert httpx.get(f"{server.url}/api/health", headers={"Host": host}).status_code == expected, host
+    # The refusal says which names are answered and where they are set (Starlette said "Invalid host header").
+    refused = httpx.get(f"{server.url}/api/health", headers={"Host": "evil.example"}).json()["detail"]
+    assert "127.0.0.1" in refused and "ISM_ALLOWED_HOSTS" in refused and "'evil.example'" in refused, refused
     # DNS rebinding: a page of evil.example that resolves to this server sends both as its own.
     assert status(server, f"evil.example:{port}", f"http://evil.example:{port}") == 400
-    assert Settings(host="0.0.0.0").trusted_hosts == ["0.0.0.0", "localhost", "127.0.0.1"]
+    # Bound to every interface, the machine's own names are answered too (a class reaching it by name).
+    everywhere = Settings(host="0.0.0.0").trusted_hosts
+    assert everywhere[:3] == ["0.0.0.0", "localhost", "127.0.0.1"] and socket.gethostname().lower() in everywhere
+    assert Settings(host="127.0.0.1").trusted_hosts == ["127.0.0.1", "localhost"]
     assert Settings(allowed_hosts=["gi.example"]).trusted_hosts == ["gi.example"]
 
 

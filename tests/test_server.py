@@ -367,8 +367,9 @@ def test_a_full_rest_queue_answers_503_with_retry_after_and_is_counted():
         with concurrent.futures.ThreadPoolExecutor(1) as pool:
             waiting = pool.submit(busy.post, "/api/render", json=SMALL)
             deadline = time.monotonic() + 10
-            while busy.app.state.ism.worker.waiting() < 1 and time.monotonic() < deadline:
-                time.sleep(0.05)  # the first render waits in line behind the blocker
+            worker = busy.app.state.ism.worker
+            while time.monotonic() < deadline and not any(key.startswith("rest:") for key in list(worker._pending)):
+                time.sleep(0.05)  # the first render waits in line behind the blocker (a scene load may too)
             full = busy.post("/api/render", json=SMALL)
             assert full.status_code == 503, full.text
             assert full.headers["retry-after"] == "1" and "waiting" in full.json()["detail"]

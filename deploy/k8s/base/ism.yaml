@@ -25,7 +25,8 @@ spec:
     spec:
       # SIGTERM drains: /api/ready says 503 at once (HAProxy and the Service stop sending new users),
       # streams are closed with 1012 after their frame (the pages reconnect to another replica), REST
-      # renders in flight finish, and the server exits within ISM_DRAIN_S (10) plus its own shutdown
+      # is served while streams remain (a render still running at the stop gets 503), and the server
+      # exits within ISM_DRAIN_S (10) plus its own shutdown
       # (a few seconds). The grace period leaves room for both before the kubelet's SIGKILL. No
       # preStop hook: the drain itself is what takes the pod out of rotation, and HAProxy retries a
       # refused connection on another replica.
