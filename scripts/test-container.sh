@@ -30,7 +30,7 @@ cleanup() {
     set +e
     [ -n "$SERVER_PID" ] && kill "$SERVER_PID" 2>/dev/null && wait "$SERVER_PID" 2>/dev/null
     if [ -n "$MOUNT" ]; then
-        for sub in proc sys dev; do umount -l "$MOUNT/$sub" 2>/dev/null; done
+        for sub in tmp proc sys dev; do umount -l "$MOUNT/$sub" 2>/dev/null; done
         podman image unmount "$IMAGE" >/dev/null 2>&1
     fi
     podman rmi -f "$IMAGE" "$BASE" >/dev/null 2>&1
@@ -64,8 +64,11 @@ MOUNT=$(podman image mount "$IMAGE")
 mount --bind /proc "$MOUNT/proc"
 mount --bind /sys "$MOUNT/sys"
 mount --bind /dev "$MOUNT/dev"
+# The mounted image is read-only, as a Kubernetes pod's root file system is (deploy/k8s: an emptyDir on
+# /tmp, HOME on a volume): a tmpfs on /tmp, HOME under it.
+mount -t tmpfs -o mode=1777 tmpfs "$MOUNT/tmp"
 # The image's own command, user and environment, as `podman run` would use them.
-chroot --userspec=10001:10001 "$MOUNT" /usr/bin/env -i PATH=/usr/bin:/bin HOME=/home/ism \
+chroot --userspec=10001:10001 "$MOUNT" /usr/bin/env -i PATH=/usr/bin:/bin HOME=/tmp \
     ISM_HOST=127.0.0.1 ISM_PORT="$PORT" ISM_SCENE_DIRS='[]' PYTHONUNBUFFERED=1 \
     /bin/sh -c 'cd /app && exec /opt/venv/bin/python -m server' >"$WORK/server.log" 2>&1 &
 SERVER_PID=$!

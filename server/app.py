@@ -27,7 +27,7 @@ from server.hosts import HostCheck
 from server.metrics import Metrics
 from server.reference_jobs import References
 from server.render_pool import RenderPool
-from server.render_process import RenderProcess, RenderProcessError, RenderStopped
+from server.render_process import RenderFailed, RenderProcess, RenderProcessError, RenderStopped
 from server.requests import build_request
 from server.routes import compare as compare_routes
 from server.routes import health as health_routes
@@ -111,6 +111,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # A full queue drains in about a frame's time: a client may try again soon (RFC 9110, 10.2.3).
         headers = {"Retry-After": "1"} if isinstance(exc, QueueFull) else None
         return JSONResponse(status_code=503, content={"detail": prefix + str(exc)}, headers=headers)
+
+    @app.exception_handler(RenderFailed)
+    async def render_failed(_: Request, exc: RenderFailed) -> JSONResponse:
+        log.error("a render failed: %s", exc)
+        reason = state.scenes.redact(str(exc))[:300]  # the child's one line; no scene file's path
+        return JSONResponse(status_code=500, content={"detail": f"the render failed: {reason}"})
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:

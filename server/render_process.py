@@ -44,6 +44,11 @@ class RenderTimeout(RenderProcessError):
     """A render ran past its deadline and was stopped."""
 
 
+class RenderFailed(RuntimeError):
+    """The child ran the job and it raised (a bug, or the machine: no temporary directory, no memory):
+    answered 500 with the child's one-line reason (server/app.py), not a bare "Internal Server Error"."""
+
+
 class RenderStopped(RuntimeError):
     """A job was cancelled (its client went away or sent newer controls) or the server is stopping."""
 
@@ -217,7 +222,7 @@ class RenderProcess:
             raise RenderStopped(value)
         if kind == "request_error":
             raise RequestError(*value)
-        raise RuntimeError(value)
+        raise RenderFailed(value)
 
     def kill(self) -> None:
         if self._conn is not None:
