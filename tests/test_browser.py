@@ -273,10 +273,12 @@ def test_lights_can_be_added_retyped_dragged_and_removed(page):
     # Retyped back, the light is where it was as a point light and as bright, not the scene's default.
     turned = page.evaluate("window.ism.lastStats.settings.lights[1]")
     page.select_option("#light_type", "point")
-    point = wait_for_stats(page, "s => !s.preview && s.settings.lights[1].type === 'point'")["settings"]["lights"][1]
+    point = wait_for_stats(page, "s => !s.preview && s.settings.lights[1].type === 'point'")
+    point = point["settings"]["lights"][1]
     assert point == added, (point, added)
     page.select_option("#light_type", "directional")
-    sun = wait_for_stats(page, "s => !s.preview && s.settings.lights[1].type === 'directional'")["settings"]["lights"][1]
+    sun = wait_for_stats(page, "s => !s.preview && s.settings.lights[1].type === 'directional'")
+    sun = sun["settings"]["lights"][1]
     assert sun == turned, (sun, turned)
     page.click("#light_remove")
     stats = wait_for_stats(page, "s => s.settings.lights.length === 1")
@@ -746,7 +748,8 @@ def test_a_beam_moved_past_the_cutoff_pushes_the_cutoff_and_a_cutoff_below_the_b
     # The beam snapped back to the cutoff without a word, which read as a broken slider.
     page.evaluate("window.scrollTo(0, 0)")
     wait_for_stats(page, "s => !s.preview")
-    set_value = "([id, v]) => { const e = document.getElementById(id); e.value = v; e.dispatchEvent(new Event('input')); }"
+    set_value = ("([id, v]) => { const e = document.getElementById(id); e.value = v; "
+                 "e.dispatchEvent(new Event('input')); }")
     page.evaluate(set_value, ["cutoff", 20])
     light = wait_for_stats(page, "s => !s.preview && s.settings.light.cutoff_deg === 20")["settings"]["light"]
     assert light["beam_deg"] <= 20

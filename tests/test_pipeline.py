@@ -231,8 +231,8 @@ def test_long_passes_stop_between_their_batches_and_the_batches_change_no_pixel(
         monkeypatch.setattr(ism_splat, "SPLAT_BATCH", 30)  # one VPL a dispatch (the box: 30 triangles)
         renderer.render(request.with_overrides(seed=4))  # the next render reruns every pass
         assert np.array_equal(renderer.render(request).linear, whole), fields
-        asked = []
-        stop = lambda: asked.append(1) or len(asked) > 30  # noqa: E731  (past the pipeline's own checks)
+        asked = iter(range(10**6))
+        stop = lambda asked=asked: next(asked) >= 30  # noqa: E731  (past the pipeline's own checks)
         with pytest.raises(RenderCancelled, match="stopped in the (indirect|ir_shadow|ism_splat) pass"):
             renderer.render(request.with_overrides(seed=5), should_stop=stop)
         monkeypatch.undo()
