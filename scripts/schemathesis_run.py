@@ -25,8 +25,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCHEMATHESIS = Path(sys.executable).parent / "schemathesis"
+# The stream's default frame must be within them too (the server refuses to start otherwise).
 BOUNDS = {"MAX_PIXELS": "16384", "MAX_GATHER": "5e7", "RENDER_DEADLINE_S": "10", "MAX_REFERENCE_PATHS": "20000",
-          "MAX_SAMPLE_PIXELS": "200000", "REFERENCE_DEADLINE_S": "20"}
+          "MAX_SAMPLE_PIXELS": "200000", "REFERENCE_DEADLINE_S": "20", "STREAM_WIDTH": "64", "STREAM_HEIGHT": "64"}
 ACCESS = re.compile(r'"(GET|POST|PUT|DELETE|PATCH|HEAD|OPTIONS) (/[^ ?"]*)[^"]*" (\d{3})')
 
 

@@ -148,7 +148,12 @@ def test_a_half_sent_body_gets_408_within_the_body_timeout(server):
         raw.sendall(b"POST /api/render HTTP/1.1\r\nHost: " + url.netloc.encode() + b"\r\ncontent-type: "
                     b"application/json\r\ncontent-length: 100\r\n\r\n{\"width\":")
         started = time.monotonic()
-        reply = raw.recv(4096).decode()
+        reply = ""
+        while "arrive" not in reply and time.monotonic() - started < 10:  # the body may come in a later read
+            chunk = raw.recv(4096).decode()
+            if not chunk:
+                break
+            reply += chunk
     assert reply.startswith("HTTP/1.1 408") and "did not arrive within 1 s" in reply, reply[:200]
     assert time.monotonic() - started < 5
 
