@@ -101,9 +101,14 @@ class RenderPass:
     # between its batches and raises RenderCancelled (the exact maps of ir, one scene draw per VPL).
     should_stop: Callable[[], bool] | None = None
 
-    def check_stop(self, progress: str) -> None:
-        """Raise RenderCancelled when the frame was asked to stop (between a long pass's batches)."""
-        if self.should_stop is not None and self.should_stop():
+    def check_stop(self, ctx: moderngl.Context, progress: str) -> None:
+        """Between a long pass's batches: wait for the batches queued so far (a GL call returns before
+        its work is done, so the stop would come only after all of them), then raise RenderCancelled
+        if the frame was asked to stop. Without a stop request to ask, nothing waits."""
+        if self.should_stop is None:
+            return
+        ctx.finish()
+        if self.should_stop():
             raise RenderCancelled(f"stopped in the {self.name} pass {progress}")
 
     def reads(self, view: str) -> tuple[str, ...]:

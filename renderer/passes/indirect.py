@@ -67,8 +67,7 @@ class IndirectPass(GatherPass):
                 for row in range(0, sub_size[1], band):
                     rows = min(band, sub_size[1] - row)
                     if queued and queued + rows * per_row > BAND_EVALUATIONS:
-                        self.framebuffer.ctx.finish()  # a GL call returns before its fragments are done
-                        self.check_stop(f"at VPL group {gx + k * gy}, row {row}")
+                        self.check_stop(self.framebuffer.ctx, f"at VPL group {gx + k * gy}, row {row}")
                         queued = 0
                     self.framebuffer.viewport = (gx * sub_size[0], gy * sub_size[1] + row, sub_size[0], rows)
                     super().draw(frame, resources)

@@ -58,9 +58,8 @@ class IrShadowPass(RenderPass):
         batch = max(1, BATCH_TRIANGLES // max(vertices // 3, 1))
         try:
             for first in range(0, layout.total_vpls, batch):
-                if first:  # the batches before are done (a GL call returns before its fragments are)
-                    self.ctx.finish()
-                    self.check_stop(f"after {first} VPLs")
+                if first:
+                    self.check_stop(self.ctx, f"after {first} VPLs")
                 set_uniforms(self.program, uFirstVpl=first)
                 vao.render(moderngl.TRIANGLES, vertices=vertices, instances=min(batch, layout.total_vpls - first))
         finally:

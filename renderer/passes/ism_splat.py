@@ -179,12 +179,11 @@ class IsmSplatPass(RenderPass):
 
     def batches(self, vpls: int, per_vpl: int) -> Iterator[tuple[int, int]]:
         """(first row, rows) of the dispatches that splat `vpls` rows of `per_vpl` invocations, at most
-        SPLAT_BATCH a dispatch; between them the stop request is asked (after waiting for them)."""
+        SPLAT_BATCH a dispatch; between them the stop request is asked (RenderPass.check_stop)."""
         rows = max(1, SPLAT_BATCH // max(per_vpl, 1))
         for first in range(0, vpls, rows):
             if first:
-                self.ctx.finish()  # a dispatch returns before its invocations are done
-                self.check_stop(f"after {first} of {vpls} VPLs")
+                self.check_stop(self.ctx, f"after {first} of {vpls} VPLs")
             yield first, min(rows, vpls - first)
 
     def splat_triangles(self, frame: Frame, large: tuple[int, float], vpls: int, listed: bool) -> None:
