@@ -22,7 +22,7 @@ from renderer.errors import RequestError
 from renderer.fields import Spec, check_value, parse_fields
 from renderer.layout import points_per_ism_of
 from renderer.lights import LIGHT_FIELDS, MAX_LIGHTS, Light, SpotLight, make_light, view_count
-from renderer.methods import DEFAULT_METHOD, METHOD_NAMES, all_views, method
+from renderer.methods import DEFAULT_METHOD, METHOD_NAMES, VISIBILITY_MAP_VIEWS, all_views, method
 
 __all__ = [
     "CAMERA_FIELDS", "FIELDS", "LIGHT_FIELDS", "MAX_OBJECTS_MOVED", "OBJECT_FIELDS", "VIEWS", "Camera", "RenderRequest",
@@ -111,8 +111,9 @@ FIELDS: dict[str, Spec] = {
     ),
     "rsm_size": Spec("int", 256, "reflective shadow map size (power of two)", 16, 1024, power_of_two=True),
     "shadow_map_size": Spec("int", 1024, "spot shadow map size (power of two)", 256, 4096, power_of_two=True),
-    "ism_tile": Spec("int", -1, "ISM atlas views (ism.raw, ism.filled): show only this VPL's tile, numbered row "
-                     "by row from the atlas' bottom left (the page's tile index); -1: the whole atlas", -1, 16383),
+    "ism_tile": Spec("int", -1, "VPL atlas views (ism.raw, ism.filled, ir.depth): show only this VPL's tile, "
+                     "numbered row by row from the atlas' bottom left (the page's tile index); -1: the whole atlas",
+                     -1, 16383),
 }
 
 
@@ -337,6 +338,9 @@ def _check_combinations(request: RenderRequest) -> None:
                                      f"{columns * tile} texels wide, over {MAX_ATLAS_SIDE}: use a smaller {name}")
     if request.ism_tile >= total_vpls:
         raise RequestError("ism_tile", f"must be < vpl_count * bounces ({total_vpls}), the atlas' tiles, or -1")
+    if request.ism_tile >= 0 and request.view not in VISIBILITY_MAP_VIEWS:
+        raise RequestError("ism_tile", f"shows one tile of a VPL atlas view ({', '.join(VISIBILITY_MAP_VIEWS)}), "
+                                       f"not of {request.view}: leave it -1")
     method_views = method(request.method).views
     if request.view not in method_views:
         raise RequestError("view", f"{request.view} is not a view of method {request.method!r} "

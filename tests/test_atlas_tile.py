@@ -30,3 +30,10 @@ def test_a_tile_beyond_the_atlas_is_refused_naming_the_field():
     with pytest.raises(RequestError, match="ism_tile"):
         parse_request({**ATLAS, "ism_tile": 16})
     assert parse_request({**ATLAS, "bounces": 2, "ism_tile": 31}).ism_tile == 31
+
+
+def test_a_tile_outside_an_atlas_view_is_refused_and_the_ir_atlas_has_tiles_too():
+    with pytest.raises(RequestError, match="ism_tile.*not of final"):
+        parse_request({**ATLAS, "view": "final", "ism_tile": 3})
+    assert parse_request({**ATLAS, "method": "ir", "view": "ir.depth", "ism_tile": 3}).ism_tile == 3
+    assert parse_request({**ATLAS, "view": "final"}).ism_tile == -1

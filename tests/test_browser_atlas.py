@@ -39,6 +39,16 @@ def test_a_click_on_an_atlas_tile_zooms_to_it_and_back(page):  # noqa: F811
     click_at(page, 1.5 / columns, 1 - (row + 0.5) / rows)
     stats = wait_for_stats(page, f"s => s.ism_tile === {tile} && !s.preview")
     assert stats["settings"]["ism_tile"] == tile and stats["width"] == stats["settings"]["width"]
+    # Another view while zoomed: its frames show no tile (REST would refuse one with that view), the
+    # page's REST requests leave it out, and the atlas comes back zoomed.
+    page.select_option("#viewmode", "final")
+    stats = wait_for_stats(page, "s => s.settings.view === 'final' && !s.preview")
+    assert stats["ism_tile"] == -1 and stats["settings"]["ism_tile"] == tile
+    rest = page.evaluate("async () => (await import('/static/js/api.js')).currentRequest()")
+    assert rest["view"] == "final" and "ism_tile" not in rest
+    page.select_option("#viewmode", "ism.filled")
+    wait_for_stats(page, f"s => s.settings.view === 'ism.filled' && s.ism_tile === {tile} && !s.preview")
+    assert page.evaluate("async () => (await import('/static/js/api.js')).currentRequest()")["ism_tile"] == tile
     click_at(page, 0.5, 0.5)
     wait_for_stats(page, "s => s.ism_tile === -1 && !s.preview")
     page.select_option("#viewmode", "final")

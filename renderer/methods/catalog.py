@@ -105,6 +105,7 @@ DEFAULT_METHOD = "ism"
 METHOD_NAMES = tuple(METHODS)
 # The methods' own buffers are their visibility maps, one tile per VPL of the sample that drew them: a
 # mean over samples (each with other VPLs) would be no map at all, so these views show one sample.
+# Each is an atlas laid out by common.glsl's atlasTileOrigin: `ism_tile` shows one of its tiles.
 VISIBILITY_MAP_VIEWS = tuple(dict.fromkeys(view for m in METHODS.values() for view in m.own_buffers))
 
 

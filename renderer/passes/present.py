@@ -18,6 +18,7 @@ import numpy as np
 
 from renderer.core.gl import bind_textures, set_uniforms
 from renderer.core.pipeline import VIEW_MAPPINGS, Gpu, Layout, RenderPass, Resources, Slot, view_slots
+from renderer.methods import VISIBILITY_MAP_VIEWS
 from renderer.passes.base import FullscreenPass
 from renderer.passes.compose import ComposePass
 
@@ -111,7 +112,7 @@ class PresentPass(FullscreenPass):
     def source_rect(self, frame: Frame) -> tuple[float, float, float, float]:
         """The part of the view's texture shown, in UV (offset, size): an ISM atlas view's one tile when
         the request names it (``ism_tile``; tiles as common.glsl's atlasTileOrigin lays them), else all."""
-        if frame.ism_tile < 0 or not frame.view.startswith("ism."):
+        if frame.ism_tile < 0 or frame.view not in VISIBILITY_MAP_VIEWS:
             return (0.0, 0.0, 1.0, 1.0)
         layout = frame.layout
         columns, (width, height) = layout.tiles_per_row, layout.atlas_size

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from renderer.methods import DEFAULT_METHOD
+from renderer.methods import DEFAULT_METHOD, VISIBILITY_MAP_VIEWS
 from renderer.request import FIELDS, RenderRequest
 from server.requests import build_request
 from server.state import AppState
@@ -32,10 +32,13 @@ def frame_request(state: AppState, controls: Controls, preview: bool = False) ->
             size = int(data.get(key) or FIELDS[key].default)
             least = max(int(FIELDS[key].lo or 1), 1 << math.isqrt(max(data["vpl_count"], 1) - 1).bit_length())
             data[key] = max(least, 1 << (max(size // divisor, 1).bit_length() - 1))  # a power of two
-    # A tile the atlas no longer has (fewer VPLs, a preview): the whole atlas. Bad values (a count
-    # under 1 too) are the request's to refuse, naming their field.
+    # A tile the atlas no longer has (fewer VPLs, a preview): the whole atlas; a view that is no atlas
+    # (the user went on to another view): no tile, which the controls keep for a return to the atlas.
+    # Bad values (a count under 1 too) are the request's to refuse, naming their field.
     vpls, bounces, tile = (data.get(key, FIELDS[key].default) for key in ("vpl_count", "bounces", "ism_tile"))
     if all(type(v) is int for v in (vpls, bounces, tile)) and min(vpls, bounces) >= 1 and tile >= vpls * bounces:
+        data.pop("ism_tile")
+    if "ism_tile" in data and data.get("view", FIELDS["view"].default) not in VISIBILITY_MAP_VIEWS:
         data.pop("ism_tile")
     request = build_request(state, data)
     if path_traced(request.method):

@@ -22,7 +22,7 @@ from fastapi import WebSocket, WebSocketDisconnect
 
 from renderer.errors import RequestError
 from renderer.lights import light_schema
-from renderer.methods import RADIANCE_VIEWS, describe_methods, view_legends
+from renderer.methods import RADIANCE_VIEWS, VISIBILITY_MAP_VIEWS, describe_methods, view_legends
 from renderer.methods.catalog import OVERLAY_VIEWS, SHARED_BUFFERS
 from renderer.request import FIELDS
 
@@ -120,7 +120,8 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
     """``hello``, once: the scenes (with a title for people), the views and each method's, the method
     catalogue, the views' legends, the light types' schema and the request fields' docs (the page
     builds its choices, legends, sliders and tooltips from them), the views drawn through the camera
-    (``camera_views``: the page's marks go over those), the device, the server's limits (the page keeps
+    (``camera_views``: the page's marks go over those), the VPL atlas views (``atlas_views``: a click
+    there picks a tile, ``ism_tile``), the device, the server's limits (the page keeps
     within them), the settings in force, the scene's objects and light presets (a ``lights`` entry
     each) and the replica serving the stream."""
     methods = describe_methods()
@@ -133,7 +134,7 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
         method_views={m["name"]: m["views"] for m in methods},
         methods=methods, legends=view_legends(), light_types=light_schema(),
         fields={name: {**spec.schema(), "default": spec.default} for name, spec in FIELDS.items()},
-        camera_views=list(CAMERA_VIEWS), replica=server.replica,
+        camera_views=list(CAMERA_VIEWS), atlas_views=list(VISIBILITY_MAP_VIEWS), replica=server.replica,
     )
 
 

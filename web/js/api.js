@@ -1,14 +1,17 @@
 // The REST calls of the page: the screenshot (POST /api/render) and the error view (POST /api/compare),
 // both for the current view, as jobs that show their time and can be cancelled; a failure shows the
 // server's reason.
+import { isAtlasView } from "./atlas.js";
 import { $ } from "./dom.js";
 import { endJob, startJob } from "./jobs.js";
 import { settingsInForce, state } from "./store.js";
 
-// The request of the current view, for the REST endpoints: the settings in force, every light.
+// The request of the current view, for the REST endpoints: the settings in force, every light; an atlas
+// tile only in an atlas view (the stream keeps the choice for a return to the atlas, REST refuses it).
 export function currentRequest() {
   const { quality, max_samples, light, light_index, lights, object, ...body } = settingsInForce();
   if (lights && lights.length > 1) body.lights = lights; else if (lights) body.light = lights[0];
+  if (!isAtlasView(body.view)) delete body.ism_tile;
   return body;
 }
 
