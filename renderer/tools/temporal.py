@@ -76,10 +76,17 @@ def light_path(renderer: Any, base: dict[str, Any], frames: int) -> list[dict[st
              "target": [light.target[0] + step * t, *light.target[1:]]} for t in range(frames)]
 
 
+def reference_frames(frames: int) -> list[int]:
+    """The frames of a path measured against the path tracer: every other one from the second."""
+    return list(range(1, frames, 2)) or [0]
+
+
 def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
              key: str = "temporal", reference_spp: int = 0) -> dict[str, Any]:
     """Render the path's indirect and direct views; the figures, frame times and pass breakdowns; with
-    `reference_spp`, the indirect light's error against Mitsuba 3 at the middle and last frames."""
+    `reference_spp`, the indirect light's error against Mitsuba 3 at every other frame (1, 3, 5, ...):
+    one frame's error moves by about 0.01 with its VPL set's luck, more than a persisting set's drift
+    (Sibenik, 1024 VPLs: 0.599 against 0.579 at the middle frame, 0.6125 against 0.615 over five)."""
     indirect, direct, frame_ms, passes, resplatted, flux, asked = [], [], [], [], [], [], []
     history = f"{key}-{id(base)}" if coherent else None
     path = light_path(renderer, base, frames)
@@ -103,12 +110,12 @@ def run_path(renderer: Any, base: dict[str, Any], frames: int, coherent: bool,
         from renderer.metrics import relative_rmse
         from renderer.reference import cached_components
 
-        for t in (frames // 2, frames - 1):
+        for t in reference_frames(frames):
             request = parse_request({**base, "light": path[t], "reference_spp": reference_spp})
             errors.append(round(relative_rmse(indirect[t], cached_components(request)["indirect"], box=4), 4))
     return {
         "indirect": motion_figures(indirect).as_dict(), "direct": motion_figures(direct).as_dict(),
-        "reference_error": errors,
+        "reference_error": errors, "reference_frames": reference_frames(frames) if reference_spp else [],
         "frame_ms": round(float(np.median(frame_ms[2:] or frame_ms)), 1), "passes": breakdown,
         "resplatted": resplatted, "images": indirect,
         "asked": round(float(np.median(asked[2:] or asked)), 4) if coherent and asked else None,
@@ -132,12 +139,18 @@ def temporal_rows(renderer: Any, scenes: list[tuple[str, str]], vpl_counts: list
     return rows
 
 
+def error_cell(errors: list[float]) -> str:
+    if not errors:
+        return "-"
+    return f"{np.mean(errors):.3f} ({min(errors):.3f}-{max(errors):.3f})" if len(errors) > 1 else f"{errors[0]:.3f}"
+
+
 def temporal_table(rows: list[dict[str, Any]], device: str, fields: dict[str, Any] | None = None) -> str:
     given = "".join(f", {name} {value}" for name, value in (fields or {}).items())
     lines = [f"Light sliding {STEP_FRACTION:.1%} of the scene box per frame, one sample per frame{given}, {device}",
              "", "| scene | VPLs | VPL set | indirect flicker | change | largest mean jump | RSM flux's jump "
              "| direct flicker | direct's largest mean jump | frame ms | re-splatted per frame "
-             "| tree queries per lit texel | indirect error vs Mitsuba (mid, last) |",
+             "| tree queries per lit texel | indirect error vs Mitsuba: mean (range) of frames 1, 3, 5, ... |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         splats = "all" if r["vpls"] == "fresh" else f"{np.median(r['resplatted'][2:] or r['resplatted']):.0f}"
@@ -147,5 +160,5 @@ def temporal_table(rows: list[dict[str, Any]], device: str, fields: dict[str, An
                      f"{r['direct']['flicker']:.3f} | {r['direct']['largest_mean_jump']:.2%} | "
                      f"{r['frame_ms']:.0f} | {splats} | "
                      f"{'-' if r.get('asked') is None else format(r['asked'], '.0%')} | "
-                     f"{', '.join(f'{e:.3f}' for e in r['reference_error']) or '-'} |")
+                     f"{error_cell(r['reference_error'])} |")
     return "\n".join(lines)
