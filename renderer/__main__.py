@@ -25,7 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
     render = commands.add_parser("render", help="render one request to PNG or NPY")
     render.add_argument("request", nargs="?", help="request JSON file (default: all defaults, the Cornell box)")
-    render.add_argument("-o", "--output", required=True, help="output file: .png (display) or .npy (linear)")
+    render.add_argument("-o", "--output", required=True,
+                        help="output file: .png (display) or .npy (linear); its folder is made if missing")
     render.add_argument("--scene", help="built-in scene name or scene file")
     render.add_argument("--width", type=int)
     render.add_argument("--height", type=int)
@@ -73,6 +74,10 @@ def main(argv: list[str] | None = None) -> int:
     except (RequestError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    problem = output_problem(output)  # before the render, not after it
+    if problem:
+        print(f"error: output {str(output)!r}: {problem}", file=sys.stderr)
+        return 2
 
     if request.method == "reference":
         return render_reference(request, output)
@@ -89,16 +94,44 @@ def main(argv: list[str] | None = None) -> int:
     except GLContextError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
-    output.parent.mkdir(parents=True, exist_ok=True)
-    if output.suffix.lower() == ".npy":
-        assert result.linear is not None
-        np.save(output, result.linear.astype(np.float32))
-    else:
-        from PIL import Image
-
-        Image.fromarray(result.display).save(output)
+    assert output.suffix.lower() != ".npy" or result.linear is not None
+    if not write_image(output, result.linear if output.suffix.lower() == ".npy" else result.display):
+        return 2
     print_timings(request, result, renderer.device)
     return 0
+
+
+def output_problem(output: Path) -> str | None:
+    """Why `output` cannot be written (its folder is made here, as the render would), or None."""
+    if output.is_dir():
+        return "is a folder"
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return f"its folder cannot be made ({exc.strerror or exc})"
+    if output.exists():
+        return None if os.access(output, os.W_OK) else "is not writable"
+    try:  # a file made and removed again: what a place that takes no files (/proc) refuses
+        output.touch()
+        output.unlink()
+    except OSError as exc:
+        return f"cannot be written ({exc.strerror or exc})"
+    return None
+
+
+def write_image(output: Path, image: np.ndarray) -> bool:
+    """Write linear values (.npy) or display bytes (.png); False (said on stderr) if the write failed."""
+    try:
+        if output.suffix.lower() == ".npy":
+            np.save(output, image.astype(np.float32))
+        else:
+            from PIL import Image
+
+            Image.fromarray(image).save(output)
+    except OSError as exc:
+        print(f"error: output {str(output)!r}: {exc.strerror or exc}", file=sys.stderr)
+        return False
+    return True
 
 
 def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-def]
@@ -114,13 +147,9 @@ def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-d
     except (RequestError, ReferenceUnavailable) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    output.parent.mkdir(parents=True, exist_ok=True)
-    if output.suffix.lower() == ".npy":
-        np.save(output, image.astype(np.float32))
-    else:
-        from PIL import Image
-
-        Image.fromarray(to_display(image, True, request.exposure, request.tone_map)).save(output)
+    npy = output.suffix.lower() == ".npy"
+    if not write_image(output, image if npy else to_display(image, True, request.exposure, request.tone_map)):
+        return 2
     print(f"{request.scene} {request.width}x{request.height}, reference ({request.reference_spp} spp), view "
           f"{request.view}: {time.perf_counter() - start:.1f} s (cached on disk)", file=sys.stderr)
     return 0

@@ -54,6 +54,12 @@ def test_cli_reports_bad_input_with_the_field_and_exit_code_2(tmp_path):
     done = run_cli("render", "-o", str(tmp_path / "x.jpg"))
     assert done.returncode == 2 and ".png or .npy" in done.stderr
     assert not (tmp_path / "x.png").exists()
+    # An output that cannot be written is refused before the render, in one line, not as a traceback.
+    (tmp_path / "folder.png").mkdir()
+    for output, reason in ((tmp_path / "folder.png", "is a folder"), (Path("/proc/x.png"), "cannot be written")):
+        done = run_cli("render", "-o", str(output), "--size", "16")
+        assert done.returncode == 2 and reason in done.stderr and "Traceback" not in done.stderr, done.stderr
+        assert " total " not in done.stderr  # no timings: nothing was rendered
 
 
 def test_cornell_box_geometry_is_the_measured_box():
