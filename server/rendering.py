@@ -24,8 +24,12 @@ class Message(BaseModel):
 
 
 ERROR_REPLIES: dict[int | str, dict[str, Any]] = {
-    400: {"model": Message, "description": "the body could not be parsed (not UTF-8 JSON)"},
+    # A body that is not UTF-8 JSON is a 422 like any other refusal (loc [], type json_invalid).
+    400: {"model": Message, "description": "the Host header names no host this server answers to "
+                                          "(ISM_ALLOWED_HOSTS), or an Accept weight is no number from 0 to 1"},
+    408: {"model": Message, "description": "the request body did not arrive within ISM_BODY_TIMEOUT_S"},
     413: {"model": Message, "description": "the request body is over the server's limit (ISM_MAX_BODY_BYTES)"},
+    500: {"model": Message, "description": "the render failed (its reason in detail)"},
     503: {"model": Message, "description": "too many renders or references waiting, the server is stopping, "
                                           "the render was stopped (deadline, render process restarted), or "
                                           "the scene could not be loaded for a reason of the server's"},

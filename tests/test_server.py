@@ -72,8 +72,14 @@ def test_the_accept_header_is_read_with_its_q_values_and_nothing_of_the_encoding
     assert choose_format(None, "image/jpeg;q=0, image/png") == "png"  # q=0: not this one
     assert choose_format(None, "image/jpeg, application/x-npy") == "jpeg"  # a tie: the header's order
     assert choose_format(None, "text/html, */*;q=0.8") == "png" and choose_format("npy", "image/jpeg") == "npy"
+    assert choose_format(None, "application/x-npy;q=0.5, */*") == "png"  # the wildcard's default, preferred
     reply = client.post("/api/render", json=SMALL, headers={"Accept": "application/x-npy;q=0.1, image/jpeg;q=0.9"})
     assert reply.headers["content-type"] == "image/jpeg"
+    # Every format refused: 406, not a PNG; a weight that is no number in [0, 1]: 400, not a guess.
+    for accept, status in (("image/png;q=0, image/jpeg;q=0, application/x-npy;q=0", 406), ("*/*;q=0", 406),
+                           ("application/x-npy; q=1.5", 400), ("image/png;q=abc", 400)):
+        reply = client.post("/api/render", json=SMALL, headers={"Accept": accept})
+        assert reply.status_code == status and "Accept" in reply.json()["detail"], (accept, reply.text)
     for body, params, field in (({**SMALL, "quality": 50}, None, "quality"),
                                 ({**SMALL, "format": "npy", "quality": 50}, None, "quality"),
                                 (SMALL, {"format": "jpeg"}, "format")):
@@ -435,7 +441,8 @@ def test_compare_refuses_what_it_cannot_honour_naming_it(client):
     # It measures the three radiance views and answers JSON (or a PNG error view): found scripting the
     # API as a new user, these were accepted and silently ignored.
     for body, query, field in (({"view": "gbuffer.normal"}, "", "view"), ({"format": "npy"}, "", "format"),
-                               ({"quality": 50}, "", "quality"), ({}, "?error=flip", "error")):
+                               ({"quality": 50}, "", "quality"), ({}, "?error=flip", "error"),
+                               ({}, "?imgae=indirect", "imgae")):
         reply = client.post(f"/api/compare{query}", json={**SMALL, **body})
         assert reply.status_code == 422 and reply.json()["detail"][0]["loc"] == [field], reply.text
 

@@ -83,6 +83,9 @@ async def flip_in_child(http: Request, pairs: dict[str, tuple[np.ndarray, np.nda
         return {key: data[key] for key in data.files}
 
 
+QUERY_PARAMETERS = ("image", "error")
+
+
 @router.post("/compare", responses={200: {"content": {"application/json": {}, "image/png": {}},
                                           "description": "metrics per component, or the error view"},
                                     **ERROR_REPLIES})
@@ -95,7 +98,12 @@ async def compare_with_reference(
 ) -> Any:
     """The request against its Mitsuba 3 reference (cached on disk once rendered)."""
     # What this endpoint cannot honour is refused, not ignored: it measures the three radiance views
-    # and answers JSON, or with `image` that view's error view as a PNG.
+    # and answers JSON, or with `image` that view's error view as a PNG; a misspelt ?image= would
+    # have turned the PNG asked for into JSON.
+    for name in http.query_params:
+        if name not in QUERY_PARAMETERS:
+            raise RequestError(name[:40], f"POST /api/compare reads only ?{' and ?'.join(QUERY_PARAMETERS)}: send "
+                                          "the request's fields in the JSON body")
     for name in ("format", "quality"):
         if name in body.model_fields_set:
             raise RequestError(name, "POST /api/compare answers JSON, or with ?image= a PNG error view: "

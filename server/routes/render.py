@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response
 
 from renderer.display import to_display
@@ -16,22 +17,26 @@ from server.encode import MEDIA_TYPES, encode_jpeg, encode_npy, encode_png
 from server.models import RequestBody, request_fields
 from server.reference_jobs import reference_components
 from server.render_process import Output
-from server.rendering import ERROR_REPLIES, render_for_client, until_disconnected
+from server.rendering import ERROR_REPLIES, Message, render_for_client, until_disconnected
 from server.requests import build_request, check_geometry
 from server.state import AppState, get_state, get_worker
 from server.worker import RenderWorker
 
 router = APIRouter(prefix="/api")
+# The wildcards stand for the default, PNG.
 ACCEPT_FORMATS = {"image/png": "png", "image/jpeg": "jpeg", "application/x-npy": "npy",
-                  "application/octet-stream": "npy"}
+                  "application/octet-stream": "npy", "image/*": "png", "*/*": "png"}
 
 
 def choose_format(explicit: str | None, accept: str | None) -> str:
     """The body's ``format``, else the Accept header's most preferred format (its q-values, ties in
-    the header's order; q=0 is "not this"), else png."""
+    the header's order), else png. q=0 is "not this" (RFC 9110, 12.4.2): a header that refuses every
+    format, PNG included, gets 406; one that names none of them gets PNG. A weight that is no number
+    in [0, 1] is refused (400) rather than guessed."""
     if explicit:
         return explicit
     offers: list[tuple[float, int, str]] = []
+    refused: set[str] = set()
     for order, part in enumerate((accept or "").split(",")):
         media, *parameters = (item.strip().lower() for item in part.split(";"))
         q = 1.0
@@ -41,10 +46,21 @@ def choose_format(explicit: str | None, accept: str | None) -> str:
                 try:
                     q = float(value)
                 except ValueError:
-                    q = 0.0  # a malformed weight: not a preference
-        if media in ACCEPT_FORMATS and 0.0 < q <= 1.0:
-            offers.append((-q, order, ACCEPT_FORMATS[media]))
-    return min(offers)[2] if offers else "png"
+                    q = math.nan
+                if not 0.0 <= q <= 1.0:  # NaN too
+                    raise HTTPException(400, f"Accept: {part.strip()[:60]!r} has a weight that is not a number "
+                                             "from 0 to 1")
+        if media in ACCEPT_FORMATS:
+            if q > 0.0:
+                offers.append((-q, order, ACCEPT_FORMATS[media]))
+            else:
+                refused.add(ACCEPT_FORMATS[media])
+    if offers:
+        return min(offers)[2]
+    if "png" in refused:
+        raise HTTPException(406, "Accept refuses every format this endpoint has: image/png, image/jpeg, "
+                                 "application/x-npy (or set the body's format)")
+    return "png"
 
 
 def check_encoding(http: Request, fmt: str, quality_set: bool) -> None:
@@ -60,6 +76,7 @@ def check_encoding(http: Request, fmt: str, quality_set: bool) -> None:
 
 @router.post("/render", response_class=Response,
              responses={200: {"content": {m: {} for m in MEDIA_TYPES.values()}, "description": "the image"},
+                        406: {"model": Message, "description": "the Accept header refuses every format"},
                         **ERROR_REPLIES})
 async def render(body: RequestBody, http: Request, state: AppState = Depends(get_state),
                  worker: RenderWorker = Depends(get_worker)) -> Response:
