@@ -144,12 +144,21 @@ def test_light_controls_select_edit_and_retype_a_light():
     ({"lights": []}, "lights"), ({"light_index": 1}, "light_index"), ({"light": None}, "light"),
     ({"objects": []}, "objects"), ({"interactive": "yes"}, "interactive"), ({"scene": 5}, "scene"),
     ({"object_move": [1]}, "object"), ({"object": "tall_block", "object_move": [1]}, "object_move"),
-    ({"zoom": 0}, "zoom"),
+    ({"zoom": 0}, "zoom"), ({"reset_view": "no"}, "reset_view"), ({"reset_view": 1}, "reset_view"),
+    ({"cancel": "x"}, "cancel"),
 ])
 def test_a_bad_control_is_an_error_naming_it(message, field):
     with pytest.raises(RequestError) as error:
         START.apply(message, DEFAULTS)
     assert error.value.field == field
+
+
+def test_scalar_controls_say_what_they_take_and_whole_floats_are_integers():
+    with pytest.raises(RequestError, match="zoom: must be a finite number$"):
+        START.apply({"zoom": "x"}, DEFAULTS)
+    assert START.apply({"quality": 50.0, "max_samples": 8.0}, DEFAULTS).quality == 50
+    with pytest.raises(RequestError, match="quality: must be an integer"):
+        START.apply({"quality": 50.5}, DEFAULTS)
 
 
 def test_a_pick_is_a_point_of_the_frame():

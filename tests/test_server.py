@@ -309,7 +309,9 @@ def test_stream_reports_bad_messages_and_goes_on(client):
                            ('{"vpl_count": -5}', "vpl_count"), ('{"bounces": -1}', "bounces"),
                            ('{"vpl_count": -5, "orbit": [0.1, 0], "interactive": true}', "vpl_count"),
                            ('{"light": {"cutoff_deg": 200}}', "light.cutoff_deg"), ('{"scene": "../x.obj"}', "scene"),
-                           ('{"orbit": [1]}', "orbit"), ('{"quality": 0}', "quality")):
+                           ('{"orbit": [1]}', "orbit"), ('{"quality": 0}', "quality"),
+                           ('{"cancel": "x"}', "cancel"), ('{"reset_view": "no"}', "reset_view"),
+                           ('{"view": "ism.raw", "ism_tile": 99999}', "ism_tile")):
             expect_error(ws, bad, field)
         ws.send_text(json.dumps({"vpl_count": 4}))
         _, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 4)

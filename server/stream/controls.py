@@ -15,6 +15,7 @@ it moves something.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, NamedTuple
@@ -137,8 +138,18 @@ def checked(accept: Callable[[Any], bool], rule: str) -> Parse:
 
 
 def integer(low: int, high: int) -> Parse:
-    return checked(lambda v: isinstance(v, int) and not isinstance(v, bool) and low <= v <= high,
-                   f"must be an integer from {low} to {high}")
+    """An integer control; a whole float is its integer (3.0 is 3), as for the request's fields."""
+    def parse(key: str, value: Any) -> int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not (isinstance(value, int) and not isinstance(value, bool) and low <= value <= high):
+            raise RequestError(key, f"must be an integer from {low} to {high}")
+        return value
+    return parse
+
+
+def boolean(rule: str = "must be true or false") -> Parse:
+    return checked(lambda v: isinstance(v, bool), rule)
 
 
 def vector(key: str, value: Any) -> list[float]:
@@ -146,7 +157,9 @@ def vector(key: str, value: Any) -> list[float]:
 
 
 def number(key: str, value: Any) -> float:
-    return motion.parse_vector([value], key, 1)[0]
+    if not (isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)):
+        raise RequestError(key, "must be a finite number")
+    return float(value)
 
 
 def parse_lights(key: str, value: Any) -> tuple[Json, ...]:
@@ -229,18 +242,17 @@ DISPLAY_FIELDS = ("exposure", "tone_map")  # applied to the kept linear mean whe
 # In the order they apply (a new scene first, the fields after it; lights before light_index before
 # light), motions last; an error names the first wrong control in this order.
 CONTROLS: dict[str, Control] = {
-    "cancel": Control(),  # back to the last full-quality frame's controls
+    "cancel": Control(boolean("must be true (back to the last full-quality frame's controls)")),
     "pick": Control(parse_point),  # answered with the object there, which becomes the selected one
     "scene": Control(checked(lambda v: isinstance(v, str), "must be a string"),
                      lambda controls, scene, context: controls.for_scene(scene, context.defaults)),
     **{key: Control(apply=set_request_field(key), display_only=key in DISPLAY_FIELDS) for key in STREAM_FIELDS},
     "max_samples": Control(integer(1, 1024), set_field("max_samples")),
-    "reference": Control(checked(lambda v: isinstance(v, bool),
-                                 "must be true (path-trace the current view for its metrics) or false (stop)"),
+    "reference": Control(boolean("must be true (path-trace the current view for its metrics) or false (stop)"),
                          display_only=True),
-    "interactive": Control(checked(lambda v: isinstance(v, bool), "must be true or false")),
+    "interactive": Control(boolean()),
     "quality": Control(integer(1, 100), set_field("quality"), display_only=True),
-    "reset_view": Control(apply=lambda controls, reset, context: replace(
+    "reset_view": Control(boolean("must be true (the scene's own camera)"), lambda controls, reset, context: replace(
         controls, camera=dict(context.defaults["camera"])) if reset else controls),
     "camera": Control(checked(is_object, "must be an object"),
                       lambda controls, pose, _: replace(controls, camera={**controls.camera, **pose})),

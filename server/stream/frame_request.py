@@ -36,7 +36,9 @@ def frame_request(state: AppState, controls: Controls, preview: bool = False) ->
     # (the user went on to another view): no tile, which the controls keep for a return to the atlas.
     # Bad values (a count under 1 too) are the request's to refuse, naming their field.
     vpls, bounces, tile = (data.get(key, FIELDS[key].default) for key in ("vpl_count", "bounces", "ism_tile"))
-    if all(type(v) is int for v in (vpls, bounces, tile)) and min(vpls, bounces) >= 1 and tile >= vpls * bounces:
+    most = FIELDS["ism_tile"].hi  # past the field's own bound it is the request's to refuse
+    if (all(type(v) is int for v in (vpls, bounces, tile)) and min(vpls, bounces) >= 1
+            and vpls * bounces <= tile <= (most if most is not None else tile)):
         data.pop("ism_tile")
     if "ism_tile" in data and data.get("view", FIELDS["view"].default) not in VISIBILITY_MAP_VIEWS:
         data.pop("ism_tile")

@@ -124,7 +124,7 @@ class StreamSession:
     async def apply(self, text: str) -> None:
         """Merge one control message into the state, all or nothing."""
         message = parse_message(text, CONTROLS)
-        if message.get("cancel"):
+        if "cancel" in message and CONTROLS["cancel"].parse("cancel", message["cancel"]):  # true, else refused
             await self.cancel()
             return
         if "pick" in message:
