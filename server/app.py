@@ -55,10 +55,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     """The demo application."""
     settings = settings or Settings()
     supervisor = Supervisor()
-    references = References(settings, supervisor)
+    metrics = Metrics()
+    references = References(settings, supervisor, metrics)
     scene_loads = SceneLoads(settings.scene_load_deadline_s)
     state = AppState(settings=settings, scenes=SceneCatalogue(settings.scene_dirs), supervisor=supervisor,
-                     references=references, scene_loads=scene_loads, metrics=Metrics())
+                     references=references, scene_loads=scene_loads, metrics=metrics)
     check_stream_defaults(state)
 
     @asynccontextmanager

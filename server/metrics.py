@@ -1,7 +1,8 @@
 """``GET /metrics`` for operators, in the Prometheus text format (prometheus-client).
 
 Counted as they happen (any thread): frames and renders by kind (``stream``, ``preview``, ``rest``;
-a render process's other jobs by their command), render times per method, and refusals by the field
+a render process's other jobs by their command; ``reference`` for a path-traced reference, or
+``reference_cached`` when the disk cache had it), render times per method, and refusals by the field
 that was refused (``queue`` for a full queue, ``stream`` for a stream turned away). Read at each
 scrape from the state: streams, each render process's queue, restarts and liveness, and the
 reference process's. Each app has a registry of its own, so several apps in one process (the tests)
@@ -29,7 +30,9 @@ MAX_FIELDS = 64  # ... and past this many distinct fields the rest count as "oth
 # What a refusal may name besides the request's fields and the stream's controls; any other name (a
 # client's unknown key, a JSON decode's character offset) counts as "unknown", so junk keys neither make
 # series nor push the real names into "other".
-REFUSAL_NAMES = frozenset({"request", "camera", "light", "lights", "objects", "queue", "stream", "message", "body"})
+# ("format" and "quality": the REST body's encoding; "query": a bad ?image= or ?error= of /api/compare.)
+REFUSAL_NAMES = frozenset({"request", "camera", "light", "lights", "objects", "queue", "stream", "message", "body",
+                           "format", "quality", "query"})
 
 
 class Metrics:

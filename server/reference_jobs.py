@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import asyncio
 import importlib.util
+import time
 import uuid
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from server.state import AppState
 from server.supervisor import Supervisor
 from server.worker import RenderWorker
 
+if TYPE_CHECKING:
+    from server.metrics import Metrics
+
 
 def reference_available() -> bool:
     return importlib.util.find_spec("mitsuba") is not None
@@ -36,9 +40,10 @@ def reference_available() -> bool:
 class References:
     """The reference process's worker (made on first use) and the cache in front of it."""
 
-    def __init__(self, settings: Settings, supervisor: Supervisor) -> None:
+    def __init__(self, settings: Settings, supervisor: Supervisor, metrics: Metrics | None = None) -> None:
         self.settings = settings
         self.supervisor = supervisor
+        self.metrics = metrics  # counts each reference: kind "reference", or "reference_cached" from the disk
         self.worker: RenderWorker | None = None
         self._starting = asyncio.Lock()
 
@@ -51,8 +56,11 @@ class References:
                                          "'ism-gi[reference]')")
         check_reference_cost(request, self.settings)
         cache_dir = self.settings.reference_cache
+        started = time.perf_counter()
         cached = await asyncio.to_thread(load_cached, request, cache_dir)
         if cached is not None:
+            if self.metrics is not None:
+                self.metrics.rendered("reference_cached", "reference", time.perf_counter() - started)
             return cached
         worker = await self._worker()
         key = f"reference:{uuid.uuid4().hex}"
@@ -62,6 +70,8 @@ class References:
         except asyncio.CancelledError:
             worker.cancel(key)  # waiting: dropped; running: its process is stopped
             raise
+        if self.metrics is not None:
+            self.metrics.rendered("reference", "reference", time.perf_counter() - started)
         await asyncio.to_thread(evict, cache_dir, self.settings.reference_cache_bytes)
         return components
 

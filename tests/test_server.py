@@ -429,6 +429,11 @@ def test_compare_gives_metrics_per_component_and_an_error_view(client):
     assert view.headers["content-type"] == "image/png"
     assert Image.open(io.BytesIO(view.content)).size == (48, 48)
     assert client.post("/api/compare", json={**body, "method": "reference"}).status_code == 422
+    # The references count in /metrics (the second from the disk cache), and a refused format as itself.
+    assert client.post("/api/render", json={**SMALL, "format": "gif"}).status_code == 422
+    text = client.get("/metrics").text
+    assert 'ism_renders_total{kind="reference_cached",method="reference"}' in text
+    assert 'ism_render_seconds_count{method="reference"}' in text and 'ism_refusals_total{field="format"}' in text
 
 
 def test_a_body_that_is_no_json_object_is_told_what_it_must_be(client):
