@@ -50,7 +50,8 @@ OBJECT_FIELDS: dict[str, Spec] = {
 MAX_OBJECTS_MOVED = 64
 
 FIELDS: dict[str, Spec] = {
-    "scene": Spec("str", "cornell_box", "built-in scene name or path to an OBJ/glTF/GLB file"),
+    "scene": Spec("str", "cornell_box", "a scene as GET /api/scenes names it (cornell_box, sibenik/sibenik.obj: "
+                  "a file under the scene folders); the CLI and Python API also take a path to an OBJ/glTF/GLB"),
     "width": Spec("int", 512, "image width, pixels", 16, 4096),
     "height": Spec("int", 512, "image height, pixels", 16, 4096),
     "vpl_count": Spec("int", 256, "number of virtual point lights", 1, 4096),
