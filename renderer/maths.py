@@ -68,10 +68,23 @@ def rotate(vector: np.ndarray, axis: np.ndarray, degrees: float) -> np.ndarray:
             + axis * np.dot(axis, vector) * (1 - math.cos(angle)))
 
 
-def turn(direction: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
-    """A direction turned by yaw about world up, then pitch about its right axis (degrees)."""
-    direction = rotate(direction, WORLD_UP, -yaw)
-    right = np.cross(direction, WORLD_UP)
+def turn(direction: np.ndarray, yaw: float, pitch: float, view_forward: np.ndarray | None = None) -> np.ndarray:
+    """A direction turned by yaw about world up, then pitch about its right axis (degrees).
+
+    With `view_forward` (a camera's), as the drag is seen on screen: yaw toward the view's right,
+    pitch about the view's right axis, so a beam follows the mouse whichever way it points (about
+    world up and its own right, a spot aimed almost straight down swung sideways on a drag up and
+    hardly moved on one across)."""
+    direction = np.asarray(direction, dtype=np.float64)
+    right = None if view_forward is None else np.cross(np.asarray(view_forward, dtype=np.float64), WORLD_UP)
+    if right is None or np.linalg.norm(right) < 1e-9:  # no view, or one looking straight up or down
+        direction = rotate(direction, WORLD_UP, -yaw)
+        right = np.cross(direction, WORLD_UP)
+    else:
+        right /= np.linalg.norm(right)
+        across = np.cross(direction, right)  # turning about it moves the direction toward the view's right
+        if np.linalg.norm(across) > 1e-9:
+            direction = rotate(direction, across / np.linalg.norm(across), yaw)
     if np.linalg.norm(right) > 1e-9:
         direction = rotate(direction, right / np.linalg.norm(right), pitch)
     return direction

@@ -71,6 +71,21 @@ def test_light_moves_with_the_image_plane_and_aims_about_world_up():
     np.testing.assert_allclose(np.abs(aimed["target"]), (1, 0, 0), atol=1e-12)
 
 
+def test_aiming_follows_the_drag_on_screen_whichever_way_the_beam_points():
+    """The camera looks along +z, so its right is -x: a drag right moves the beam's spot right on
+    screen, a drag up moves it up (away across the floor for a spot aimed down)."""
+    down = {"type": "spot", "position": (0.0, 1.0, 0.0), "target": (0.0, 0.0, 0.0)}
+    right = motion.aim_light(down, 10.0, 0.0, CAMERA)["target"]
+    assert right[0] < -0.1 and abs(right[2]) < 1e-9, right
+    up = motion.aim_light(down, 0.0, 10.0, CAMERA)["target"]
+    assert up[2] > 0.1 and abs(up[0]) < 1e-9, up
+    ahead = {"type": "spot", "position": (0.0, 0.0, -1.0), "target": (0.0, 0.0, 0.0)}
+    turned = motion.aim_light(ahead, 10.0, 10.0, CAMERA)["target"]
+    assert turned[0] < -0.1 and turned[1] > 0.1, turned
+    sun = {"type": "directional", "direction": (0.0, -1.0, 0.0), "irradiance": (1.0, 1.0, 1.0)}
+    assert motion.aim_light(sun, 10.0, 0.0, CAMERA)["direction"][0] < -0.1
+
+
 @pytest.mark.parametrize("bad", [[1], [1, "a"], [1, float("nan")], [True, 1], "12", None])
 def test_control_vectors_are_checked(bad):
     with pytest.raises(RequestError, match="orbit"):

@@ -90,8 +90,10 @@ class LightType:
         raise NotImplementedError
 
     @classmethod
-    def aimed(cls, fields: dict[str, Any], yaw_deg: float, pitch_deg: float) -> dict[str, Any]:
-        """The light's fields after a drag that turns it (yaw about world up, pitch about its right)."""
+    def aimed(cls, fields: dict[str, Any], yaw_deg: float, pitch_deg: float,
+              view_forward: np.ndarray | None = None) -> dict[str, Any]:
+        """The light's fields after a drag that turns it (yaw about world up, pitch about its right, or
+        about the right of the view looking along `view_forward`: renderer.maths.turn)."""
         return dict(fields)
 
 

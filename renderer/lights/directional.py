@@ -83,9 +83,10 @@ class DirectionalLight(LightType):
         return cls.aimed(fields, drag[0] * DRAG_DEGREES, -drag[1] * DRAG_DEGREES)
 
     @classmethod
-    def aimed(cls, fields: dict[str, Any], yaw_deg: float, pitch_deg: float) -> dict[str, Any]:
+    def aimed(cls, fields: dict[str, Any], yaw_deg: float, pitch_deg: float,
+              view_forward: np.ndarray | None = None) -> dict[str, Any]:
         direction = np.asarray(fields["direction"], dtype=np.float64)
-        return {**fields, "direction": as_tuple(turn(direction, yaw_deg, pitch_deg))}
+        return {**fields, "direction": as_tuple(turn(direction, yaw_deg, pitch_deg, view_forward))}
 
 
 def orthographic(left: float, right: float, bottom: float, top: float, near: float, far: float) -> np.ndarray:

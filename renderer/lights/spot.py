@@ -82,10 +82,11 @@ class SpotLight(LightType):
         return shifted(fields, ("position", "target"), shift)
 
     @classmethod
-    def aimed(cls, fields: dict[str, Any], yaw_deg: float, pitch_deg: float) -> dict[str, Any]:
+    def aimed(cls, fields: dict[str, Any], yaw_deg: float, pitch_deg: float,
+              view_forward: np.ndarray | None = None) -> dict[str, Any]:
         """The axis turns about the position."""
         if "target" not in fields:
             return dict(fields)
         position = np.asarray(fields["position"], dtype=np.float64)
         axis = np.asarray(fields["target"], dtype=np.float64) - position
-        return {**fields, "target": as_tuple(position + turn(axis, yaw_deg, pitch_deg))}
+        return {**fields, "target": as_tuple(position + turn(axis, yaw_deg, pitch_deg, view_forward))}

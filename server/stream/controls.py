@@ -269,8 +269,8 @@ CONTROLS: dict[str, Control] = {
                    motion=True),
     "zoom": Control(number, lambda controls, v, _: replace(controls, camera=motion.zoom(controls.camera, v)),
                     motion=True),
-    "light_aim": Control(vector, lambda controls, v, _: controls.with_light(motion.aim_light(controls.light, *v)),
-                         motion=True),
+    "light_aim": Control(vector, lambda controls, v, _: controls.with_light(
+        motion.aim_light(controls.light, *v, controls.camera)), motion=True),
     "light_move": Control(vector, lambda controls, v, _: controls.with_light(
         motion.move_light(controls.light, controls.camera, *v)), motion=True),
     "object_move": Control(apply=move_object("object_move", vector, lambda transform, controls, v: motion.move_object(

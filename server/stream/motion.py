@@ -114,11 +114,15 @@ def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: flo
     return dict(light) if kind is None else kind.moved(light, image_plane_shift(camera, dx, dy), (dx, dy))
 
 
-def aim_light(light: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
-    """The light turned as its type turns (yaw about world up, pitch about the light's right axis): a
-    spot's axis, a directional light's direction; a point light shines everywhere and stays."""
+def aim_light(light: dict[str, Any], yaw: float, pitch: float, camera: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The light turned as its type turns: a spot's axis, a directional light's direction (a point
+    light shines everywhere and stays); yaw about world up, pitch about the `camera`'s right axis, so
+    that the beam follows the drag on screen (without a camera, about the light's own right axis)."""
     kind = light_type(light)
-    return dict(light) if kind is None else kind.aimed(light, yaw, pitch)
+    if kind is None:
+        return dict(light)
+    forward = None if camera is None else _point(camera, "target") - _point(camera, "position")
+    return kind.aimed(light, yaw, pitch, forward)
 
 
 def move_object(transform: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> dict[str, Any]:
