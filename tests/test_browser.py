@@ -877,6 +877,33 @@ def test_a_refused_control_goes_back_to_the_value_in_force_and_says_why(page):
     wait_for_stats(page, "s => !s.preview && s.settings.vpl_count === 8")
     assert page.eval_on_selector("#vpl_count", "e => e.value") == "3"
     page.click("#error_close")
+    # A field the stream reports only once set (bounces, at its default 1) goes back as well: more VPLs
+    # than points is refused with 2 bounces, and the select shows 1 again, so choosing 2 later sends it.
+    send_controls(page, "{vpl_count: 1024, point_count: 1000}")
+    wait_for_stats(page, "s => !s.preview && s.settings.point_count === 1000 && s.settings.vpl_count === 1024")
+    page.select_option("#bounces", "2")
+    page.wait_for_function("window.ism.lastError && window.ism.lastError.field === 'vpl_count'", timeout=10000)
+    page.wait_for_function("document.getElementById('bounces').value === '1'", timeout=5000)
+    page.click("#error_close")
+    send_controls(page, "{vpl_count: 8, point_count: 100000}")
+    wait_for_stats(page, "s => !s.preview && s.settings.vpl_count === 8 && s.settings.point_count === 100000")
+
+
+def test_quick_clicks_on_add_and_remove_build_on_the_lights_sent_and_panels_cover_the_marks(page):
+    wait_for_stats(page, "s => !s.preview")
+    for _ in range(3):  # faster than a frame: each builds on the list the last one sent
+        page.click("#light_add")
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.lights.length === 4", timeout_ms=60000)
+    intensities = [light["intensity"][0] for light in stats["settings"]["lights"][1:]]
+    assert len(set(intensities)) == 1, intensities  # a quarter of the brightest each, not of the last
+    for _ in range(3):
+        page.click("#light_remove")
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.lights.length === 1", timeout_ms=60000)
+    assert stats["settings"]["lights"][0]["type"] == "spot", "the scene's light stays"
+    # The page's panels over the frame lie above the light marks.
+    marks = page.evaluate("Number(getComputedStyle(document.getElementById('marks')).zIndex)")
+    for panel in ("help", "error", "stale"):
+        assert page.evaluate(f"Number(getComputedStyle(document.getElementById('{panel}')).zIndex)") > marks
 
 
 @pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")

@@ -61,6 +61,7 @@ function draw(stats) {
   const { settings } = stats;
   if (drawAtlas(context, stats, width, height)) return;
   if (!(state.hello?.camera_views || []).includes(setting(settings, "view"))) return;  // a light's map, an atlas
+  if (!$("stale").hidden) return;  // an error view of an earlier camera covers the frame: no marks of this one
   const project = projector(settings.camera, width, height);
   const px = width / 400;  // line widths and sizes follow the canvas
   context.lineWidth = Math.max(1, px);

@@ -53,21 +53,30 @@ export function controls() {
     ism_size: Number($("ism_size").value), ism_triangles: Number($("ism_triangles").value) };
 }
 
-// The panel from settings (a shared URL, a cancel's return to the last frame).
-export function restore(settings) {
-  if (settings.vpl_count) $("vpl_count").value = Math.round(Math.log2(settings.vpl_count));
-  if (settings.point_count) $("point_count").value = Math.log10(settings.point_count).toFixed(1);
-  if (settings.points_per_ism) {
+// The panel from settings: with a `source` (a shared URL, a refusal, a cancel, a settled frame) the
+// settings in force, where a field the stream does not report is at its default, so a refused value
+// the user set goes back to the one in force; without (the hello's stream defaults) only those given.
+export function restore(settings, source) {
+  const value = (name) => (source ? setting(settings, name) : settings[name]);
+  const vpls = value("vpl_count"), points = value("point_count"), samples = value("max_samples");
+  if (vpls) $("vpl_count").value = Math.round(Math.log2(vpls));
+  if (points) $("point_count").value = Math.log10(points).toFixed(1);
+  const perIsm = value("points_per_ism");
+  const slider = $("points_per_ism");
+  if (perIsm) {
     // Points per ISM at most the points: a count the points cut down keeps the slider where the user
     // put it (the output shows the count in force), so more points give it back.
-    const points = setting(settings, "point_count");
-    const cut = points && settings.points_per_ism >= points && 2 ** Number($("points_per_ism").value) > points;
-    if (!cut) $("points_per_ism").value = Math.round(Math.log2(settings.points_per_ism));
+    const cut = points && perIsm >= points && 2 ** Number(slider.value) > points;
+    if (!cut) slider.value = Math.round(Math.log2(perIsm));
+  } else if (source) {
+    slider.value = slider.defaultValue;  // not set: the renderer's own, min(points, 2048)
   }
-  if (settings.max_samples) $("max_samples").value = Math.round(Math.log2(settings.max_samples));
-  if (settings.ism_size) $("ism_size").value = settings.ism_size;
-  if (settings.ism_triangles !== undefined) restoreOption("ism_triangles", settings.ism_triangles);
-  if (settings.bounces) $("bounces").value = settings.bounces;
+  if (samples) $("max_samples").value = Math.round(Math.log2(samples));
+  if (value("ism_size")) $("ism_size").value = value("ism_size");
+  if (value("ism_triangles") !== undefined && value("ism_triangles") !== null) {
+    restoreOption("ism_triangles", value("ism_triangles"));
+  }
+  if (value("bounces")) $("bounces").value = value("bounces");
   showOutputs();
 }
 

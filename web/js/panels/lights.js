@@ -64,7 +64,8 @@ export function restore(settings) {
 
 // A new point light that lights the scene without hiding another: halfway from the selected light to
 // what it aims at (a point light: towards the camera's target; a sun: above that target), moved aside
-// from any light already near there, at a quarter of the selected light's intensity.
+// from any light already near there (labels a fifth of the view's reach apart), at a quarter of the
+// brightest light's intensity (of the selected one's, each new light came out a quarter of the last).
 function addLight() {
   const next = lights.map((l) => ({ ...l }));
   if (next.length >= MAX_LIGHTS) { showError(`at most ${MAX_LIGHTS} lights`); return; }
@@ -77,23 +78,31 @@ function addLight() {
   const forward = camera.target.map((v, i) => v - camera.position[i]);
   const right = [-forward[2], 0, forward[0]].map((v) => v / Math.max(Math.hypot(forward[0], forward[2]), 1e-9));
   for (let tries = 0; tries < MAX_LIGHTS; tries += 1) {  // aside from the lights near there
-    const near = next.some((l) => l.position && Math.hypot(...l.position.map((v, i) => v - position[i])) < 0.1 * reach);
+    const near = next.some((l) => l.position && Math.hypot(...l.position.map((v, i) => v - position[i])) < 0.2 * reach);
     if (!near) break;
-    position = position.map((v, i) => v + 0.15 * reach * right[i]);
+    position = position.map((v, i) => v + 0.25 * reach * right[i]);
   }
-  const peak = Math.max(...(light.intensity || light.irradiance || [1, 1, 1]));
-  const intensity = Number((0.25 * (light.intensity ? peak : peak * reach * reach)).toPrecision(3));
+  const peakOf = (l) => Math.max(...(l.intensity || (l.irradiance || [1, 1, 1]).map((v) => v * reach * reach)));
+  const intensity = Number((0.25 * Math.max(...next.map(peakOf))).toPrecision(3));
   next.push({ type: "point", position: position.map((v) => Number(v.toFixed(4))), intensity: [intensity, intensity, intensity] });
-  signature = null;
-  send({ lights: next, light_index: next.length - 1, interactive: false });
+  sendLights(next, next.length - 1);
 }
 
+// The selected light removed; the one after it (else the one before) is selected.
 function removeLight() {
   if (lights.length <= 1) return;
   const next = lights.map((l) => ({ ...l }));
-  next.splice($("light_select").selectedIndex, 1);
-  signature = null;
-  send({ lights: next, light_index: 0, interactive: false });
+  const index = $("light_select").selectedIndex;
+  next.splice(index, 1);
+  sendLights(next, Math.min(index, next.length - 1));
+}
+
+// A new list of lights, shown at once as the pending one: a second click before its frame builds on
+// it, not on the lights of the last frame (ten quick clicks on Add made three lights). A refusal
+// restores the settings in force.
+function sendLights(next, index) {
+  send({ lights: next, light_index: index, interactive: false });
+  syncLights({ ...settingsInForce(), lights: next, light_index: index }, true);
 }
 
 // The controls show the selected light of the settings in force; they are set from them when the
