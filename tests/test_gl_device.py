@@ -167,3 +167,15 @@ def test_the_module_lists_the_devices_without_moderngl_or_numpy():
     result = subprocess.run([sys.executable, "-m", "renderer.core.gl"], capture_output=True, text=True, cwd=ROOT,
                             timeout=60, env={**os.environ, "ISM_EGL_DEVICE": "99"})
     assert result.returncode == 1 and "ISM_EGL_DEVICE=99" in json.loads(result.stdout)["error"]
+
+
+def test_the_rendering_process_keeps_its_frame_sized_arrays_mapped(renderer):
+    """Renderer() sets glibc's heap thresholds (renderer/core/memory.py): the readback's arrays are not
+    faulted in again every frame. Only where the C library is glibc."""
+    import platform
+
+    from renderer.core import memory
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt is glibc's")
+    assert memory._done and memory.keep_freed_memory()
