@@ -22,7 +22,6 @@ import numpy as np
 from renderer.core.coherence import CoherentVpls
 from renderer.core.frame import Frame, build_frame
 from renderer.core.gl import check_gl_error, create_context, describe_context
-from renderer.core.memory import keep_freed_memory
 from renderer.core.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
 from renderer.core.records import unpack_vpls
 from renderer.core.shaders import ShaderLibrary
@@ -121,7 +120,6 @@ class Renderer:
     """Headless GI renderer on one EGL context. Not thread-safe: one thread owns it."""
 
     def __init__(self, ctx: moderngl.Context | None = None, timing: str = "auto") -> None:
-        keep_freed_memory()  # the process that renders: its frame-sized arrays stay mapped (core/memory.py)
         self.ctx = ctx if ctx is not None else create_context()
         timing = resolve_timing(timing, str(self.ctx.info["GL_RENDERER"]))
         self.shaders = ShaderLibrary(self.ctx)

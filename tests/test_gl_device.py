@@ -170,8 +170,8 @@ def test_the_module_lists_the_devices_without_moderngl_or_numpy():
 
 
 def test_the_rendering_process_keeps_its_frame_sized_arrays_mapped(renderer):
-    """Renderer() sets glibc's heap thresholds (renderer/core/memory.py): the readback's arrays are not
-    faulted in again every frame. Only where the C library is glibc."""
+    """Making the GL context sets glibc's heap thresholds (renderer/core/memory.py): the readback's
+    arrays are not faulted in again every frame. Only where the C library is glibc."""
     import platform
 
     from renderer.core import memory

@@ -224,6 +224,9 @@ def create_context(environ: Mapping[str, str] = os.environ) -> moderngl.Context:
     """
     import moderngl
 
+    from renderer.core.memory import keep_freed_memory
+
+    keep_freed_memory()  # the process that renders: its frame-sized arrays stay mapped (core/memory.py)
     devices = egl_devices()
     require_gpu = _truthy(environ.get("ISM_REQUIRE_GPU"))
     choice = choose_device(devices, requested_device(environ), require_gpu)
