@@ -879,13 +879,13 @@ def test_a_refused_control_goes_back_to_the_value_in_force_and_says_why(page):
     page.click("#error_close")
     # A field the stream reports only once set (bounces, at its default 1) goes back as well: more VPLs
     # than points is refused with 2 bounces, and the select shows 1 again, so choosing 2 later sends it.
-    send_controls(page, "{vpl_count: 1024, point_count: 1000}")
+    send_controls(page, "{vpl_count: 1024, point_count: 1000, points_per_ism: 1000, bounces: 1}")
     wait_for_stats(page, "s => !s.preview && s.settings.point_count === 1000 && s.settings.vpl_count === 1024")
     page.select_option("#bounces", "2")
     page.wait_for_function("window.ism.lastError && window.ism.lastError.field === 'vpl_count'", timeout=10000)
     page.wait_for_function("document.getElementById('bounces').value === '1'", timeout=5000)
     page.click("#error_close")
-    send_controls(page, "{vpl_count: 8, point_count: 100000}")
+    send_controls(page, "{vpl_count: 8, point_count: 100000, points_per_ism: 2048}")
     wait_for_stats(page, "s => !s.preview && s.settings.vpl_count === 8 && s.settings.point_count === 100000")
 
 
