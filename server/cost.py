@@ -64,8 +64,9 @@ def check_cost(request: RenderRequest, settings: Settings) -> Cost:
 
 def check_exact_cost(request: RenderRequest, defaults: dict[str, Any], settings: Settings) -> None:
     """A method that rasterises the whole scene into every VPL's map (ir) within ISM_MAX_EXACT_TRIANGLES:
-    the scene's tessellated triangles (its defaults' ``exact_triangles``) x VPLs of every generation x
-    samples, else an error naming the field. (Sibenik's 75,113 x 256 VPLs take 9 s a sample on llvmpipe.)"""
+    the scene's triangles (its defaults' ``exact_triangles``: renderer/scenes/gpu.py, a long one counted
+    as PATCH_COST) x VPLs of every generation x samples, else an error naming the field. (Sibenik's
+    66,322 short and 7,231 long triangles x 256 VPLs take 15 s a sample on llvmpipe.)"""
     if not method(request.method).draws_scene_per_vpl:
         return
     total = float(defaults.get("exact_triangles", 0)) * layout_of(request).total_vpls * request.samples
@@ -74,7 +75,7 @@ def check_exact_cost(request: RenderRequest, defaults: dict[str, Any], settings:
     _samples_over(request, total, settings.max_exact_triangles, "the exact shadow maps", "triangles",
                   "ISM_MAX_EXACT_TRIANGLES")
     raise RequestError("vpl_count", f"the exact shadow maps would rasterise {total:.3g} triangles (the scene's "
-                                    f"{defaults['exact_triangles']:,} tessellated x VPLs x samples), over this "
+                                    f"{defaults['exact_triangles']:,} x VPLs x samples), over this "
                                     f"server's {settings.max_exact_triangles:.3g} (ISM_MAX_EXACT_TRIANGLES): use "
                                     "fewer VPLs, or method ism")
 

@@ -68,7 +68,8 @@ class Settings(BaseSettings):
                                      "at 1024 samples): each sample has a fixed cost beyond the gather")
     max_splats: float = Field(2.0e8, gt=0, description="ISM splats per frame (vpl_count x points_per_ism)")
     max_exact_triangles: float = Field(5.0e7, gt=0, description="triangles method ir rasterises for one "
-                                       "request (tessellated scene x VPLs x samples; llvmpipe: ~0.5 us each)")
+                                       "request (scene x VPLs x samples, a long triangle counted as 12; "
+                                       "llvmpipe: ~0.5 us each)")
     max_gpu_bytes: int = Field(2 << 30, gt=0, description="GPU memory one request's slots may take")
     max_reference_paths: float = Field(2.0**26, gt=0, description="pixels x reference_spp of a path-traced "
                                        "reference (2^26: 256x256 at 1024 spp)")

@@ -117,29 +117,28 @@ def test_a_request_over_a_bound_by_its_samples_alone_is_refused_naming_samples()
 
 
 def test_method_ir_is_priced_by_the_triangles_it_rasterises(server):
-    # ir draws the whole tessellated scene into every VPL's map: Sponza at 128x128 with 8 samples ran
-    # into the 60 s deadline and held every client (found scripting the REST API).
+    # ir draws the whole scene into every VPL's map: Sponza at 128x128 with 8 samples ran into the
+    # 60 s deadline and held every client (found scripting the REST API).
     from renderer.scenes.cornell import build_cornell_box
-    from renderer.scenes.gpu import TESSELLATION_FRACTION, exact_triangle_count, tessellate
+    from renderer.scenes.gpu import PATCH_COST, exact_triangle_count
     from server.cost import check_exact_cost
     from server.settings import Settings
 
     box = build_cornell_box()
-    made = tessellate(box.positions.astype(float), TESSELLATION_FRACTION * box.diagonal)
-    assert exact_triangle_count(box) == len(made) == 2880  # counted without making them
-    settings = Settings(max_exact_triangles=1e6)
-    defaults = {"exact_triangles": 2880}
-    check_exact_cost(parse_request({"method": "ir", "vpl_count": 256}), defaults, settings)  # 737,280
+    assert exact_triangle_count(box) == 30 * PATCH_COST == 360  # every wall a patch (long triangles)
+    settings = Settings(max_exact_triangles=1.5e5)
+    defaults = {"exact_triangles": 360}
+    check_exact_cost(parse_request({"method": "ir", "vpl_count": 256}), defaults, settings)  # 92,160
     for fields, field in (({"vpl_count": 1024}, "vpl_count"), ({"vpl_count": 256, "samples": 4}, "samples")):
         with pytest.raises(RequestError) as refused:
             check_exact_cost(parse_request({"method": "ir", **fields}), defaults, settings)
         assert refused.value.field == field and "ISM_MAX_EXACT_TRIANGLES" in refused.value.reason
     check_exact_cost(parse_request({"method": "ism", "vpl_count": 4096}), defaults, settings)  # splats: priced apart
-    # Over HTTP, at the default bound (5e7): 2880 x 4096 VPLs x 8 samples is refused before rendering.
+    # Over HTTP, at the default bound (5e7): 360 x 4096 VPLs x 64 samples is refused before rendering.
     started = time.monotonic()
-    reply = post(server, {"width": 16, "height": 16, "method": "ir", "vpl_count": 4096, "samples": 8})
+    reply = post(server, {"width": 16, "height": 16, "method": "ir", "vpl_count": 4096, "samples": 64})
     assert reply.status_code == 422 and field_of(reply) == ["samples"], reply.text
-    assert "at most 4 samples" in reply.json()["detail"][0]["msg"] and time.monotonic() - started < 10
+    assert "at most 33 samples" in reply.json()["detail"][0]["msg"] and time.monotonic() - started < 10
 
 
 def test_compare_is_priced_like_the_reference_method(server):

@@ -91,3 +91,30 @@ def test_cornell_box_matches_the_reference_image(renderer):
         path = save_diff("cornell_final_96", actual, expected)
         pytest.fail(f"image differs from the reference: mean error {error.mean():.5f}, {within:.3f} of the "
                     f"pixels within tolerance; diff image {path}")
+
+
+def test_exact_maps_split_long_triangles_per_vpl_and_keep_their_edges_shared_with_short_ones(renderer):
+    """Method ir's maps: a light inside a closed block lights the room only through the depth test's
+    bias at the block's foot (as the ISMs do). With the scene split once to edges of a tenth of its
+    diagonal, the walls next to a VPL were drawn as chords: the room's mean indirect light (the path
+    tracer's: 0) was 5.7% of what the same light gives from the room's centre inside the tall block,
+    10.1% inside the short one; now 1.3% and 3.3%."""
+    from renderer.scenes.gpu import exact_split, kept_edges
+
+    def mean(position: list[float]) -> float:
+        light = {"type": "point", "position": position, "intensity": [1, 1, 1]}
+        fields = {"width": 64, "height": 64, "method": "ir", "view": "indirect", "lights": [light]}
+        return float(renderer.render(parse_request(fields), read_linear=True).linear.mean())
+
+    lit = mean([0.278, 0.27, 0.28])
+    for inside, bound in (([0.37, 0.15, 0.35], 0.025), ([0.15, 0.15, 0.15], 0.06)):  # the tall, the short block
+        assert mean(inside) < bound * lit, (inside, mean(inside), lit)
+    # A long triangle's (short) edge shared with a short triangle stays one chord (no crack between
+    # them), and only that edge: one shared by two long triangles is split alike by both.
+    long_a = [[0, 0, 0], [10, 0, 0], [10, 0.5, 0]]
+    short = [[10, 0.5, 0], [10, 0, 0], [10.4, 0.2, 0]]  # long_a's edge opposite its corner 0, reversed
+    long_b = [[0, 0, 0], [10, 0, 0], [5, -3, 0]]  # long_a's edge opposite its corner 2
+    triangles = np.array([long_a, short, long_b], dtype=np.float32)
+    patches = exact_split(triangles.astype(np.float64), diagonal=20.0)
+    assert list(patches) == [True, False, True]
+    np.testing.assert_array_equal(kept_edges(triangles, patches), [[1, 0, 0], [0, 0, 0], [0, 0, 0]])

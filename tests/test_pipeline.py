@@ -227,7 +227,7 @@ def test_long_passes_stop_between_their_batches_and_the_batches_change_no_pixel(
         request = parse_request({"width": 64, "height": 64, "vpl_count": 64, "seed": 3, **fields})
         whole = renderer.render(request).linear
         monkeypatch.setattr(indirect, "BAND_EVALUATIONS", 64 * 64)  # a band of one row
-        monkeypatch.setattr(ir_shadow, "BATCH_TRIANGLES", 2880)  # one of the box's VPLs a batch
+        monkeypatch.setattr(ir_shadow, "BATCH_TRIANGLES", 1)  # one VPL a batch
         monkeypatch.setattr(ism_splat, "SPLAT_BATCH", 30)  # one VPL a dispatch (the box: 30 triangles)
         renderer.render(request.with_overrides(seed=4))  # the next render reruns every pass
         assert np.array_equal(renderer.render(request).linear, whole), fields

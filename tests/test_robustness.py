@@ -121,8 +121,8 @@ def test_a_killed_render_process_is_restarted_and_the_frame_gets_an_error(server
     assert post(server, SMALL).status_code == 200
 
 
-# ir's exact maps are one pass: the box's 2,880 tessellated triangles x 4096 VPLs take about 6 s here.
-LONG_IR = {"width": 32, "height": 32, "vpl_count": 4096, "method": "ir", "point_count": 5000}
+# ir's exact maps are one pass a sample: the box's 4096 VPLs take about 1.5 s of it here, 4 samples 6 s.
+LONG_IR = {"width": 32, "height": 32, "vpl_count": 4096, "method": "ir", "point_count": 5000, "samples": 4}
 
 
 @pytest.mark.parametrize("body", [LONG, LONG_IR], ids=["ism", "ir"])

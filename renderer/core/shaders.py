@@ -84,18 +84,24 @@ class ShaderLibrary:
         return "\n".join(out)
 
     # -- compilation ------------------------------------------------------------------------------
-    def program(self, vertex: str, fragment: str, defines: dict[str, object] | None = None) -> moderngl.Program:
-        """A vertex + fragment program, compiled once per (files, defines)."""
+    def program(self, vertex: str, fragment: str, defines: dict[str, object] | None = None,
+                tessellation: tuple[str, str] | None = None) -> moderngl.Program:
+        """A vertex + fragment program (with `tessellation`, its control and evaluation shaders between
+        them: drawn as patches), compiled once per (files, defines)."""
         key_defines = normalize_defines(defines)
-        key = ((vertex, fragment), key_defines)
+        names = (vertex, *(tessellation or ()), fragment)
+        key = (names, key_defines)
         if key not in self._programs:
-            vs, vs_files = self.preprocess(vertex, key_defines)
-            fs, fs_files = self.preprocess(fragment, key_defines)
+            stage_names = ("vertex", "tess_control", "tess_evaluation", "fragment") if tessellation else (
+                "vertex", "fragment")
+            sources = {stage: self.preprocess(name, key_defines)
+                       for stage, name in zip(stage_names, names, strict=True)}
             try:
-                self._programs[key] = self.ctx.program(vertex_shader=vs, fragment_shader=fs)
+                self._programs[key] = self.ctx.program(**{f"{stage}_shader": source
+                                                          for stage, (source, _) in sources.items()})
             except Exception as exc:
-                stages = {"vertex": vs_files, "fragment": fs_files}
-                raise ShaderError(_locate(str(exc), stages, f"{vertex} + {fragment}")) from None
+                stages = {stage: files for stage, (_, files) in sources.items()}
+                raise ShaderError(_locate(str(exc), stages, " + ".join(names))) from None
         program = self._programs[key]
         assert isinstance(program, moderngl.Program)
         return program

@@ -36,7 +36,7 @@ class Method:
     ``exact_slope_texels``: the same for texels a large triangle was drawn into exactly (flagged in
     the depth's lowest bit; None: the flag is not used);
     ``splats``: whether each VPL's map is splatted from ``points_per_ism`` cloud points;
-    ``draws_scene_per_vpl``: whether each VPL's map is the whole (tessellated) scene rasterised, which
+    ``draws_scene_per_vpl``: whether each VPL's map is the whole scene rasterised, which
     the server bounds by ISM_MAX_EXACT_TRIANGLES."""
 
     name: str

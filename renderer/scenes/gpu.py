@@ -25,41 +25,50 @@ POINT_SAMPLE_DTYPE = np.dtype([("triangle", "<u4"), ("b1", "<f4"), ("b2", "<f4")
                                ("albedo", "<f4", (4,))])
 ALBEDO_TEXTURE_UNIT = 15  # left to the material texture by every pass that draws the scene
 _uids = itertools.count(1)
-TESSELLATION_FRACTION = 0.1  # the exact shadow maps' longest edge, over the scene diagonal
-MAX_TESSELLATED_TRIANGLES = 4_000_000
+# The exact paraboloid maps of method ir (renderer/passes/ir_shadow.py): a triangle with an edge over
+# this fraction of the scene diagonal is drawn as a patch that the GPU splits as finely as each VPL
+# sees it (shaders/ir_shadow.tesc), the rest as they are. Few triangles are long: 7,231 of Sibenik's
+# 73,553 and 5,756 of Sponza's 66,445 (the box's 30 all are). On llvmpipe a patch costs several plain
+# triangles (its tessellation stages, and its pieces near the VPL): PATCH_COST in the pricing.
+PATCH_EDGE_FRACTION = 1 / 32
+PATCH_COST = 12
 
 
-def tessellate(triangles: np.ndarray, max_edge: float) -> np.ndarray:
-    """Split (T, 3, 3) triangles into four (edge midpoints) until no edge is longer than `max_edge`;
-    triangles already short enough are kept as they are. Stops at MAX_TESSELLATED_TRIANGLES."""
-    done = []
-    current = triangles
-    while len(current):
-        edges = np.linalg.norm(current - np.roll(current, 1, axis=1), axis=2).max(axis=1)
-        long = edges > max_edge
-        done.append(current[~long])
-        current = current[long]
-        if sum(len(d) for d in done) + 4 * len(current) > MAX_TESSELLATED_TRIANGLES:
-            done.append(current)
-            break
-        a, b, c = current[:, 0], current[:, 1], current[:, 2]
-        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
-        current = np.concatenate([np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
-    return np.concatenate(done) if done else triangles[:0]
-
-
-def tessellated_count(triangles: np.ndarray, max_edge: float) -> int:
-    """How many triangles :func:`tessellate` makes of (T, 3, 3) `triangles`, without making them: each
-    split halves every edge, so a triangle whose longest edge is L becomes 4^ceil(log2(L / max_edge))."""
+def exact_split(triangles: np.ndarray, diagonal: float) -> np.ndarray:
+    """Which of the (T, 3, 3) `triangles` method ir draws as patches (a bool per triangle)."""
     edges = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
-    levels = np.ceil(np.log2(np.maximum(edges, 1e-300) / max_edge)).clip(0, 16)
-    return int(min(np.sum(4.0 ** levels), MAX_TESSELLATED_TRIANGLES))
+    return edges > PATCH_EDGE_FRACTION * diagonal
+
+
+def _edge_keys(triangles: np.ndarray, edge: int) -> np.ndarray:
+    """A key per triangle for its edge opposite corner `edge`, the same whichever way round it runs
+    (its ends' positions to a micrometre, the smaller first): (T,) void."""
+    a = np.round(triangles[:, (edge + 1) % 3].astype(np.float64), 6) + 0.0  # + 0.0: no -0.0 keys
+    b = np.round(triangles[:, (edge + 2) % 3].astype(np.float64), 6) + 0.0
+    smaller = (a[:, 0] < b[:, 0]) | ((a[:, 0] == b[:, 0]) & (
+        (a[:, 1] < b[:, 1]) | ((a[:, 1] == b[:, 1]) & (a[:, 2] <= b[:, 2]))))
+    first = np.where(smaller[:, None], a, b)
+    second = np.where(smaller[:, None], b, a)
+    keys = np.ascontiguousarray(np.concatenate([first, second], axis=1))
+    return keys.view(np.dtype((np.void, keys.dtype.itemsize * 6))).ravel()
+
+
+def kept_edges(triangles: np.ndarray, patches: np.ndarray) -> np.ndarray:
+    """(T, 3) float32: for each patch's corner i, 1 where the edge opposite it is also an edge of a
+    triangle drawn as it is: that edge must stay one chord, as the other triangle's, or a crack opens
+    between them. 0 for the plain triangles themselves."""
+    plain = np.concatenate([_edge_keys(triangles[~patches], i) for i in range(3)])
+    kept = np.zeros((len(triangles), 3), dtype=np.float32)
+    for i in range(3):
+        kept[patches, i] = np.isin(_edge_keys(triangles[patches], i), plain)
+    return kept
 
 
 def exact_triangle_count(scene: Scene) -> int:
-    """The triangles of the scene's exact shadow maps (SceneGpu.tessellated), objects at rest: what
-    method ir rasterises per VPL (the server prices it, server/cost.py)."""
-    return tessellated_count(scene.positions.astype(np.float64), TESSELLATION_FRACTION * scene.diagonal)
+    """What method ir's exact shadow maps cost per VPL, in plain triangles (a patch counted as
+    PATCH_COST), objects at rest: the server prices it (server/cost.py)."""
+    patches = int(exact_split(scene.positions.astype(np.float64), scene.diagonal).sum())
+    return len(scene.positions) - patches + PATCH_COST * patches
 
 
 def srgb_to_linear(value: np.ndarray) -> np.ndarray:
@@ -121,8 +130,9 @@ class SceneGpu:
         self.points_seed: int | None = None
         self.points_version = 0
         self.point_buffer: moderngl.Buffer | None = None
-        self._tessellated: moderngl.Buffer | None = None
-        self._tessellated_vaos: dict[int, moderngl.VertexArray] = {}
+        # ir's triangles (exact_geometry): the short ones' positions, the long ones' with kept edges
+        self._exact: tuple[moderngl.Buffer, moderngl.Buffer] | None = None
+        self._exact_vaos: dict[int, moderngl.VertexArray] = {}
         # (count, min_area) -> the large triangles' ids and their records (None: to be made from positions)
         self._large: dict[tuple[int, float], tuple[np.ndarray, moderngl.Texture | None]] = {}
         # (count, min_area) -> the cloud's points not on those triangles: indices and Morton order, count
@@ -146,12 +156,7 @@ class SceneGpu:
         self.object_transforms = dict(transforms)
         self.vertices_version += 1
         self._release_large()  # re-made from the moved triangles on next use
-        if self._tessellated is not None:  # re-made from the moved triangles on next use
-            for vao in self._tessellated_vaos.values():
-                vao.release()
-            self._tessellated_vaos.clear()
-            self._tessellated.release()
-            self._tessellated = None
+        self._release_exact()  # re-made from the moved triangles on next use
 
     def ism_points(self, count: int, min_area: float) -> tuple[moderngl.Buffer | None, moderngl.Buffer | None, int]:
         """The cloud's points that do not lie on the large triangles (which the ISMs get exactly): their
@@ -242,17 +247,34 @@ class SceneGpu:
             self.vertex_array(program).render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
         self.ctx.disable(moderngl.CULL_FACE)
 
-    def tessellated(self, program: moderngl.Program) -> tuple[moderngl.VertexArray, int]:
-        """The scene's triangles split until every edge is under TESSELLATION_FRACTION of the diagonal
-        (positions only, for the paraboloid shadow maps), made on first use; (vertex array, vertices)."""
-        if self._tessellated is None:
-            positions = tessellate(self.positions.astype(np.float64),
-                                   TESSELLATION_FRACTION * self.scene.diagonal)
-            self._tessellated = self.ctx.buffer(np.ascontiguousarray(positions, dtype=np.float32).tobytes())
-        key = program.glo
-        if key not in self._tessellated_vaos:
-            self._tessellated_vaos[key] = self.ctx.vertex_array(program, [(self._tessellated, "3f", "inPosition")])
-        return self._tessellated_vaos[key], self._tessellated.size // 12
+    def exact_geometry(self, plain: moderngl.Program, patch: moderngl.Program
+                       ) -> tuple[tuple[moderngl.VertexArray, int], tuple[moderngl.VertexArray, int]]:
+        """Method ir's triangles as the scene stands, made on first use: (`plain`'s vertex array of the
+        short triangles, vertices) and (`patch`'s of the long ones with their kept edges, vertices)."""
+        if self._exact is None:
+            triangles = self.positions.astype(np.float32)
+            patches = exact_split(triangles.astype(np.float64), self.scene.diagonal)
+            kept = kept_edges(triangles, patches)
+            rows = np.concatenate([triangles[patches], kept[patches][..., None]], axis=2)  # (P, 3, 4)
+            self._exact = (self.ctx.buffer(np.ascontiguousarray(triangles[~patches]).tobytes() or b"\0" * 12),
+                           self.ctx.buffer(np.ascontiguousarray(rows, dtype=np.float32).tobytes() or b"\0" * 16))
+            self._exact_counts = (3 * int((~patches).sum()), 3 * int(patches.sum()))
+        arrays = []
+        for program, buffer, layout in ((plain, self._exact[0], ("3f", "inPosition")),
+                                        (patch, self._exact[1], ("3f 1f", "inPosition", "inEdgeKept"))):
+            if program.glo not in self._exact_vaos:
+                self._exact_vaos[program.glo] = self.ctx.vertex_array(program, [(buffer, *layout)])
+            arrays.append(self._exact_vaos[program.glo])
+        return (arrays[0], self._exact_counts[0]), (arrays[1], self._exact_counts[1])
+
+    def _release_exact(self) -> None:
+        for vao in self._exact_vaos.values():
+            vao.release()
+        self._exact_vaos.clear()
+        if self._exact is not None:
+            for buffer in self._exact:
+                buffer.release()
+            self._exact = None
 
     def large_triangles(self, count: int, min_area: float) -> tuple[moderngl.Texture | None, int]:
         """The scene's `count` largest triangles of at least `min_area` m^2 (rest areas: an object's move
@@ -302,12 +324,11 @@ class SceneGpu:
         self.points_version += 1
 
     def release(self) -> None:
-        for vao in [*self._vaos.values(), *self._tessellated_vaos.values()]:
+        for vao in self._vaos.values():
             vao.release()
+        self._release_exact()
         self._release_large()
         self._release_ism_points()
-        if self._tessellated is not None:
-            self._tessellated.release()
         for texture in self.textures:
             texture.release()
         for buffer in (self.vertex_buffer, self.draw_vertices, self.draw_indices):
