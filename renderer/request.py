@@ -328,7 +328,7 @@ def _check_combinations(request: RenderRequest) -> None:
         raise RequestError("ism_size", f"vpl_count * bounces * ism_size^2 must be <= {MAX_ATLAS_TEXELS}")
     if request.bounces > 1 and request.vpl_count > request.point_count:
         raise RequestError("vpl_count", f"with bounces > 1 must be <= point_count ({request.point_count}): later "
-                                        "generations sit on cloud points")
+                                        "generations sit on cloud points (fewer VPLs, more points or 1 bounce)")
     if request.vpl_count > request.rsm_size**2:
         raise RequestError("vpl_count", f"must be <= rsm_size^2 ({request.rsm_size**2})")
     views = request.light_view_count
