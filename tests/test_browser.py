@@ -919,6 +919,11 @@ def test_the_path_tracer_renders_within_the_path_budget_and_counts_its_spp(page)
     fps = page.inner_text("#fps")
     assert "spp" in fps and "VPLs" not in fps and "path budget" in fps, fps
     assert "spp" in page.inner_text("#progress_text") and "/ 4096" in page.inner_text("#progress_text")
+    # The elapsed time goes on between frames (a chunk of paths can take a minute), not only at each.
+    before = page.evaluate("[window.ism.lastStats.frame_id, document.getElementById('progress_text').textContent]")
+    page.wait_for_timeout(2200)
+    after = page.evaluate("[window.ism.lastStats.frame_id, document.getElementById('progress_text').textContent]")
+    assert after[0] != before[0] or after[1] != before[1], (before, after)
     # The samples slider (frames of a raster method) says what counts instead, and is off.
     assert page.eval_on_selector("#max_samples", "e => e.disabled")
     assert "4096 spp" in page.eval_on_selector("#max_samples", "e => e.closest('label').dataset.unusedBy")

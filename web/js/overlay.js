@@ -17,9 +17,12 @@ const PASS_COLOURS = {
 const SLOW_FRAME_MS = 300;  // controls unanswered this long show "rendering… 1.2 s" and a Cancel
 const ERROR_SHOWN_MS = 12000;
 const passOrder = [];  // every pass name in the order first seen: the legend keeps its order
-let accumulating = null;  // { key, started, startSamples } of the view accumulating
+let accumulating = null;  // { key, started, startSamples, at, samples, perSample } of the view accumulating
+let progressShown = null;  // [stats, pathTraced] last shown: the clock goes on between its frames
 
 export function setup() {
+  // The elapsed time goes on between frames (a path-traced chunk can take a minute), not only at each.
+  setInterval(() => { if (progressShown && !$("progress").hidden) showProgress(...progressShown); }, 1000);
   $("overlay_toggle").addEventListener("click", toggleOverlay);
   $("overlay_more").addEventListener("click", () => {
     $("details").hidden = !$("details").hidden;
@@ -145,15 +148,23 @@ function showProgress(stats, pathTraced) {
   box.hidden = stats.preview || !target || target <= 1;
   $("progress_stop").hidden = done;
   const key = JSON.stringify({ ...stats.settings, max_samples: 0, quality: 0, exposure: 0, tone_map: 0 });
+  const now = performance.now();
+  progressShown = [stats, pathTraced];
   if (!accumulating || accumulating.key !== key || stats.samples < accumulating.startSamples) {
-    accumulating = { key, started: performance.now(), startSamples: stats.samples };
+    accumulating = { key, started: now, startSamples: stats.samples, at: now, samples: stats.samples, perSample: 0 };
   }
-  const elapsed = (performance.now() - accumulating.started) / 1000;
-  const gained = stats.samples - accumulating.startSamples;
+  if (stats.samples > accumulating.samples) {
+    // The time left from the last step's time per sample: the first step may have come from a cache
+    // or a small first chunk (a reference said "about 7 s left" of 140).
+    accumulating.perSample = (now - accumulating.at) / 1000 / (stats.samples - accumulating.samples);
+    Object.assign(accumulating, { at: now, samples: stats.samples });
+  }
+  const elapsed = (now - accumulating.started) / 1000;
   let timing = "";
   if (!done && elapsed > 0.3) {
     timing = ` · ${elapsed.toFixed(1)} s`;
-    if (gained > 0) timing += `, about ${Math.ceil((elapsed * (target - stats.samples)) / gained)} s left`;
+    const left = accumulating.perSample * (target - stats.samples) - (now - accumulating.at) / 1000;
+    if (accumulating.perSample > 0) timing += left > 0 ? `, about ${Math.ceil(left)} s left` : ", finishing";
   }
   const unit = pathTraced ? "spp" : "samples";
   // A target lowered below what is accumulated keeps the samples: say so, not "21 / 4".
