@@ -1,4 +1,4 @@
-// Camera G-buffer for deferred shading: world position, normal, albedo, distance to the eye.
+// Camera G-buffer for deferred shading: world position, normal (w: distance to the eye), albedo.
 #include "material.glsl"
 
 uniform vec3 uEyePosition;
@@ -10,7 +10,6 @@ in vec2 vUV;
 layout(location = 0) out vec4 outPosition;  // xyz metres, w = 1 where geometry is
 layout(location = 1) out vec4 outNormal;    // xyz unit normal facing the camera, w distance to the eye
 layout(location = 2) out vec4 outAlbedo;    // rgb linear albedo
-layout(location = 3) out vec4 outDepth;     // r: distance to the eye, metres
 
 void main() {
     vec4 albedo = surfaceAlbedo(vUV);
@@ -20,5 +19,4 @@ void main() {
     outPosition = vec4(vPosition, 1.0);
     outNormal = vec4(faceToward(vNormal, vPosition, uEyePosition), distance(vPosition, uEyePosition));
     outAlbedo = vec4(albedo.rgb, 1.0);
-    outDepth = vec4(distance(vPosition, uEyePosition), 0.0, 0.0, 1.0);
 }

@@ -14,7 +14,7 @@ from renderer.passes.blur import BlurPass
 from renderer.passes.bounce import BouncePass
 from renderer.passes.compose import ComposePass
 from renderer.passes.direct import DirectPass
-from renderer.passes.gbuffer import GBufferPass
+from renderer.passes.gbuffer import DistancePass, GBufferPass
 from renderer.passes.indirect import IndirectPass
 from renderer.passes.ir_shadow import IrShadowPass
 from renderer.passes.ism_splat import IsmSplatPass
@@ -34,9 +34,9 @@ if TYPE_CHECKING:
 def build_gi(method: Method, visibility_passes: list[RenderPass]) -> list[RenderPass]:
     """The shared list with `visibility_passes` after the VPLs, the gather testing `method.visibility`."""
     passes: list[RenderPass] = [
-        GBufferPass(), ShadowPass(), DirectPass(), RsmPass(), PointsPass(), VplPass(), *visibility_passes,
-        BouncePass(visibility=method.visibility), NearBinsPass(), IndirectPass(visibility=method.visibility),
-        NearFieldPass(visibility=method.visibility), BlurPass(),
+        GBufferPass(), DistancePass(), ShadowPass(), DirectPass(), RsmPass(), PointsPass(), VplPass(),
+        *visibility_passes, BouncePass(visibility=method.visibility), NearBinsPass(),
+        IndirectPass(visibility=method.visibility), NearFieldPass(visibility=method.visibility), BlurPass(),
         ComposePass(), VplOverlayPass(),
     ]
     return [*passes, PresentPass(passes)]
