@@ -116,8 +116,9 @@ def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: flo
 
 def aim_light(light: dict[str, Any], yaw: float, pitch: float, camera: dict[str, Any] | None = None) -> dict[str, Any]:
     """The light turned as its type turns: a spot's axis, a directional light's direction (a point
-    light shines everywhere and stays); yaw about world up, pitch about the `camera`'s right axis, so
-    that the beam follows the drag on screen (without a camera, about the light's own right axis)."""
+    light shines everywhere and stays). With the `camera`, as the drag is seen on screen: yaw toward
+    the camera's right, pitch about its right axis (renderer.maths.turn); without, yaw about world up
+    and pitch about the light's own right axis."""
     kind = light_type(light)
     if kind is None:
         return dict(light)
