@@ -184,7 +184,7 @@ class Renderer:
         scene = self.scene_data(name, base_dir)
         return {"camera": asdict(scene.default_camera), "light": asdict(scene.default_light),
                 "exposure": scene.default_exposure, "credits": scene.credits, "triangles": scene.triangle_count,
-                "exact_triangles": exact_triangle_count(scene),
+                "exact_triangles": exact_triangle_count(scene), "notes": list(scene.notes),
                 "objects": list(scene.object_names), "light_presets": light_presets(scene.name, scene.default_light)}
 
     def pick(self, request: RenderRequest, x: float, y: float) -> str | None:
@@ -326,7 +326,7 @@ class Renderer:
         info = {"scene": frame.scene.name, "credits": frame.scene.credits, "objects": list(frame.scene.object_names),
                 "light_presets": light_presets(frame.scene.name, frame.scene.default_light),
                 "interleave": frame.interleave, "r_min": frame.r_min, "ism_bias": frame.ism_bias,
-                "method": frame.layout.method,
+                "method": frame.layout.method, "notes": list(frame.scene.notes),
                 "samples": samples}
         return RenderResult(display, linear, timings, (time.perf_counter() - start) * 1e3, ran, info)
 

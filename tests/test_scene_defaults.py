@@ -135,3 +135,19 @@ def test_the_cornell_box_files_are_lit_by_their_default_light(renderer, relative
                                             "view": "direct"})).linear
     assert (direct.max(axis=2) > 0).mean() > 0.2  # the floor, the walls and the objects, not one line
 
+
+
+def test_mostly_specular_materials_are_named_in_the_scenes_notes(renderer, tmp_path):
+    """A mirror sphere (Kd 0.01, Ks 0.95) renders black in a Lambertian renderer: the scene says so, in
+    its defaults and in every frame's info (the page shows it with the credits), rather than leaving a
+    student to think something broke. A file without such materials has no note."""
+    (tmp_path / "m.mtl").write_text("newmtl mirror\nKd 0.01 0.01 0.01\nKs 0.95 0.95 0.95\n"
+                                    "newmtl wall\nKd 0.7 0.7 0.7\nKs 0.1 0.1 0.1\n")
+    (tmp_path / "m.obj").write_text("mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+                                    "usemtl mirror\nf 1 2 3\nusemtl wall\nf 1 3 4\n")
+    (notes,) = load_scene_file(tmp_path / "m.obj").notes
+    assert notes.startswith("mirror: mostly specular") and "wall" not in notes
+    assert renderer.render(parse_request({"scene": str(tmp_path / "m.obj"), "width": 16, "height": 16,
+                                          "vpl_count": 4})).info["notes"] == [notes]
+    (tmp_path / "m.mtl").write_text("newmtl mirror\nKd 0.5 0.5 0.5\nKs 0.1 0.1 0.1\nnewmtl wall\nKd 0.7 0.7 0.7\n")
+    assert load_scene_file(tmp_path / "m.obj").notes == ()

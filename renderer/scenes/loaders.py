@@ -71,6 +71,24 @@ def _read_mtl_albedos(obj_path: Path, libraries: list[str]) -> dict[str, tuple[f
     return albedos
 
 
+def _specular_note(obj_path: Path, libraries: list[str]) -> tuple[str, ...]:
+    """A note naming the materials whose Ks outweighs their Kd (a mirror sphere: Kd 0.01, Ks 0.95):
+    this renderer and the reference it is measured against are Lambertian, so those come out dark."""
+    kd: dict[str, float] = {}
+    ks: dict[str, float] = {}
+    current = None
+    for _, parts in _mtl_statements(obj_path.parent, libraries):
+        if parts[0] == "newmtl":
+            current = parts[1]
+        elif len(parts) >= 4 and parts[0] in ("Kd", "Ks") and current is not None:
+            (kd if parts[0] == "Kd" else ks)[current] = max(float(v) for v in parts[1:4])
+    names = [name for name, value in ks.items() if value > kd.get(name, 0.0)]
+    if not names:
+        return ()
+    return (f"{', '.join(names)}: mostly specular (Ks over Kd), shown by their diffuse part only: this "
+            "renderer and its reference are Lambertian",)
+
+
 def _texture_array(image: object) -> np.ndarray | None:
     """A PIL image as HxWx4 uint8 rows top-first, downscaled to MAX_TEXTURE_SIZE."""
     if image is None:
@@ -216,6 +234,7 @@ def _load_checked(path: Path, obj: ObjSummary | None) -> Scene:
         materials, camera, light, preset.credits if preset else "", key=str(path.resolve()),
         objects=(np.concatenate([np.full(len(p[1]), o) for p, o in zip(parts, part_objects, strict=True)]),
                  object_names), exposure=exposure,
+        notes=_specular_note(path, obj.libraries) if obj is not None else (),
     )
 
 

@@ -90,6 +90,7 @@ class Scene:
     default_light: SpotLight
     credits: str = ""
     key: str = field(default="")
+    notes: tuple[str, ...] = ()  # what a viewer should know of how the file is shown (specular materials)
     default_exposure: float = 0.0  # stops: what the demo page starts the scene with
     object_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     object_names: list[str] = field(default_factory=lambda: ["scene"])
@@ -159,7 +160,7 @@ class Scene:
 def make_scene(
     name: str, tris: np.ndarray, normals: np.ndarray | None, uvs: np.ndarray | None, ids: np.ndarray,
     materials: list[Material], camera: Camera, light: SpotLight, credits: str, key: str = "",
-    objects: tuple[np.ndarray, list[str]] | None = None, exposure: float = 0.0,
+    objects: tuple[np.ndarray, list[str]] | None = None, exposure: float = 0.0, notes: tuple[str, ...] = (),
 ) -> Scene:
     """Drop degenerate triangles, fill missing normals with face normals, fix dtypes."""
     tris = np.asarray(tris, dtype=np.float64)
@@ -180,7 +181,7 @@ def make_scene(
     return Scene(
         name=name, positions=tris.astype(np.float32), normals=normals.astype(np.float32),
         uvs=uvs.astype(np.float32), material_ids=np.asarray(ids)[keep].astype(np.int32), materials=materials,
-        default_camera=camera, default_light=light, credits=credits, key=key or name,
+        default_camera=camera, default_light=light, credits=credits, key=key or name, notes=tuple(notes),
         object_ids=np.asarray(object_ids)[keep].astype(np.int32), object_names=list(object_names),
         default_exposure=exposure,
     )

@@ -152,7 +152,7 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
         bytes=len(rendered.data), width=request.width, height=request.height, vpl_count=request.vpl_count,
         bounces=request.bounces, ism_tile=request.ism_tile, samples=info.get("samples", 1), max_samples=max_samples,
         metrics=info.get("metrics"),
-        reference_spp=info.get("reference_spp"), credits=info.get("credits", ""),
+        reference_spp=info.get("reference_spp"), credits=info.get("credits", ""), scene_notes=info.get("notes", []),
         scene_objects=info.get("objects", []), scene_light_presets=info.get("light_presets", {}),
         settings=settings, **fields,
     )
@@ -161,7 +161,8 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
 def scene_info(defaults: dict[str, Any]) -> dict[str, Any]:
     """The scene's part of a frame's info (credits, objects, light presets, as the render process's
     frames carry them) from the scene's defaults: for the frames made elsewhere (path traced)."""
-    return {"credits": defaults.get("credits", ""), "objects": list(defaults.get("objects", [])),
+    return {"credits": defaults.get("credits", ""), "notes": list(defaults.get("notes", [])),
+            "objects": list(defaults.get("objects", [])),
             "light_presets": dict(defaults.get("light_presets", {}))}
 
 

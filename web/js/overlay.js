@@ -87,7 +87,9 @@ function showStats(stats) {
     stats.bytes ? `${(stats.bytes / 1024).toFixed(0)} KB a frame` : ""].filter(Boolean).join(" · ");
   drawFrameTimes();
   showPasses(stats.passes);
-  $("credits").textContent = stats.credits ? `Scene: ${stats.credits}` : "";
+  // The scene's notes (materials shown otherwise than their file has them) after its credits.
+  $("credits").textContent = [stats.credits ? `Scene: ${stats.credits}` : "", ...(stats.scene_notes || [])]
+    .filter(Boolean).join(" · ");
   showProgress(stats, pathTraced);
   showMetrics(stats, pathTraced);
   const legend = ((state.hello && state.hello.legends) || {})[setting(settings, "view")] || "";
