@@ -59,30 +59,26 @@ def _mtl_statements(folder: Path, libraries: list[str]) -> Iterator[tuple[Path, 
                 yield mtl, parts
 
 
-def _read_mtl_albedos(obj_path: Path, libraries: list[str]) -> dict[str, tuple[float, float, float]]:
-    """Exact Kd values from the OBJ's material libraries (trimesh rounds them to 8 bits)."""
-    albedos: dict[str, tuple[float, float, float]] = {}
+Colours = dict[str, tuple[float, float, float]]
+
+
+def _read_mtl_colours(obj_path: Path, libraries: list[str]) -> dict[str, Colours]:
+    """Exact Kd and Ks values from the OBJ's material libraries, by statement then material (trimesh
+    rounds them to 8 bits, and drops Ks)."""
+    colours: dict[str, Colours] = {"Kd": {}, "Ks": {}}
     current = None
     for _, parts in _mtl_statements(obj_path.parent, libraries):
         if parts[0] == "newmtl":
             current = parts[1]
-        elif len(parts) >= 4 and parts[0] == "Kd" and current is not None:
-            albedos[current] = (float(parts[1]), float(parts[2]), float(parts[3]))
-    return albedos
+        elif len(parts) >= 4 and parts[0] in colours and current is not None:
+            colours[parts[0]][current] = (float(parts[1]), float(parts[2]), float(parts[3]))
+    return colours
 
 
-def _specular_note(obj_path: Path, libraries: list[str]) -> tuple[str, ...]:
+def _specular_note(kd: Colours, ks: Colours) -> tuple[str, ...]:
     """A note naming the materials whose Ks outweighs their Kd (a mirror sphere: Kd 0.01, Ks 0.95):
     this renderer and the reference it is measured against are Lambertian, so those come out dark."""
-    kd: dict[str, float] = {}
-    ks: dict[str, float] = {}
-    current = None
-    for _, parts in _mtl_statements(obj_path.parent, libraries):
-        if parts[0] == "newmtl":
-            current = parts[1]
-        elif len(parts) >= 4 and parts[0] in ("Kd", "Ks") and current is not None:
-            (kd if parts[0] == "Kd" else ks)[current] = max(float(v) for v in parts[1:4])
-    names = [name for name, value in ks.items() if value > kd.get(name, 0.0)]
+    names = [name for name, value in ks.items() if max(value) > max(kd.get(name, (0.0,)))]
     if not names:
         return ()
     return (f"{', '.join(names)}: mostly specular (Ks over Kd), shown by their diffuse part only: this "
@@ -184,7 +180,8 @@ def _load_checked(path: Path, obj: ObjSummary | None) -> Scene:
     import trimesh
 
     loaded, object_of, object_names = _load_trimesh(path, obj)
-    exact_kd = _read_mtl_albedos(path, obj.libraries) if obj is not None else {}
+    colours = _read_mtl_colours(path, obj.libraries) if obj is not None else {"Kd": {}, "Ks": {}}
+    exact_kd = colours["Kd"]
     materials: list[Material] = []
     index_of: dict[tuple[str, int], int] = {}
     parts: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, str | int]] = []
@@ -234,7 +231,7 @@ def _load_checked(path: Path, obj: ObjSummary | None) -> Scene:
         materials, camera, light, preset.credits if preset else "", key=str(path.resolve()),
         objects=(np.concatenate([np.full(len(p[1]), o) for p, o in zip(parts, part_objects, strict=True)]),
                  object_names), exposure=exposure,
-        notes=_specular_note(path, obj.libraries) if obj is not None else (),
+        notes=_specular_note(exact_kd, colours["Ks"]),
     )
 
 
