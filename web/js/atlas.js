@@ -1,8 +1,9 @@
-// The VPL atlas views (the hello's atlas_views: ism.raw, ism.filled, ir.depth) made readable: over the whole atlas, its tile grid and each
-// tile's index (the VPL it belongs to), and a click on a tile zooms to that tile alone (the request's
-// `ism_tile`: the server shows its texels enlarged, never blended with their neighbours); over a
-// zoomed tile, its index, and a click goes back to the whole atlas. The tiles are laid out as the
-// renderer lays them (common.glsl's atlasTileOrigin): row by row from the atlas' bottom left.
+// The VPL atlas views (the hello's atlas_views: ism.raw, ism.filled, ir.depth) made readable: over the
+// whole atlas, its tile grid and each tile's index (the VPL it belongs to), and a click on a tile zooms
+// to that tile alone (the request's `ism_tile`: the server shows its texels enlarged, never blended
+// with their neighbours); over a zoomed tile, its index, and a click goes back to the whole atlas. The
+// tiles are laid out as the renderer lays them (common.glsl's atlasTileOrigin): row by row from the
+// atlas' bottom left.
 import { setting, state } from "./store.js";
 
 const MIN_LABEL_PIXELS = 40;  // a tile smaller than this on screen gets no index of its own (of 400)

@@ -71,12 +71,11 @@ export function restore(settings, source) {
   } else if (source) {
     slider.value = slider.defaultValue;  // not set: the renderer's own, min(points, 2048)
   }
+  const ismSize = value("ism_size"), triangles = value("ism_triangles"), bounces = value("bounces");
   if (samples) $("max_samples").value = Math.round(Math.log2(samples));
-  if (value("ism_size")) $("ism_size").value = value("ism_size");
-  if (value("ism_triangles") !== undefined && value("ism_triangles") !== null) {
-    restoreOption("ism_triangles", value("ism_triangles"));
-  }
-  if (value("bounces")) $("bounces").value = value("bounces");
+  if (ismSize) $("ism_size").value = ismSize;
+  if (triangles !== undefined && triangles !== null) restoreOption("ism_triangles", triangles);
+  if (bounces) $("bounces").value = bounces;
   showOutputs();
 }
 
