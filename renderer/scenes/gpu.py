@@ -132,6 +132,7 @@ class SceneGpu:
         self.point_buffer: moderngl.Buffer | None = None
         # ir's triangles (exact_geometry): the short ones' positions, the long ones' with kept edges
         self._exact: tuple[moderngl.Buffer, moderngl.Buffer] | None = None
+        self._exact_counts = (0, 0)  # vertices of each
         self._exact_vaos: dict[int, moderngl.VertexArray] = {}
         # (count, min_area) -> the large triangles' ids and their records (None: to be made from positions)
         self._large: dict[tuple[int, float], tuple[np.ndarray, moderngl.Texture | None]] = {}
