@@ -3,6 +3,8 @@ map for radiance views, then sRGB. Used for accumulated images, whose mean is fo
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 
@@ -23,3 +25,22 @@ def to_display(linear: np.ndarray, radiance: bool, exposure: float, tone: str) -
     """(H, W, 3) linear float -> (H, W, 3) uint8 sRGB."""
     values = tone_map(linear * 2.0**exposure, tone) if radiance else linear
     return np.round(encode_srgb(values.astype(np.float32)) * 255.0).astype(np.uint8)
+
+
+HINT_VIEWS = ("final", "direct")  # the views a black frame means "nothing lit" in
+UNLIT_LEVEL = 8  # of 255: a displayed pixel this bright or brighter is lit
+UNLIT_FRACTION = 0.01  # a frame with no more lit pixels than this is unlit
+
+
+def unlit_hint(view: str, display: np.ndarray, light_types: Sequence[str]) -> str | None:
+    """What to tell a user whose radiance view came out black, else None: a sun above a closed scene
+    (CornellBox-Original) lights only its outside, which a camera inside never sees, and a black frame
+    looks like a failure unless something says why. Black is at most 1% of the pixels lit: that box's
+    frame has light along two seams (33 of 128x128 pixels)."""
+    if view not in HINT_VIEWS or np.mean(display.max(axis=2) >= UNLIT_LEVEL) > UNLIT_FRACTION:
+        return None
+    if "directional" in light_types:
+        return ("Nothing in view is lit: a sun lights what is open to the sky, and this view sees none of it "
+                "(over a closed scene its light falls on the outside). Try a spot or point light inside.")
+    return ("Nothing in view is lit: no light reaches what the camera sees. Check the lights' position, aim "
+            "and intensity.")

@@ -21,7 +21,7 @@ from renderer.camera import CAMERA_FIELDS, Camera
 from renderer.errors import RequestError
 from renderer.fields import Spec, check_value, parse_fields
 from renderer.layout import points_per_ism_of
-from renderer.lights import LIGHT_FIELDS, MAX_LIGHTS, Light, SpotLight, make_light, view_count
+from renderer.lights import DEFAULT_TYPE, LIGHT_FIELDS, MAX_LIGHTS, Light, SpotLight, make_light, view_count
 from renderer.methods import DEFAULT_METHOD, METHOD_NAMES, VISIBILITY_MAP_VIEWS, all_views, method
 
 __all__ = [
@@ -166,6 +166,12 @@ class RenderRequest:
         """Shadow-map / RSM tiles of each light (a light without a type is the scene's spot)."""
         lights = self.lights if self.lights is not None else (self.light,)
         return tuple(view_count(dict(light)) for light in lights)
+
+    @property
+    def light_types(self) -> tuple[str, ...]:
+        """Each light's type (a light without one is the scene's spot)."""
+        lights = self.lights if self.lights is not None else (self.light,)
+        return tuple(str(dict(light).get("type", DEFAULT_TYPE)) for light in lights)
 
     @property
     def light_view_count(self) -> int:

@@ -169,6 +169,11 @@ def _render(conn: Connection, renderer: Any, cancel: CancelInbox, job_id: int, a
     if reference is not None:
         result.info["metrics"] = _metrics(result, reference, accumulation)
         result.info["reference_spp"] = request.reference_spp
+    from renderer.display import unlit_hint
+
+    unlit = unlit_hint(request.view, result.display, request.light_types)
+    if unlit is not None:
+        result.info["unlit"] = unlit
     raw = output.format == "jpeg"  # encoded by the worker, overlapping the next frame
     data = result.display.tobytes() if raw else _encode(result, output)
     conn.send(("rendered", job_id, Rendered(b"", request.width, request.height, result.timings.passes,

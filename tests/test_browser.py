@@ -820,6 +820,21 @@ def test_switching_scenes_sets_the_scene_exposure(page):
     page.wait_for_function("document.getElementById('exposure').value === '0'")
 
 
+def test_a_sun_over_the_closed_box_says_why_the_frame_is_black(page):
+    page.evaluate("window.scrollTo(0, 0)")
+    page.select_option("#scene", "cornell/CornellBox-Original.obj")
+    wait_for_stats(page, "s => s.settings.scene === 'cornell/CornellBox-Original.obj' && !s.preview", timeout_ms=60000)
+    assert page.is_hidden("#unlit")
+    page.select_option("#light_type", "directional")
+    wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'directional' && s.unlit")
+    assert page.is_visible("#unlit") and "sun lights what is open to the sky" in page.inner_text("#unlit")
+    page.select_option("#light_type", "spot")
+    wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'spot'")
+    assert page.is_hidden("#unlit")
+    page.select_option("#scene", "cornell_box")
+    wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
+
+
 def test_sibeniks_sun_preset_replaces_the_lights_and_the_select_says_which_is_in_force(page):
     from conftest import requires_scene
 

@@ -301,6 +301,26 @@ def test_rest_renders_several_lights(client):
     assert error.status_code == 422 and "lights" in json.dumps(error.json())
 
 
+def test_a_frame_with_nothing_lit_says_why_over_rest_and_the_stream(client):
+    # A sun over the closed box lights its outside only: the frame inside is black but for two seams.
+    closed = {**SMALL, "scene": "cornell/CornellBox-Original.obj"}
+    sun = [{"type": "directional", "direction": [0.35, -1.0, 0.25]}]
+    for view in ("final", "direct"):
+        black = client.post("/api/render", json={**closed, "view": view, "lights": sun})
+        assert black.status_code == 200 and "sun lights what is open to the sky" in black.headers["x-ism-unlit"]
+    assert "x-ism-unlit" not in client.post("/api/render", json=closed).headers  # its own light, inside
+    assert "x-ism-unlit" not in client.post("/api/render", json={**SMALL, "lights": sun}).headers  # open front
+    dark = client.post("/api/render", json={**closed, "lights": [{"type": "point", "intensity": [0, 0, 0]}]})
+    assert "no light reaches what the camera sees" in dark.headers["x-ism-unlit"]
+    with client.websocket_connect("/api/stream") as ws:
+        ws.receive_json()
+        _, lit = receive_frame(ws)
+        assert lit["unlit"] is None
+        ws.send_text(json.dumps({"scene": closed["scene"], "lights": sun}))
+        _, black = receive_until(ws, lambda s: s["settings"].get("scene") == closed["scene"] and not s["preview"])
+        assert "sun lights what is open to the sky" in black["unlit"]
+
+
 def test_stream_reports_bad_messages_and_goes_on(client):
     with client.websocket_connect("/api/stream") as ws:
         assert ws.receive_json()["type"] == "hello"

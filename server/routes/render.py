@@ -95,7 +95,8 @@ async def render(body: RequestBody, http: Request, state: AppState = Depends(get
     rendered = await render_for_client(state, worker, http, request, Output(fmt, body.quality))
     if rendered is None:
         return Response(status_code=499)  # the client went away; nobody reads this
-    return Response(rendered.data, media_type=MEDIA_TYPES[fmt])
+    unlit = rendered.info.get("unlit")  # a black frame with nothing lit says why (renderer/display.py)
+    return Response(rendered.data, media_type=MEDIA_TYPES[fmt], headers={"X-ISM-Unlit": unlit} if unlit else None)
 
 
 def encode_linear(image: np.ndarray, fmt: str, request: RenderRequest, quality: int) -> bytes:

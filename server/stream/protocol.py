@@ -144,7 +144,8 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
     settings in force when it was asked for; ``width`` and ``height`` the frame's own, which a
     path-traced view may have made smaller than the settings' to fit the path budget), how far its
     view has accumulated (``samples`` of ``max_samples``, per pixel for a path-traced method), the
-    rate and the latency the client sees, and the session's `fields` (``messages``, ``outline``)."""
+    rate and the latency the client sees, ``unlit`` when the view came out black with nothing lit (see
+    renderer/display.py: unlit_hint), and the session's `fields` (``messages``, ``outline``)."""
     info = rendered.info
     return encode_message(
         "stats", frame_id=frame_id, preview=preview, render_ms=round(rendered.render_ms, 2),
@@ -153,7 +154,8 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
         bounces=request.bounces, ism_tile=request.ism_tile, samples=info.get("samples", 1), max_samples=max_samples,
         metrics=info.get("metrics"),
         reference_spp=info.get("reference_spp"), credits=info.get("credits", ""), scene_notes=info.get("notes", []),
-        scene_objects=info.get("objects", []), scene_light_presets=info.get("light_presets", {}),
+        unlit=info.get("unlit"), scene_objects=info.get("objects", []),
+        scene_light_presets=info.get("light_presets", {}),
         settings=settings, **fields,
     )
 

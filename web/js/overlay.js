@@ -96,6 +96,8 @@ function showStats(stats) {
   $("legend").textContent = legend;
   $("legend").title = legend;  // one line cut short: the whole of it on hover (and under ▸)
   $("legend").hidden = !legend;
+  $("unlit").textContent = stats.unlit || "";  // a black frame with nothing lit: why (renderer/display.py)
+  $("unlit").hidden = !stats.unlit;
 }
 
 // The per-pass bar (widths in proportion to the time) and its legend, in the order passes were first seen.
