@@ -71,7 +71,9 @@ def check_value(name: str, value: Any, spec: Spec) -> Any:
             raise RequestError(name, f"must be one of {', '.join(spec.choices)}, not {quote(value)}")
         return value
     if spec.kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int | float) or int(value) != value:
+        # A float is whole or not only when finite: int(NaN) and int(inf) raise, not refuse.
+        if (isinstance(value, bool) or not isinstance(value, int | float)
+                or (isinstance(value, float) and not (math.isfinite(value) and value.is_integer()))):
             raise RequestError(name, "must be an integer")
         value = int(value)
         _range(name, value, spec)

@@ -51,6 +51,10 @@ def test_cli_reports_bad_input_with_the_field_and_exit_code_2(tmp_path):
     bad.write_text('{"width": 64, "colour": 1}')
     done = run_cli("render", str(bad), "-o", str(tmp_path / "x.png"))
     assert done.returncode == 2 and "colour: unknown field" in done.stderr
+    for body, field in (('{"width": NaN}', "width"), ('{"seed": Infinity}', "seed"), ('{"width": 1e400}', "width")):
+        bad.write_text(body)  # Python's json reads these; an integer field refuses them, naming itself
+        done = run_cli("render", str(bad), "-o", str(tmp_path / "x.png"))
+        assert done.returncode == 2 and f"{field}: must be an integer" in done.stderr, done.stderr
     done = run_cli("render", "-o", str(tmp_path / "x.jpg"))
     assert done.returncode == 2 and ".png or .npy" in done.stderr
     assert not (tmp_path / "x.png").exists()

@@ -114,7 +114,9 @@ def test_lights_move_and_turn_as_their_type_does():
     sun = {"type": "directional", "direction": (0.0, -1.0, 1.0), "irradiance": (1.0, 1.0, 1.0)}
     moved = motion.move_light(sun, CAMERA, 0.25, 0.0)
     assert "position" not in moved and moved["direction"] != sun["direction"], "a sun turns instead"
-    np.testing.assert_allclose(moved["direction"], motion.aim_light(sun, 22.5, 0.0)["direction"], atol=1e-12)
+    np.testing.assert_allclose(moved["direction"], motion.aim_light(sun, 22.5, 0.0, CAMERA)["direction"], atol=1e-12)
+    down = {**sun, "direction": (0.0, -1.0, 0.0)}  # turned about the view's right: it has no own right axis
+    assert motion.move_light(down, CAMERA, 0.0, -0.25)["direction"][2] > 0.3, "a drag up tips it away"
     point = {"type": "point", "position": (0.0, 1.0, 0.0)}
     assert motion.aim_light(point, 30.0, 10.0) == point, "a point light shines everywhere"
     assert motion.move_light({"type": "laser"}, CAMERA, 0.1, 0.0) == {"type": "laser"}, "left to the request"
@@ -152,6 +154,21 @@ def test_light_controls_select_edit_and_retype_a_light():
     assert two.light_index == 1 and two.light == {"type": "point", "position": [0, 1, 0], "intensity": [2, 2, 2]}
     retyped = START.apply({"light": {"type": "point"}}, DEFAULTS)
     assert set(retyped.light) == {"type", "position", "intensity"}, "only the fields a point light has"
+
+
+def test_a_light_retyped_and_moved_in_one_message_moves_as_its_new_type():
+    # A light retyped by `lights` has only its type until a frame resolves it: the motion completes it
+    # from the scene's light first, as two messages would (a sun had no direction to turn: KeyError).
+    from dataclasses import asdict
+
+    from renderer.lights import make_light
+    from server.requests import default_light
+
+    for kind, drag in (("directional", "light_move"), ("directional", "light_aim"), ("point", "light_move")):
+        whole = asdict(make_light({"type": kind}, default_light(DEFAULTS), "light"))
+        once = START.apply({"lights": [{"type": kind}], drag: [0.25, 0.1]}, DEFAULTS)
+        twice = START.apply({"lights": [whole]}, DEFAULTS).apply({drag: [0.25, 0.1]}, DEFAULTS)
+        assert once.light == twice.light and once.light != whole, (kind, drag)
 
 
 @pytest.mark.parametrize(("message", "field"), [
@@ -289,3 +306,10 @@ def test_the_streams_scene_box_is_the_renderers_and_is_computed_once_per_load():
     assert "bounds" in vars(geometry), "the loader computes the box, in its own thread"
     np.testing.assert_allclose(geometry.bounds, load_scene("cornell_box").bounds, atol=1e-6)
     assert geometry.bounds is geometry.bounds
+
+
+def test_a_message_never_carries_a_bare_nan_or_infinity():
+    from server.stream.protocol import encode_message
+
+    text = encode_message("stats", value=float("nan"), nested={"a": [1.0, float("inf")]}, fine=2.5)
+    assert json.loads(text) == {"type": "stats", "value": None, "nested": {"a": [1.0, None]}, "fine": 2.5}

@@ -331,7 +331,11 @@ def test_stream_reports_bad_messages_and_goes_on(client):
                            ('{"light": {"cutoff_deg": 200}}', "light.cutoff_deg"), ('{"scene": "../x.obj"}', "scene"),
                            ('{"orbit": [1]}', "orbit"), ('{"quality": 0}', "quality"),
                            ('{"cancel": "x"}', "cancel"), ('{"reset_view": "no"}', "reset_view"),
-                           ('{"view": "ism.raw", "ism_tile": 99999}', "ism_tile")):
+                           ('{"view": "ism.raw", "ism_tile": 99999}', "ism_tile"),
+                           # checked where no atlas is shown too: it is kept for the atlas (and echoed)
+                           ('{"ism_tile": NaN}', "ism_tile"), ('{"ism_tile": "abc"}', "ism_tile"),
+                           ('{"vpl_count": NaN}', "vpl_count"), ('{"seed": Infinity}', "seed"),
+                           ('{"width": 1e400}', "width")):
             expect_error(ws, bad, field)
         ws.send_text(json.dumps({"vpl_count": 4}))
         _, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 4)

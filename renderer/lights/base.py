@@ -84,9 +84,11 @@ class LightType:
         raise NotImplementedError
 
     @classmethod
-    def moved(cls, fields: dict[str, Any], shift: np.ndarray, drag: tuple[float, float]) -> dict[str, Any]:
+    def moved(cls, fields: dict[str, Any], shift: np.ndarray, drag: tuple[float, float],
+              view_forward: np.ndarray | None = None) -> dict[str, Any]:
         """The light's fields after a drag that moves it: `shift` is the drag in the camera's image
-        plane as a world vector (metres), `drag` the same drag in fractions of the view height."""
+        plane as a world vector (metres), `drag` the same drag in fractions of the view height, and
+        `view_forward` the camera's (for a light that turns instead, as `aimed`)."""
         raise NotImplementedError
 
     @classmethod

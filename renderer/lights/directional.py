@@ -78,9 +78,11 @@ class DirectionalLight(LightType):
                 "irradiance": {"type": "rgb", "value": list(self.irradiance)}}
 
     @classmethod
-    def moved(cls, fields: dict[str, Any], shift: np.ndarray, drag: tuple[float, float]) -> dict[str, Any]:
-        """A sun has no position: a drag that would move it turns it (right turns it right)."""
-        return cls.aimed(fields, drag[0] * DRAG_DEGREES, -drag[1] * DRAG_DEGREES)
+    def moved(cls, fields: dict[str, Any], shift: np.ndarray, drag: tuple[float, float],
+              view_forward: np.ndarray | None = None) -> dict[str, Any]:
+        """A sun has no position: a drag that would move it turns it as seen on screen (right turns it
+        right; about its own right axis, a sun straight down had none, so a drag up did nothing)."""
+        return cls.aimed(fields, drag[0] * DRAG_DEGREES, -drag[1] * DRAG_DEGREES, view_forward)
 
     @classmethod
     def aimed(cls, fields: dict[str, Any], yaw_deg: float, pitch_deg: float,

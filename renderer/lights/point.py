@@ -58,6 +58,7 @@ class PointLight(LightType):
                 "intensity": {"type": "rgb", "value": list(self.intensity)}}
 
     @classmethod
-    def moved(cls, fields: dict[str, Any], shift: np.ndarray, drag: tuple[float, float]) -> dict[str, Any]:
+    def moved(cls, fields: dict[str, Any], shift: np.ndarray, drag: tuple[float, float],
+              view_forward: np.ndarray | None = None) -> dict[str, Any]:
         """The position moves; a point light shines everywhere, so aiming it changes nothing."""
         return shifted(fields, ("position",), shift)

@@ -77,7 +77,8 @@ class SpotLight(LightType):
                                                            up=any_up(self.axis).tolist())}
 
     @classmethod
-    def moved(cls, fields: dict[str, Any], shift: np.ndarray, drag: tuple[float, float]) -> dict[str, Any]:
+    def moved(cls, fields: dict[str, Any], shift: np.ndarray, drag: tuple[float, float],
+              view_forward: np.ndarray | None = None) -> dict[str, Any]:
         """Position and aim point move together (like a camera pan)."""
         return shifted(fields, ("position", "target"), shift)
 

@@ -20,7 +20,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
-from renderer.lights import LIGHT_TYPES, MAX_LIGHTS
+from renderer.lights import LIGHT_TYPES, MAX_LIGHTS, make_light
 from renderer.request import FIELDS, RenderRequest, RequestError, parse_request
 from server.requests import check_objects, default_camera, default_light
 from server.stream import motion
@@ -73,6 +73,11 @@ class Controls:
             if moving:  # the motion controls move the whole camera, every field set and checked
                 camera = parse_request({"camera": controls.camera}).resolve_camera(default_camera(defaults))
                 controls = replace(controls, camera=asdict(camera))
+                if "light_aim" in message or "light_move" in message:  # and the whole light: a light
+                    # just retyped in this message has only its type (a sun without its direction)
+                    name = "light" if len(controls.lights) == 1 else f"lights[{controls.light_index}]"
+                    light = make_light(dict(controls.light), default_light(defaults), name)
+                    controls = controls.with_light(asdict(light))
             for key, control in CONTROLS.items():
                 if key in message and control.motion == moving:
                     value = control.parse(key, message[key])

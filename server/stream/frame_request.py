@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from renderer.fields import check_value
 from renderer.methods import DEFAULT_METHOD, VISIBILITY_MAP_VIEWS
 from renderer.request import FIELDS, RenderRequest
 from server.requests import build_request
@@ -41,7 +42,7 @@ def frame_request(state: AppState, controls: Controls, preview: bool = False) ->
             and vpls * bounces <= tile <= (most if most is not None else tile)):
         data.pop("ism_tile")
     if "ism_tile" in data and data.get("view", FIELDS["view"].default) not in VISIBILITY_MAP_VIEWS:
-        data.pop("ism_tile")
+        check_value("ism_tile", data.pop("ism_tile"), FIELDS["ism_tile"])  # kept for later, so valid now
     request = build_request(state, data)
     if path_traced(request.method):
         return request

@@ -111,7 +111,10 @@ def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: flo
     """The light moved in the camera's image plane, like pan, as its type moves (a spot's position and
     aim point together, a point light's position; a directional light has none: it turns)."""
     kind = light_type(light)
-    return dict(light) if kind is None else kind.moved(light, image_plane_shift(camera, dx, dy), (dx, dy))
+    if kind is None:
+        return dict(light)
+    forward = _point(camera, "target") - _point(camera, "position")
+    return kind.moved(light, image_plane_shift(camera, dx, dy), (dx, dy), forward)
 
 
 def aim_light(light: dict[str, Any], yaw: float, pitch: float, camera: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -12,6 +12,7 @@ message, in one place.
 from __future__ import annotations
 
 import json
+import math
 import struct
 import time
 from collections import deque
@@ -96,7 +97,22 @@ def unpack_frame(data: bytes) -> tuple[dict[str, Any], bytes]:
 
 
 def encode_message(kind: str, **fields: Any) -> str:
-    return json.dumps({"type": kind, **fields})
+    """A JSON text message; never a bare NaN or Infinity (which JSON.parse refuses): a non-finite
+    number that got this far goes as null."""
+    try:
+        return json.dumps({"type": kind, **fields}, allow_nan=False)
+    except ValueError:
+        return json.dumps(_finite({"type": kind, **fields}), allow_nan=False)
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(item) for item in value]
+    return value
 
 
 def error_message(field: str | None, message: str, **fields: Any) -> str:
