@@ -1,7 +1,8 @@
 # Several replicas of the demo behind HAProxy with sticky streams (docs/deploy.md):
 #   docker compose -f deploy/compose.yaml up --build --scale ism=3          -> http://localhost:8080
-#   docker compose -f deploy/compose.yaml --profile gpu up --build --scale ism=0 --scale ism-gpu=2
-#                                   (NVIDIA container toolkit; see docs/deploy.md on which GPU each gets)
+#   docker compose -f deploy/compose.yaml --profile gpu up --build --scale ism=0 --scale ism-gpu=1
+#                                   (NVIDIA container toolkit; every ism-gpu replica gets the first GPU:
+#                                   docs/deploy.md says how to give several GPUs one replica each)
 # HAProxy finds the replicas through Docker's DNS (the name "ism": one A record per container) and
 # checks each one's /api/ready; a page and its stream stay on one replica through a cookie.
 x-replica: &replica

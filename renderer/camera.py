@@ -42,5 +42,7 @@ def check_frame(name: str, position: Vec3, target: Vec3, up: Vec3 | None) -> Non
             forward[2] * up[0] - forward[0] * up[2],
             forward[0] * up[1] - forward[1] * up[0],
         )
-        if math.hypot(*cross) < 1e-9 * max(math.hypot(*up), 1e-30):
+        if math.hypot(*up) < 1e-9:
+            raise RequestError(f"{name}.up", "must not be zero")
+        if math.hypot(*cross) < 1e-9 * math.hypot(*up):
             raise RequestError(f"{name}.up", "must not be parallel to the view direction")

@@ -120,7 +120,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return JSONResponse(status_code=500, content={"detail": f"the render failed: {reason}"})
 
     @app.exception_handler(RequestValidationError)
-    async def validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
+    async def validation_error(http: Request, exc: RequestValidationError) -> JSONResponse:
         # Names and messages only, cut short: a reply never echoes a client's (possibly huge) input.
         errors = exc.errors()[:MAX_ERRORS]
         detail = [{"loc": [str(p)[:MAX_QUOTED] for p in e["loc"] if p != "body"], "msg": str(e["msg"])[:200],
@@ -132,6 +132,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                                       f"character {item['loc'][0] if item['loc'] else 0})")
             elif not item["loc"] and item["type"] in BODY_ERRORS:  # the body as a whole: what it must be
                 item["msg"] = BODY_ERRORS[item["type"]]
+                sent = http.headers.get("content-type", "").split(";")[0].strip()
+                if item["type"] != "missing" and sent and sent != "application/json":  # curl -d's form type
+                    item["msg"] = f"the body must be sent as Content-Type: application/json, not {sent[:60]}"
         if detail:  # the first refused field counts
             state.metrics.refused(".".join(detail[0]["loc"]) or None)  # type: ignore[union-attr]
         return JSONResponse(status_code=422, content={"detail": detail})

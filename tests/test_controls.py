@@ -313,3 +313,10 @@ def test_a_message_never_carries_a_bare_nan_or_infinity():
 
     text = encode_message("stats", value=float("nan"), nested={"a": [1.0, float("inf")]}, fine=2.5)
     assert json.loads(text) == {"type": "stats", "value": None, "nested": {"a": [1.0, None]}, "fine": 2.5}
+
+
+def test_the_stream_says_what_it_takes_instead_of_samples():
+    from server.stream.protocol import parse_message
+
+    with pytest.raises(RequestError, match="samples: the stream accumulates .* send max_samples"):
+        parse_message('{"samples": 4}', CONTROLS)

@@ -69,10 +69,12 @@ def test_frame_errors_name_the_field():
         parse_request({"light": {"beam_deg": 70, "cutoff_deg": 60}}).resolve_light(scene.default_light)
     with pytest.raises(RequestError, match="camera.target"):
         parse_request({"camera": {"position": [1, 1, 1], "target": [1, 1, 1]}}).resolve_camera(scene.default_camera)
-    with pytest.raises(RequestError, match="camera.up"):
+    with pytest.raises(RequestError, match="camera.up: must not be parallel"):
         parse_request({"camera": {"position": [0, 0, 0], "target": [0, 1, 0], "up": [0, 2, 0]}}).resolve_camera(
             scene.default_camera
         )
+    with pytest.raises(RequestError, match="camera.up: must not be zero"):
+        parse_request({"camera": {"up": [0, 0, 0]}}).resolve_camera(scene.default_camera)
 
 
 def test_overrides_are_validated_and_round_trip(tmp_path):

@@ -461,21 +461,25 @@ def test_compare_gives_metrics_per_component_and_an_error_view(client):
 
 
 def test_a_body_that_is_no_json_object_is_told_what_it_must_be(client):
-    for reply in (client.post("/api/render"), client.post("/api/render", content=b'{"width": 32}',
-                                                          headers={"content-type": "text/plain"}),
+    for reply in (client.post("/api/render"), client.post("/api/render", content=b'{"width": 32}'),
                   client.post("/api/render", json=[1, 2])):
         assert reply.status_code == 422, reply.text
         assert "must be a JSON object" in reply.json()["detail"][0]["msg"], reply.text
+    # JSON sent with another content type (curl -d's form type): the type is what is wrong.
+    for sent in ("text/plain", "application/x-www-form-urlencoded"):
+        reply = client.post("/api/render", content=b'{"width": 16}', headers={"content-type": sent})
+        assert reply.status_code == 422 and reply.json()["detail"][0]["msg"] == (
+            f"the body must be sent as Content-Type: application/json, not {sent}"), reply.text
 
 
 def test_compare_refuses_what_it_cannot_honour_naming_it(client):
     # It measures the three radiance views and answers JSON (or a PNG error view): found scripting the
     # API as a new user, these were accepted and silently ignored.
     for body, query, field in (({"view": "gbuffer.normal"}, "", "view"), ({"format": "npy"}, "", "format"),
-                               ({"quality": 50}, "", "quality"), ({}, "?error=flip", "error"),
-                               ({}, "?imgae=indirect", "imgae")):
+                               ({"quality": 50}, "", "quality"), ({}, "?error=flip", "query.error"),
+                               ({}, "?imgae=indirect", "query.imgae"), ({}, "?image=gbuffer.albedo", "query.image")):
         reply = client.post(f"/api/compare{query}", json={**SMALL, **body})
-        assert reply.status_code == 422 and reply.json()["detail"][0]["loc"] == [field], reply.text
+        assert reply.status_code == 422 and reply.json()["detail"][0]["loc"] == field.split("."), reply.text
 
 
 @needs_mitsuba

@@ -102,8 +102,10 @@ async def compare_with_reference(
     # have turned the PNG asked for into JSON.
     for name in http.query_params:
         if name not in QUERY_PARAMETERS:
-            raise RequestError(name[:40], f"POST /api/compare reads only ?{' and ?'.join(QUERY_PARAMETERS)}: send "
-                                          "the request's fields in the JSON body")
+            # loc ["query", name], as pydantic's own errors of ?image= and ?error= have it
+            raise RequestError(f"query.{name[:40]}", f"POST /api/compare reads only "
+                                                     f"?{' and ?'.join(QUERY_PARAMETERS)}: send the request's "
+                                                     "fields in the JSON body")
     for name in ("format", "quality"):
         if name in body.model_fields_set:
             raise RequestError(name, "POST /api/compare answers JSON, or with ?image= a PNG error view: "
@@ -113,7 +115,7 @@ async def compare_with_reference(
         raise RequestError("view", f"POST /api/compare measures {', '.join(RADIANCE_VIEWS)} (?image= picks "
                                    f"one for the error view), not {quote(view)}")
     if error is not None and image is None:
-        raise RequestError("error", "picks the error view's measure: give it with ?image= (the JSON reply "
+        raise RequestError("query.error", "picks the error view's measure: give it with ?image= (the JSON reply "
                                     "has every measure)")
     error = error or "relative"
     request = build_request(state, request_fields(body))

@@ -61,6 +61,9 @@ def parse_message(text: str, known: Collection[str]) -> dict[str, Any]:
     if not isinstance(message, dict):
         raise RequestError("message", "must be a JSON object")
     unknown = [k for k in message if k not in known]
+    if unknown and unknown[0] == "samples":
+        raise RequestError("samples", "the stream accumulates a still view itself (1, 2, 4, ... samples): "
+                                      "send max_samples, how far it goes")
     if unknown:
         raise RequestError(unknown[0], f"unknown control (known: {', '.join(known)})")
     return message

@@ -19,6 +19,7 @@ spec:
         app.kubernetes.io/name: ism-gi
         app.kubernetes.io/component: front
     spec:
+      enableServiceLinks: false  # as the replicas' (ism.yaml): no ISM_PORT=tcp://... from the Service "ism"
       securityContext:
         runAsNonRoot: true
         runAsUser: 99   # the haproxy image's user "haproxy"

@@ -31,6 +31,9 @@ spec:
       # preStop hook: the drain itself is what takes the pod out of rotation, and HAProxy retries a
       # refused connection on another replica.
       terminationGracePeriodSeconds: 30
+      # The Service "ism" would give every pod ISM_PORT=tcp://<ip>:8000 (Docker-style links), which the
+      # server reads as its port setting and refuses: no service links (the server needs none).
+      enableServiceLinks: false
       securityContext:
         runAsNonRoot: true
         runAsUser: 10001   # the image's user "ism"
