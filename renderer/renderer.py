@@ -327,7 +327,7 @@ class Renderer:
                 "light_presets": light_presets(frame.scene.name, frame.scene.default_light),
                 "interleave": frame.interleave, "r_min": frame.r_min, "ism_bias": frame.ism_bias,
                 "method": frame.layout.method, "notes": list(frame.scene.notes),
-                "samples": samples}
+                "samples": samples, "bounds": frame.scene.bounds.round(4).tolist()}
         return RenderResult(display, linear, timings, (time.perf_counter() - start) * 1e3, ran, info)
 
     def _accumulation(self, key: str | None, request: RenderRequest) -> Accumulation:

@@ -10,6 +10,7 @@ import random
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import LiveServer
 
@@ -911,7 +912,16 @@ def test_quick_clicks_on_add_and_remove_build_on_the_lights_sent_and_panels_cove
     stats = wait_for_stats(page, "s => !s.preview && s.settings.lights.length === 4", timeout_ms=60000)
     intensities = [light["intensity"][0] for light in stats["settings"]["lights"][1:]]
     assert len(set(intensities)) == 1, intensities  # a quarter of the brightest each, not of the last
-    for _ in range(3):
+    # Up to eight, each inside the scene's box and apart from the others: stepped ever further aside,
+    # five of eight used to land behind the box's green wall.
+    for _ in range(4):
+        page.click("#light_add")
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.lights.length === 8", timeout_ms=60000)
+    low, high = np.array(stats["scene_bounds"])
+    points = np.array([light["position"] for light in stats["settings"]["lights"][1:]])
+    assert np.all(points > low) and np.all(points < high), points
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(points) for b in points[i + 1:]) > 0.05, points
+    for _ in range(7):
         page.click("#light_remove")
     stats = wait_for_stats(page, "s => !s.preview && s.settings.lights.length === 1", timeout_ms=60000)
     assert stats["settings"]["lights"][0]["type"] == "spot", "the scene's light stays"

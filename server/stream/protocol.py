@@ -173,7 +173,7 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
         bounces=request.bounces, ism_tile=request.ism_tile, samples=info.get("samples", 1), max_samples=max_samples,
         metrics=info.get("metrics"),
         reference_spp=info.get("reference_spp"), credits=info.get("credits", ""), scene_notes=info.get("notes", []),
-        unlit=info.get("unlit"), scene_objects=info.get("objects", []),
+        unlit=info.get("unlit"), scene_objects=info.get("objects", []), scene_bounds=info.get("bounds"),
         scene_light_presets=info.get("light_presets", {}),
         settings=settings, **fields,
     )
@@ -183,7 +183,7 @@ def scene_info(defaults: dict[str, Any]) -> dict[str, Any]:
     """The scene's part of a frame's info (credits, objects, light presets, as the render process's
     frames carry them) from the scene's defaults: for the frames made elsewhere (path traced)."""
     return {"credits": defaults.get("credits", ""), "notes": list(defaults.get("notes", [])),
-            "objects": list(defaults.get("objects", [])),
+            "objects": list(defaults.get("objects", [])), "bounds": defaults.get("bounds"),
             "light_presets": dict(defaults.get("light_presets", {}))}
 
 

@@ -64,7 +64,7 @@ export function restore(settings) {
 
 // A new point light that lights the scene without hiding another: halfway from the selected light to
 // what it aims at (a point light: towards the camera's target; a sun: above that target), moved aside
-// from any light already near there (labels a fifth of the view's reach apart), at a quarter of the
+// from any light already near there (placedApart), at a quarter of the
 // brightest light's intensity (of the selected one's, each new light came out a quarter of the last).
 function addLight() {
   const next = lights.map((l) => ({ ...l }));
@@ -75,17 +75,36 @@ function addLight() {
   let position;
   if (light.position) position = lerp(light.position, light.target || camera.target, 0.5);
   else position = camera.target.map((v, i) => v + (i === 1 ? 0.3 * reach : 0));
-  const forward = camera.target.map((v, i) => v - camera.position[i]);
-  const right = [-forward[2], 0, forward[0]].map((v) => v / Math.max(Math.hypot(forward[0], forward[2]), 1e-9));
-  for (let tries = 0; tries < MAX_LIGHTS; tries += 1) {  // aside from the lights near there
-    const near = next.some((l) => l.position && Math.hypot(...l.position.map((v, i) => v - position[i])) < 0.2 * reach);
-    if (!near) break;
-    position = position.map((v, i) => v + 0.25 * reach * right[i]);
-  }
+  position = placedApart(position, camera, reach, next);
   const peakOf = (l) => Math.max(...(l.intensity || (l.irradiance || [1, 1, 1]).map((v) => v * reach * reach)));
   const intensity = Number((0.25 * Math.max(...next.map(peakOf))).toPrecision(3));
   next.push({ type: "point", position: position.map((v) => Number(v.toFixed(4))), intensity: [intensity, intensity, intensity] });
   sendLights(next, next.length - 1);
+}
+
+// A place for a new light near `position`, apart from the `others`, inside the scene's box (shrunk by
+// a tenth: a light stepped ever further aside ended up behind the Cornell box's walls): the first of
+// steps to either side and up or down that is a fifth of the view away from every other light, else
+// the one farthest from them.
+function placedApart(position, camera, reach, others) {
+  const forward = camera.target.map((v, i) => v - camera.position[i]);
+  const right = [-forward[2], 0, forward[0]].map((v) => v / Math.max(Math.hypot(forward[0], forward[2]), 1e-9));
+  const [low, high] = state.lastStats?.scene_bounds || [[-Infinity, -Infinity, -Infinity], [Infinity, Infinity, Infinity]];
+  const inside = (p) => p.map((v, i) => {
+    const margin = Number.isFinite(high[i] - low[i]) ? 0.1 * (high[i] - low[i]) : 0;
+    return Math.min(Math.max(v, low[i] + margin), high[i] - margin);
+  });
+  const apart = (p) => Math.min(Infinity, ...others.filter((l) => l.position)
+    .map((l) => Math.hypot(...l.position.map((v, i) => v - p[i]))));
+  let best = inside(position);
+  for (const side of [0, 1, -1, 2, -2, 3, -3]) {
+    for (const height of [0, -1, 1]) {
+      const p = inside(position.map((v, i) => v + 0.25 * reach * side * right[i] + (i === 1 ? 0.15 * reach * height : 0)));
+      if (apart(p) >= 0.2 * reach) return p;
+      if (apart(p) > apart(best)) best = p;
+    }
+  }
+  return best;
 }
 
 // The selected light removed; the one after it (else the one before) is selected.
