@@ -381,10 +381,20 @@ def test_keys_reset_the_view_toggle_the_overlay_and_the_help(page):
     wait_for_stats(page, f"s => s.settings.camera.position[0] !== {start[0]}")
     page.keyboard.press("r")
     wait_for_stats(page, f"s => Math.abs(s.settings.camera.position[0] - {start[0]}) < 1e-9 && !s.preview")
+    marked = """() => { const m = document.getElementById('marks'); if (!m.width) return 0;
+        const d = m.getContext('2d').getImageData(0, 0, m.width, m.height).data; let n = 0;
+        for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++; return n; }"""
+    assert page.evaluate(marked) > 0, "the light's mark"
     page.keyboard.press("o")
     assert not page.is_visible("#overlay")
+    page.keyboard.press("ArrowLeft")  # frames while the marks are hidden draw into a 0 x 0 canvas ...
+    wait_for_stats(page, f"s => s.settings.camera.position[0] !== {start[0]} && !s.preview "
+                         "&& s.samples >= s.max_samples", timeout_ms=60000)  # ... up to the last one
     page.keyboard.press("o")
     assert page.is_visible("#overlay")
+    page.wait_for_function(f"({marked})() > 0", timeout=5000)  # drawn again without a frame
+    page.keyboard.press("r")
+    wait_for_stats(page, f"s => Math.abs(s.settings.camera.position[0] - {start[0]}) < 1e-9 && !s.preview")
     page.keyboard.press("h")
     assert page.is_visible("#help") and "Keys" in page.inner_text("#help")
     assert "imperfect shadow map" in page.inner_text("#help_intro")  # says what the frame shows

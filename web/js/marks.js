@@ -21,7 +21,10 @@ const unit = (a) => scale(a, 1 / Math.max(Math.hypot(...a), 1e-12));
 let lastStats = null;
 
 export function setup() {
-  new ResizeObserver(() => draw(lastStats)).observe($("view"));
+  // The marks' own box too: hidden (O, a stale error view) it is 0 x 0, so frames meanwhile draw
+  // nothing, and shown again it must redraw (a finished accumulation sends no frame).
+  const observer = new ResizeObserver(() => draw(lastStats));
+  for (const id of ["view", "marks"]) observer.observe($(id));
 }
 
 export const on = {
