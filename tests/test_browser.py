@@ -411,6 +411,18 @@ def test_keys_reset_the_view_toggle_the_overlay_and_the_help(page):
     page.wait_for_function(f"window.ism.client.sent > {picks}")
     page.click("#help_close")
     assert not page.is_visible("#help")
+    # In a short window the help is cut off: there it takes the wheel and scrolls, the camera stays.
+    with another_page(page, page.url, viewport={"width": 1000, "height": 560}) as short:
+        wait_for_frames(short, 0)
+        short.keyboard.press("h")
+        short.wait_for_function("document.getElementById('help').classList.contains('scrolls')", timeout=5000)
+        camera = short.evaluate("JSON.stringify(window.ism.lastStats.settings.camera)")
+        help_box = short.locator("#help").bounding_box()
+        short.mouse.move(help_box["x"] + help_box["width"] / 2, help_box["y"] + help_box["height"] / 2)
+        short.mouse.wheel(0, 300)
+        short.wait_for_function("document.getElementById('help').scrollTop > 0", timeout=5000)
+        short.wait_for_timeout(300)
+        assert short.evaluate("JSON.stringify(window.ism.lastStats.settings.camera)") == camera
     # The GI toggle shows the direct light alone, and back.
     page.keyboard.press("g")
     wait_for_stats(page, "s => s.settings.view === 'direct'")

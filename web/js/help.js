@@ -1,9 +1,16 @@
 // The help over the frame: H or ? (or the Help button) shows it, Escape or its × closes it. It lies
-// over the frame without taking its clicks and drags; the gestures it lists are the device's (mouse or
-// touch, by CSS).
+// over the frame without taking its clicks and drags, unless it is cut off (a short window): then it
+// takes them, so the wheel scrolls it instead of zooming. The gestures it lists are the device's
+// (mouse or touch, by CSS).
 import { $ } from "./dom.js";
 
+function fitHelp() {
+  const help = $("help");
+  help.classList.toggle("scrolls", !help.hidden && help.scrollHeight > help.clientHeight + 1);
+}
+
 export function setup() {
+  new ResizeObserver(fitHelp).observe($("help"));
   $("help_toggle").addEventListener("click", () => showHelp($("help").hidden));
   $("help_close").addEventListener("click", () => showHelp(false));
   document.addEventListener("keydown", (event) => {
@@ -17,4 +24,5 @@ export function setup() {
 export function showHelp(shown) {
   $("help").hidden = !shown;
   $("help_toggle").textContent = shown ? "Close help" : "Help";
+  fitHelp();
 }
