@@ -108,6 +108,12 @@ def test_frames_round_trip_and_the_rate_counts_deliveries():
     assert rate.tick(30.5) == pytest.approx(10.0)
     # A slow frame (4 s of rendering) counts: its interval is busy time.
     assert rate.tick(34.5, busy_s=4.0) < 5.0
+    # A drag after slow samples: within a second its previews' own rate, not theirs averaged with the samples.
+    rate, now = FrameRate(), 0.0
+    for busy in (4.0, 10.0) + (0.05,) * 20:
+        now += busy
+        fps = rate.tick(now, busy_s=busy)
+    assert fps == pytest.approx(20.0, rel=0.01)
 
 
 def test_lights_move_and_turn_as_their_type_does():

@@ -193,14 +193,17 @@ def round_passes(passes: dict[str, float]) -> dict[str, float | None]:
 
 
 class FrameRate:
-    """Frames per second over the last `window` deliveries while frames keep coming: an interval longer
-    than `idle_gap_s` is the user resting (nothing to render), not a slow frame, and is left out; the
-    rate is the frames over the busy time; before two frames came back to back, the rate of the last
-    frame's own busy time (the first frame reads 1 / its time, not 0)."""
+    """Frames per second over the last `window` deliveries, or the last `span_s` of busy time when they
+    took longer (the newest always), while frames keep coming: an interval longer than `idle_gap_s` is
+    the user resting (nothing to render), not a slow frame, and is left out; the rate is the frames
+    over the busy time; before two frames came back to back, the rate of the last frame's own busy time
+    (the first frame reads 1 / its time, not 0). The span keeps a drag's previews from being averaged
+    with the accumulation before it: 20 previews of 50 ms after two samples of 4 and 10 s read 1.4 fps."""
 
-    def __init__(self, window: int = 30, idle_gap_s: float = 1.0) -> None:
+    def __init__(self, window: int = 30, idle_gap_s: float = 1.0, span_s: float = 2.0) -> None:
         self.intervals: deque[float] = deque(maxlen=window)
         self.idle_gap_s = idle_gap_s
+        self.span_s = span_s
         self.last: float | None = None
 
     def tick(self, now: float | None = None, busy_s: float | None = None) -> float:
@@ -211,6 +214,8 @@ class FrameRate:
             interval = now - self.last
             if interval <= max(self.idle_gap_s, 1.5 * (busy_s or 0.0)):
                 self.intervals.append(interval)
+                while len(self.intervals) > 1 and sum(self.intervals) > self.span_s:
+                    self.intervals.popleft()
         self.last = now
         busy = sum(self.intervals)
         if busy > 0:
