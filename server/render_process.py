@@ -32,7 +32,11 @@ from server.supervisor import Supervisor
 log = logging.getLogger(__name__)
 
 START_TIMEOUT_S = 120.0
-CANCEL_GRACE_S = 2.0  # after a cancel, how long the process gets to answer before it is killed
+# After a cancel, how long the process gets to answer before it is killed. Passes ask for the stop
+# between them and between batches, but compiling a new pipeline's shaders (seconds on llvmpipe) and a
+# loaded machine's long pass cannot stop: with 2 s, a drag over an accumulating view on a busy machine
+# had the process killed, and its restart (a fresh context, the shaders again) stalled the drag longer.
+CANCEL_GRACE_S = 6.0
 POLL_S = 0.02
 
 
@@ -137,7 +141,9 @@ class RenderProcess:
         self.started_at = time.monotonic()
         log.info("%s process %s on %s", self.kind, process.pid, value.get("renderer"))
 
-    def restart(self) -> None:
+    def restart(self, reason: str = "") -> None:
+        if reason:  # a restart an operator must be able to explain (a crash, a stop not answered)
+            log.warning("%s process %s restarted: %s", self.kind, self._process.pid if self._process else None, reason)
         self.kill()
         self.restarts += 1
         self.start()
@@ -185,7 +191,7 @@ class RenderProcess:
                 now = time.monotonic()
                 if not self._process.is_alive():
                     code = self._process.exitcode
-                    self.restart()
+                    self.restart(f"it died (exit code {code})")
                     raise RenderProcessError(f"the {self.kind} process died (exit code {code}) and was restarted")
                 if stopping is not None and stopping():
                     self.kill()
@@ -194,14 +200,15 @@ class RenderProcess:
                     self.cancel(job_id)
                     cancelled_at = now
                 if cancelled_at is not None and now - cancelled_at > CANCEL_GRACE_S:
-                    self.restart()
+                    self.restart(f"{command} not stopped {CANCEL_GRACE_S:g} s after "
+                                 f"{'its deadline' if now - started > deadline_s else 'a cancel'}")
                     if now - started > deadline_s:
                         raise RenderTimeout(f"the render took longer than {deadline_s:g} s and was stopped")
                     raise RenderStopped("cancelled (the render process was restarted to stop it)")
         except (BrokenPipeError, EOFError, ConnectionResetError):
             self._process.join(1)
             code = self._process.exitcode
-            self.restart()
+            self.restart(f"its pipe broke (exit code {code})")
             raise RenderProcessError(f"the {self.kind} process died (exit code {code}) and was restarted") from None
         finally:
             self.current_job = None
