@@ -207,6 +207,7 @@ def test_compare_mode_draws_a_second_method_behind_a_draggable_split(page):
 
 @pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")
 def test_measuring_against_the_reference_shows_the_error_and_the_error_view(page):
+    wait_for_stats(page, "s => !s.preview")  # the stream is open (run alone, this test is the first)
     page.evaluate("window.ism.socket.send(JSON.stringify({reference_spp: 16}))")  # a quick reference
     assert not page.is_visible("#errorbar")  # (metrics may show already: references stay cached on disk)
     page.click("#reference")
@@ -218,6 +219,17 @@ def test_measuring_against_the_reference_shows_the_error_and_the_error_view(page
     assert page.is_visible("#errorbar")
     page.select_option("#compare_mode", "")
     assert not page.is_visible("#errorbar")
+    # A view moved off the measured one has no reference: the overlay says so in this scene, not in
+    # another (the hint used to stay in every later view of every scene).
+    send_controls(page, "{orbit: [5, 0], interactive: false}")
+    wait_for_stats(page, "s => !s.preview && !s.metrics")
+    page.wait_for_function("!document.getElementById('metrics').hidden && "
+                           "document.getElementById('metrics').textContent.includes('measure again')")
+    page.select_option("#scene", "cornell/CornellBox-Original.obj")
+    wait_for_stats(page, "s => s.settings.scene === 'cornell/CornellBox-Original.obj' && !s.preview", timeout_ms=60000)
+    assert page.is_hidden("#metrics")
+    page.select_option("#scene", "cornell_box")
+    wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
 
 
 @pytest.mark.skipif(importlib.util.find_spec("mitsuba") is None, reason="Mitsuba 3 is not installed")

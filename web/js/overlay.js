@@ -180,7 +180,7 @@ function showProgress(stats, pathTraced) {
 function showMetrics(stats, pathTraced) {
   const box = $("metrics");
   const m = stats.metrics;
-  box.hidden = !m && !(state.measured && !stats.preview && !pathTraced);
+  box.hidden = !m && !(state.measured === stats.settings.scene && !stats.preview && !pathTraced);
   if (!m) box.textContent = "no reference for this view: measure again for its error";
   if (m) {  // HDR-FLIP beside the RMSE where the frame carries it; a metric without a value shows "–"
     const value = (v) => (Number.isFinite(v) ? v.toFixed(3) : "–");

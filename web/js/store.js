@@ -19,7 +19,7 @@ export const state = {
   picked: undefined,  // the object the last click picked (panels/objects.js)
   lastScreenshot: undefined,  // what the last screenshot saved (api.js)
   lastError: null,  // the last refusal or failure shown: { field, message }
-  measured: false,  // a reference was measured (panels/gi.js): a view without one says so
+  measured: null,  // the scene a reference was last measured in (panels/gi.js): its views without one say so
 };
 
 // The settings in force: those of the last frame shown.

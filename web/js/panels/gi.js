@@ -112,13 +112,15 @@ export const on = {
   stats(stats) { if (!stats.preview) showUsed(stats.settings); },
   started(message) {  // the stream path-traces the view for the metrics: tens of seconds
     if (message.job !== "reference") return;
+    state.measured = null;  // measuring: the job's row says so, not "measure again"
     startJob("reference", { label: `measuring against the reference (${message.width}x${message.height}, ` +
       `${message.reference_spp} spp)`, trigger: "reference", estimateS: message.estimate_s,
     cancel: () => send({ reference: false }) });
   },
   reference(message) {
     endJob("reference", message.status === "failed" ? message.message : null);
-    if (message.status === "ready") state.measured = true;  // later views without one say so
+    // Later views of this scene without one say so; another scene's do not (nothing was measured there).
+    if (message.status === "ready") state.measured = state.lastStats?.settings.scene ?? null;
   },
   hello(hello) {
     // Every method can be compared with: its options go between "nothing" and the error view.
