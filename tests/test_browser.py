@@ -195,7 +195,8 @@ def test_compare_mode_draws_a_second_method_behind_a_draggable_split(page):
     assert page.is_visible("#split")
     box = page.locator("#split").bounding_box()
     stage = page.locator("#view").bounding_box()
-    page.mouse.move(box["x"] + 2, box["y"] + box["height"] / 2)
+    assert box["width"] >= 16  # a press 6 px beside the line takes the split, not the camera
+    page.mouse.move(box["x"] + box["width"] / 2 - 6, box["y"] + box["height"] / 2)
     page.mouse.down()
     page.mouse.move(stage["x"] + 0.25 * stage["width"], box["y"] + box["height"] / 2, steps=4)
     page.mouse.up()

@@ -71,6 +71,22 @@ def test_light_moves_with_the_image_plane_and_aims_about_world_up():
     np.testing.assert_allclose(np.abs(aimed["target"]), (1, 0, 0), atol=1e-12)
 
 
+def test_a_dragged_light_follows_the_mouse_at_its_own_depth():
+    # Its image moves by the drag, in fractions of the view height, whether it lies before or behind the
+    # target (the shift at the target's depth moved a light 1.4x as deep by 73% of the mouse).
+    eye, forward = np.array(CAMERA["position"]), np.array([0.0, 0.0, 1.0])  # CAMERA looks along +z
+    height_at = 2.0 * math.tan(math.radians(CAMERA["fov_y"]) / 2)
+
+    def on_screen(point):  # (right, up) in view heights; the camera's right is -x
+        d = np.asarray(point) - eye
+        return np.array([-d[0], d[1]]) / (d @ forward * height_at)
+
+    for position in ((0.3, 0.2, 1.0), (-0.1, 0.1, -1.2)):
+        light = {"type": "point", "position": position}
+        moved = motion.move_light(light, CAMERA, 0.1, -0.05)["position"]
+        np.testing.assert_allclose(on_screen(moved) - on_screen(position), (0.1, 0.05), atol=1e-9)
+
+
 def test_aiming_follows_the_drag_on_screen_whichever_way_the_beam_points():
     """The camera looks along +z, so its right is -x: a drag right moves the beam's spot right on
     screen, a drag up moves it up (away across the floor for a spot aimed down)."""

@@ -65,14 +65,18 @@ def pivot_on_axis(camera: dict[str, Any], bounds: Any) -> dict[str, Any]:
     return {**camera, "target": _tuple(eye + depth * axis)}
 
 
-def image_plane_shift(camera: dict[str, Any], dx: float, dy: float) -> np.ndarray:
+def image_plane_shift(camera: dict[str, Any], dx: float, dy: float, at: Any = None) -> np.ndarray:
     """World vector for a move of (dx, dy) in the camera's image plane (x right, y down), in
-    fractions of the view height at the target."""
+    fractions of the view height at the target, or at point `at`'s depth (a dragged light follows
+    the mouse at its own depth: at the target's, one behind it lagged, 110 px for a 150 px drag)."""
     forward = _point(camera, "target") - _point(camera, "position")
     distance = np.linalg.norm(forward)
+    if at is not None:  # its depth along the view, never behind the eye
+        distance = max(float(np.dot(np.asarray(at, dtype=np.float64) - _point(camera, "position"), forward))
+                       / distance, MIN_ZOOM_DISTANCE)
     right = np.cross(forward, np.array(camera.get("up", (0.0, 1.0, 0.0)), dtype=np.float64))
     right /= max(np.linalg.norm(right), 1e-12)
-    true_up = np.cross(right, forward / distance)
+    true_up = np.cross(right, forward / np.linalg.norm(forward))
     height = 2.0 * distance * math.tan(math.radians(camera["fov_y"]) / 2)
     return (dx * right - dy * true_up) * height
 
@@ -114,7 +118,7 @@ def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: flo
     if kind is None:
         return dict(light)
     forward = _point(camera, "target") - _point(camera, "position")
-    return kind.moved(light, image_plane_shift(camera, dx, dy), (dx, dy), forward)
+    return kind.moved(light, image_plane_shift(camera, dx, dy, light.get("position")), (dx, dy), forward)
 
 
 def aim_light(light: dict[str, Any], yaw: float, pitch: float, camera: dict[str, Any] | None = None) -> dict[str, Any]:
