@@ -970,6 +970,7 @@ def test_quick_clicks_on_add_and_remove_build_on_the_lights_sent_and_panels_cove
 def test_the_path_tracer_renders_within_the_path_budget_and_counts_its_spp(page):
     # 256 x 256 x 4096 spp is over this server's 2^26 paths: the frame is made smaller, not refused,
     # the Method select keeps saying reference and the overlay says spp and the size.
+    wait_for_stats(page, "s => !s.preview")  # the stream is open (run alone, this test is the first)
     send_controls(page, "{reference_spp: 4096}")
     page.select_option("#method", "reference")
     stats = wait_for_stats(page, "s => !s.preview && s.settings.method === 'reference' && s.samples >= 16",
@@ -993,6 +994,12 @@ def test_the_path_tracer_renders_within_the_path_budget_and_counts_its_spp(page)
     held = page.evaluate("window.ism.lastStats.samples")
     page.wait_for_timeout(2000)
     assert page.evaluate("window.ism.lastStats.samples") == held
+    # The row stays and says where it stopped (it used to vanish), and Resume goes on from there.
+    assert page.is_visible("#progress") and page.inner_text("#progress_text") == f"stopped at {held} / 4096 spp"
+    assert page.is_hidden("#progress_stop")
+    page.click("#progress_resume")
+    wait_for_stats(page, f"s => !s.preview && s.samples > {held}", timeout_ms=120000)
+    assert page.is_visible("#progress_stop") and page.is_hidden("#progress_resume")
     send_controls(page, "{reference_spp: 256}")
     page.select_option("#method", "ism")
     wait_for_stats(page, "s => !s.preview && s.settings.method === 'ism'")

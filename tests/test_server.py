@@ -203,6 +203,22 @@ def test_a_still_view_accumulates_1_2_4_8_samples_and_a_control_restarts_it(clie
         assert restarted["samples"] == 1 and not restarted["preview"]
 
 
+def test_a_stopped_accumulation_holds_its_samples_and_resume_goes_on_from_them(client):
+    with client.websocket_connect("/api/stream") as ws:
+        assert ws.receive_json()["type"] == "hello"
+        ws.send_text(json.dumps({"max_samples": 64, "vpl_count": 4, "seed": 3}))
+        _, stats = receive_until(ws, lambda s: s["settings"].get("seed") == 3 and s["samples"] >= 4)
+        ws.send_text(json.dumps({"cancel": True}))
+        while True:  # frames delivered before the cancel, then its answer
+            message = ws.receive()
+            if message.get("text") and json.loads(message["text"])["type"] == "cancelled":
+                break
+        ws.send_text(json.dumps({"resume": True}))
+        _, resumed = receive_frame(ws)  # the next sample count of the same view, not a restart at 1
+        assert resumed["samples"] > 1 and resumed["settings"].get("seed") == 3, resumed
+        expect_error(ws, '{"resume": 1}', "resume")
+
+
 @pytest.mark.parametrize("settle_ms", [0.0, 10_000.0])
 def test_a_still_view_waits_settle_ms_after_its_first_frame_before_accumulating(settle_ms):
     """A client that answers each frame with new controls (a scripted camera path) must not wait behind

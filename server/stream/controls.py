@@ -248,6 +248,7 @@ DISPLAY_FIELDS = ("exposure", "tone_map")  # applied to the kept linear mean whe
 # light), motions last; an error names the first wrong control in this order.
 CONTROLS: dict[str, Control] = {
     "cancel": Control(boolean("must be true (back to the last full-quality frame's controls)")),
+    "resume": Control(boolean("must be true (a still view a cancel stopped goes on accumulating)")),
     "pick": Control(parse_point),  # answered with the object there, which becomes the selected one
     "scene": Control(checked(lambda v: isinstance(v, str), "must be a string"),
                      lambda controls, scene, context: controls.for_scene(scene, context.defaults)),

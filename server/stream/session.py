@@ -127,6 +127,10 @@ class StreamSession:
         if "cancel" in message and CONTROLS["cancel"].parse("cancel", message["cancel"]):  # true, else refused
             await self.cancel()
             return
+        if "resume" in message and CONTROLS["resume"].parse("resume", message.pop("resume")):
+            self.accumulation.held = False  # the stopped view goes on from its samples (the loop sees it)
+            if not message:
+                return
         if "pick" in message:
             await self.pick(message.pop("pick"))
             message = {"object": self.controls.object, **message}  # a selection: display only

@@ -19,10 +19,12 @@ const ERROR_SHOWN_MS = 12000;
 const passOrder = [];  // every pass name in the order first seen: the legend keeps its order
 let accumulating = null;  // { key, started, startSamples, at, samples, perSample } of the view accumulating
 let progressShown = null;  // [stats, pathTraced] last shown: the clock goes on between its frames
+let stopping = false;  // Stop was pressed: the "cancelled" reply shows where the accumulation stopped
+let stopped = false;  // the row says where it stopped (Resume), until the next frame
 
 export function setup() {
   // The elapsed time goes on between frames (a path-traced chunk can take a minute), not only at each.
-  setInterval(() => { if (progressShown && !$("progress").hidden) showProgress(...progressShown); }, 1000);
+  setInterval(() => { if (progressShown && !$("progress").hidden && !stopped) showProgress(...progressShown); }, 1000);
   $("overlay_toggle").addEventListener("click", toggleOverlay);
   $("overlay_more").addEventListener("click", () => {
     $("details").hidden = !$("details").hidden;
@@ -31,7 +33,11 @@ export function setup() {
     $("overlay_more").setAttribute("aria-expanded", String(!$("details").hidden));
   });
   $("cancel").addEventListener("click", () => send({ cancel: true }));  // the server answers "cancelled"
-  $("progress_stop").addEventListener("click", () => send({ cancel: true }));  // holds the accumulation
+  $("progress_stop").addEventListener("click", () => { stopping = true; send({ cancel: true }); });  // holds it
+  $("progress_resume").addEventListener("click", () => {  // the stopped view goes on from its samples
+    $("progress_resume").hidden = true;
+    send({ resume: true });
+  });
   $("error_close").addEventListener("click", () => { $("error").hidden = true; });
   setInterval(showBusy, 100);
 }
@@ -41,7 +47,17 @@ export const on = {
     $("device").textContent = `Renderer: ${hello.device.renderer || "?"}`;
   },
   stats: showStats,
-  cancelled() { $("busy").hidden = true; $("progress").hidden = true; },
+  cancelled() {  // a Stop keeps its row, saying where it stopped, with Resume; a frame's Cancel hides it
+    $("busy").hidden = true;
+    stopped = stopping && Boolean(progressShown);
+    stopping = false;
+    $("progress").hidden = !stopped;
+    if (!stopped) return;
+    const [stats, pathTraced] = progressShown;
+    $("progress_text").textContent = `stopped at ${stats.samples} / ${stats.max_samples} ${pathTraced ? "spp" : "samples"}`;
+    $("progress_stop").hidden = true;
+    $("progress_resume").hidden = false;
+  },
 };
 
 export function showError(message) {
@@ -146,6 +162,8 @@ function drawFrameTimes() {
 // "16 / 64 samples · 3.2 s, about 9 s left" while a still view accumulates (a path-traced method
 // counts samples per pixel: "spp"); Stop keeps what it has.
 function showProgress(stats, pathTraced) {
+  stopped = false;
+  $("progress_resume").hidden = true;
   const target = stats.max_samples;
   const box = $("progress");
   const done = stats.samples >= target;
