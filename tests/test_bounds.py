@@ -116,6 +116,20 @@ def test_a_request_over_a_bound_by_its_samples_alone_is_refused_naming_samples()
     assert refused.value.field == "points_per_ism"
 
 
+def test_a_frame_over_the_gpu_memory_bound_names_what_scales_its_largest_part():
+    # 4096 VPLs at ism_size 256: the atlas is 1 GiB of depths. The page's VPL slider got a refusal naming
+    # only ism_size, which the user had not moved: it names both.
+    from server.cost import check_cost
+    from server.settings import Settings
+
+    settings = Settings(max_gpu_bytes=2**31)
+    check_cost(parse_request({"width": 64, "height": 64, "vpl_count": 1024, "ism_size": 256}), settings)
+    with pytest.raises(RequestError) as refused:
+        check_cost(parse_request({"width": 64, "height": 64, "vpl_count": 4096, "ism_size": 256}), settings)
+    assert refused.value.field == "ism_size" and "vpl_count x bounces x ism_size^2" in refused.value.reason
+    assert "ISM_MAX_GPU_BYTES" in refused.value.reason, refused.value
+
+
 def test_method_ir_is_priced_by_the_triangles_it_rasterises(server):
     # ir draws the whole scene into every VPL's map: Sponza at 128x128 with 8 samples ran into the
     # 60 s deadline and held every client (found scripting the REST API).
