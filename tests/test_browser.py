@@ -528,9 +528,11 @@ def test_gi_controls_a_method_does_not_use_are_disabled(page):
         wait_for_stats(page, f"s => !s.preview && s.settings.method === '{method}'", timeout_ms=60000)
         assert page.evaluate(f"({enabled})({ids})") == expected, method
     assert "not used by ir" in page.eval_on_selector("#points_per_ism", "e => e.closest('label').dataset.unusedBy")
+    assert page.inner_text("#ism_size_name") == "VPL shadow map"  # ir's maps are no ISMs
     page.select_option("#method", "ism")
     wait_for_stats(page, "s => !s.preview && s.settings.method === 'ism'", timeout_ms=60000)
     assert page.evaluate(f"({enabled})({ids})") == [True] * 6
+    assert page.inner_text("#ism_size_name") == "ISM"
 
 
 def test_the_numbers_of_lights_seen_close_together_do_not_overlap(page):

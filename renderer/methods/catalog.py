@@ -37,7 +37,8 @@ class Method:
     the depth's lowest bit; None: the flag is not used);
     ``splats``: whether each VPL's map is splatted from ``points_per_ism`` cloud points;
     ``draws_scene_per_vpl``: whether each VPL's map is the whole scene rasterised, which
-    the server bounds by ISM_MAX_EXACT_TRIANGLES."""
+    the server bounds by ISM_MAX_EXACT_TRIANGLES; ``map_name``: what its visibility maps are called
+    (the page's label of ``ism_size``, which sizes them)."""
 
     name: str
     description: str
@@ -49,6 +50,7 @@ class Method:
     exact_slope_texels: float | None = None
     splats: bool = False
     draws_scene_per_vpl: bool = False
+    map_name: str = ""
     builder: str = ""  # "module:function" building the pass list (imported on first use)
 
     @property
@@ -88,12 +90,13 @@ class Method:
 
 
 METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("ism", "one-bounce GI, VPL visibility from imperfect shadow maps (Ritschel et al. 2008)",
+    Method("ism", "GI from VPLs (one generation per bounce), their visibility from imperfect shadow maps "
+           "(Ritschel et al. 2008)", map_name="ISM",
            own_buffers=("ism.raw", "ism.filled"), visibility="ism.filled", bias_fraction=0.01,
            # ISMs spread depths over a few texels by splatting and pull-push
            slope_texels=3.0, exact_slope_texels=1.0, splats=True, builder="renderer.methods.raster:build_ism"),
     Method("ir", "instant radiosity with exact visibility (Keller 1997): paraboloid shadow maps of the "
-           "triangles per VPL", own_buffers=("ir.depth",), visibility="ir.depth",
+           "triangles per VPL", own_buffers=("ir.depth",), visibility="ir.depth", map_name="VPL shadow map",
            # exact maps hold the true nearest surface: a quarter of the ISMs' bias is enough
            bias_fraction=0.0025, slope_texels=1.0, draws_scene_per_vpl=True,
            builder="renderer.methods.raster:build_ir"),
@@ -131,7 +134,7 @@ def all_views() -> tuple[str, ...]:
 def describe_methods() -> list[dict[str, object]]:
     """The catalogue as JSON for clients (the stream's hello), in catalogue order."""
     return [{"name": m.name, "description": m.description, "kind": m.kind, "views": list(m.views),
-             "ignores": list(m.ignored_fields)} for m in METHODS.values()]
+             "ignores": list(m.ignored_fields), "map_name": m.map_name} for m in METHODS.values()]
 
 
 # What each view's colours mean (renderer/passes/present.py maps buffers to [0, 1] this way).

@@ -93,6 +93,8 @@ function showUsed(settings) {
     label.classList.toggle("unused", unused);
     if (unused) label.dataset.unusedBy = `not used by ${name}`; else delete label.dataset.unusedBy;
   }
+  // ism_size sizes the method's visibility maps: ISMs, or ir's exact shadow maps (the catalogue's map_name).
+  if (described.map_name) $("ism_size_name").textContent = described.map_name;
   // A path-traced view accumulates up to reference_spp samples per pixel, not max_samples frames.
   const traced = described.kind === "path_traced";
   const samples = $("max_samples");
