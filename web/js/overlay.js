@@ -91,14 +91,17 @@ function showStats(stats) {
   const pathTraced = methodOf(setting(settings, "method"))?.kind === "path_traced";
   const work = pathTraced ? `${stats.samples} spp` : `${stats.vpl_count} VPL${stats.vpl_count === 1 ? "" : "s"}`;
   const scaled = stats.width !== settings.width || stats.height !== settings.height;
-  const size = scaled && !stats.preview ? `${stats.width}x${stats.height} (path budget; of ${settings.width}x${settings.height})`
-    : `${stats.width}x${stats.height}`;
+  // A path-traced frame fitted to the path budget says so in a word (the line stays one line); the
+  // size asked for is in its title.
+  const size = scaled && !stats.preview ? `${stats.width}x${stats.height} (path budget)` : `${stats.width}x${stats.height}`;
   // Two different numbers, so both are named: the rate counts the last frames delivered (previews
   // among them) over the time spent waiting for them; the milliseconds are this frame's render alone.
   $("fps").textContent = `${stats.fps.toFixed(1)} fps · frame ${stats.render_ms.toFixed(0)} ms · ${size} · ` +
     `${work}${stats.preview ? " · preview" : ""}`;
   $("fps").title = ["fps: the last frames delivered (previews too) over the time spent waiting for them",
     `frame: this frame's render time${stats.preview ? " (a preview)" : ""}`,
+    scaled && !stats.preview ? `${stats.width}x${stats.height} of the ${settings.width}x${settings.height} asked: ` +
+      "as many paths as ISM_MAX_REFERENCE_PATHS allows" : "",
     stats.latency_ms == null ? "" : `input to frame ${stats.latency_ms.toFixed(0)} ms`,
     stats.bytes ? `${(stats.bytes / 1024).toFixed(0)} KB a frame` : ""].filter(Boolean).join(" · ");
   drawFrameTimes();
