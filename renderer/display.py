@@ -32,13 +32,16 @@ UNLIT_LEVEL = 8  # of 255: a displayed pixel this bright or brighter is lit
 UNLIT_FRACTION = 0.01  # a frame with no more lit pixels than this is unlit
 
 
-def unlit_hint(view: str, display: np.ndarray, light_types: Sequence[str]) -> str | None:
+def unlit_hint(view: str, display: np.ndarray, light_types: Sequence[str], exposure: float = 0.0) -> str | None:
     """What to tell a user whose radiance view came out black, else None: a sun above a closed scene
     (CornellBox-Original) lights only its outside, which a camera inside never sees, and a black frame
     looks like a failure unless something says why. Black is at most 1% of the pixels lit: that box's
     frame has light along two seams (33 of 128x128 pixels)."""
     if view not in HINT_VIEWS or np.mean(display.max(axis=2) >= UNLIT_LEVEL) > UNLIT_FRACTION:
         return None
+    if exposure < 0.0:  # a lit view can be this dark at a low exposure: not "nothing lit"
+        return (f"The frame is black at this exposure ({exposure:g} EV): raise it, or check that the lights "
+                "reach what the camera sees.")
     if "directional" in light_types:
         return ("Nothing in view is lit: a sun lights what is open to the sky, and this view sees none of it "
                 "(over a closed scene its light falls on the outside). Try a spot or point light inside.")

@@ -132,8 +132,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                                       f"character {item['loc'][0] if item['loc'] else 0})")
             elif not item["loc"] and item["type"] in BODY_ERRORS:  # the body as a whole: what it must be
                 item["msg"] = BODY_ERRORS[item["type"]]
-                sent = http.headers.get("content-type", "").split(";")[0].strip()
-                if item["type"] != "missing" and sent and sent != "application/json":  # curl -d's form type
+                sent = http.headers.get("content-type", "").split(";")[0].strip().lower()
+                json_type = sent == "application/json" or sent.endswith("+json")  # as FastAPI reads bodies
+                if item["type"] != "missing" and sent and not json_type:  # curl -d's form type
                     item["msg"] = f"the body must be sent as Content-Type: application/json, not {sent[:60]}"
         if detail:  # the first refused field counts
             state.metrics.refused(".".join(detail[0]["loc"]) or None)  # type: ignore[union-attr]

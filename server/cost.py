@@ -58,15 +58,19 @@ def check_cost(request: RenderRequest, settings: Settings) -> Cost:
         heaviest = max(cost.memory_by_field, key=lambda name: cost.memory_by_field[name])
         raise RequestError(heaviest, f"the frame would take {cost.memory_bytes / 2**20:.0f} MiB of GPU memory "
                                      f"({cost.memory_by_field[heaviest] / 2**20:.0f} MiB for "
-                                     f"{MEMORY_OF.get(heaviest, heaviest)}), over this server's "
+                                     f"{memory_of(heaviest, request)}), over this server's "
                                      f"{settings.max_gpu_bytes / 2**20:.0f} MiB (ISM_MAX_GPU_BYTES)")
     return cost
 
 
-# What a field's memory is, where another field scales it too: a refusal after a VPL slider's move named
-# only ism_size, which the user had not touched.
-MEMORY_OF = {"ism_size": "ism_size: the ISM atlas, vpl_count x bounces x ism_size^2 depths; fewer VPLs or a "
-                         "smaller ism_size"}
+def memory_of(field: str, request: RenderRequest) -> str:
+    """What a field's memory is, where another field scales it too: a refusal after a VPL slider's move
+    named only ism_size, which the user had not touched."""
+    if field != "ism_size":
+        return field
+    maps = method(request.method).map_name or "ISM"
+    return (f"ism_size: the {maps} atlas, vpl_count x bounces x ism_size^2 depths; fewer VPLs or a smaller "
+            "ism_size")
 
 
 def check_exact_cost(request: RenderRequest, defaults: dict[str, Any], settings: Settings) -> None:

@@ -171,7 +171,7 @@ def _render(conn: Connection, renderer: Any, cancel: CancelInbox, job_id: int, a
         result.info["reference_spp"] = request.reference_spp
     from renderer.display import unlit_hint
 
-    unlit = unlit_hint(request.view, result.display, request.light_types)
+    unlit = unlit_hint(request.view, result.display, request.light_types, request.exposure)
     if unlit is not None:
         result.info["unlit"] = unlit
     raw = output.format == "jpeg"  # encoded by the worker, overlapping the next frame

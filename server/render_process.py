@@ -168,12 +168,13 @@ class RenderProcess:
         `stopping()` says the server is shutting down: the job is abandoned and the process killed.
         """
         if not self.alive:
-            self.restart()
+            self.restart("it was not running")
         assert self._conn is not None
         self._job_ids += 1
         job_id = self.current_job = self._job_ids
         started = time.monotonic()
         cancelled_at: float | None = None
+        stopped_by = ""
         try:
             self._conn.send((job_id, command, args))
             while True:
@@ -197,11 +198,11 @@ class RenderProcess:
                     self.kill()
                     raise RenderStopped("the server is stopping")
                 if cancelled_at is None and (now - started > deadline_s or self._cancelled == job_id):
+                    stopped_by = "its deadline" if now - started > deadline_s else "a cancel"
                     self.cancel(job_id)
                     cancelled_at = now
                 if cancelled_at is not None and now - cancelled_at > CANCEL_GRACE_S:
-                    self.restart(f"{command} not stopped {CANCEL_GRACE_S:g} s after "
-                                 f"{'its deadline' if now - started > deadline_s else 'a cancel'}")
+                    self.restart(f"{command} not stopped {CANCEL_GRACE_S:g} s after {stopped_by}")
                     if now - started > deadline_s:
                         raise RenderTimeout(f"the render took longer than {deadline_s:g} s and was stopped")
                     raise RenderStopped("cancelled (the render process was restarted to stop it)")

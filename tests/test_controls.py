@@ -85,6 +85,8 @@ def test_a_dragged_light_follows_the_mouse_at_its_own_depth():
         light = {"type": "point", "position": position}
         moved = motion.move_light(light, CAMERA, 0.1, -0.05)["position"]
         np.testing.assert_allclose(on_screen(moved) - on_screen(position), (0.1, 0.05), atol=1e-9)
+    beside = motion.move_light({"type": "point", "position": (0.5, 0.0, -2.0)}, CAMERA, 0.25, 0.0)["position"]
+    assert abs(beside[0] - 0.5) > 0.05, "a light at the eye's depth still moves (as one at a tenth of the target's)"
 
 
 def test_aiming_follows_the_drag_on_screen_whichever_way_the_beam_points():
@@ -191,6 +193,9 @@ def test_a_light_retyped_and_moved_in_one_message_moves_as_its_new_type():
         once = START.apply({"lights": [{"type": kind}], drag: [0.25, 0.1]}, DEFAULTS)
         twice = START.apply({"lights": [whole]}, DEFAULTS).apply({drag: [0.25, 0.1]}, DEFAULTS)
         assert once.light == twice.light and once.light != whole, (kind, drag)
+    for light, field in (({"type": "laser"}, "light.type"), ({"position": "up"}, "light.position")):
+        with pytest.raises(RequestError, match=field):  # refused as a frame would refuse it, not a KeyError
+            START.apply({"light": light, "light_move": [0.1, 0.0]}, DEFAULTS)
 
 
 @pytest.mark.parametrize(("message", "field"), [

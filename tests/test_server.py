@@ -209,13 +209,17 @@ def test_a_stopped_accumulation_holds_its_samples_and_resume_goes_on_from_them(c
         ws.send_text(json.dumps({"max_samples": 64, "vpl_count": 4, "seed": 3}))
         _, stats = receive_until(ws, lambda s: s["settings"].get("seed") == 3 and s["samples"] >= 4)
         ws.send_text(json.dumps({"cancel": True}))
+        held = stats["samples"]
         while True:  # frames delivered before the cancel, then its answer
             message = ws.receive()
+            if message.get("bytes") is None and json.loads(message["text"])["type"] == "stats":
+                held = json.loads(message["text"])["samples"]
             if message.get("text") and json.loads(message["text"])["type"] == "cancelled":
                 break
         ws.send_text(json.dumps({"resume": True}))
+        assert ws.receive_json()["type"] == "resumed"  # answered at once (a finished view sends no frame)
         _, resumed = receive_frame(ws)  # the next sample count of the same view, not a restart at 1
-        assert resumed["samples"] > 1 and resumed["settings"].get("seed") == 3, resumed
+        assert resumed["samples"] > held and resumed["settings"].get("seed") == 3, resumed
         expect_error(ws, '{"resume": 1}', "resume")
 
 
@@ -328,6 +332,8 @@ def test_a_frame_with_nothing_lit_says_why_over_rest_and_the_stream(client):
     assert "x-ism-unlit" not in client.post("/api/render", json={**SMALL, "lights": sun}).headers  # open front
     dark = client.post("/api/render", json={**closed, "lights": [{"type": "point", "intensity": [0, 0, 0]}]})
     assert "no light reaches what the camera sees" in dark.headers["x-ism-unlit"]
+    low = client.post("/api/render", json={**closed, "lights": sun, "exposure": -6})  # maybe lit, but dark
+    assert "black at this exposure (-6 EV)" in low.headers["x-ism-unlit"]
     with client.websocket_connect("/api/stream") as ws:
         ws.receive_json()
         _, lit = receive_frame(ws)
@@ -351,7 +357,9 @@ def test_stream_reports_bad_messages_and_goes_on(client):
                            # checked where no atlas is shown too: it is kept for the atlas (and echoed)
                            ('{"ism_tile": NaN}', "ism_tile"), ('{"ism_tile": "abc"}', "ism_tile"),
                            ('{"vpl_count": NaN}', "vpl_count"), ('{"seed": Infinity}', "seed"),
-                           ('{"width": 1e400}', "width")):
+                           ('{"width": 1e400}', "width"), ('{"method": "reference", "width": NaN}', "width"),
+                           ('{"resume": false}', "resume"),
+                           ('{"light": {"type": "laser"}, "light_move": [0.1, 0]}', "light.type")):
             expect_error(ws, bad, field)
         ws.send_text(json.dumps({"vpl_count": 4}))
         _, stats = receive_until(ws, lambda s: s["settings"]["vpl_count"] == 4)
@@ -486,6 +494,8 @@ def test_a_body_that_is_no_json_object_is_told_what_it_must_be(client):
         reply = client.post("/api/render", content=b'{"width": 16}', headers={"content-type": sent})
         assert reply.status_code == 422 and reply.json()["detail"][0]["msg"] == (
             f"the body must be sent as Content-Type: application/json, not {sent}"), reply.text
+    reply = client.post("/api/render", content=b"[1]", headers={"content-type": "Application/LD+JSON"})
+    assert "must be a JSON object" in reply.json()["detail"][0]["msg"], reply.text  # a JSON type: the body is wrong
 
 
 def test_compare_refuses_what_it_cannot_honour_naming_it(client):

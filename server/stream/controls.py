@@ -20,7 +20,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
-from renderer.lights import LIGHT_TYPES, MAX_LIGHTS, make_light
+from renderer.lights import LIGHT_TYPES, MAX_LIGHTS
 from renderer.request import FIELDS, RenderRequest, RequestError, parse_request
 from server.requests import check_objects, default_camera, default_light
 from server.stream import motion
@@ -74,9 +74,11 @@ class Controls:
                 camera = parse_request({"camera": controls.camera}).resolve_camera(default_camera(defaults))
                 controls = replace(controls, camera=asdict(camera))
                 if "light_aim" in message or "light_move" in message:  # and the whole light: a light
-                    # just retyped in this message has only its type (a sun without its direction)
-                    name = "light" if len(controls.lights) == 1 else f"lights[{controls.light_index}]"
-                    light = make_light(dict(controls.light), default_light(defaults), name)
+                    # just retyped in this message has only its type (a sun without its direction); the
+                    # request checks it first, naming light.<field> or lights[i].<field> as a frame would
+                    fields = controls.request_fields()
+                    lights = parse_request({key: fields[key] for key in ("light", "lights") if key in fields})
+                    light = lights.resolve_lights(default_light(defaults))[controls.light_index]
                     controls = controls.with_light(asdict(light))
             for key, control in CONTROLS.items():
                 if key in message and control.motion == moving:
@@ -248,7 +250,8 @@ DISPLAY_FIELDS = ("exposure", "tone_map")  # applied to the kept linear mean whe
 # light), motions last; an error names the first wrong control in this order.
 CONTROLS: dict[str, Control] = {
     "cancel": Control(boolean("must be true (back to the last full-quality frame's controls)")),
-    "resume": Control(boolean("must be true (a still view a cancel stopped goes on accumulating)")),
+    "resume": Control(checked(lambda v: v is True, "must be true (a still view a cancel stopped goes on "
+                                                   "accumulating)")),
     "pick": Control(parse_point),  # answered with the object there, which becomes the selected one
     "scene": Control(checked(lambda v: isinstance(v, str), "must be a string"),
                      lambda controls, scene, context: controls.for_scene(scene, context.defaults)),

@@ -20,6 +20,9 @@ def frame_request(state: AppState, controls: Controls, preview: bool = False) ->
     settings = state.settings
     data = controls.request_fields()
     if path_traced(data.get("method") or DEFAULT_METHOD):  # the largest frame the path budget allows
+        for key in ("width", "height", "reference_spp"):  # checked first: fit_paths reads them as integers
+            if key in data:
+                check_value(key, data[key], FIELDS[key])
         fit_paths(data, settings.max_reference_paths)
     if preview:
         divisor = settings.preview_divisor

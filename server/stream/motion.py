@@ -18,6 +18,7 @@ from renderer.maths import WORLD_UP, turn
 
 POLE_LIMIT = 0.995  # |cos| of the view direction to world up beyond which orbiting stops
 MIN_ZOOM_DISTANCE = 1e-3  # metres from the target
+NEAREST_DRAG_DEPTH = 0.1  # of the target's depth: a light dragged at the eye's depth still moves
 
 
 def parse_vector(value: Any, name: str, length: int = 2) -> list[float]:
@@ -71,9 +72,9 @@ def image_plane_shift(camera: dict[str, Any], dx: float, dy: float, at: Any = No
     the mouse at its own depth: at the target's, one behind it lagged, 110 px for a 150 px drag)."""
     forward = _point(camera, "target") - _point(camera, "position")
     distance = np.linalg.norm(forward)
-    if at is not None:  # its depth along the view, never behind the eye
+    if at is not None:  # its depth along the view; a point beside or behind the eye moves as one near it
         distance = max(float(np.dot(np.asarray(at, dtype=np.float64) - _point(camera, "position"), forward))
-                       / distance, MIN_ZOOM_DISTANCE)
+                       / distance, NEAREST_DRAG_DEPTH * distance)
     right = np.cross(forward, np.array(camera.get("up", (0.0, 1.0, 0.0)), dtype=np.float64))
     right /= max(np.linalg.norm(right), 1e-12)
     true_up = np.cross(right, forward / np.linalg.norm(forward))

@@ -198,7 +198,7 @@ class FrameRate:
     the user resting (nothing to render), not a slow frame, and is left out; the rate is the frames
     over the busy time; before two frames came back to back, the rate of the last frame's own busy time
     (the first frame reads 1 / its time, not 0). The span keeps a drag's previews from being averaged
-    with the accumulation before it: 20 previews of 50 ms after two samples of 4 and 10 s read 1.4 fps."""
+    with the accumulation before it: 20 previews of 50 ms after samples of 4 and 10 s read under 2 fps."""
 
     def __init__(self, window: int = 30, idle_gap_s: float = 1.0, span_s: float = 2.0) -> None:
         self.intervals: deque[float] = deque(maxlen=window)

@@ -81,6 +81,8 @@ class ProgressiveReference:
     def __init__(self, state: AppState) -> None:
         self.state = state
         self.sum: np.ndarray | None = None
+        self.count = 0  # the samples per pixel in `sum`
+        self.before: tuple[np.ndarray, int] | None = None  # `sum` and `count` before the last chunk
 
     async def frame(self, request: RenderRequest, quality: int, accumulation: Accumulation | None,
                     scene_info: dict[str, Any] | None = None) -> Rendered:
@@ -92,10 +94,16 @@ class ProgressiveReference:
         image = (await reference_components(self.state, request))[request.view].astype(np.float64)
         spp = request.reference_spp
         if accumulation is not None and generation == accumulation.generation:
-            if accumulation.samples == 0 or self.sum is None:
-                self.sum = np.zeros_like(image)
+            # A cancel while a chunk was encoded rolls the count back to the frame shown, with that chunk
+            # already in the sum; this chunk's seeds follow the count, so the sum goes back to match it.
+            if self.count != accumulation.samples and self.before and self.before[1] == accumulation.samples:
+                self.sum, self.count = self.before  # (one chunk is in flight at a time)
+            if accumulation.samples == 0 or self.sum is None or self.count != accumulation.samples:
+                self.sum, self.count, accumulation.samples = np.zeros_like(image), 0, 0
+            self.before = (self.sum.copy(), self.count)
             self.sum += image * spp
             accumulation.samples += spp
+            self.count = accumulation.samples
             image = self.sum / accumulation.samples
             spp = accumulation.samples
         display = to_display(image.astype(np.float32), True, request.exposure, request.tone_map)

@@ -127,9 +127,11 @@ class StreamSession:
         if "cancel" in message and CONTROLS["cancel"].parse("cancel", message["cancel"]):  # true, else refused
             await self.cancel()
             return
-        if "resume" in message and CONTROLS["resume"].parse("resume", message.pop("resume")):
+        if "resume" in message:
+            CONTROLS["resume"].parse("resume", message.pop("resume"))  # true, else refused
             self.accumulation.held = False  # the stopped view goes on from its samples (the loop sees it)
-            if not message:
+            if not message:  # answered at once: a view with nothing left to add sends no frame
+                await self.ws.send_text(self.reply("resumed", settings=self.controls.settings()))
                 return
         if "pick" in message:
             await self.pick(message.pop("pick"))

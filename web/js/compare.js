@@ -7,6 +7,7 @@ import { currentRequest, fetchErrorView, viewKey } from "./api.js";
 import { StreamClient, drawFrame } from "./connection.js";
 import { $ } from "./dom.js";
 import { endJob, startJob } from "./jobs.js";
+import { redraw } from "./marks.js";
 import { showError } from "./overlay.js";
 import { onFlush, send } from "./send.js";
 import { fittedReferenceSpp, setting, settingsInForce, state } from "./store.js";
@@ -56,6 +57,7 @@ export const on = {
     $("compare").classList.toggle("stale", stale);
     $("stale").hidden = !stale;
     if (stale) $("stale_text").textContent = "The error view is of an earlier view.";
+    redraw();  // the marks module saw these stats before #stale changed
   },
 };
 
@@ -65,6 +67,7 @@ export function setCompareMode(mode) {
   $("compare").dataset.errorView = "";
   $("compare").classList.remove("stale");
   $("stale").hidden = true;
+  redraw();
   errorFor = null;
   errorAbort?.abort();
   endJob("errorview");

@@ -16,7 +16,7 @@ export const HEADER_BYTES = 20;
 const MAGIC = "ISMF";
 const FLAG_PREVIEW = 1;
 const IMAGE_TYPES = { 1: "image/jpeg", 2: "image/png" };
-const ANSWERS = new Set(["stats", "error", "cancelled"]);  // the replies that answer the controls sent
+const ANSWERS = new Set(["stats", "error", "cancelled", "resumed"]);  // the replies that answer the controls sent
 
 // The header's fields and the image bytes of a binary frame message, or null if it is not a frame.
 export function decodeFrame(buffer) {

@@ -21,11 +21,14 @@ const unit = (a) => scale(a, 1 / Math.max(Math.hypot(...a), 1e-12));
 let lastStats = null;
 
 export function setup() {
-  // The marks' own box too: hidden (O, a stale error view) it is 0 x 0, so frames meanwhile draw
-  // nothing, and shown again it must redraw (a finished accumulation sends no frame).
+  // The marks' own box too: hidden (O) it is 0 x 0, so frames meanwhile draw nothing, and shown again
+  // it must redraw (a finished accumulation sends no frame).
   const observer = new ResizeObserver(() => draw(lastStats));
   for (const id of ["view", "marks"]) observer.observe($(id));
 }
+
+// The marks of the last frame again: a stale error view (which they give way to) was closed.
+export function redraw() { draw(lastStats); }
 
 export const on = {
   stats(stats) { draw(stats); },

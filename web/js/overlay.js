@@ -21,6 +21,7 @@ let accumulating = null;  // { key, started, startSamples, at, samples, perSampl
 let progressShown = null;  // [stats, pathTraced] last shown: the clock goes on between its frames
 let stopping = false;  // Stop was pressed: the "cancelled" reply shows where the accumulation stopped
 let stopped = false;  // the row says where it stopped (Resume), until the next frame
+let stoppedAt = 0;  // when (performance.now())
 
 export function setup() {
   // The elapsed time goes on between frames (a path-traced chunk can take a minute), not only at each.
@@ -35,8 +36,15 @@ export function setup() {
   $("cancel").addEventListener("click", () => send({ cancel: true }));  // the server answers "cancelled"
   $("progress_stop").addEventListener("click", () => { stopping = true; send({ cancel: true }); });  // holds it
   $("progress_resume").addEventListener("click", () => {  // the stopped view goes on from its samples
-    $("progress_resume").hidden = true;
+    const [stats, pathTraced] = progressShown;
+    if (accumulating) {  // the pause is no time spent: the elapsed time and the estimate leave it out
+      const paused = performance.now() - stoppedAt;
+      accumulating.started += paused;
+      accumulating.at += paused;
+    }
+    stopped = false;
     send({ resume: true });
+    showProgress(stats, pathTraced);
   });
   $("error_close").addEventListener("click", () => { $("error").hidden = true; });
   setInterval(showBusy, 100);
@@ -45,6 +53,7 @@ export function setup() {
 export const on = {
   hello(hello) {
     $("device").textContent = `Renderer: ${hello.device.renderer || "?"}`;
+    stopping = false;  // a new stream: a Stop asked of the last one is not this one's
   },
   stats: showStats,
   cancelled() {  // a Stop keeps its row, saying where it stopped, with Resume; a frame's Cancel hides it
@@ -55,8 +64,9 @@ export const on = {
     if (!stopped) return;
     const [stats, pathTraced] = progressShown;
     $("progress_text").textContent = `stopped at ${stats.samples} / ${stats.max_samples} ${pathTraced ? "spp" : "samples"}`;
+    stoppedAt = performance.now();
     $("progress_stop").hidden = true;
-    $("progress_resume").hidden = false;
+    $("progress_resume").hidden = stats.samples >= stats.max_samples;  // nothing left to go on with
   },
 };
 
@@ -201,7 +211,8 @@ function showProgress(stats, pathTraced) {
 function showMetrics(stats, pathTraced) {
   const box = $("metrics");
   const m = stats.metrics;
-  box.hidden = !m && !(state.measured === stats.settings.scene && !stats.preview && !pathTraced);
+  const hint = state.measuredScene === stats.settings.scene && state.measuringScene === null;
+  box.hidden = !m && !(hint && !stats.preview && !pathTraced);
   if (!m) box.textContent = "no reference for this view: measure again for its error";
   if (m) {  // HDR-FLIP beside the RMSE where the frame carries it; a metric without a value shows "–"
     const value = (v) => (Number.isFinite(v) ? v.toFixed(3) : "–");

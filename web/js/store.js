@@ -19,7 +19,8 @@ export const state = {
   picked: undefined,  // the object the last click picked (panels/objects.js)
   lastScreenshot: undefined,  // what the last screenshot saved (api.js)
   lastError: null,  // the last refusal or failure shown: { field, message }
-  measured: null,  // the scene a reference was last measured in (panels/gi.js): its views without one say so
+  measuredScene: null,  // the scene a reference was last measured in (panels/gi.js): its views without one say so
+  measuringScene: null,  // the scene of the measurement running (none: null)
 };
 
 // The settings in force: those of the last frame shown.

@@ -32,7 +32,8 @@ spec:
       # refused connection on another replica.
       terminationGracePeriodSeconds: 30
       # The Service "ism" would give every pod ISM_PORT=tcp://<ip>:8000 (Docker-style links), which the
-      # server reads as its port setting and refuses: no service links (the server needs none).
+      # server reads as its port setting and refuses; the container's own ISM_PORT below wins, but an
+      # overlay or a copy without it would crash-loop: no service links (the server needs none).
       enableServiceLinks: false
       securityContext:
         runAsNonRoot: true

@@ -94,7 +94,7 @@ function showUsed(settings) {
     if (unused) label.dataset.unusedBy = `not used by ${name}`; else delete label.dataset.unusedBy;
   }
   // ism_size sizes the method's visibility maps: ISMs, or ir's exact shadow maps (the catalogue's map_name).
-  if (described.map_name) $("ism_size_name").textContent = described.map_name;
+  $("ism_size_name").textContent = described.map_name || "ISM";  // (unused by rsm and the reference)
   // A path-traced view accumulates up to reference_spp samples per pixel, not max_samples frames.
   const traced = described.kind === "path_traced";
   const samples = $("max_samples");
@@ -114,15 +114,17 @@ export const on = {
   stats(stats) { if (!stats.preview) showUsed(stats.settings); },
   started(message) {  // the stream path-traces the view for the metrics: tens of seconds
     if (message.job !== "reference") return;
-    state.measured = null;  // measuring: the job's row says so, not "measure again"
+    state.measuringScene = state.lastStats?.settings.scene ?? null;  // its row says so, not "measure again"
     startJob("reference", { label: `measuring against the reference (${message.width}x${message.height}, ` +
       `${message.reference_spp} spp)`, trigger: "reference", estimateS: message.estimate_s,
     cancel: () => send({ reference: false }) });
   },
   reference(message) {
     endJob("reference", message.status === "failed" ? message.message : null);
-    // Later views of this scene without one say so; another scene's do not (nothing was measured there).
-    if (message.status === "ready") state.measured = state.lastStats?.settings.scene ?? null;
+    // Later views of the scene measured without one say so; another scene's do not (nothing was measured
+    // there). A measurement cancelled or failed leaves the last one's scene as it was.
+    if (message.status === "ready") state.measuredScene = state.measuringScene;
+    state.measuringScene = null;
   },
   hello(hello) {
     // Every method can be compared with: its options go between "nothing" and the error view.

@@ -5,7 +5,7 @@
 // where each light is (marks.js). A slider's number is the value in force, not its rounded position.
 import { $, fillSelect, make } from "../dom.js";
 import { showError } from "../overlay.js";
-import { bind, send } from "../send.js";
+import { bind, send, settled } from "../send.js";
 import { settingsInForce, state } from "../store.js";
 
 const MAX_LIGHTS = 8;
@@ -51,7 +51,9 @@ export const on = {
   },
   stats(stats) {
     presets = stats.scene_light_presets || presets;
-    syncLights(stats.settings);
+    // Not while lights sent are unanswered: a frame of the controls before them would put back the list
+    // the next quick Add or Remove builds on (seven quick Removes left two lights now and then).
+    if (settled()) syncLights(stats.settings);
   },
 };
 
