@@ -162,16 +162,19 @@ class RenderRequest:
     base_dir: str | None = field(default=None, compare=False)
 
     @property
+    def light_fields(self) -> tuple[dict[str, Any], ...]:
+        """Each light's fields as given: ``lights``, else the ``light`` shorthand's one."""
+        return tuple(dict(light) for light in (self.lights if self.lights is not None else (self.light,)))
+
+    @property
     def light_view_counts(self) -> tuple[int, ...]:
         """Shadow-map / RSM tiles of each light (a light without a type is the scene's spot)."""
-        lights = self.lights if self.lights is not None else (self.light,)
-        return tuple(view_count(dict(light)) for light in lights)
+        return tuple(view_count(light) for light in self.light_fields)
 
     @property
     def light_types(self) -> tuple[str, ...]:
         """Each light's type (a light without one is the scene's spot)."""
-        lights = self.lights if self.lights is not None else (self.light,)
-        return tuple(str(dict(light).get("type", DEFAULT_TYPE)) for light in lights)
+        return tuple(str(light.get("type", DEFAULT_TYPE)) for light in self.light_fields)
 
     @property
     def light_view_count(self) -> int:

@@ -115,8 +115,8 @@ async def compare_with_reference(
         raise RequestError("view", f"POST /api/compare measures {', '.join(RADIANCE_VIEWS)} (?image= picks "
                                    f"one for the error view), not {quote(view)}")
     if error is not None and image is None:
-        raise RequestError("query.error", "picks the error view's measure: give it with ?image= (the JSON reply "
-                                    "has every measure)")
+        raise RequestError("query.error", "picks the error view's measure: give it with ?image= (the JSON "
+                                          "reply has every measure)")
     error = error or "relative"
     request = build_request(state, request_fields(body))
     if method(request.method).path_traced:

@@ -42,9 +42,8 @@ export function setup() {
       accumulating.started += paused;
       accumulating.at += paused;
     }
-    stopped = false;
     send({ resume: true });
-    showProgress(stats, pathTraced);
+    showProgress(stats, pathTraced);  // the row as it goes on (Stop again), until the next frame
   });
   $("error_close").addEventListener("click", () => { $("error").hidden = true; });
   setInterval(showBusy, 100);
