@@ -32,12 +32,23 @@ UNLIT_LEVEL = 8  # of 255: a displayed pixel this bright or brighter is lit
 UNLIT_FRACTION = 0.01  # a frame with no more lit pixels than this is unlit
 
 
+def _lit_fraction(display: np.ndarray) -> float:
+    """The fraction of pixels with a channel at UNLIT_LEVEL or above. It runs on every stream frame: a
+    lit frame has far more lit channels than 3x the limit's pixels (a pixel has three), which settles it
+    at the cost of one comparison; max over the channel axis took 7 ms at 512x512."""
+    pixels = display.shape[0] * display.shape[1]
+    lit = display >= UNLIT_LEVEL
+    if np.count_nonzero(lit) > 3 * UNLIT_FRACTION * pixels:  # at least a third of them are distinct pixels
+        return float(np.count_nonzero(lit)) / (3 * pixels)  # a lower bound, over the limit already
+    return float(np.count_nonzero(lit[..., 0] | lit[..., 1] | lit[..., 2])) / pixels
+
+
 def unlit_hint(view: str, display: np.ndarray, light_types: Sequence[str], exposure: float = 0.0) -> str | None:
     """What to tell a user whose radiance view came out black, else None: a sun above a closed scene
     (CornellBox-Original) lights only its outside, which a camera inside never sees, and a black frame
     looks like a failure unless something says why. Black is at most 1% of the pixels lit: that box's
     frame has light along two seams (33 of 128x128 pixels)."""
-    if view not in HINT_VIEWS or np.mean(display.max(axis=2) >= UNLIT_LEVEL) > UNLIT_FRACTION:
+    if view not in HINT_VIEWS or _lit_fraction(display) > UNLIT_FRACTION:
         return None
     if exposure < 0.0:  # a lit view can be this dark at a low exposure: not "nothing lit"
         return (f"The frame is black at this exposure ({exposure:g} EV): raise it, or check that the lights "
