@@ -204,7 +204,7 @@ def test_a_light_retyped_and_moved_in_one_message_moves_as_its_new_type():
     ({"objects": []}, "objects"), ({"interactive": "yes"}, "interactive"), ({"scene": 5}, "scene"),
     ({"object_move": [1]}, "object"), ({"object": "tall_block", "object_move": [1]}, "object_move"),
     ({"zoom": 0}, "zoom"), ({"reset_view": "no"}, "reset_view"), ({"reset_view": 1}, "reset_view"),
-    ({"cancel": "x"}, "cancel"),
+    ({"cancel": "x"}, "cancel"), ({"reset_view": False}, "reset_view"), ({"resume": False}, "resume"),
 ])
 def test_a_bad_control_is_an_error_naming_it(message, field):
     with pytest.raises(RequestError) as error:

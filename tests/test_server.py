@@ -358,7 +358,8 @@ def test_stream_reports_bad_messages_and_goes_on(client):
                            ('{"ism_tile": NaN}', "ism_tile"), ('{"ism_tile": "abc"}', "ism_tile"),
                            ('{"vpl_count": NaN}', "vpl_count"), ('{"seed": Infinity}', "seed"),
                            ('{"width": 1e400}', "width"), ('{"method": "reference", "width": NaN}', "width"),
-                           ('{"resume": false}', "resume"),
+                           ('{"resume": false}', "resume"), ('{"cancel": false}', "cancel"),
+                           ('{"reset_view": false}', "reset_view"),
                            ('{"light": {"type": "laser"}, "light_move": [0.1, 0]}', "light.type")):
             expect_error(ws, bad, field)
         ws.send_text(json.dumps({"vpl_count": 4}))

@@ -159,6 +159,12 @@ def boolean(rule: str = "must be true or false") -> Parse:
     return checked(lambda v: isinstance(v, bool), rule)
 
 
+def only_true(rule: str) -> Parse:
+    """An action, not a setting: false would mean nothing, so it is refused rather than taken as a
+    change (which would restart a still view's accumulation)."""
+    return checked(lambda v: v is True, rule)
+
+
 def vector(key: str, value: Any) -> list[float]:
     return motion.parse_vector(value, key)
 
@@ -249,9 +255,8 @@ DISPLAY_FIELDS = ("exposure", "tone_map")  # applied to the kept linear mean whe
 # In the order they apply (a new scene first, the fields after it; lights before light_index before
 # light), motions last; an error names the first wrong control in this order.
 CONTROLS: dict[str, Control] = {
-    "cancel": Control(boolean("must be true (back to the last full-quality frame's controls)")),
-    "resume": Control(checked(lambda v: v is True, "must be true (a still view a cancel stopped goes on "
-                                                   "accumulating)")),
+    "cancel": Control(only_true("must be true (back to the last full-quality frame's controls)")),
+    "resume": Control(only_true("must be true (a still view a cancel stopped goes on accumulating)")),
     "pick": Control(parse_point),  # answered with the object there, which becomes the selected one
     "scene": Control(checked(lambda v: isinstance(v, str), "must be a string"),
                      lambda controls, scene, context: controls.for_scene(scene, context.defaults)),
@@ -261,8 +266,8 @@ CONTROLS: dict[str, Control] = {
                          display_only=True),
     "interactive": Control(boolean()),
     "quality": Control(integer(1, 100), set_field("quality"), display_only=True),
-    "reset_view": Control(boolean("must be true (the scene's own camera)"), lambda controls, reset, context: replace(
-        controls, camera=dict(context.defaults["camera"])) if reset else controls),
+    "reset_view": Control(only_true("must be true (the scene's own camera)"), lambda controls, _, context: replace(
+        controls, camera=dict(context.defaults["camera"]))),
     "camera": Control(checked(is_object, "must be an object"),
                       lambda controls, pose, _: replace(controls, camera={**controls.camera, **pose})),
     "lights": Control(parse_lights, lambda controls, lights, _: replace(

@@ -124,7 +124,8 @@ class StreamSession:
     async def apply(self, text: str) -> None:
         """Merge one control message into the state, all or nothing."""
         message = parse_message(text, CONTROLS)
-        if "cancel" in message and CONTROLS["cancel"].parse("cancel", message["cancel"]):  # true, else refused
+        if "cancel" in message:
+            CONTROLS["cancel"].parse("cancel", message["cancel"])  # true, else refused
             await self.cancel()
             return
         if "resume" in message:
