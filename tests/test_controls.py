@@ -71,6 +71,19 @@ def test_light_moves_with_the_image_plane_and_aims_about_world_up():
     np.testing.assert_allclose(np.abs(aimed["target"]), (1, 0, 0), atol=1e-12)
 
 
+def test_a_view_dragged_out_and_back_comes_back_to_the_same_numbers():
+    # The page's URL holds the settings that differ from the scene's: float noise of 1e-9 m after a key
+    # and its opposite made a long URL of a view that had not moved.
+    camera = {"position": (0.278, 0.273, -0.8), "target": (0.278, 0.273, 0.2796), "up": (0, 1, 0), "fov_y": 39.3}
+    for yaw, pitch in ((5.0, 0.0), (0.0, 3.0), (7.0, -4.0)):
+        back = motion.orbit(motion.orbit(camera, yaw, pitch), -yaw, -pitch)
+        assert back["position"] == camera["position"], back
+    assert motion.pan(motion.pan(camera, 0.1, 0.05), -0.1, -0.05)["position"] == camera["position"]
+    light = {"type": "spot", "position": (0.3, 0.5, 0.2), "target": (0.3, 0.0, 0.25)}
+    moved = motion.move_light(motion.move_light(light, camera, 0.07, 0.0), camera, -0.07, 0.0)
+    assert moved["position"] == light["position"] and all(len(repr(v)) <= 9 for v in moved["target"]), moved
+
+
 def test_a_dragged_light_follows_the_mouse_at_its_own_depth():
     # Its image moves by the drag, in fractions of the view height, whether it lies before or behind the
     # target (the shift at the target's depth moved a light 1.4x as deep by 73% of the mouse).
@@ -84,7 +97,7 @@ def test_a_dragged_light_follows_the_mouse_at_its_own_depth():
     for position in ((0.3, 0.2, 1.0), (-0.1, 0.1, -1.2)):
         light = {"type": "point", "position": position}
         moved = motion.move_light(light, CAMERA, 0.1, -0.05)["position"]
-        np.testing.assert_allclose(on_screen(moved) - on_screen(position), (0.1, 0.05), atol=1e-9)
+        np.testing.assert_allclose(on_screen(moved) - on_screen(position), (0.1, 0.05), atol=2e-6)  # DECIMALS
     beside = motion.move_light({"type": "point", "position": (0.5, 0.0, -2.0)}, CAMERA, 0.25, 0.0)["position"]
     assert abs(beside[0] - 0.5) > 0.05, "a light at the eye's depth still moves (as one at a tenth of the target's)"
 

@@ -33,8 +33,21 @@ def _point(item: dict[str, Any], key: str) -> np.ndarray:
     return np.array(item[key], dtype=np.float64)
 
 
-def _tuple(vector: np.ndarray) -> tuple[float, ...]:
-    return tuple(float(v) for v in vector)
+# A moved camera, light or object keeps this many decimals (micrometres; a millionth of a unit
+# direction): far below a pixel, and the float noise of a turn does not pile up, so a view dragged
+# out and back, or by a key and its opposite, comes back to the same numbers (and the page's URL to
+# the same short text).
+DECIMALS = 6
+
+
+def _tuple(vector: Any) -> tuple[float, ...]:
+    return tuple(round(float(v), DECIMALS) + 0.0 for v in vector)  # + 0.0: no -0.0
+
+
+def _rounded(item: dict[str, Any]) -> dict[str, Any]:
+    """A light's vector fields as _tuple gives them."""
+    return {key: _tuple(value) if isinstance(value, list | tuple | np.ndarray) else value
+            for key, value in item.items()}
 
 
 def orbit(camera: dict[str, Any], yaw: float, pitch: float) -> dict[str, Any]:
@@ -119,7 +132,7 @@ def move_light(light: dict[str, Any], camera: dict[str, Any], dx: float, dy: flo
     if kind is None:
         return dict(light)
     forward = _point(camera, "target") - _point(camera, "position")
-    return kind.moved(light, image_plane_shift(camera, dx, dy, light.get("position")), (dx, dy), forward)
+    return _rounded(kind.moved(light, image_plane_shift(camera, dx, dy, light.get("position")), (dx, dy), forward))
 
 
 def aim_light(light: dict[str, Any], yaw: float, pitch: float, camera: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -131,7 +144,7 @@ def aim_light(light: dict[str, Any], yaw: float, pitch: float, camera: dict[str,
     if kind is None:
         return dict(light)
     forward = None if camera is None else _point(camera, "target") - _point(camera, "position")
-    return kind.aimed(light, yaw, pitch, forward)
+    return _rounded(kind.aimed(light, yaw, pitch, forward))
 
 
 def move_object(transform: dict[str, Any], camera: dict[str, Any], dx: float, dy: float) -> dict[str, Any]:
