@@ -120,12 +120,12 @@ def free_port() -> int:
 class LiveServer:
     """`python -m server` in its own process on a free port (settings as ISM_* variables)."""
 
-    def __init__(self, **settings: str) -> None:
+    def __init__(self, port: int | None = None, **settings: str) -> None:
         import os
         import subprocess
         import sys
 
-        self.port = free_port()
+        self.port = port or free_port()  # a given port: the same server again (a page reconnects to it)
         env = {**os.environ, "ISM_PORT": str(self.port), **{f"ISM_{k.upper()}": v for k, v in settings.items()}}
         # A file, not a pipe: nobody reads the log while tests run, and a full pipe would block the server.
         import tempfile

@@ -19,6 +19,7 @@ import { onFlush, send, settled } from "./send.js";
 import * as share from "./share.js";
 import { STATS_KEPT, isBufferView, setting, state } from "./store.js";
 import { stretchContrast } from "./stretch.js";
+import { isAtlasView } from "./atlas.js";
 
 const RECONNECT = { firstMs: 250, maxMs: 4000 };  // connection.js's backoff
 const CLOSES = { 1001: "the server went away", 1006: "the connection dropped", 1012: "the server is restarting",
@@ -59,8 +60,13 @@ function showReconnecting(event) {
 
 // A new stream (or the same after a reconnect, maybe on another replica) starts from the URL's view if
 // it holds one, else from the panels' settings: its first frame waits for these (the stream was opened
-// with hold=1), so a reconnect shows the view the page had.
+// with hold=1), so a reconnect shows the view the page had, with what the user changed while the stream
+// was away (kept in state.pending, send.js) on top.
+let streams = 0;
 function start() {
+  streams += 1;
+  const away = streams > 1 ? state.pending : {};
+  if (streams > 1) state.pending = {};
   const shared = share.sharedSettings();
   if (!shared && location.hash.length > 1) {  // say so, rather than show the default view without a word
     overlay.showError("Not applied: this link's view (the part after #) could not be read. The controls show "
@@ -71,12 +77,16 @@ function start() {
     const own = Object.assign({}, ...panels.map((panel) => panel.controls?.() || {}));
     const names = share.sharedNames();
     if (!names.has("width") && !names.has("height")) Object.assign(shared, { width: own.width, height: own.height });
-    restore(shared, "shared");
+    // The panels show the view with the plain settings changed while away (light fields and drags show
+    // with the first frame's settings).
+    const changed = Object.entries(away).filter(([key, value]) => key in shared && (value === null || typeof value !== "object"));
+    restore({ ...shared, ...Object.fromEntries(changed) }, "shared");
     const { light, ...controls } = shared;
     send(controls);
   } else {
     send(Object.assign({}, ...panels.map((panel) => panel.controls?.() || {})));
   }
+  send(away);
 }
 
 // A stream's first message (the view it starts from), until the server answers it. The server applies
@@ -149,12 +159,22 @@ function drawWith(stats) {
   const frame = arrived.get(stats.frame_id);
   for (const id of arrived.keys()) if (id <= stats.frame_id) arrived.delete(id);
   if (!frame) return;
-  const stretch = !stats.preview && $("stretch").checked && isBufferView(setting(stats.settings, "view"));
+  lastDrawn = { frame, stats };
+  draw(frame, stats);
+}
+
+function draw(frame, stats) {
+  const view = setting(stats.settings, "view");
+  const stretch = !stats.preview && $("stretch").checked && isBufferView(view);
   drawn = drawn.then(() => drawFrame(canvas, frame)).then(() => {
-    if (stretch) stretchContrast(canvas.getContext("2d"));
+    if (stretch) stretchContrast(canvas.getContext("2d"), { marker: isAtlasView(view) });
     showFrame(frame);
   }, () => {});
 }
+
+// The checkbox governs the frame on screen: a still view sends no new frame, so its last is drawn again.
+let lastDrawn = null;
+$("stretch").addEventListener("change", () => { if (lastDrawn) draw(lastDrawn.frame, lastDrawn.stats); });
 
 function showFrame(frame) {
   fitFrameBox(frame);

@@ -55,9 +55,11 @@ export const on = {
     stopping = false;  // a new stream: a Stop asked of the last one is not this one's
   },
   stats: showStats,
-  cancelled() {  // a Stop keeps its row, saying where it stopped, with Resume; a frame's Cancel hides it
+  cancelled() {  // a Stop, or a slow frame's Cancel, holds the view's accumulation: the row says where, with Resume
     $("busy").hidden = true;
-    stopped = stopping && Boolean(progressShown);
+    const last = progressShown && progressShown[0];
+    const unfinished = last && !last.preview && last.max_samples > 1 && last.samples < last.max_samples;
+    stopped = Boolean(progressShown) && (stopping || Boolean(unfinished));
     stopping = false;
     $("progress").hidden = !stopped;
     if (!stopped) return;
