@@ -73,7 +73,8 @@ function start() {
       + "the settings in force.");
     state.lastError = { field: null, message: "the link's view could not be read" };
   }
-  if (shared) {
+  // A scene chosen while away starts afresh there, as a scene switch does (the link is of the old one).
+  if (shared && !(away.scene !== undefined && away.scene !== shared.scene)) {
     const own = Object.assign({}, ...panels.map((panel) => panel.controls?.() || {}));
     const names = share.sharedNames();
     if (!names.has("width") && !names.has("height")) Object.assign(shared, { width: own.width, height: own.height });
