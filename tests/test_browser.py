@@ -30,17 +30,23 @@ def server_url():
     server.stop()
 
 
-@pytest.fixture(scope="module")
-def page(server_url):
+@contextlib.contextmanager
+def chromium_page(url: str):
+    """A desktop-sized page of a fresh headless Chromium at `url` (launch() gives it a temporary profile)."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:
-        # launch() gives the browser a fresh temporary profile of its own.
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
         page = browser.new_page(viewport={"width": 1100, "height": 900})
-        page.goto(server_url)
+        page.goto(url)
         yield page
         browser.close()
+
+
+@pytest.fixture(scope="module")
+def page(server_url):
+    with chromium_page(server_url) as page:
+        yield page
 
 
 PHONE = {"viewport": {"width": 390, "height": 844}, "has_touch": True, "is_mobile": True}

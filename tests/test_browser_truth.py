@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 from conftest import LiveServer
-from test_browser import CHROMIUM, LAUNCH_ARGS, canvas_pixels, wait_for_stats
+from test_browser import CHROMIUM, canvas_pixels, chromium_page, wait_for_stats
 
 pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
 
@@ -24,14 +24,8 @@ def server():
 
 @pytest.fixture(scope="module")
 def page(server):
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
-        page = browser.new_page(viewport={"width": 1100, "height": 900})
-        page.goto(server.url)
+    with chromium_page(server.url) as page:
         yield page
-        browser.close()
 
 
 def set_range(page, selector: str, value: float) -> None:
