@@ -11,13 +11,13 @@ CLI and the API before anything renders; the first bad one is refused naming its
 split reference (renderer/reference.py) per distinct scene, size, camera, lights, objects and bounces,
 shared by the cases that need it. DIR receives one PNG (and with ``--npy`` one linear .npy) per case,
 named after its index and grid values, ``results.csv`` and ``results.json`` (one row per case, in
-case order whatever the schedule), and ``references/``. See docs/sweep.md.
+case order whatever the schedule), ``rows.jsonl`` and ``references/`` (the run: renderer/tools/sweep_run.py).
+See docs/sweep.md.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import itertools
 import json
 import math
@@ -182,7 +182,7 @@ def parse_sweep(data: Any, base_dir: str | Path | None = None,
                 _set_field(fields, key, value)
             request = parse_request(fields, base_dir=base_dir)
             if request.scene not in scenes:
-                scenes[request.scene] = _check_scene(request)
+                scenes[request.scene] = check_scene(request)
         except RequestError as exc:
             shown = ", ".join(f"{k}={quote(v, 30)}" for k, v in values)
             where = exc.field if exc.field.startswith("grid.") else _where(exc, values, positions, base)
@@ -193,7 +193,7 @@ def parse_sweep(data: Any, base_dir: str | Path | None = None,
                                             "reference": None if spec is None else vars(spec)})
 
 
-def _check_scene(request: RenderRequest) -> str:
+def check_scene(request: RenderRequest) -> str:
     """The scene as workers are to find it: a built-in name, or the file's absolute path."""
     from renderer.scenes import BUILTIN_SCENES, resolve_scene_path
 
@@ -215,7 +215,7 @@ def load_sweep(path: str | Path, reference: Mapping[str, Any] | None = None) -> 
 # -- running it ---------------------------------------------------------------------------------------
 def payload_of(case: Case, warmup: int = 0, timing: str = "auto", cache_dir: Path | None = None) -> dict[str, Any]:
     """What a worker gets for a case: plain JSON data (the scene as an absolute path or a built-in name)."""
-    request = {**case.request.to_dict(), "scene": _check_scene(case.request)}
+    request = {**case.request.to_dict(), "scene": check_scene(case.request)}
     return {"request": request, "base_dir": None, "warmup": warmup, "timing": timing,
             "cache_dir": str(cache_dir) if cache_dir is not None else None}
 
@@ -224,127 +224,6 @@ def reference_request(case: Case, spec: Reference) -> RenderRequest:
     """The path-traced reference a case is measured against: its scene, size, camera, lights, objects and
     bounces at the sweep's spp and seed (its key: renderer.reference.cache_key)."""
     return case.request.with_overrides(reference_spp=spec.spp, seed=spec.seed)
-
-
-def _references(sweep: Sweep, client: Any, cache_dir: Path | None, out: Path,
-                progress: bool) -> tuple[dict[int, str], dict[str, Any]]:
-    """The split reference of every case that has a reference view, once per distinct reference:
-    (case index -> reference name, reference name -> its components)."""
-    from tqdm import tqdm
-
-    from renderer.display import to_display
-    from renderer.reference import cache_key, cached_split
-    from renderer.tools.cluster import COMPONENTS
-
-    if sweep.reference is None:
-        return {}, {}
-    names: dict[str, str] = {}
-    of_case: dict[int, str] = {}
-    first: dict[str, Case] = {}
-    for case in sweep.cases:
-        if case.request.view in COMPONENTS:
-            key = cache_key(reference_request(case, sweep.reference))
-            if key not in names:
-                names[key] = f"reference-{len(names):03d}"
-                first[names[key]] = case
-            of_case[case.index] = names[key]
-    images: dict[str, Any] = {}
-    folder = out / "references"
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, case in tqdm(first.items(), desc="references", unit="ref", file=sys.stderr, disable=not progress):
-        request = reference_request(case, sweep.reference)
-        components = cached_split(request.with_overrides(scene=_check_scene(request)), sweep.reference.chunks,
-                                  client, cache_dir)
-        _save_png(folder / f"{name}.png", to_display(components["final"], True, request.exposure, request.tone_map))
-        # One future per reference (a scattered dict would scatter each of its arrays under its key).
-        images[name] = client.scatter([components], hash=False)[0] if client is not None else components
-    return of_case, images
-
-
-def _save_png(path: Path, image: Any) -> None:
-    from PIL import Image
-
-    Image.fromarray(image).save(path)
-
-
-def run_sweep(sweep: Sweep, out: Path, client: Any = None, npy: bool = False, cache_dir: Path | None = None,
-              warmup: int = 0, timing: str = "auto", progress: bool = True) -> dict[str, Any]:
-    """Render every case (on `client`'s workers, else here), write the images as they come and the tables
-    in case order. Returns the run's summary (wall time, failures)."""
-    import numpy as np
-    from tqdm import tqdm
-
-    from renderer.tools.cluster import describe_client, render_case
-
-    out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    of_case, references = _references(sweep, client, cache_dir, out, progress)
-    references_s = time.perf_counter() - start
-    rows: list[dict[str, Any] | None] = [None] * len(sweep.cases)
-    bar = tqdm(total=len(sweep.cases), desc="cases", unit="case", file=sys.stderr, disable=not progress)
-
-    def finish(case: Case, result: dict[str, Any]) -> None:
-        if "error" not in result:
-            _save_png(out / f"{case.name}.png", result["display"])
-            if npy:
-                np.save(out / f"{case.name}.npy", result["linear"].astype(np.float32))
-        rows[case.index] = _row(case, result, of_case.get(case.index), npy)
-        bar.update()
-
-    if client is None:
-        for case in sweep.cases:
-            reference = references.get(of_case.get(case.index, ""))
-            finish(case, render_case(payload_of(case, warmup, timing, cache_dir), reference))
-    else:
-        from distributed import as_completed
-
-        futures = {client.submit(render_case, payload_of(case, warmup, timing, cache_dir),
-                                 references.get(of_case.get(case.index, "")), pure=False): case
-                   for case in sweep.cases}
-        for future in as_completed(futures):
-            case = futures.pop(future)
-            error = future.exception()
-            finish(case, {"error": f"{type(error).__name__}: {error}", "worker": ""} if error else future.result())
-            future.release()
-    bar.close()
-    wall_s = time.perf_counter() - start
-    done = [row for row in rows if row is not None]
-    summary = {"cases": len(done), "failed": sum(1 for r in done if r["error"]), "wall_s": round(wall_s, 3),
-               "references": len(references), "references_s": round(references_s, 3),
-               "run_on": describe_client(client)}
-    write_results(out, sweep, done, summary)
-    return summary
-
-
-def _row(case: Case, result: dict[str, Any], reference: str | None, npy: bool) -> dict[str, Any]:
-    ok = "error" not in result
-    return {"case": case.index, "name": case.name, "fields": dict(case.values), "request": case.request.to_dict(),
-            "image": f"{case.name}.png" if ok else "", "linear": f"{case.name}.npy" if ok and npy else "",
-            "reference": reference or "", "metrics": result.get("metrics") if ok else None,
-            "error": result.get("error", ""),
-            "run": {"worker": result.get("worker", ""), "device": result.get("device", ""),
-                    **{c: round(result[c], 3) if c in result else None for c in TIMING_COLUMNS},
-                    "passes": {k: round(v, 3) for k, v in result.get("passes", {}).items()}}}
-
-
-def write_results(out: Path, sweep: Sweep, rows: list[dict[str, Any]], summary: dict[str, Any]) -> None:
-    """``results.json`` (the sweep, the rows, the run) and ``results.csv`` (one flat row per case: the
-    grid values, the files, the metrics, then the timings: frame_ms, total_ms, one ``ms.PASS`` per pass)."""
-    (out / "results.json").write_text(json.dumps({"sweep": sweep.source, "summary": summary, "rows": rows},
-                                                 indent=1, default=str) + "\n")
-    metrics = list(dict.fromkeys(k for r in rows for k in (r["metrics"] or {})))
-    passes = list(dict.fromkeys(k for r in rows for k in r["run"]["passes"]))
-    head = ["case", "name", *sweep.grid_keys, "image", "linear", "reference", *metrics, "error",
-            *TIMING_COLUMNS, *(f"ms.{p}" for p in passes)]
-    with (out / "results.csv").open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(head)
-        for r in rows:
-            grid = [v if isinstance(v, str | int | float) else json.dumps(v) for v in r["fields"].values()]
-            found = r["metrics"] or {}
-            writer.writerow([r["case"], r["name"], *grid, r["image"], r["linear"], r["reference"],
-                             *(repr(found[m]) if m in found else "" for m in metrics), r["error"],
-                             *(r["run"][c] for c in TIMING_COLUMNS), *(r["run"]["passes"].get(p, "") for p in passes)])
 
 
 # -- the command --------------------------------------------------------------------------------------
@@ -364,12 +243,15 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--warmup", type=int, default=0, help="untimed renders of each case first")
     parser.add_argument("--timing", choices=("auto", "query", "finish"), default="auto")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
+    parser.add_argument("--resume", action="store_true",
+                        help="render only the cases a stopped run into the same folder did not finish (its rows.jsonl)")
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
     from renderer.core.gl import GLContextError
     from renderer.reference import CACHE_DIR
     from renderer.tools.cluster import open_client, release_renderer, worker_count
+    from renderer.tools.sweep_run import run_sweep
 
     try:
         workers = worker_count(args.workers)
@@ -385,13 +267,18 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         with open_client(workers, args.scheduler) as client:
             started_s = time.perf_counter() - start
             summary = run_sweep(sweep, args.output, client, args.npy, cache_dir, args.warmup, args.timing,
-                                not args.no_progress)
+                                not args.no_progress, args.resume)
     except GLContextError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
     finally:
         release_renderer()
-    print(f"{summary['cases']} cases ({summary['failed']} failed) on {summary['run_on']}: {summary['wall_s']:.2f} s "
-          f"(references {summary['references_s']:.2f} s), cluster start {started_s:.2f} s; results in "
-          f"{args.output / 'results.csv'}", file=sys.stderr)
+    resumed = f", {summary['resumed']} kept from the last run" if summary["resumed"] else ""
+    print(f"{summary['cases']} cases ({summary['failed']} failed{resumed}) on {summary['run_on']}: "
+          f"{summary['wall_s']:.2f} s (references {summary['references_s']:.2f} s), cluster start {started_s:.2f} s; "
+          f"results in {args.output / 'results.csv'}", file=sys.stderr)
+    if summary["stopped"]:
+        print(f"error: the sweep stopped: {summary['stopped']}. The results list every case, those not rendered "
+              "say so; --resume renders only those", file=sys.stderr)
+        return 130 if summary["stopped"] == "interrupted" else 1
     return 1 if summary["failed"] else 0
