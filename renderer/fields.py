@@ -91,11 +91,16 @@ def _number(name: str, value: Any, spec: Spec) -> float:
     return value
 
 
+def _shown(value: float) -> str:
+    """A bound or a value as the user wrote it: 100000000, not 1e+08 (%g keeps six digits)."""
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e16 else f"{value:g}"
+
+
 def _range(name: str, value: float, spec: Spec) -> None:
     if spec.lo is not None and value < spec.lo:
-        raise RequestError(name, f"must be >= {spec.lo:g}, not {value:g}")
+        raise RequestError(name, f"must be >= {_shown(spec.lo)}, not {_shown(value)}")
     if spec.hi is not None and value > spec.hi:
-        raise RequestError(name, f"must be <= {spec.hi:g}, not {value:g}")
+        raise RequestError(name, f"must be <= {_shown(spec.hi)}, not {_shown(value)}")
 
 
 def parse_fields(name: str, value: Any, specs: dict[str, Spec]) -> tuple[tuple[str, Any], ...]:

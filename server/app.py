@@ -109,8 +109,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if isinstance(exc, QueueFull):
             state.metrics.refused("queue")  # type: ignore[union-attr]
         prefix = "" if isinstance(exc, QueueFull) else "render stopped: "
-        # A full queue drains in about a frame's time: a client may try again soon (RFC 9110, 10.2.3).
-        headers = {"Retry-After": "1"} if isinstance(exc, QueueFull) else None
+        # A full queue drains in about a frame's time, and a stopping replica's balancer sends the next try
+        # to another one: a client may try again soon (RFC 9110, 10.2.3).
+        stopping = state.is_draining or (state.shutdown is not None and state.shutdown.is_set())
+        headers = {"Retry-After": "1"} if isinstance(exc, QueueFull) or stopping else None
         return JSONResponse(status_code=503, content={"detail": prefix + str(exc)}, headers=headers)
 
     @app.exception_handler(RenderFailed)

@@ -105,3 +105,13 @@ def test_each_method_names_the_request_fields_it_does_not_use():
     assert {"ism_size", "ism_triangles"} <= set(ignores["rsm"]) and "vpl_count" not in ignores["rsm"]
     assert "vpl_count" in ignores["reference"] and "bounces" not in ignores["reference"]
     assert all(field in FIELDS for fields in ignores.values() for field in fields)
+
+
+def test_a_bound_and_a_value_are_shown_as_written():
+    # %g kept six digits: "reference.spp: must be <= 65536, not 1e+08", "not 1.23457e+06".
+    with pytest.raises(RequestError, match=r"^width: must be <= 4096, not 1234567$"):
+        parse_request({"width": 1234567})
+    with pytest.raises(RequestError, match=r"^exposure: must be <= 20, not 1000000000$"):
+        parse_request({"exposure": 1e9})
+    with pytest.raises(RequestError, match=r"^exposure: must be >= -20, not -20.5$"):
+        parse_request({"exposure": -20.5})

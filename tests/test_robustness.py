@@ -272,7 +272,7 @@ def test_sigterm_during_a_render_exits_promptly_with_503_and_1012():
             worker.join(30)
             print(f"\nSIGTERM during a render: the server exited in {took:.2f} s")
             assert took < 5.0
-            assert reply["r"].status_code == 503
+            assert reply["r"].status_code == 503 and reply["r"].headers.get("retry-after") == "1", reply["r"].headers
             with pytest.raises(ConnectionClosed) as closed:
                 while True:
                     ws.recv(timeout=10)
