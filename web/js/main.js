@@ -55,6 +55,8 @@ function showReconnecting(event) {
   notice.dataset.closes = String(Number(notice.dataset.closes || 0) + 1);
   notice.dataset.code = String(event.code);
   notice.title = CLOSES[event.code] || `the stream closed (${event.code})`;
+  // The why in words, not only in the title: a class sees the frame restart its samples after it.
+  notice.textContent = `${notice.title}: reconnecting… (the view comes back, its samples start again)`;
   $("fps").textContent = "disconnected: reconnecting…";
 }
 
