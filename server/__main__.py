@@ -89,10 +89,11 @@ def settings_error(exc: Exception) -> str:
 class StoppingServer(uvicorn.Server):
     """SIGTERM drains first (a balancer's or Kubernetes' stop): /api/ready answers 503, new streams are
     refused, each open stream is closed with 1012 after the frame it has in flight (its page reconnects,
-    to another replica), REST renders are still served; once no stream is left, or after ISM_DRAIN_S,
-    the server stops (exit 0). Ctrl-C, a second signal, or a drain with no stream open stop at once: the renders
-    first (waiting and running REST renders answer 503, so the graceful shutdown does not wait for a
-    long render), streams close with 1012."""
+    to another replica), REST renders are still served, and those in flight finish; once no stream and
+    no REST render is left, or after ISM_DRAIN_S, the server stops (exit 0). Ctrl-C, a second signal, or
+    a SIGTERM with nothing in flight stop at once: the renders first (waiting and running REST renders
+    answer 503 with Retry-After, so the graceful shutdown does not wait for a long render), streams
+    close with 1012."""
 
     def __init__(self, config: uvicorn.Config, state: AppState) -> None:
         super().__init__(config)
@@ -110,10 +111,10 @@ class StoppingServer(uvicorn.Server):
 
     def handle_exit(self, sig: int, frame: FrameType | None) -> None:
         state = self.ism_state
-        if sig == signal.SIGTERM and not self.drain_started and state.settings.drain_s > 0 and state.stream_count:
+        if sig == signal.SIGTERM and not self.drain_started and state.settings.drain_s > 0 and self._in_flight():
             self.drain_started = True
-            logging.getLogger(__name__).info("SIGTERM: draining %d stream(s), at most %g s", state.stream_count,
-                                             state.settings.drain_s)
+            logging.getLogger(__name__).info("SIGTERM: draining %d stream(s) and %d REST render(s), at most %g s",
+                                             state.stream_count, state.rest_renders, state.settings.drain_s)
             state.drain()
             threading.Thread(target=self._stop_when_drained, args=(sig, frame), name="drain", daemon=True).start()
             return
@@ -127,9 +128,12 @@ class StoppingServer(uvicorn.Server):
             yield
             self._captured_signals.clear()
 
+    def _in_flight(self) -> int:
+        return self.ism_state.stream_count + self.ism_state.rest_renders
+
     def _stop_when_drained(self, sig: int, frame: FrameType | None) -> None:
         deadline = time.monotonic() + self.ism_state.settings.drain_s
-        while self.ism_state.stream_count and time.monotonic() < deadline and not self.should_exit:
+        while self._in_flight() and time.monotonic() < deadline and not self.should_exit:
             time.sleep(DRAIN_POLL_S)
         self._stop(sig, frame)
 

@@ -64,7 +64,11 @@ async def render_for_client(state: AppState, worker: RenderWorker, http: Request
     # A full queue (QueueFull) and a stopping server (WorkerStopping, a RenderStopped) go to their 503
     # handler in server/app.py, which counts the refusal and says when to try again.
     future = asyncio.wrap_future(worker.submit(key, request, output, rest=True))
-    rendered = await until_disconnected(http, future)
+    state.rest_renders += 1
+    try:
+        rendered = await until_disconnected(http, future)
+    finally:
+        state.rest_renders -= 1
     if rendered is None:
         worker.cancel(key)  # stop its render between passes
     return rendered

@@ -57,8 +57,9 @@ class Settings(BaseSettings):
         "GPU found")
     replica_name: str | None = Field(None, max_length=200, description="this server's name in /api/health, the "
                                      "X-ISM-Replica header and the stream's hello; default host name:port")
-    drain_s: float = Field(10.0, ge=0, le=3600, description="after SIGTERM, how long open streams may run on "
-                           "(new ones are refused, /api/ready says 503) before the server stops")
+    drain_s: float = Field(10.0, ge=0, le=3600, description="after SIGTERM, how long open streams and REST "
+                           "renders in flight may run on (new streams are refused, /api/ready says 503) before "
+                           "the server stops")
     # Bounds on what one request may cost, so no request can hold the renderer for long.
     render_deadline_s: float = Field(60.0, gt=0, description="a render still running after this is stopped")
     stale_after_ms: float = Field(250.0, ge=0, description="a stream frame running this long is cancelled by "

@@ -27,6 +27,7 @@ class AppState:
     pool: RenderPool | None = None  # the render processes (set by the lifespan)
     supervisor: Supervisor | None = None  # owns every child process (set by create_app)
     stream_count: int = 0
+    rest_renders: int = 0  # REST renders in flight (a SIGTERM's drain waits for them, as for streams)
     streams_by_address: dict[str, int] = field(default_factory=dict)  # open streams per client address
     references: References | None = None  # the path-traced reference (server/reference_jobs.py)
     shutdown: asyncio.Event | None = None  # set when the server stops: streams close with 1012

@@ -108,7 +108,8 @@ def test_a_render_process_that_dies_loading_a_file_gets_503_and_is_remembered_th
 def one_sigterm_run(tmp_path, run: int) -> tuple[float, list[int], list]:
     """A server with a REST render and a reference in flight, stopped by SIGTERM: its exit time, its
     children still running 5 s after it exited, and the REST answers."""
-    server = LiveServer(reference_cache=str(tmp_path / f"cache{run}"), render_deadline_s="30")
+    # ISM_DRAIN_S 1: the drain gives the REST render a second (the reference none), then stops both.
+    server = LiveServer(reference_cache=str(tmp_path / f"cache{run}"), render_deadline_s="30", drain_s="1")
     answers: list = []
 
     def post(path: str, body: dict) -> None:

@@ -14,6 +14,7 @@ import time
 import httpx
 import pytest
 from conftest import LiveServer
+from live_helpers import wait_for
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
@@ -256,8 +257,27 @@ def test_the_stream_refuses_foreign_origins(server):
         assert next_message(ws)["type"] == "hello"
 
 
+def test_sigterm_lets_a_rest_render_in_flight_finish_then_exits():
+    # A rolling restart: the replica leaves the rotation, its render in flight is answered, then it stops.
+    live = LiveServer(drain_s="60")
+    try:
+        reply: dict = {}
+        body = {**LONG, "width": 256, "height": 256}  # a second or two here
+        worker = threading.Thread(target=lambda: reply.setdefault("r", post(live, body)))
+        worker.start()
+        wait_for_render(live)
+        live.process.send_signal(signal.SIGTERM)
+        assert wait_for(lambda: httpx.get(f"{live.url}/api/ready").status_code == 503, 10)
+        worker.join(60)
+        assert reply["r"].status_code == 200 and reply["r"].content.startswith(b"\x89PNG"), reply["r"].text[:200]
+        assert live.process.wait(timeout=15) == 0
+    finally:
+        live.stop()
+
+
 def test_sigterm_during_a_render_exits_promptly_with_503_and_1012():
-    live = LiveServer(stream_width="48", stream_height="48", stream_vpl_count="16")
+    # ISM_DRAIN_S 1: the drain gives the long render a second, then stops it.
+    live = LiveServer(stream_width="48", stream_height="48", stream_vpl_count="16", drain_s="1")
     try:
         with connect(live.ws_url) as ws:
             assert next_message(ws)["type"] == "hello"
