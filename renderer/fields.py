@@ -92,8 +92,9 @@ def _number(name: str, value: Any, spec: Spec) -> float:
 
 
 def _shown(value: float) -> str:
-    """A bound or a value as the user wrote it: 100000000, not 1e+08 (%g keeps six digits)."""
-    return str(int(value)) if float(value).is_integer() and abs(value) < 1e16 else f"{value:g}"
+    """A bound or a value as the user wrote it: 100000000, not 1e+08, and 20.0000001, not 20 (%g keeps
+    six digits): a whole number as one, anything else as the shortest text that reads back the same."""
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e16 else repr(float(value))
 
 
 def _range(name: str, value: float, spec: Spec) -> None:

@@ -46,7 +46,6 @@ def test_the_stretch_follows_its_checkbox_at_once_and_keeps_the_atlas_holes_red(
     stretched = canvas_pixels(page)
     assert page.is_checked("#stretch")
     page.click("#stretch")
-    page.wait_for_function("window.ism.frames > 0")
     page.wait_for_timeout(500)  # no new frame comes: the last one is drawn again
     plain = canvas_pixels(page)
     assert page.evaluate("window.ism.lastStats.frame_id") == stats["frame_id"]
@@ -76,13 +75,32 @@ def test_a_slow_frames_cancel_says_where_the_accumulation_stopped_and_resume_goe
     page.click("#progress_resume")
     wait_for_stats(page, f"s => !s.preview && s.samples > {held['samples']}")
 
+    # The same after a drag: its previews were the last frames shown, the held view is the one before.
+    for _ in range(3):
+        page.evaluate("window.ism.socket.send(JSON.stringify({orbit: [0.02, 0], interactive: true}))")
+        page.wait_for_timeout(100)
+    wait_for_stats(page, "s => s.preview")
+    page.evaluate("window.ism.socket.send(JSON.stringify({interactive: false, vpl_count: 4096, width: 1024,"
+                  " height: 1024}))")
+    page.wait_for_function("!document.getElementById('busy').hidden", timeout=20000)
+    page.click("#cancel")
+    page.wait_for_function("document.getElementById('progress_text').textContent.startsWith('stopped at')",
+                           timeout=30000)
+    assert page.is_visible("#progress_resume")
+    assert page.evaluate("window.ism.lastStats.preview"), "the last frame shown was the drag's preview"
+    assert page.inner_text("#progress_text").endswith("/ 256 samples")
+
 
 def test_controls_changed_while_the_stream_is_away_apply_when_it_is_back(page, server):
-    wait_for_stats(page, "s => !s.preview")
+    page.evaluate("window.ism.socket.send(JSON.stringify({cancel: true}))")  # the held view of the last test
+    page.click("#progress_resume")
+    wait_for_stats(page, "s => !s.preview && s.samples < s.max_samples")  # accumulating: Stop is offered
     server.stop()
     page.wait_for_function("!document.getElementById('reconnecting').hidden", timeout=30000)
     set_range(page, "#exposure", 2)
     page.select_option("#viewmode", "direct")
+    if page.is_visible("#progress_stop"):
+        page.click("#progress_stop")  # of the old stream's view: it must not stop (or wipe) the new one
     again = LiveServer(port=server.port, **SETTINGS)
     try:
         stats = wait_for_stats(page, "s => !s.preview && s.settings.view === 'direct' && s.settings.exposure === 2",
@@ -90,5 +108,13 @@ def test_controls_changed_while_the_stream_is_away_apply_when_it_is_back(page, s
         assert page.eval_on_selector("#viewmode", "e => e.value") == "direct"
         assert float(page.eval_on_selector("#exposure", "e => e.value")) == 2
         assert "exposure=2" in page.evaluate("location.hash") and stats["frame_id"] >= 0
+        # A scene chosen while away: the new scene, with the view's other settings as a switch keeps them.
+        again.stop()
+        page.wait_for_function("!document.getElementById('reconnecting').hidden", timeout=30000)
+        page.select_option("#scene", "cornell/CornellBox-Original.obj")
+        again = LiveServer(port=server.port, **SETTINGS)
+        stats = wait_for_stats(page, "s => !s.preview && s.settings.scene === 'cornell/CornellBox-Original.obj'",
+                               timeout_ms=60000)
+        assert stats["settings"]["view"] == "direct" and stats["settings"]["max_samples"] == 256, stats["settings"]
     finally:
         again.stop()

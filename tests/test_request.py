@@ -115,3 +115,5 @@ def test_a_bound_and_a_value_are_shown_as_written():
         parse_request({"exposure": 1e9})
     with pytest.raises(RequestError, match=r"^exposure: must be >= -20, not -20.5$"):
         parse_request({"exposure": -20.5})
+    with pytest.raises(RequestError, match=r"^exposure: must be <= 20, not 20.0000001$"):
+        parse_request({"exposure": 20.0000001})

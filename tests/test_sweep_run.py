@@ -12,6 +12,7 @@ import pytest
 
 import renderer.tools.cluster as cluster
 import renderer.tools.sweep_run as sweep_run
+from renderer.reference import mitsuba_installed
 from renderer.tools.sweep import parse_sweep, payload_of
 from renderer.tools.sweep_run import run_sweep
 
@@ -51,36 +52,51 @@ def test_a_stopped_run_writes_every_case_and_resume_renders_only_the_rest(tmp_pa
     for row in resumed:
         np.testing.assert_array_equal(np.load(tmp_path / "run" / row["linear"]),
                                       np.load(tmp_path / "fresh" / row["linear"]), err_msg=row["name"])
-    # A changed case is not taken from the journal: its request differs.
+    # What the journal's rows were made of must be what the sweep asks now: the same reference (their
+    # metrics), the same case (name, grid values, request) and the files asked for.
+    assert len(sweep_run._journal_rows(tmp_path / "run", sweep, npy=True)) == 4
+    assert sweep_run._journal_rows(tmp_path / "run", parse_sweep(SWEEP, reference={"spp": 4}), npy=True) == {}
+    regrid = parse_sweep({**SWEEP, "grid": {**SWEEP["grid"], "exposure": [0.0]}})  # the same requests
+    assert [c.request for c in regrid.cases] == [c.request for c in sweep.cases]
+    assert sweep_run._journal_rows(tmp_path / "run", regrid, npy=True) == {}
     changed = parse_sweep({**SWEEP, "base": {**SWEEP["base"], "exposure": 1.0}})
+    assert sweep_run._journal_rows(tmp_path / "run", changed, npy=True) == {}
+
+    # A resume stopped before its first new case keeps what it kept (the journal is replaced whole).
+    (tmp_path / "run" / rows_of(tmp_path / "run")["rows"][3]["image"]).unlink()
     calls.clear()
-    assert run_sweep(changed, tmp_path / "run", progress=False, resume=True)["resumed"] == 0 and len(calls) == 4
+    def stopped(payload, reference=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cluster, "render_case", stopped)
+    assert run_sweep(sweep, tmp_path / "run", npy=True, progress=False, resume=True)["resumed"] == 3
+    assert len(sweep_run._journal_rows(tmp_path / "run", sweep, npy=True)) == 3
 
 
 def test_a_case_whose_reference_the_cluster_lost_is_sent_again(monkeypatch):
     from renderer.tools.cluster import open_client
 
-    sweep = parse_sweep({"base": {"width": 32, "height": 32, "point_count": 20_000, "vpl_count": 4}})
-    case = sweep.cases[0]
+    sweep = parse_sweep({"base": {"width": 32, "height": 32, "point_count": 20_000}, "grid": {"vpl_count": [4, 8, 16]}})
     reference = {view: np.full((32, 32, 3), 0.5, np.float32) for view in cluster.COMPONENTS}
     results = {}
     with open_client(1) as client:
         real = client.scatter
-        lost = []
+        scattered = []
 
         def scatter(*args, **kwargs):  # the first copy is lost, as with the only workers that held it
             futures = real(*args, **kwargs)
-            if not lost:
-                lost.append(futures[0])
+            scattered.append(futures[0])
+            if len(scattered) == 1:
                 client.cancel(futures)
             return futures
 
         monkeypatch.setattr(client, "scatter", scatter)
-        sweep_run._on_cluster(client, [case], lambda c: payload_of(c), {"reference-000": reference},
-                              {case.index: "reference-000"}, lambda c, result: results.__setitem__(c.index, result))
-    assert len(lost) == 1
-    assert "error" not in results[0], results[0]
-    assert results[0]["metrics"] and np.isfinite(results[0]["metrics"]["rel_rmse"])
+        sweep_run._on_cluster(client, list(sweep.cases), lambda c: payload_of(c), {"reference-000": reference},
+                              dict.fromkeys(range(3), "reference-000"),
+                              lambda c, result: results.__setitem__(c.index, result))
+    assert len(scattered) == 2, "the lost copy is replaced once, for every case that needed it"
+    assert sorted(results) == [0, 1, 2] and all("error" not in r for r in results.values()), results
+    assert all(r["metrics"] and np.isfinite(r["metrics"]["rel_rmse"]) for r in results.values())
 
 
 def test_a_cluster_without_workers_stops_the_run_and_says_so(tmp_path, monkeypatch):
@@ -95,6 +111,12 @@ def test_a_cluster_without_workers_stops_the_run_and_says_so(tmp_path, monkeypat
     rows = rows_of(tmp_path / "run")["rows"]
     assert len(rows) == 4 and all(row["error"].startswith("not rendered: no Dask worker") for row in rows)
     assert "0 worker processes" in summary["run_on"]
+    if mitsuba_installed():  # the references are path traced on the cluster: that wait ends the same way
+        with LocalCluster(n_workers=0, processes=True, dashboard_address="127.0.0.1:0") as empty, \
+                Client(empty) as client:
+            summary = run_sweep(parse_sweep(SWEEP, reference={"spp": 4, "chunks": 2}), tmp_path / "ref", client,
+                                progress=False, cache_dir=None)
+        assert not summary["complete"] and "no Dask worker for 1 s" in summary["stopped"], summary
 
 
 @pytest.fixture(autouse=True)

@@ -60,34 +60,56 @@ class WorkerWatch:
     def _watch(self) -> None:
         alone_since: float | None = None
         while not self._done.wait(self.poll_s):
-            try:
-                workers = self.client.scheduler_info(n_workers=-1)["workers"]
-            except Exception:  # the scheduler itself is gone: the same for the run
+            try:  # a client that lost its scheduler keeps its last list: no scheduler, no workers
+                workers = self.client.scheduler_info(n_workers=-1)["workers"] if self.client.status == "running" else {}
+            except Exception:
                 workers = {}
             self.seen.update(workers)
             now = time.monotonic()
             alone_since = None if workers else (alone_since or now)
             if alone_since is not None and now - alone_since >= self.grace_s:
-                self.reason = f"no Dask worker for {self.grace_s:.0f} s (the scheduler lost them all)"
+                self.reason = (f"no Dask worker for {self.grace_s:.0f} s (the scheduler lost them all)"
+                               if self.client.status == "running" else
+                               f"the Dask scheduler unreachable for {self.grace_s:.0f} s")
                 self.client.close()
                 return
 
 
-def _journal_rows(out: Path, sweep: Sweep) -> dict[int, dict[str, Any]]:
-    """The rows of cases a run into `out` finished that --resume need not render again."""
+def _plain(value: Any) -> Any:
+    """`value` as it reads back from the journal's JSON."""
+    return json.loads(json.dumps(value, default=str))
+
+
+def _journal_head(sweep: Sweep) -> dict[str, Any]:
+    """The journal's first line: what its rows' metrics were measured against."""
+    return {"journal": 1, "reference": _plain(sweep.source.get("reference"))}
+
+
+def _journal_rows(out: Path, sweep: Sweep, npy: bool) -> dict[int, dict[str, Any]]:
+    """The rows of cases a run into `out` finished that --resume need not render again: the journal is
+    of the same reference, and the row of the same case (index, name, grid values, request) with no
+    error and its files on disk."""
     rows: dict[int, dict[str, Any]] = {}
     path = out / JOURNAL
-    if not path.is_file():
+    lines = path.read_text().splitlines() if path.is_file() else []
+    try:
+        if not lines or json.loads(lines[0]) != _journal_head(sweep):
+            return rows
+    except json.JSONDecodeError:
         return rows
-    for line in path.read_text().splitlines():
+    for line in lines[1:]:
         try:
             row = json.loads(line)
         except json.JSONDecodeError:  # a line cut short by a kill
             continue
         index = row.get("case")
-        if (isinstance(index, int) and 0 <= index < len(sweep.cases) and not row.get("error")
-                and row.get("request") == json.loads(json.dumps(sweep.cases[index].request.to_dict(), default=str))
-                and (out / row.get("image", "")).is_file()):
+        if not isinstance(index, int) or not 0 <= index < len(sweep.cases) or row.get("error"):
+            continue
+        case = sweep.cases[index]
+        files = [row.get("image") or "", *([row.get("linear") or ""] if npy else [])]
+        if (row.get("name") == case.name and row.get("fields") == _plain(dict(case.values))
+                and row.get("request") == _plain(case.request.to_dict())
+                and all(name and (out / name).is_file() for name in files)):
             rows[index] = row
     return rows
 
@@ -146,10 +168,13 @@ def _on_cluster(client: Any, cases: list[Case], payload: Any, references: dict[s
         name = of_case.get(case.index)
         if name is None:
             return None
-        if again or name not in scattered:  # one future per reference (a dict would scatter each array)
-            try:
-                scattered[name] = client.scatter([references[name]], hash=False, broadcast=True)[0]
-            except TimeoutError as exc:  # the scheduler waited for a worker to take it
+        # One future per reference (a dict would scatter each array), scattered again only when lost:
+        # the other cases that needed the lost copy take the new one.
+        if name not in scattered or (again and scattered[name].status != "finished"):
+            try:  # a cluster with no worker: the scheduler waits for one, longer than the watch does
+                scattered[name] = client.scatter([references[name]], hash=False, broadcast=True,
+                                                 timeout=NO_WORKERS_S + 4 * POLL_S)[0]
+            except TimeoutError as exc:
                 raise SweepStopped(f"no Dask worker took the reference ({exc})") from None
         return scattered[name]
 
@@ -170,8 +195,10 @@ def _on_cluster(client: Any, cases: list[Case], payload: Any, references: dict[s
         for future in done:
             case = pending.pop(future)
             if future.status == "cancelled":  # its reference's copy went with its workers (or the client closed)
-                if client.status != "running" or sent[case.index] > RESUBMITS:
-                    raise SweepStopped(f"the cluster lost case {case.index}'s data {sent[case.index]} times")
+                if client.status != "running":
+                    raise SweepStopped(f"the Dask scheduler is unreachable (the client is {client.status})")
+                if sent[case.index] > RESUBMITS:
+                    raise SweepStopped(f"the cluster lost case {case.index}'s reference {sent[case.index]} times")
                 sent[case.index] += 1
                 pending[submit(case, again=True)] = case
                 continue
@@ -193,12 +220,16 @@ def run_sweep(sweep: Sweep, out: Path, client: Any = None, npy: bool = False, ca
 
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any] | None] = [None] * len(sweep.cases)
-    kept = _journal_rows(out, sweep) if resume else {}
+    kept = _journal_rows(out, sweep, npy) if resume else {}
     for index, row in kept.items():
         rows[index] = row
-    journal = (out / JOURNAL).open("w")
-    for row in kept.values():
-        journal.write(json.dumps(row, default=str) + "\n")
+    # The kept rows to a new journal, which replaces the old one whole: a kill now loses none of them.
+    fresh = out / f"{JOURNAL}.tmp"
+    with fresh.open("w") as handle:
+        for row in (_journal_head(sweep), *kept.values()):
+            handle.write(json.dumps(row, default=str) + "\n")
+    fresh.replace(out / JOURNAL)
+    journal = (out / JOURNAL).open("a")
     todo = [case for case in sweep.cases if case.index not in kept]
     start = time.perf_counter()
     stopped, references, references_s = None, {}, 0.0

@@ -67,7 +67,8 @@ function showReconnecting(event) {
 let streams = 0;
 function start() {
   streams += 1;
-  const away = streams > 1 ? state.pending : {};
+  // A Stop, Cancel or Resume pressed while away was of the old stream's frame: not of this one's.
+  const { cancel, resume, ...away } = streams > 1 ? state.pending : {};
   if (streams > 1) state.pending = {};
   const shared = share.sharedSettings();
   if (!shared && location.hash.length > 1) {  // say so, rather than show the default view without a word
@@ -75,8 +76,11 @@ function start() {
       + "the settings in force.");
     state.lastError = { field: null, message: "the link's view could not be read" };
   }
-  // A scene chosen while away starts afresh there, as a scene switch does (the link is of the old one).
-  if (shared && !(away.scene !== undefined && away.scene !== shared.scene)) {
+  // A scene chosen while away: the link's view without what is the old scene's own, as a switch keeps it.
+  if (shared && away.scene !== undefined && away.scene !== shared.scene) {
+    for (const key of share.OF_THE_SCENE) delete shared[key];
+  }
+  if (shared) {
     const own = Object.assign({}, ...panels.map((panel) => panel.controls?.() || {}));
     const names = share.sharedNames();
     if (!names.has("width") && !names.has("height")) Object.assign(shared, { width: own.width, height: own.height });

@@ -19,6 +19,7 @@ const ERROR_SHOWN_MS = 12000;
 const passOrder = [];  // every pass name in the order first seen: the legend keeps its order
 let accumulating = null;  // { key, started, startSamples, at, samples, perSample } of the view accumulating
 let progressShown = null;  // [stats, pathTraced] last shown: the clock goes on between its frames
+let lastFull = null;  // the same of the last full-quality frame: what a Stop or Cancel holds
 let stopping = false;  // Stop was pressed: the "cancelled" reply shows where the accumulation stopped
 let stopped = false;  // the row says where it stopped (Resume), until the next frame
 let stoppedAt = 0;  // when (performance.now())
@@ -36,7 +37,7 @@ export function setup() {
   $("cancel").addEventListener("click", () => send({ cancel: true }));  // the server answers "cancelled"
   $("progress_stop").addEventListener("click", () => { stopping = true; send({ cancel: true }); });  // holds it
   $("progress_resume").addEventListener("click", () => {  // the stopped view goes on from its samples
-    const [stats, pathTraced] = progressShown;
+    const [stats, pathTraced] = lastFull;
     if (accumulating) {  // the pause is no time spent: the elapsed time and the estimate leave it out
       const paused = performance.now() - stoppedAt;
       accumulating.started += paused;
@@ -53,17 +54,19 @@ export const on = {
   hello(hello) {
     $("device").textContent = `Renderer: ${hello.device.renderer || "?"}`;
     stopping = false;  // a new stream: a Stop asked of the last one is not this one's
+    lastFull = null;
   },
   stats: showStats,
   cancelled() {  // a Stop, or a slow frame's Cancel, holds the view's accumulation: the row says where, with Resume
     $("busy").hidden = true;
-    const last = progressShown && progressShown[0];
-    const unfinished = last && !last.preview && last.max_samples > 1 && last.samples < last.max_samples;
-    stopped = Boolean(progressShown) && (stopping || Boolean(unfinished));
+    // The server goes back to the last full-quality frame (a drag's previews since are dropped).
+    const last = lastFull && lastFull[0];
+    const unfinished = last && last.max_samples > 1 && last.samples < last.max_samples;
+    stopped = Boolean(lastFull) && (stopping || Boolean(unfinished));
     stopping = false;
     $("progress").hidden = !stopped;
     if (!stopped) return;
-    const [stats, pathTraced] = progressShown;
+    const [stats, pathTraced] = lastFull;
     $("progress_text").textContent = `stopped at ${stats.samples} / ${stats.max_samples} ${pathTraced ? "spp" : "samples"}`;
     stoppedAt = performance.now();
     $("progress_stop").hidden = true;
@@ -81,6 +84,7 @@ export function showError(message) {
 function toggleOverlay() {
   const hidden = !$("overlay").hidden;
   for (const id of ["overlay", "marks"]) $(id).hidden = hidden;
+  $("unlit").classList.toggle("off", hidden);  // it sits with the jobs, and shows whenever stats say so
   $("overlay_toggle").textContent = hidden ? "Show overlay" : "Hide overlay";
 }
 
@@ -186,6 +190,7 @@ function showProgress(stats, pathTraced) {
   const key = JSON.stringify({ ...stats.settings, max_samples: 0, quality: 0, exposure: 0, tone_map: 0 });
   const now = performance.now();
   progressShown = [stats, pathTraced];
+  if (!stats.preview) lastFull = progressShown;
   if (!accumulating || accumulating.key !== key || stats.samples < accumulating.startSamples) {
     accumulating = { key, started: now, startSamples: stats.samples, at: now, samples: stats.samples, perSample: 0 };
   }

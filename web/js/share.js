@@ -8,6 +8,8 @@ import { state } from "./store.js";
 
 const WHOLE_WITH_SCENE = ["camera", "lights", "exposure"];  // another scene's defaults are not the hello's
 const LEFT_OUT = ["light", "object"];  // the selected light is in `lights`; the selection is not a view
+// What a scene switch replaces by the new scene's own (server/stream/controls.py: Controls.for_scene).
+export const OF_THE_SCENE = ["camera", "lights", "light", "light_index", "objects", "object", "exposure"];
 
 const same = (a, b) => JSON.stringify(a) === JSON.stringify(b);
 
