@@ -1,4 +1,5 @@
-"""Command line: ``python -m renderer render REQUEST.json -o out.png`` (or ``-o out.npy``), and
+"""Command line: ``python -m renderer render REQUEST.json -o out.png`` (or ``-o out.npy``),
+``python -m renderer compare IMAGE.npy REFERENCE.npy`` (the metrics of the API's compare) and
 ``python -m renderer sweep SWEEP.json -o DIR`` (renderer/tools/sweep.py).
 
 ``.png`` writes the display image (exposure, tone map, sRGB); ``.npy`` writes linear float32 (H, W, 3)
@@ -47,6 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="per-pass times from GL timer queries or from glFinish around each pass (auto: "
                              "finish on llvmpipe, whose queries misattribute compute work)")
     commands.add_parser("fields", help="print the request fields, defaults and ranges (markdown)")
+    compare = commands.add_parser("compare", help="the metrics of a linear .npy image against a reference .npy "
+                                                  "(e.g. one rendered with --method reference): JSON on stdout")
+    compare.add_argument("image", help="linear (H, W, 3) .npy, as render -o X.npy writes it")
+    compare.add_argument("reference", help="linear (H, W, 3) .npy of the same size")
+    compare.add_argument("--no-flip", action="store_true", help="leave out HDR-FLIP (about a second at 512x512)")
     add_sweep_arguments(commands.add_parser(
         "sweep", help="render every combination of a grid of request fields, here or on Dask (docs/sweep.md)"))
     return parser
@@ -59,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "sweep":
         return run_sweep_command(args)
+    if args.command == "compare":
+        return compare_images(Path(args.image), Path(args.reference), not args.no_flip)
     output = Path(args.output)
     if output.suffix.lower() not in (".png", ".npy"):
         print(f"error: output must end in .png or .npy, not {output.name!r}", file=sys.stderr)
@@ -134,15 +142,43 @@ def write_image(output: Path, image: np.ndarray) -> bool:
     return True
 
 
+def compare_images(image_path: Path, reference_path: Path, flip: bool) -> int:
+    """``compare``: rel_rmse, rel_rmse4 (after the 4x box), mean_ratio and flip as JSON, as POST
+    /api/compare gives them (null where a metric has no finite value: two black images are 0 / 0)."""
+    import json
+
+    from renderer.metrics import compare, finite_metrics
+
+    images = []
+    for path in (image_path, reference_path):
+        try:
+            array = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            print(f"error: {path}: not a readable .npy ({exc})", file=sys.stderr)
+            return 2
+        if array.ndim != 3 or array.shape[2] != 3 or not np.isfinite(array).all():
+            print(f"error: {path}: must be a finite (H, W, 3) image, not {array.dtype} {array.shape}",
+                  file=sys.stderr)
+            return 2
+        images.append(array.astype(np.float32))
+    if images[0].shape != images[1].shape:
+        print(f"error: the image is {images[0].shape[1]}x{images[0].shape[0]}, the reference "
+              f"{images[1].shape[1]}x{images[1].shape[0]}: render both at one size", file=sys.stderr)
+        return 2
+    print(json.dumps(finite_metrics(compare(*images, with_flip=flip))))
+    return 0
+
+
 def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-def]
     """The reference method: Mitsuba 3 in this process (it holds no GL context), through the disk cache."""
     import time
 
     from renderer.display import to_display
-    from renderer.reference import ReferenceUnavailable, cached_components
+    from renderer.reference import CACHE_DIR, ReferenceUnavailable, cache_key, cached_components
 
     start = time.perf_counter()
     try:
+        cached = (CACHE_DIR / f"{cache_key(request)}.npz").is_file()
         image = cached_components(request)[request.view]
     except (RequestError, ReferenceUnavailable) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -151,14 +187,20 @@ def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-d
     if not write_image(output, image if npy else to_display(image, True, request.exposure, request.tone_map)):
         return 2
     print(f"{request.scene} {request.width}x{request.height}, reference ({request.reference_spp} spp), view "
-          f"{request.view}: {time.perf_counter() - start:.1f} s (cached on disk)", file=sys.stderr)
+          f"{request.view}: {time.perf_counter() - start:.1f} s "
+          f"({'from the disk cache' if cached else f'path traced, now in the disk cache {CACHE_DIR}'})",
+          file=sys.stderr)
     return 0
 
 
 def print_timings(request, result, device: dict[str, str]) -> None:  # type: ignore[no-untyped-def]
-    print(f"{request.scene} {request.width}x{request.height}, {request.vpl_count} VPLs, "
-          f"{request.point_count} points ({points_per_ism_of(request)} per ISM), ISM {request.ism_size}^2, "
-          f"view {request.view} on {device['renderer']}", file=sys.stderr)
+    from renderer.methods import method
+
+    ism = method(request.method).splats  # ism's ISMs of points; ir and rsm have none
+    maps = (f", {request.point_count} points ({points_per_ism_of(request)} per ISM), ISM {request.ism_size}^2"
+            if ism else "")
+    print(f"{request.scene} {request.width}x{request.height}, method {request.method}, {request.vpl_count} VPLs"
+          f"{maps}, view {request.view} on {device['renderer']}", file=sys.stderr)
     for name, ms in result.timings.passes.items():
         print(f"  {name:<12} {ms:8.2f} ms" if ms == ms else f"  {name:<12}      n/a", file=sys.stderr)
     print(f"  {'total':<12} {result.timings.total_ms:8.2f} ms (wall {result.frame_ms:.1f} ms, first frame "

@@ -16,6 +16,7 @@ so a server computes it in a process of its own: ``python -m renderer.metrics`` 
 from __future__ import annotations
 
 import io
+import math
 import sys
 from typing import Any, BinaryIO
 
@@ -96,6 +97,12 @@ def compare(image: np.ndarray, reference: np.ndarray, with_flip: bool = False) -
     return metrics
 
 
+def finite_metrics(metrics: dict[str, float]) -> dict[str, float | None]:
+    """The metrics as a user gets them (JSON, tables): None where one has no finite value (two black
+    images: 0 / 0), never Infinity or NaN, which JSON has no word for."""
+    return {name: (float(value) if math.isfinite(value) else None) for name, value in metrics.items()}
+
+
 def compare_components(images: dict[str, np.ndarray], references: dict[str, np.ndarray]) -> dict[str, dict]:
     """Metrics per component present in both (``final``, ``direct``, ``indirect``)."""
     return {name: compare(images[name], references[name]) for name in images if name in references}
@@ -119,6 +126,10 @@ def main(source: BinaryIO | None = None, sink: BinaryIO | None = None) -> None:
     .npz of ``image.<name>`` and ``reference.<name>`` arrays from stdin and writes an .npz of each pair's
     mean as ``flip.<name>`` (a float64 scalar) and, with ``--maps``, its :func:`flip_view` as
     ``map.<name>`` (uint8) to stdout."""
+    if "--help" in sys.argv[1:] or "-h" in sys.argv[1:] or (source is None and sys.stdin.isatty()):
+        print("python -m renderer.metrics is the server's HDR-FLIP child process (an .npz on stdin, one on "
+              "stdout). To compare two images: python -m renderer compare IMAGE.npy REFERENCE.npy", file=sys.stderr)
+        raise SystemExit(2)
     maps = "--maps" in sys.argv[1:]
     with np.load(io.BytesIO((source or sys.stdin.buffer).read()), allow_pickle=False) as data:
         pairs = {key.partition(".")[2]: (data[key], data["reference." + key.partition(".")[2]])

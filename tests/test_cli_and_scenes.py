@@ -44,6 +44,33 @@ def test_cli_renders_png_and_linear_npy(tmp_path):
     assert radiance[-8:].mean() > 10 * radiance[:4].mean()
 
 
+def test_cli_compares_an_image_with_a_reference_as_the_api_does(tmp_path):
+    from renderer.metrics import compare
+
+    rng = np.random.default_rng(0)
+    reference = rng.uniform(0.1, 1.0, (24, 32, 3)).astype(np.float32)
+    image = reference * np.float32(1.1)
+    black = np.zeros_like(reference)
+    for name, array in (("image", image), ("reference", reference), ("black", black), ("flat", reference[..., 0])):
+        np.save(tmp_path / f"{name}.npy", array)
+    done = run_cli("compare", str(tmp_path / "image.npy"), str(tmp_path / "reference.npy"))
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads(done.stdout)
+    expected = compare(image, reference, with_flip=True)
+    assert metrics == pytest.approx(expected) and metrics["mean_ratio"] == pytest.approx(1.1)
+    # Two black images are 0 / 0: null, as POST /api/compare says it, never Infinity (no JSON has it).
+    done = run_cli("compare", str(tmp_path / "black.npy"), str(tmp_path / "black.npy"), "--no-flip")
+    assert done.returncode == 0 and "Infinity" not in done.stdout and "NaN" not in done.stdout
+    assert json.loads(done.stdout) == {"rel_rmse": None, "rel_rmse4": None, "mean_ratio": None}
+    for bad, words in ((("flat", "reference"), "must be a finite (H, W, 3) image"), (("missing", "reference"),
+                                                                                         "not a readable .npy")):
+        done = run_cli("compare", *(str(tmp_path / f"{name}.npy") for name in bad))
+        assert done.returncode == 2 and words in done.stderr, done.stderr
+    np.save(tmp_path / "small.npy", reference[:8])
+    done = run_cli("compare", str(tmp_path / "small.npy"), str(tmp_path / "reference.npy"))
+    assert done.returncode == 2 and "render both at one size" in done.stderr
+
+
 def test_cli_reports_bad_input_with_the_field_and_exit_code_2(tmp_path):
     done = run_cli("render", "-o", str(tmp_path / "x.png"), "--vpls", "5000")
     assert done.returncode == 2 and "vpl_count" in done.stderr
@@ -64,6 +91,9 @@ def test_cli_reports_bad_input_with_the_field_and_exit_code_2(tmp_path):
         done = run_cli("render", "-o", str(output), "--size", "16")
         assert done.returncode == 2 and reason in done.stderr and "Traceback" not in done.stderr, done.stderr
         assert " total " not in done.stderr  # no timings: nothing was rendered
+    # The bench's short name, given to the renderer: the error names the project's file it means.
+    done = run_cli("render", "-o", str(tmp_path / "x.png"), "--size", "16", "--scene", "sibenik")
+    assert done.returncode == 2 and "the project's scenes/ has sibenik/sibenik.obj" in done.stderr, done.stderr
 
 
 def test_cornell_box_geometry_is_the_measured_box():

@@ -123,3 +123,19 @@ def test_a_cluster_without_workers_stops_the_run_and_says_so(tmp_path, monkeypat
 def _no_renderer_left():
     yield
     cluster.release_renderer()
+
+
+@pytest.mark.skipif(not mitsuba_installed(), reason="Mitsuba 3 is not installed (extra 'reference')")
+def test_a_black_case_has_null_metrics_in_strict_json(tmp_path):
+    # 0 / 0 against a black reference: the tables say null and nothing, as POST /api/compare does.
+    sweep = parse_sweep({"base": {"width": 24, "height": 24, "point_count": 5000, "light": {"intensity": [0, 0, 0]}},
+                         "grid": {"method": ["rsm"]}, "reference": {"spp": 2, "chunks": 1}})
+    run_sweep(sweep, tmp_path / "run", progress=False, cache_dir=None)
+
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+
+    row = json.loads((tmp_path / "run" / "results.json").read_text(), parse_constant=refuse)["rows"][0]
+    assert not row["error"] and row["metrics"]["rel_rmse"] is None and row["metrics"]["mean_ratio"] is None
+    table = (tmp_path / "run" / "results.csv").read_text()
+    assert "inf" not in table and "None" not in table

@@ -374,7 +374,12 @@ def resolve_scene_path(name: str, base_dir: str | None = None) -> Path:
     for candidate in candidates:
         if candidate.is_file():
             return candidate
-    raise RequestError("scene", f"{quote(name)} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}) nor a file")
+    stem = Path(name).stem.lower()  # "sibenik": the project's sibenik/sibenik.obj is what was meant
+    near = sorted(str(path.relative_to(SCENES_DIR)) for path in SCENES_DIR.glob("**/*")
+                  if path.suffix.lower() in SCENE_SUFFIXES and stem in (path.stem.lower(), path.parent.name.lower()))
+    hint = f" (the project's scenes/ has {', '.join(near[:4])})" if near and stem else ""
+    raise RequestError("scene", f"{quote(name)} is neither a built-in scene ({', '.join(BUILTIN_SCENES)}) nor a "
+                                f"file{hint}")
 
 
 def load_scene(name: str, base_dir: str | None = None) -> Scene:

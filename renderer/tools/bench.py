@@ -57,6 +57,11 @@ class Row:
     point_count: int
 
 
+def bench_scene(name: str) -> str:
+    """``--scene``: a bench name, or the renderer's name of its file (``sibenik/sibenik.obj``)."""
+    return next((short for short, file in SCENE_FILES.items() if name == file), name)
+
+
 def scene_argument(name: str) -> str | None:
     """A bench scene name as a request's scene (None when its file is absent)."""
     if name not in SCENE_FILES:
@@ -128,7 +133,9 @@ def moved(request: Any, defaults: dict[str, Any], motion: str, frame: int) -> An
 def markdown_table(rows: list[dict[str, Any]], device: str) -> str:
     pass_names = list(dict.fromkeys(name for r in rows for name in r["passes"]))
     lines = [f"Device: {device}; host: {platform.machine()}, {platform.system()}", ""]
-    head = ["scene", "motion", "VPLs", "points", "per ISM", "ISM", "k", "s", "frame ms", "thesis ms", *pass_names]
+    # The thesis measured 800x800 on a GeForce 9800 GT; the passes' columns are ms too.
+    head = ["scene", "motion", "VPLs", "points", "per ISM", "ISM", "k", "s", "frame ms", "thesis ms (800x800)",
+            *(f"{name} ms" for name in pass_names)]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         thesis_table = THESIS_VPLS if r["sweep"] == "vpls" else THESIS_POINTS
@@ -173,8 +180,9 @@ def plot(rows: list[dict[str, Any]], path: Path, device: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m renderer.tools.bench", description=__doc__.split("\n")[0])
-    parser.add_argument("--scene", action="append", choices=["cornell_box", "sibenik", "sponza"],
-                        help="scene(s) to run (default: cornell_box and sibenik)")
+    parser.add_argument("--scene", action="append", choices=["cornell_box", "sibenik", "sponza"], type=bench_scene,
+                        help="scene(s) to run (default: cornell_box and sibenik); the renderer's file names "
+                             "(sibenik/sibenik.obj) name them too")
     parser.add_argument("--vpls", type=int, action="append", help="VPL count(s) for single rows")
     parser.add_argument("--points", type=int, action="append", help="point count(s) for single rows")
     parser.add_argument("--width", type=int, default=800)
@@ -209,7 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="--temporal: the RSM's size (default: the renderer's, 256); a larger RSM samples the "
                              "light's reflected flux finer and jumps less, for more CPU in the persisting set's update")
     parser.add_argument("--path-reference-spp", type=int, default=0,
-                        help="--temporal: the error against Mitsuba 3 at this spp at two frames (0: none)")
+                        help="--temporal: the error against Mitsuba 3 at this spp at frames 1, 3, 5, ... of the path "
+                             "(their mean and range; 0: none)")
     parser.add_argument("--reconstruction", action="store_true",
                         help="the defaults' indirect view against the full gather after 1 and 16 samples "
                              "(see renderer/tools/reconstruction.py); --size sets the size(s), default 512 and 800")

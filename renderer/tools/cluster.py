@@ -188,7 +188,7 @@ def render_case(payload: dict[str, Any], reference: dict[str, np.ndarray] | None
     renderer refuses (a bound of the device) or a frame it refused (non-finite values)."""
     from renderer.errors import NonFiniteImage
     from renderer.methods import method
-    from renderer.metrics import compare
+    from renderer.metrics import compare, finite_metrics
     from renderer.request import RequestError, parse_request
 
     worker = f"{socket.gethostname()}:{os.getpid()}"
@@ -204,5 +204,5 @@ def render_case(payload: dict[str, Any], reference: dict[str, np.ndarray] | None
     out["worker"] = worker
     out["metrics"] = None
     if reference is not None and request.view in reference:
-        out["metrics"] = compare(out["linear"], reference[request.view], with_flip=True)
+        out["metrics"] = finite_metrics(compare(out["linear"], reference[request.view], with_flip=True))
     return out

@@ -295,7 +295,7 @@ def _run_on(client: Any, workers: set[str], seen: set[str]) -> str:
         left, address = 0, "a closed client"
     seen_text = f"{len(seen)} seen, " if len(seen) > len(workers) else ""
     return (f"{len(workers)} worker process{'es' * (len(workers) != 1)} of {address} rendered "
-            f"({seen_text}{left} left at the end)")
+            f"({seen_text}{left} worker{'s' * (left != 1)} left at the end)")
 
 
 def _row(case: Case, result: dict[str, Any], reference: str | None, npy: bool) -> dict[str, Any]:
@@ -331,5 +331,5 @@ def write_results(out: Path, sweep: Sweep, rows: list[dict[str, Any]], summary: 
             grid = [v if isinstance(v, str | int | float) else json.dumps(v) for v in r["fields"].values()]
             found = r["metrics"] or {}
             writer.writerow([r["case"], r["name"], *grid, r["image"], r["linear"], r["reference"],
-                             *(repr(found[m]) if m in found else "" for m in metrics), r["error"],
+                             *(repr(found[m]) if found.get(m) is not None else "" for m in metrics), r["error"],
                              *(r["run"][c] for c in TIMING_COLUMNS), *(r["run"]["passes"].get(p, "") for p in passes)])

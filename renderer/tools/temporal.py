@@ -159,6 +159,6 @@ def temporal_table(rows: list[dict[str, Any]], device: str, fields: dict[str, An
                      f"{'-' if r.get('flux_jump') is None else format(r['flux_jump'], '.2%')} | "
                      f"{r['direct']['flicker']:.3f} | {r['direct']['largest_mean_jump']:.2%} | "
                      f"{r['frame_ms']:.0f} | {splats} | "
-                     f"{'-' if r.get('asked') is None else format(r['asked'], '.0%')} | "
+                     f"{'-' if r.get('asked') is None else format(r['asked'], '.2f')} | "
                      f"{error_cell(r['reference_error'])} |")
     return "\n".join(lines)
