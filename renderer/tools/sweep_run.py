@@ -12,7 +12,8 @@ What a cluster does to a run, and what the run does about it:
   and says so. So does Ctrl-C. The tables then hold every case, those not rendered as rows whose
   ``error`` says why, and ``summary.complete`` is false.
 - ``--resume`` renders only the cases that ``rows.jsonl`` (a run stopped, or killed) lacks: a case is
-  done when its row has no error, its request is the same and its image is on disk.
+  done when the journal is of the same reference and its row of the same case (name, grid values,
+  request), with no error and its files on disk (see _journal_rows).
 """
 
 from __future__ import annotations
