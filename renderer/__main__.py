@@ -174,12 +174,13 @@ def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-d
     import time
 
     from renderer.display import to_display
-    from renderer.reference import CACHE_DIR, ReferenceUnavailable, cache_key, cached_components
+    from renderer.reference import CACHE_DIR, ReferenceUnavailable, cached_components, find_cached
 
     start = time.perf_counter()
     try:
-        cached = (CACHE_DIR / f"{cache_key(request)}.npz").is_file()
-        image = cached_components(request)[request.view]
+        found = find_cached(request)  # the cache's own lookup: its path, and the line below says which
+        cached = found is not None
+        image = (found or cached_components(request))[request.view]
     except (RequestError, ReferenceUnavailable) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
