@@ -27,7 +27,7 @@ from server.hosts import HostCheck
 from server.metrics import Metrics
 from server.reference_jobs import References
 from server.render_pool import RenderPool
-from server.render_process import RenderFailed, RenderProcess, RenderProcessError, RenderStopped
+from server.render_process import RenderFailed, RenderProcess, RenderProcessError, RenderStopped, ServerStopping
 from server.requests import build_request
 from server.routes import compare as compare_routes
 from server.routes import health as health_routes
@@ -110,9 +110,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             state.metrics.refused("queue")  # type: ignore[union-attr]
         prefix = "" if isinstance(exc, QueueFull) else "render stopped: "
         # A full queue drains in about a frame's time, and a stopping replica's balancer sends the next try
-        # to another one: a client may try again soon (RFC 9110, 10.2.3).
-        stopping = state.is_draining or (state.shutdown is not None and state.shutdown.is_set())
-        headers = {"Retry-After": "1"} if isinstance(exc, QueueFull) or stopping else None
+        # to another one: a client may try again soon (RFC 9110, 10.2.3). A deadline or a crash is no
+        # reason to: the same render would fail again, on this replica or another, draining or not.
+        headers = {"Retry-After": "1"} if isinstance(exc, QueueFull | ServerStopping) else None
         return JSONResponse(status_code=503, content={"detail": prefix + str(exc)}, headers=headers)
 
     @app.exception_handler(RenderFailed)

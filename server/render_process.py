@@ -57,6 +57,10 @@ class RenderStopped(RuntimeError):
     """A job was cancelled (its client went away or sent newer controls) or the server is stopping."""
 
 
+class ServerStopping(RenderStopped):
+    """The server is shutting down: the job does not run here (a client may try again, on another replica)."""
+
+
 @dataclass(frozen=True)
 class Output:
     """How the render process encodes a frame: ``jpeg``, ``png`` or ``npy`` (linear float32)."""
@@ -190,13 +194,13 @@ class RenderProcess:
                         return answer
                     continue
                 now = time.monotonic()
+                if stopping is not None and stopping():  # first: a process killed by the shutdown did not crash
+                    self.kill()
+                    raise ServerStopping("the server is stopping")
                 if not self._process.is_alive():
                     code = self._process.exitcode
                     self.restart(f"it died (exit code {code})")
                     raise RenderProcessError(f"the {self.kind} process died (exit code {code}) and was restarted")
-                if stopping is not None and stopping():
-                    self.kill()
-                    raise RenderStopped("the server is stopping")
                 if cancelled_at is None and (now - started > deadline_s or self._cancelled == job_id):
                     stopped_by = "its deadline" if now - started > deadline_s else "a cancel"
                     self.cancel(job_id)

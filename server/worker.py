@@ -29,7 +29,7 @@ import numpy as np
 from renderer.request import RenderRequest
 from server.encode import encode_jpeg
 from server.metrics import Metrics
-from server.render_process import Output, Rendered, RenderProcess, RenderProcessError, RenderStopped
+from server.render_process import Output, Rendered, RenderProcess, RenderProcessError, RenderStopped, ServerStopping
 from server.supervisor import Backoff
 
 log = logging.getLogger(__name__)
@@ -40,8 +40,8 @@ class QueueFull(RuntimeError):
     """Too many REST renders are waiting."""
 
 
-class WorkerStopping(RenderStopped):
-    """The server is shutting down: the job will not run."""
+class WorkerStopping(ServerStopping):
+    """The server is shutting down or draining: the job will not run (see server/app.py's 503)."""
 
 
 @dataclass

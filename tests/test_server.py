@@ -563,3 +563,30 @@ def test_the_stream_carries_metrics_once_a_reference_exists_and_streams_the_refe
         presets = first["scene_light_presets"]
         assert presets == stats["scene_light_presets"] and "default" in presets
         assert first["scene_objects"] == stats["scene_objects"] != [] and first["credits"] == stats["credits"]
+
+
+def test_retry_after_only_where_another_try_can_succeed():
+    # While a replica drains, a full queue or the shutdown's refusal may succeed on the next try (another
+    # replica); a render past its deadline or a crashed render process would fail again there.
+    import asyncio
+
+    from server.render_process import RenderProcessError, RenderStopped, RenderTimeout
+    from server.worker import WorkerStopping
+
+    app = create_app(Settings(allowed_hosts=["testserver"]))
+    raised = {"queue": QueueFull("too many renders are waiting"), "stopping": WorkerStopping("the server is stopping"),
+              "deadline": RenderTimeout("the render took longer than 60 s and was stopped"),
+              "crash": RenderProcessError("the render process died (exit code -9) and was restarted"),
+              "cancel": RenderStopped("cancelled")}
+
+    @app.get("/test-raise/{name}")
+    def raise_it(name: str) -> None:
+        raise raised[name]
+
+    app.state.ism.draining = asyncio.Event()
+    app.state.ism.draining.set()  # no lifespan here: nothing renders, only the handlers answer
+    client = TestClient(app)
+    retry = {name: client.get(f"/test-raise/{name}") for name in raised}
+    assert {name: reply.status_code for name, reply in retry.items()} == dict.fromkeys(raised, 503)
+    assert {name: reply.headers.get("retry-after") for name, reply in retry.items()} == {
+        "queue": "1", "stopping": "1", "deadline": None, "crash": None, "cancel": None}
