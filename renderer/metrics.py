@@ -97,10 +97,17 @@ def compare(image: np.ndarray, reference: np.ndarray, with_flip: bool = False) -
     return metrics
 
 
-def finite_metrics(metrics: dict[str, float]) -> dict[str, float | None]:
-    """The metrics as a user gets them (JSON, tables): None where one has no finite value (two black
-    images: 0 / 0), never Infinity or NaN, which JSON has no word for."""
-    return {name: (float(value) if math.isfinite(value) else None) for name, value in metrics.items()}
+def finite_metric(value: float, digits: int | None = None) -> float | None:
+    """A metric as a user gets it (JSON, tables): None where it has no finite value (two black images:
+    0 / 0), never Infinity or NaN, which JSON has no word for; rounded to `digits` if given."""
+    if not math.isfinite(value):
+        return None
+    return float(value) if digits is None else round(float(value), digits)
+
+
+def finite_metrics(metrics: dict[str, float], digits: int | None = None) -> dict[str, float | None]:
+    """:func:`finite_metric` of each."""
+    return {name: finite_metric(value, digits) for name, value in metrics.items()}
 
 
 def compare_components(images: dict[str, np.ndarray], references: dict[str, np.ndarray]) -> dict[str, dict]:

@@ -188,7 +188,9 @@ def test_an_abandoned_compare_stops_its_reference_and_the_next_waits_little(serv
     with capsys.disabled():
         print(f"\na small compare after two abandoned 64x64x16384 compares: {reply.status_code} in {took:.1f} s")
     assert reply.status_code == 200, reply.text
-    assert took < 15  # the abandoned references (about 80 s each here) were stopped, not waited for
+    # The abandoned references (about 80 s each on an idle machine) were stopped, not waited for: the small one
+    # takes 5-9 s alone, 16 s with two other jobs on both cores; waiting would be 80 s or more.
+    assert took < 40
     assert health(server)["reference"]["process"]["restarts"] >= 1  # the running one was killed
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 import asyncio
 import io
 import logging
-import math
 import os
 import sys
 import time
@@ -32,7 +31,7 @@ from fastapi.responses import Response
 
 from renderer.errors import quote
 from renderer.methods import RADIANCE_VIEWS, method
-from renderer.metrics import ERROR_VIEW_SCALE, compare, error_view
+from renderer.metrics import ERROR_VIEW_SCALE, compare, error_view, finite_metric, finite_metrics
 from renderer.request import RequestError
 from server.cost import check_reference_cost
 from server.encode import encode_png
@@ -46,13 +45,9 @@ from server.worker import RenderWorker
 
 router = APIRouter(prefix="/api")
 log = logging.getLogger(__name__)
+DIGITS = 5  # the reply's metrics are rounded to this many decimals
 FLIP_PROCESSES = 2  # HDR-FLIP processes at once (each uses a CPU core for about a second at 512x512)
 PROJECT_ROOT = Path(__file__).resolve().parents[2]  # where the renderer package is, for the child
-
-
-def finite(value: float) -> float | None:
-    """A metric for the reply: rounded, or None where it is not a finite number."""
-    return round(value, 5) if math.isfinite(value) else None
 
 
 async def flip_in_child(http: Request, pairs: dict[str, tuple[np.ndarray, np.ndarray]], maps: bool,
@@ -159,8 +154,8 @@ async def compare_with_reference(
         return Response(encode_png(flip[f"map.{image}"]), media_type="image/png")
     components = {}
     for view in RADIANCE_VIEWS:
-        metrics: dict[str, float | None] = {k: finite(v) for k, v in compare(ours[view], references[view]).items()}
-        metrics["flip"] = finite(float(flip[f"flip.{view}"])) if f"flip.{view}" in flip else None
+        metrics = finite_metrics(compare(ours[view], references[view]), DIGITS)
+        metrics["flip"] = finite_metric(float(flip[f"flip.{view}"]), DIGITS) if f"flip.{view}" in flip else None
         components[view] = metrics
     return {
         "method": request.method, "samples": request.samples, "vpl_count": request.vpl_count,
