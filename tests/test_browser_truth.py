@@ -1,7 +1,8 @@
 """The page shows what its frame is (headless Chromium against a real server of its own, which the last
 test stops and starts again): the contrast stretch follows its checkbox at once and keeps an ISM
 atlas's red holes red, a slow frame's Cancel says where it held the accumulation and offers Resume,
-and controls changed while the stream is away apply when it is back."""
+and controls changed while the stream is away apply when it is back, while nothing of the closed stream
+shows as running."""
 
 from __future__ import annotations
 
@@ -95,8 +96,16 @@ def test_controls_changed_while_the_stream_is_away_apply_when_it_is_back(page, s
     page.evaluate("window.ism.socket.send(JSON.stringify({cancel: true}))")  # the held view of the last test
     page.click("#progress_resume")
     wait_for_stats(page, "s => !s.preview && s.samples < s.max_samples")  # accumulating: Stop is offered
+    page.click("#reference")  # a measurement runs on the stream: it ends with it
+    page.wait_for_selector("#job_reference", state="attached", timeout=20000)
     server.stop()
     page.wait_for_function("!document.getElementById('reconnecting').hidden", timeout=30000)
+    # Nothing of the closed stream goes on as if running: no clock, no estimate, no "rendering…" (they
+    # ticked on while away), the measurement's row ended saying why, its button free again.
+    page.wait_for_timeout(1500)
+    assert page.is_hidden("#progress") and page.is_hidden("#busy")
+    assert page.query_selector("#job_reference") is None and page.is_enabled("#reference")
+    assert "stream closed" in page.text_content("#error_text")
     set_range(page, "#exposure", 2)
     page.select_option("#viewmode", "direct")
     if page.is_visible("#progress_stop"):

@@ -104,6 +104,7 @@ export class StreamClient {
     };
     socket.onclose = (event) => {
       if (this.closed || this.socket !== socket) return;
+      this.resetCounts();  // what was sent on it gets no answer now: nothing is "rendering" while away
       const retryMs = this.reconnect ? backoffMs(this.failures, this.reconnect) : null;
       this.failures += 1;
       this.onClose(event, retryMs);

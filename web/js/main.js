@@ -58,6 +58,7 @@ function showReconnecting(event) {
   // The why in words, not only in the title: a class sees the frame restart its samples after it.
   notice.textContent = `${notice.title}: reconnecting… (the view comes back, its samples start again)`;
   $("fps").textContent = "disconnected: reconnecting…";
+  dispatch({ type: "closed", code: event.code });  // what ran on that stream stops showing as running
 }
 
 // A new stream (or the same after a reconnect, maybe on another replica) starts from the URL's view if

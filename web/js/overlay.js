@@ -57,6 +57,12 @@ export const on = {
     lastFull = null;
   },
   stats: showStats,
+  closed() {  // the samples start again on the next stream: no clock or estimate runs on while away
+    $("busy").hidden = true;
+    $("progress").hidden = true;
+    progressShown = lastFull = accumulating = null;
+    stopped = stopping = false;
+  },
   cancelled() {  // a Stop, or a slow frame's Cancel, holds the view's accumulation: the row says where, with Resume
     $("busy").hidden = true;
     // The server goes back to the last full-quality frame (a drag's previews since are dropped).

@@ -5,7 +5,7 @@
 // The sliders are exponents (marked log₂ / log₁₀): 2^n VPLs, 10^x points, 2^n points per ISM, 2^n samples.
 import { setCompareMode } from "../compare.js";
 import { $, make } from "../dom.js";
-import { endJob, startJob } from "../jobs.js";
+import { endJob, isRunning, startJob } from "../jobs.js";
 import { bind, send } from "../send.js";
 import { setting, state } from "../store.js";
 
@@ -124,6 +124,10 @@ export const on = {
     // Later views of the scene measured without one say so; another scene's do not (nothing was measured
     // there). A measurement cancelled or failed leaves the last one's scene as it was.
     if (message.status === "ready") state.measuredScene = state.measuringScene;
+    state.measuringScene = null;
+  },
+  closed() {  // a measurement runs on its stream: it ended with it, and its row must not tick on
+    if (isRunning("reference")) endJob("reference", "the stream closed before it finished; measure again");
     state.measuringScene = null;
   },
   hello(hello) {
