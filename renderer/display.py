@@ -47,14 +47,17 @@ def unlit_hint(view: str, display: np.ndarray, light_types: Sequence[str], expos
     """What to tell a user whose radiance view came out black, else None: a sun above a closed scene
     (CornellBox-Original) lights only its outside, which a camera inside never sees, and a black frame
     looks like a failure unless something says why. Black is at most 1% of the pixels lit: that box's
-    frame has light along two seams (33 of 128x128 pixels)."""
+    frame has light along two seams (33 of 128x128 pixels). A frame whose pixels are mostly above zero
+    but under the lit level is lit and too dim (a faint light, a low exposure): the exposure shows it."""
     if view not in HINT_VIEWS or _lit_fraction(display) > UNLIT_FRACTION:
         return None
-    if exposure < 0.0:  # a lit view can be this dark at a low exposure: not "nothing lit"
-        return (f"The frame is black at this exposure ({exposure:g} EV): raise it, or check that the lights "
-                "reach what the camera sees.")
+    glimmer = float(np.count_nonzero(display.max(axis=2) > 0)) / (display.shape[0] * display.shape[1])
+    if exposure < 0.0 or glimmer > 10 * UNLIT_FRACTION:  # lit, but too dark to see: not "nothing lit"
+        return (f"The frame is too dark to see at this exposure ({exposure:g} EV; {glimmer:.0%} of its pixels "
+                "hold some light): raise the exposure or the lights' intensity.")
     if "directional" in light_types:
-        return ("Nothing in view is lit: a sun lights what is open to the sky, and this view sees none of it "
-                "(over a closed scene its light falls on the outside). Try a spot or point light inside.")
-    return ("Nothing in view is lit: no light reaches what the camera sees. Check the lights' position, aim "
-            "and intensity.")
+        return ("Almost nothing in view is lit: a sun lights what is open to the sky, and this view sees little "
+                "or none of it (over a closed scene its light falls on the outside). Try a spot or point light "
+                "inside.")
+    return ("Almost nothing in view is lit: no light reaches what the camera sees, or the scene is small in the "
+            "frame (far away, a wide field of view). Check the lights' position, aim and intensity, and the camera.")
