@@ -3,7 +3,8 @@
 ``python -m renderer sweep SWEEP.json -o DIR`` (renderer/tools/sweep.py).
 
 ``.png`` writes the display image (exposure, tone map, sRGB); ``.npy`` writes linear float32 (H, W, 3)
-radiance with row 0 at the top, for comparison with a path tracer. Flags override request fields.
+radiance with row 0 at the top, for comparison with a path tracer. A flag for every request field (made
+from the field table) overrides it.
 The per-pass time breakdown goes to stderr.
 """
 
@@ -17,8 +18,24 @@ from pathlib import Path
 import numpy as np
 
 from renderer.layout import points_per_ism_of
-from renderer.request import FIELDS, VIEWS, RequestError, describe_fields, load_request, parse_request
+from renderer.request import FIELDS, RequestError, describe_fields, load_request, parse_request
 from renderer.tools.sweep import add_sweep_arguments, run_sweep_command
+
+# Short spellings of the most used flags, besides each field's own (--vpl-count, --point-count).
+SHORT_FLAGS = {"vpl_count": "--vpls", "point_count": "--points"}
+KINDS = {"int": int, "float": float, "str": str}
+
+
+def add_field_flags(render: argparse.ArgumentParser) -> None:
+    """A flag for every request field, from its spec (type, choices, doc), so the CLI, the API and the
+    README's table have one source (renderer/fields.py); --size sets width and height at once."""
+    for name, spec in FIELDS.items():
+        flags = [f"--{name.replace('_', '-')}", *([SHORT_FLAGS[name]] if name in SHORT_FLAGS else [])]
+        unit = f", {spec.unit}" if spec.unit else ""
+        text = spec.doc if spec.default is None else f"{spec.doc} (default: {spec.default}{unit})"  # None: doc says
+        render.add_argument(*flags, dest=name, type=KINDS[spec.kind], choices=spec.choices,
+                            metavar=None if spec.choices else name.upper(), help=text.replace("%", "%%"))
+    render.add_argument("--size", type=int, help="width and height")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,22 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("request", nargs="?", help="request JSON file (default: all defaults, the Cornell box)")
     render.add_argument("-o", "--output", required=True,
                         help="output file: .png (display) or .npy (linear); its folder is made if missing")
-    render.add_argument("--scene", help="built-in scene name or scene file")
-    render.add_argument("--width", type=int)
-    render.add_argument("--height", type=int)
-    render.add_argument("--size", type=int, help="width and height")
-    render.add_argument("--vpls", dest="vpl_count", type=int, help="number of VPLs")
-    render.add_argument("--points", dest="point_count", type=int, help="points in the cloud")
-    render.add_argument("--points-per-ism", dest="points_per_ism", type=int)
-    render.add_argument("--ism-size", dest="ism_size", type=int)
-    render.add_argument("--interleave", type=int)
-    render.add_argument("--view", choices=VIEWS)
-    render.add_argument("--exposure", type=float)
-    render.add_argument("--seed", type=int)
-    render.add_argument("--samples", type=int, help="frames averaged (jittered, fresh VPLs each)")
-    render.add_argument("--reference-spp", dest="reference_spp", type=int, help="path-traced samples per pixel")
-    render.add_argument("--method", choices=tuple(FIELDS["method"].choices or ()))
-    render.add_argument("--visibility", choices=("ism", "none"), help="old spelling: none is --method rsm")
+    add_field_flags(render)
     render.add_argument("--timing", choices=("auto", "query", "finish"), default="auto",
                         help="per-pass times from GL timer queries or from glFinish around each pass (auto: "
                              "finish on llvmpipe, whose queries misattribute compute work)")
@@ -73,9 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         request = load_request(args.request) if args.request else parse_request({})
-        overrides = {k: getattr(args, k) for k in (
-            "scene", "width", "height", "vpl_count", "point_count", "points_per_ism", "ism_size", "interleave",
-            "view", "exposure", "seed", "method", "visibility", "samples", "reference_spp")}
+        overrides = {name: getattr(args, name) for name in FIELDS}
         if args.size is not None:
             overrides["width"] = overrides["height"] = args.size
         request = request.with_overrides(**overrides)

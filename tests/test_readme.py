@@ -78,15 +78,21 @@ def test_the_readme_request_table_is_the_field_table():
     assert describe_fields() in README.read_text()
 
 
-def test_the_readme_lists_every_flag_of_the_render_command():
+def test_the_render_command_has_a_flag_for_every_field_and_the_readme_its_extra_ones():
+    """The CLI's flags come from the field table (one per field, overriding it) and the README names
+    the flags that are no field's (--size, --timing, the short spellings)."""
     import re
 
     from renderer.__main__ import build_parser
+    from renderer.request import FIELDS
 
     subparsers = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
-    flags = {option for action in subparsers.choices["render"]._actions for option in action.option_strings
-             if option.startswith("--") and option not in ("--help", "--output")}
+    actions = subparsers.choices["render"]._actions
+    assert {a.dest for a in actions if a.option_strings} >= set(FIELDS)
+    own = {f"--{name.replace('_', '-')}" for name in FIELDS}
+    extra = {option for action in actions for option in action.option_strings
+             if option.startswith("--") and option not in own | {"--help", "--output"}}
     text = README.read_text()
     listed = set(re.findall(r"--[a-z][a-z-]*", text[text.index("## Rendering from the command line"):
                                                    text.index("## The render request")]))
-    assert flags <= listed, sorted(flags - listed)
+    assert extra and extra <= listed, sorted(extra - listed)
