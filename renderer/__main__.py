@@ -173,7 +173,7 @@ def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-d
     """The reference method: Mitsuba 3 in this process (it holds no GL context), through the disk cache."""
     import time
 
-    from renderer.display import to_display
+    from renderer.display import radiance_display
     from renderer.reference import CACHE_DIR, ReferenceUnavailable, cached_components, find_cached
 
     start = time.perf_counter()
@@ -185,7 +185,7 @@ def render_reference(request, output: Path) -> int:  # type: ignore[no-untyped-d
         print(f"error: {exc}", file=sys.stderr)
         return 2
     npy = output.suffix.lower() == ".npy"
-    if not write_image(output, image if npy else to_display(image, True, request.exposure, request.tone_map)):
+    if not write_image(output, image if npy else radiance_display(image, request)):
         return 2
     print(f"{request.scene} {request.width}x{request.height}, reference ({request.reference_spp} spp), view "
           f"{request.view}: {time.perf_counter() - start:.1f} s "

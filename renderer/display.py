@@ -4,6 +4,7 @@ map for radiance views, then sRGB. Used for accumulated images, whose mean is fo
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +26,12 @@ def to_display(linear: np.ndarray, radiance: bool, exposure: float, tone: str) -
     """(H, W, 3) linear float -> (H, W, 3) uint8 sRGB."""
     values = tone_map(linear * 2.0**exposure, tone) if radiance else linear
     return np.round(encode_srgb(values.astype(np.float32)) * 255.0).astype(np.uint8)
+
+
+def radiance_display(linear: np.ndarray, request: Any) -> np.ndarray:
+    """A radiance image as `request` shows it (its display fields): the one call of the CLI, sweeps, REST
+    and the stream's references, so a new display field reaches every image from here."""
+    return to_display(linear, True, request.exposure, request.tone_map)
 
 
 HINT_VIEWS = ("final", "direct")  # the views a black frame means "nothing lit" in

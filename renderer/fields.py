@@ -41,6 +41,9 @@ class Spec:
     power_of_two: bool = False
     unit: str = ""
     slider: Slider | None = None
+    # How a frame is shown, not what is rendered: the linear image, a stream's accumulated mean and the
+    # reference do not depend on it, so changing it shows the kept mean again instead of restarting it.
+    display: bool = False
 
     def schema(self) -> dict[str, Any]:
         """The spec as JSON for clients (the stream's hello): kind, doc, unit, bounds, slider."""
@@ -51,6 +54,8 @@ class Spec:
                 out[key] = list(value) if key == "choices" else value
         if self.slider is not None:
             out["slider"] = asdict(self.slider)
+        if self.display:
+            out["display"] = True
         return out
 
 

@@ -28,7 +28,7 @@ from renderer.core.shaders import ShaderLibrary
 from renderer.errors import NonFiniteImage
 from renderer.methods import accumulates, method
 from renderer.passes.present import OUTPUT_SLOTS, MeanPresenter
-from renderer.request import RenderRequest, RequestError
+from renderer.request import DISPLAY_FIELDS, FIELDS, RenderRequest, RequestError
 from renderer.scenes import Scene, load_scene
 from renderer.scenes.gpu import SceneGpu, exact_triangle_count
 from renderer.scenes.objects import pick_object, resolve_objects
@@ -334,7 +334,7 @@ class Renderer:
         """The running mean of `key` if it is of this request (samples and display settings aside: the
         mean is linear). A kept mean with more samples than asked is returned as it is (a stream
         showing its mean again after a display change)."""
-        base = replace(request, samples=1, exposure=0.0, tone_map="aces")
+        base = replace(request, samples=1, **{name: FIELDS[name].default for name in DISPLAY_FIELDS})
         state = self._accumulations.get(key) if key is not None else None
         if state is None or state.request != base:
             state = Accumulation(base)

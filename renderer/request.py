@@ -80,8 +80,8 @@ FIELDS: dict[str, Spec] = {
     "samples": Spec("int", 1, "frames averaged: each jitters the pixel and draws a fresh stratified VPL set",
                     1, 1024),
     "reference_spp": Spec("int", 256, "samples per pixel of the reference method's path tracer", 1, 65536),
-    "exposure": Spec("float", 0.0, "exposure in stops (PNG only; .npy is unexposed)", -20.0, 20.0),
-    "tone_map": Spec("str", "aces", "display tone map (PNG only)", choices=TONE_MAPS),
+    "exposure": Spec("float", 0.0, "exposure in stops (PNG only; .npy is unexposed)", -20.0, 20.0, display=True),
+    "tone_map": Spec("str", "aces", "display tone map (PNG only)", choices=TONE_MAPS, display=True),
     "interleave": Spec(
         "int", None, "interleaved sampling: k x k VPL groups (power of two), 1 = every VPL per pixel (default: 8 "
         "from 1024 VPLs at 800x800 up, else 4)", 1, 8, power_of_two=True, nullable=True,
@@ -116,6 +116,7 @@ FIELDS: dict[str, Spec] = {
                      "numbered row by row from the atlas' bottom left (the page's tile index); -1: the whole atlas",
                      -1, 16383),
 }
+DISPLAY_FIELDS = tuple(name for name, spec in FIELDS.items() if spec.display)  # how a frame is shown (Spec.display)
 
 
 def _default(name: str) -> Any:

@@ -117,3 +117,14 @@ def test_a_bound_and_a_value_are_shown_as_written():
         parse_request({"exposure": -20.5})
     with pytest.raises(RequestError, match=r"^exposure: must be <= 20, not 20.0000001$"):
         parse_request({"exposure": 20.0000001})
+
+
+def test_the_display_fields_are_the_field_tables_and_the_hello_marks_them():
+    # One flag on the spec: the renderer's accumulation key, the stream's display-only controls and the
+    # page's view keys (through the hello) all read it.
+    from renderer.request import DISPLAY_FIELDS, FIELDS
+    from server.stream.controls import CONTROLS
+
+    assert DISPLAY_FIELDS == ("exposure", "tone_map")
+    assert all(CONTROLS[name].display_only for name in DISPLAY_FIELDS)
+    assert [name for name, spec in FIELDS.items() if spec.schema().get("display")] == list(DISPLAY_FIELDS)

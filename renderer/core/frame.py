@@ -23,7 +23,7 @@ from renderer.layout import Layout, gather_interleave, layout_of
 from renderer.lights import MAX_LIGHT_VIEWS, MAX_LIGHTS, Light, LightView
 from renderer.maths import look_at, near_far, perspective
 from renderer.methods import method
-from renderer.request import RenderRequest
+from renderer.request import DISPLAY_FIELDS, RenderRequest
 from renderer.scenes import Scene
 from renderer.scenes.gpu import SceneGpu
 
@@ -36,7 +36,7 @@ ASPECTS = {
     "lights": "every light's parameters",
     "seed": "the seed of the VPL pattern and of each ISM's point subset, and the accumulated sample",
     "gather": "r_min, ism_bias, visibility_jitter, the interleave factor and the near field",
-    "display": "exposure and tone map",
+    "display": "the request's display fields (DISPLAY_FIELDS: exposure, tone map)",
     "view": "the requested view (and an ISM atlas view's one tile)",
     "vpl_history": "the stream's persisting VPL set, if the frame has one (renderer/core/coherence.py)",
 }
@@ -128,7 +128,7 @@ class Frame:
         if name == "gather":
             return (self.r_min, self.ism_bias, self.visibility_jitter, self.interleave, self.near_field)
         if name == "display":
-            return (self.exposure, self.tone_map)
+            return tuple(getattr(self, name) for name in DISPLAY_FIELDS)
         if name == "view":
             return (self.view, self.ism_tile)
         if name == "vpl_history":

@@ -168,13 +168,13 @@ def _rasterise(request: Any, warmup: int, timing: str) -> dict[str, Any]:
 
 def _path_trace(request: Any, cache_dir: str | None) -> dict[str, Any]:
     """The reference method as a case: Mitsuba 3 (no GL), through the disk cache unless it is None."""
-    from renderer.display import to_display
+    from renderer.display import radiance_display
     from renderer.reference import cached_components, choose_variant
 
     start = time.perf_counter()
     linear = cached_components(request, cache_dir=Path(cache_dir) if cache_dir else None)[request.view]
     elapsed = (time.perf_counter() - start) * 1e3
-    return {"linear": linear, "display": to_display(linear, True, request.exposure, request.tone_map),
+    return {"linear": linear, "display": radiance_display(linear, request),
             "frame_ms": elapsed, "total_ms": elapsed, "passes": {}, "device": f"Mitsuba 3 {choose_variant()}"}
 
 

@@ -121,7 +121,7 @@ def _references(sweep: Sweep, client: Any, cache_dir: Path | None, out: Path,
     (case index -> reference name, reference name -> its components)."""
     from tqdm import tqdm
 
-    from renderer.display import to_display
+    from renderer.display import radiance_display
     from renderer.reference import cache_key, cached_split
     from renderer.tools.cluster import COMPONENTS
     from renderer.tools.sweep import check_scene, reference_request
@@ -145,7 +145,7 @@ def _references(sweep: Sweep, client: Any, cache_dir: Path | None, out: Path,
         request = reference_request(case, sweep.reference)
         images[name] = cached_split(request.with_overrides(scene=check_scene(request)), sweep.reference.chunks,
                                     client, cache_dir)
-        _save_png(folder / f"{name}.png", to_display(images[name]["final"], True, request.exposure, request.tone_map))
+        _save_png(folder / f"{name}.png", radiance_display(images[name]["final"], request))
     return of_case, images
 
 

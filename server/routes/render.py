@@ -9,7 +9,7 @@ import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response
 
-from renderer.display import to_display
+from renderer.display import radiance_display
 from renderer.errors import RequestError
 from renderer.methods import method
 from renderer.request import RenderRequest
@@ -103,7 +103,7 @@ def encode_linear(image: np.ndarray, fmt: str, request: RenderRequest, quality: 
     """A linear radiance image (the reference's) in the response format."""
     if fmt == "npy":
         return encode_npy(image)
-    display = to_display(image, True, request.exposure, request.tone_map)
+    display = radiance_display(image, request)
     return encode_jpeg(display, quality) if fmt == "jpeg" else encode_png(display)
 
 

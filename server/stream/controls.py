@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, NamedTuple
 
 from renderer.lights import LIGHT_TYPES, MAX_LIGHTS
-from renderer.request import FIELDS, RenderRequest, RequestError, parse_request
+from renderer.request import DISPLAY_FIELDS, FIELDS, RenderRequest, RequestError, parse_request
 from server.requests import check_objects, default_camera, default_light
 from server.stream import motion
 
@@ -250,7 +250,6 @@ def orbit(controls: Controls, turn: list[float], context: Context) -> Controls:
 
 # The stream owns `samples`: a still view accumulates 1, 2, 4, ... up to max_samples on its own.
 STREAM_FIELDS = tuple(k for k in FIELDS if k not in ("scene", "samples"))
-DISPLAY_FIELDS = ("exposure", "tone_map")  # applied to the kept linear mean when it is shown
 
 # In the order they apply (a new scene first, the fields after it; lights before light_index before
 # light), motions last; an error names the first wrong control in this order.

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from renderer.display import to_display
+from renderer.display import radiance_display
 from renderer.methods import PATH_TRACED, method
 from renderer.reference import SEED_STRIDE
 from renderer.request import FIELDS, RenderRequest, RequestError
@@ -106,7 +106,7 @@ class ProgressiveReference:
             self.count = accumulation.samples
             image = self.sum / accumulation.samples
             spp = accumulation.samples
-        display = to_display(image.astype(np.float32), True, request.exposure, request.tone_map)
+        display = radiance_display(image.astype(np.float32), request)
         jpeg = await asyncio.to_thread(encode_jpeg, display, quality)
         return Rendered(jpeg, request.width, request.height, {}, ["reference"], (time.perf_counter() - started) * 1e3,
                         {**(scene_info or {}), "samples": spp, "reference_spp": spp})

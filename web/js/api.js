@@ -4,7 +4,7 @@
 import { isAtlasView } from "./atlas.js";
 import { $ } from "./dom.js";
 import { endJob, startJob } from "./jobs.js";
-import { settingsInForce, state } from "./store.js";
+import { displayFields, settingsInForce, state } from "./store.js";
 
 // The request of the current view, for the REST endpoints: the settings in force, every light; an atlas
 // tile only in an atlas view (the stream keeps the choice for a return to the atlas, REST refuses it).
@@ -16,9 +16,10 @@ export function currentRequest() {
 }
 
 // What a view is, for telling whether an image of it is still the current view: everything but how it
-// is shown (exposure, tone map, quality) and the selection.
+// is shown (the display fields, the JPEG quality) and the selection.
 export function viewKey(settings) {
-  const { quality, exposure, tone_map, object, light_index, light, max_samples, ...view } = settings;
+  const { quality, object, light_index, light, max_samples, ...view } = settings;
+  for (const name of displayFields()) delete view[name];
   return JSON.stringify(view);
 }
 

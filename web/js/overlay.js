@@ -5,7 +5,7 @@
 // against the reference, the view's legend (top right), and the error box.
 import { $ } from "./dom.js";
 import { send } from "./send.js";
-import { methodOf, setting, state } from "./store.js";
+import { displayFields, methodOf, setting, state } from "./store.js";
 
 // A colour per pass (a display choice of the page; a pass not listed is grey).
 const PASS_COLOURS = {
@@ -193,7 +193,8 @@ function showProgress(stats, pathTraced) {
   const done = stats.samples >= target;
   box.hidden = stats.preview || !target || target <= 1;
   $("progress_stop").hidden = done;
-  const key = JSON.stringify({ ...stats.settings, max_samples: 0, quality: 0, exposure: 0, tone_map: 0 });
+  const shown = Object.fromEntries(displayFields().map((name) => [name, 0]));  // no other accumulation
+  const key = JSON.stringify({ ...stats.settings, max_samples: 0, quality: 0, ...shown });
   const now = performance.now();
   progressShown = [stats, pathTraced];
   if (!stats.preview) lastFull = progressShown;

@@ -36,6 +36,13 @@ export function setting(settings, name) {
   return state.hello && state.hello.fields && state.hello.fields[name] ? state.hello.fields[name].default : value;
 }
 
+// The request fields that say how a frame is shown, not what is rendered (the field table's `display`):
+// changing one shows the same image again, so it is no other view.
+export function displayFields() {
+  const fields = (state.hello && state.hello.fields) || {};
+  return Object.keys(fields).filter((name) => fields[name].display);
+}
+
 // The method's descriptor from the hello ({ name, description, kind, views }).
 export function methodOf(name) {
   return ((state.hello && state.hello.methods) || []).find((method) => method.name === name);
