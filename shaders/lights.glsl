@@ -20,6 +20,13 @@ float spotFalloff(int light, float theta) {
     return (uLightCutoff[light] - theta) / (uLightCutoff[light] - uLightBeam[light]);
 }
 
+// A light's intensity falloff at angle theta from its view's axis: the spot's cone, none for a point
+// light (a directional light's view is orthographic: no angle). The RSM's flux per texel uses it, so
+// a light type's emission lives here, not in the passes.
+float emissionFalloff(int light, float theta) {
+    return uLightType[light] == LIGHT_SPOT ? spotFalloff(light, theta) : 1.0;
+}
+
 // The cube face a direction from a point light falls in: the major axis and its sign.
 int cubeFace(vec3 d) {
     vec3 a = abs(d);
@@ -41,7 +48,7 @@ vec3 lightToward(int light, vec3 x, out vec3 w, out float r2) {
     r2 = max(dot(toLight, toLight), 1e-20);
     w = toLight * inversesqrt(r2);
     if (type == LIGHT_POINT) return uLightIntensity[light];
-    return uLightIntensity[light] * spotFalloff(light, preciseAcos(dot(-w, uLightAxis[light])));
+    return uLightIntensity[light] * emissionFalloff(light, preciseAcos(dot(-w, uLightAxis[light])));
 }
 
 // The tile (view) of the light's shadow map / RSM that sees world point x.

@@ -39,8 +39,7 @@ void main() {
         float cosAlpha = inversesqrt(1.0 + dot(imagePlane, imagePlane));
         float texelWidth = 2.0 * uTanHalfFov / uTileSize;
         float solidAngle = texelWidth * texelWidth * cosAlpha * cosAlpha * cosAlpha;
-        float falloff = uLightType[uLight] == LIGHT_SPOT ? spotFalloff(uLight, preciseAcos(cosAlpha)) : 1.0;
-        flux = uLightIntensity[uLight] * (falloff * solidAngle);
+        flux = uLightIntensity[uLight] * (emissionFalloff(uLight, preciseAcos(cosAlpha)) * solidAngle);
         towardLight = uLightPosition[uLight] - vPosition;
     }
     outPosition = vec4(vPosition, 1.0);

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from renderer.lights import DIRECTIONAL, MAX_LIGHT_VIEWS, MAX_LIGHTS, POINT, SPOT
+from renderer.lights import LIGHT_TYPES, MAX_LIGHT_VIEWS, MAX_LIGHTS
 
 # struct Vpl, std430: three vec4s. position.w = 1 for a VPL on geometry (0: an empty stratum),
 # normal.xyz unit, flux.rgb the reflected flux Phi_i in W.
@@ -54,9 +54,7 @@ def glsl_header() -> str:
         f"#define MORTON_CELLS {MORTON_CELLS}",
         f"#define MAX_LIGHTS {MAX_LIGHTS}",
         f"#define MAX_LIGHT_VIEWS {MAX_LIGHT_VIEWS}",
-        f"#define LIGHT_SPOT {SPOT}",
-        f"#define LIGHT_POINT {POINT}",
-        f"#define LIGHT_DIRECTIONAL {DIRECTIONAL}",
+        *(f"#define LIGHT_{name.upper()} {cls.kind}" for name, cls in LIGHT_TYPES.items()),
         "// One virtual point light: position.w = 1 on geometry, 0 for an empty stratum; flux.rgb in W.",
         "struct Vpl {",
         members,

@@ -4,8 +4,11 @@ A light knows its own conventions (those of Mitsuba 3's emitters of the same nam
 gives the light passes its views (one tile of the shadow and RSM atlases each) and its GPU record,
 gives the reference its emitter and the stream its motion. The request's light fields, the server's
 models, the README table and the page's sliders (the stream's hello carries :func:`light_schema`)
-all come from the types' ``fields``. A new light type is a module here, a line in ``LIGHT_TYPES``
-and its branch in shaders/lights.glsl.
+all come from the types' ``fields``. A new light type is a module here (its class), a line in
+``LIGHT_TYPES`` and the ``Light`` union (renderer/core/records.py then defines ``LIGHT_<NAME>`` for the
+shaders), and its branches in shaders/lights.glsl (its emission, its views); a new record field is a
+uniform there and a line in Frame.light_uniforms. Outside these, the page draws each type's mark
+(web/js/marks.js) and the black frame's hint names the sun (renderer/display.py).
 """
 
 from __future__ import annotations

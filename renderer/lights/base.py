@@ -4,8 +4,8 @@ A light type is a frozen dataclass deriving :class:`LightType`. It states, as cl
 its shader number (lights.glsl's LIGHT_* defines), its fields (:class:`renderer.fields.Spec`, which
 the request, the server's models, the README and the page's sliders are built from) and how many
 views it renders; as methods, its defaults from a scene's spot light, its views, its GPU record, its
-Mitsuba 3 emitter and how a drag moves and turns it. Nothing outside renderer/lights/ branches on a
-light's type.
+Mitsuba 3 emitter and how a drag moves and turns it. The shaders branch on its number in
+shaders/lights.glsl only (renderer/lights/__init__.py lists the other places that name a type).
 """
 
 from __future__ import annotations
