@@ -110,11 +110,6 @@ def finite_metrics(metrics: dict[str, float], digits: int | None = None) -> dict
     return {name: finite_metric(value, digits) for name, value in metrics.items()}
 
 
-def compare_components(images: dict[str, np.ndarray], references: dict[str, np.ndarray]) -> dict[str, dict]:
-    """Metrics per component present in both (``final``, ``direct``, ``indirect``)."""
-    return {name: compare(images[name], references[name]) for name in images if name in references}
-
-
 def error_view(image: np.ndarray, reference: np.ndarray, scale: float = ERROR_VIEW_SCALE) -> np.ndarray:
     """False colour of the signed relative error per pixel, (H, W, 3) uint8: blue where the image is
     darker than the reference, red where brighter, white at +-`scale` of the reference's mean or more."""

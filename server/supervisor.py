@@ -60,11 +60,6 @@ class Supervisor:
             self._children.add(process)
         return process
 
-    @property
-    def pids(self) -> list[int]:
-        with self._lock:
-            return [p.pid for p in self._children if p.is_alive()]
-
     def kill(self, process: Any, timeout: float = 5.0) -> None:
         """SIGKILL `process` and its group, reap it."""
         self._signal(process, signal.SIGKILL)

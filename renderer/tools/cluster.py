@@ -100,14 +100,6 @@ def open_client(workers: int = 0, scheduler: str | None = None) -> Iterator[Any]
         yield client
 
 
-def describe_client(client: Any) -> str:
-    """`2 workers (tcp://127.0.0.1:40123)` for logs and reports."""
-    if client is None:
-        return "serial (this process)"
-    count = len(client.scheduler_info(n_workers=-1)["workers"])
-    return f"{count} worker{'s' * (count != 1)} ({client.scheduler.address})"
-
-
 # -- the worker side ----------------------------------------------------------------------------------
 _STATE: dict[str, Any] = {"device": None, "renderer": None, "timing": None, "thread": None}
 _LOCK = threading.Lock()

@@ -12,7 +12,6 @@ the same ray (renderer/scenes/objects.py); this one reads the camera from the co
 
 from __future__ import annotations
 
-import asyncio
 import math
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -130,6 +129,3 @@ def load(source: str) -> Future:
                 _cache.pop(next(iter(_cache)))
         return future
 
-
-async def geometry_of(source: str) -> SceneGeometry:
-    return await asyncio.wrap_future(load(source))

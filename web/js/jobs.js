@@ -26,7 +26,7 @@ export function startJob(name, { label, trigger = null, cancel = null, estimateS
     row.appendChild(button);
   }
   if (trigger) $(trigger).disabled = true;
-  const job = { name, label, trigger, row, text, bar, started: performance.now(), estimateS, done: null, total: null };
+  const job = { name, label, trigger, row, text, bar, started: performance.now(), estimateS };
   running.set(name, job);
   $("jobs").appendChild(row);
   return job;
@@ -34,12 +34,6 @@ export function startJob(name, { label, trigger = null, cancel = null, estimateS
 
 export function isRunning(name) {
   return running.has(name);
-}
-
-// How much of the job is done (`done` of `total`, in its own units).
-export function progressJob(name, done, total) {
-  const job = running.get(name);
-  if (job) Object.assign(job, { done, total });
 }
 
 // The job ended; with `failure`, the reason is shown.
@@ -63,10 +57,7 @@ function showJob(job) {
   job.row.hidden = elapsed * 1000 < SHOW_AFTER_MS;
   let text = `${job.label}… ${duration(elapsed)}`;
   let fraction = null;
-  if (job.total) {
-    fraction = job.done / job.total;
-    text += ` · ${job.done} / ${job.total}`;
-  } else if (job.estimateS) {
+  if (job.estimateS) {
     fraction = Math.min(elapsed / job.estimateS, 0.99);
     text += ` of about ${duration(job.estimateS)}`;
   }
