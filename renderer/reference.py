@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from renderer.methods.catalog import PATH_TRACER_FIELDS, PATH_TRACER_OBJECTS
 from renderer.reference_scene import integrator, loaded_scene
 from renderer.request import RenderRequest, parse_request
 from renderer.scenes import BUILTIN_SCENES, Scene, load_scene, resolve_scene_path
@@ -119,9 +120,8 @@ def render_components(request: RenderRequest, scene: Scene | None = None) -> dic
 # -- cache and pool -----------------------------------------------------------------------------------
 def cache_key(request: RenderRequest, scene: Scene | None = None) -> str:
     """A hash of everything the reference image depends on (not the rasteriser's own settings)."""
-    fields = {k: v for k, v in request.to_dict().items() if k in (
-        "scene", "width", "height", "camera", "light", "lights", "objects", "seed", "reference_spp")
-        and not (k == "objects" and not v)}  # keys of requests without moved objects stay as they were
+    fields = {k: v for k, v in request.to_dict().items() if k in (*PATH_TRACER_FIELDS, *PATH_TRACER_OBJECTS)
+              and k != "bounces" and not (k == "objects" and not v)}  # keys without moved objects stay as they were
     if request.bounces > 1:  # likewise for one bounce
         fields["bounces"] = request.bounces
     source = scene.key if scene is not None else request.scene

@@ -104,6 +104,13 @@ def test_each_method_names_the_request_fields_it_does_not_use():
     assert "points_per_ism" in ignores["ir"] and "ism_size" not in ignores["ir"]  # its exact maps share the atlas
     assert {"ism_size", "ism_triangles"} <= set(ignores["rsm"]) and "vpl_count" not in ignores["rsm"]
     assert "vpl_count" in ignores["reference"] and "bounces" not in ignores["reference"]
+    # Every field is the path tracer's, the shown image's, or one the reference ignores (and leaves out of
+    # its cache key): samples, interleave, r_min ... were silently ignored and not listed.
+    from renderer.methods.catalog import PATH_TRACER_FIELDS
+    from renderer.request import DISPLAY_FIELDS
+
+    assert {"samples", "interleave", "r_min", "rsm_size", "shadow_map_size"} <= set(ignores["reference"])
+    assert set(FIELDS) == {*ignores["reference"], *PATH_TRACER_FIELDS, "method", "visibility", "view", *DISPLAY_FIELDS}
     assert all(field in FIELDS for fields in ignores.values() for field in fields)
 
 

@@ -26,6 +26,11 @@ RADIANCE_VIEWS = ("final", "indirect", "direct")
 SHARED_BUFFERS = ("gbuffer.position", "gbuffer.normal", "gbuffer.albedo", "gbuffer.depth", "shadow.depth",
                   "rsm.position", "rsm.normal", "rsm.flux")
 OVERLAY_VIEWS = ("vpl.positions",)
+# The request's fields the path tracer reads, besides the camera, the lights and the objects: what its
+# images (and so the reference cache's keys) depend on. Every other field but the method, the view and
+# the display fields is the rasteriser's, which a path-traced method ignores.
+PATH_TRACER_FIELDS = ("scene", "width", "height", "seed", "reference_spp", "bounces")
+PATH_TRACER_OBJECTS = ("camera", "light", "lights", "objects")
 
 
 @dataclass(frozen=True)
@@ -65,12 +70,15 @@ class Method:
 
     @property
     def ignored_fields(self) -> tuple[str, ...]:
-        """The request fields of the VPL and ISM steps this method does not use (the page disables their
-        controls): a path tracer uses none of them; a method that splats no points none of the
-        splat's; one without visibility maps not their size and bias either."""
+        """The request fields this method does not use (the page disables their controls): a path
+        tracer reads only PATH_TRACER_FIELDS; a method that splats no points none of the splat's; one
+        without visibility maps not their size and bias either."""
         splat = ("points_per_ism", "ism_near", "ism_triangles")
         if self.path_traced:
-            return ("vpl_count", "point_count", *splat, "ism_size", "ism_bias")
+            from renderer.request import DISPLAY_FIELDS, FIELDS  # the table needs this catalogue first
+
+            used = {*PATH_TRACER_FIELDS, "method", "visibility", "view", *DISPLAY_FIELDS}
+            return tuple(name for name in FIELDS if name not in used)
         return (*(() if self.splats else splat), *(() if self.visibility else ("ism_size", "ism_bias")))
 
     def depth_test_defines(self, slope: bool = True) -> dict[str, float]:
