@@ -96,3 +96,17 @@ def test_the_render_command_has_a_flag_for_every_field_and_the_readme_its_extra_
     listed = set(re.findall(r"--[a-z][a-z-]*", text[text.index("## Rendering from the command line"):
                                                    text.index("## The render request")]))
     assert extra and extra <= listed, sorted(extra - listed)
+
+
+def test_the_readme_names_every_stream_control_and_page_panel():
+    """The stream's table of controls and the page's panels each have a home the README points to; a row
+    or a panel added there must be documented too."""
+    import re
+
+    from server.stream.controls import CONTROLS, STREAM_FIELDS
+
+    text = README.read_text()
+    stream = text[text.index("### WebSocket `/api/stream`"):]
+    assert [key for key in CONTROLS if key not in STREAM_FIELDS and f'"{key}"' not in stream] == []
+    panels = re.findall(r'data-panel="([a-z_]+)"', (README.parent / "web" / "index.html").read_text())
+    assert panels and [name for name in panels if f"`{name}`" not in text] == []
