@@ -11,9 +11,9 @@
 #else
 uniform sampler2D sourceSlot;
 #endif
-uniform int uMode;          // renderer/layout.py: VIEW_MAPPINGS
+uniform int uMode;          // renderer/layout.py: VIEW_MAPPINGS, as the MAPPING_* defines
 uniform float uExposure;    // linear factor 2^EV
-uniform int uToneMap;       // 0 clamp, 1 reinhard, 2 aces
+uniform int uToneMap;       // renderer/passes/present.py: TONE_MAP_CODES, as the TONE_MAP_* defines
 uniform vec3 uBoundsMin;
 uniform vec3 uBoundsSize;
 uniform float uScale;       // depth / flux normalisation
@@ -25,8 +25,8 @@ layout(location = 0) out vec4 outLinear;
 layout(location = 1) out vec4 outDisplay;
 
 vec3 toneMap(vec3 c) {
-    if (uToneMap == 1) return c / (1.0 + c);
-    if (uToneMap == 2) return clamp(c * (2.51 * c + 0.03) / (c * (2.43 * c + 0.59) + 0.14), 0.0, 1.0);  // ACES fit (Narkowicz 2015)
+    if (uToneMap == TONE_MAP_REINHARD) return c / (1.0 + c);
+    if (uToneMap == TONE_MAP_ACES) return clamp(c * (2.51 * c + 0.03) / (c * (2.43 * c + 0.59) + 0.14), 0.0, 1.0);  // ACES fit (Narkowicz 2015)
     return c;
 }
 
@@ -62,15 +62,15 @@ void main() {
     }
 #endif
     vec3 value;
-    if (uMode == 0) value = s.rgb;                                              // radiance
-    else if (uMode == 1) value = s.a > 0.0 ? (s.rgb - uBoundsMin) / uBoundsSize : vec3(0.0);  // position
-    else if (uMode == 2) value = dot(s.rgb, s.rgb) > 0.0 ? s.rgb * 0.5 + 0.5 : vec3(0.0);   // normal
-    else if (uMode == 3) value = s.rgb;                                         // albedo, overlay
-    else if (uMode == 4) value = vec3(s.r > 0.0 ? 1.0 - s.r * uScale : 0.0);    // distance to eye
-    else if (uMode == 5) value = vec3(1.0 - linearShadowDepth(s.r));            // shadow-map depth
-    else if (uMode == 6) value = s.rgb * uScale;                                // RSM flux
-    else value = s.r < 0.0 ? vec3(0.35, 0.0, 0.0) : vec3(1.0 - s.r);            // ISM depth, holes red
+    if (uMode == MAPPING_RADIANCE) value = s.rgb;
+    else if (uMode == MAPPING_POSITION) value = s.a > 0.0 ? (s.rgb - uBoundsMin) / uBoundsSize : vec3(0.0);
+    else if (uMode == MAPPING_NORMAL) value = dot(s.rgb, s.rgb) > 0.0 ? s.rgb * 0.5 + 0.5 : vec3(0.0);
+    else if (uMode == MAPPING_ALBEDO) value = s.rgb;                             // albedo, overlay
+    else if (uMode == MAPPING_DISTANCE) value = vec3(s.r > 0.0 ? 1.0 - s.r * uScale : 0.0);  // to the eye
+    else if (uMode == MAPPING_SHADOW_DEPTH) value = vec3(1.0 - linearShadowDepth(s.r));
+    else if (uMode == MAPPING_FLUX) value = s.rgb * uScale;                      // RSM flux
+    else value = s.r < 0.0 ? vec3(0.35, 0.0, 0.0) : vec3(1.0 - s.r);            // MAPPING_ISM_DEPTH, holes red
     outLinear = vec4(value, 1.0);
-    vec3 display = uMode == 0 ? toneMap(value * uExposure) : value;
+    vec3 display = uMode == MAPPING_RADIANCE ? toneMap(value * uExposure) : value;
     outDisplay = vec4(encodeSrgb(display), 1.0);
 }

@@ -36,3 +36,17 @@ def test_no_shader_names_a_variable_after_a_builtin_or_a_reserved_word():
     offenders = [f"{path.name}:{number} {name}" for path in sorted((ROOT / "shaders").iterdir()) if path.is_file()
                  for number, name in declared_names(path.read_text()) if name in BUILTINS | RESERVED]
     assert not offenders, offenders
+
+
+def test_present_names_every_view_mapping_and_tone_map_by_its_table():
+    # present.frag compares uMode and uToneMap with the tables' generated names, never with numbers.
+    import re
+
+    from renderer.passes.present import PRESENT_DEFINES, TONE_MAP_CODES
+    from renderer.request import TONE_MAPS
+
+    assert set(TONE_MAP_CODES) == set(TONE_MAPS)
+    source = re.sub(r"//.*", "", (ROOT / "shaders" / "present.frag").read_text())  # the code, not its comments
+    assert not re.search(r"(uMode|uToneMap) == \d", source)
+    used = set(re.findall(r"\b(?:MAPPING|TONE_MAP)_[A-Z_]+\b", source))
+    assert used and used <= set(PRESENT_DEFINES)

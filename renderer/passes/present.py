@@ -26,6 +26,9 @@ if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
 TONE_MAP_CODES = {"clamp": 0, "reinhard": 1, "aces": 2}
+# present.frag names the tables' codes (MAPPING_RADIANCE, TONE_MAP_ACES, ...) instead of repeating them.
+PRESENT_DEFINES = {**{f"MAPPING_{name.upper()}": code for name, code in VIEW_MAPPINGS.items()},
+                   **{f"TONE_MAP_{name.upper()}": code for name, code in TONE_MAP_CODES.items()}}
 OUTPUT_SLOTS = ("present.linear", "present.display")
 FUSED_VIEW = "final"  # the view whose composition this pass does itself
 
@@ -59,6 +62,9 @@ class PresentPass(FullscreenPass):
         fused = self.compose.inputs if self.compose is not None else ()
         self.inputs = tuple(dict.fromkeys([*(slot.name for slot in self.views.values()), *fused]))
 
+    def defines(self, layout: Layout) -> dict[str, Any]:
+        return PRESENT_DEFINES
+
     def fuses(self, view: str) -> bool:
         return self.compose is not None and view == FUSED_VIEW
 
@@ -73,7 +79,7 @@ class PresentPass(FullscreenPass):
         self.composing_program = None
         if self.compose is not None:
             self.composing_program = gpu.shaders.program(
-                "fullscreen.vert", self.fragment, {"COMPOSE": 1, **self.compose.defines(layout)})
+                "fullscreen.vert", self.fragment, {"COMPOSE": 1, **self.compose.defines(layout), **PRESENT_DEFINES})
             self.composing_vao = gpu.ctx.vertex_array(self.composing_program, [])
 
     def execute(self, frame: Frame, resources: Resources) -> None:
@@ -137,7 +143,7 @@ class MeanPresenter:
     def __init__(self, ctx: moderngl.Context, shaders: Any, idle: moderngl.Framebuffer) -> None:
         self.ctx = ctx
         self.idle = idle  # bound while the targets are remade (see renderer.core.pipeline.Gpu)
-        self.program = shaders.program("fullscreen.vert", "present.frag", {})
+        self.program = shaders.program("fullscreen.vert", "present.frag", PRESENT_DEFINES)
         self.vao = ctx.vertex_array(self.program, [])
         self.size: tuple[int, int] | None = None
         self.source: moderngl.Texture | None = None
