@@ -257,3 +257,10 @@ def test_keeping_nearest_vpls_changes_no_frame(renderer, monkeypatch):
             records[reuse].append(renderer.coherent_vpls(f"reuse-{reuse}", request).records.copy())
     for ours, tree in zip(records[True], records[False], strict=True):
         assert np.array_equal(ours, tree)
+
+
+def test_every_light_type_has_persisting_vpls_tested():
+    # A new light type must join LIGHTS to have its persisting set's flux and images tested here.
+    from renderer.lights import LIGHT_TYPES
+
+    assert set(LIGHT_TYPES) <= set(LIGHTS)

@@ -97,3 +97,10 @@ def test_a_non_finite_sample_is_left_out_and_a_non_finite_frame_refused(renderer
     monkeypatch.setattr(module, "non_finite_fraction", lambda image: 0.25)
     with pytest.raises(NonFiniteImage, match="non-finite values in 25.0%"):
         renderer.render(parse_request({"width": 32, "height": 32, "vpl_count": 16, "seed": 5}))
+
+
+def test_every_light_type_is_swept():
+    # A new light type must join LIGHTS (with the settings that make it light the box) to be swept here.
+    from renderer.lights import LIGHT_TYPES
+
+    assert set(LIGHTS) == set(LIGHT_TYPES)
