@@ -34,7 +34,7 @@ VIEWS = all_views()
 TONE_MAPS = ("aces", "reinhard", "clamp")
 # `visibility` is the first version's spelling of the method: "none" is the method "rsm".
 VISIBILITY_MODES = ("ism", "none")
-VPL_SAMPLING_MODES = ("flux", "stratified", "importance")
+VPL_SAMPLING_MODES = ("flux", "stratified", "importance", "view")
 
 MAX_ATLAS_TEXELS = 1 << 28  # 4096 VPLs at 256^2: 1 GiB of 32-bit depth, the largest atlas allowed
 MAX_SPLATS = 1 << 28  # vpl_count * points_per_ism: one compute invocation each
@@ -93,7 +93,8 @@ FIELDS: dict[str, Spec] = {
     "visibility": Spec("str", "ism", "indirect visibility: ism, or none (= method rsm)", choices=VISIBILITY_MODES),
     "vpl_sampling": Spec(
         "str", "flux", "VPL strata of the RSM: equal flux (flux), or equal texel counts with the VPL at a "
-        "uniform texel (stratified) or one chosen by flux (importance)",
+        "uniform texel (stratified) or one chosen by flux (importance); view: equal-flux candidates resampled "
+        "toward what the camera sees (light through openings: a sun over a cathedral)",
         choices=VPL_SAMPLING_MODES,
     ),
     "r_min": Spec(
