@@ -33,7 +33,7 @@ from renderer.scenes import Scene, load_scene
 from renderer.scenes.gpu import SceneGpu, exact_triangle_count
 from renderer.scenes.objects import pick_object, resolve_objects
 from renderer.scenes.points import sample_point_cloud
-from renderer.scenes.presets import light_presets
+from renderer.scenes.presets import scene_presets
 
 log = logging.getLogger(__name__)
 SCENE_CACHE_SIZE = 3
@@ -185,7 +185,7 @@ class Renderer:
         return {"camera": asdict(scene.default_camera), "light": asdict(scene.default_light),
                 "exposure": scene.default_exposure, "credits": scene.credits, "triangles": scene.triangle_count,
                 "exact_triangles": exact_triangle_count(scene), "notes": list(scene.notes),
-                "objects": list(scene.object_names), "light_presets": light_presets(scene.name, scene.default_light)}
+                "objects": list(scene.object_names), **scene_presets(scene.name, scene.default_light)}
 
     def pick(self, request: RenderRequest, x: float, y: float) -> str | None:
         """The object under image point (x, y) (fractions, from the top left) of the request's camera,
@@ -324,7 +324,7 @@ class Renderer:
     def _result(self, frame: Frame, display: np.ndarray, linear: np.ndarray | None, timings: PassTimings,
                 ran: list[str], samples: int, start: float) -> RenderResult:
         info = {"scene": frame.scene.name, "credits": frame.scene.credits, "objects": list(frame.scene.object_names),
-                "light_presets": light_presets(frame.scene.name, frame.scene.default_light),
+                **scene_presets(frame.scene.name, frame.scene.default_light),
                 "interleave": frame.interleave, "r_min": frame.r_min, "ism_bias": frame.ism_bias,
                 "method": frame.layout.method, "notes": list(frame.scene.notes),
                 "samples": samples, "bounds": frame.scene.bounds.round(4).tolist()}

@@ -897,14 +897,19 @@ def test_sibeniks_sun_preset_replaces_the_lights_and_the_select_says_which_is_in
     stats = wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'directional'", timeout_ms=60000)
     assert stats["settings"]["light"]["direction"] == pytest.approx(sun["direction"])
     assert page.eval_on_selector("#light_type", "e => e.value") == "directional"
+    # The sun goes with VPLs drawn toward the view (its equal-flux ones land on the roof outside).
+    assert stats["settings"]["vpl_sampling"] == "view"
+    assert page.eval_on_selector("#vpl_sampling", "e => e.value") == "view"
     # A slider moved off the preset: the select says "custom", and offers the preset again.
     page.focus("#intensity")
     page.keyboard.press("ArrowLeft")
     wait_for_stats(page, f"s => !s.preview && s.settings.light.irradiance[0] < {sun['irradiance'][0]}")
     page.wait_for_function("document.getElementById('light_preset').value === 'custom'")
     page.select_option("#light_preset", "default")
-    wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'spot'", timeout_ms=60000)
+    stats = wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'spot'", timeout_ms=60000)
     page.wait_for_function("document.getElementById('light_preset').value === 'default'")
+    assert stats["settings"].get("vpl_sampling", "flux") == "flux"  # the scene's spot: equal flux again
+    page.wait_for_function("document.getElementById('vpl_sampling').value === 'flux'")
     page.select_option("#scene", "cornell_box")
     wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
 

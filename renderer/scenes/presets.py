@@ -26,6 +26,9 @@ class ScenePreset:
     exposure: float = 0.0
     # Named lights the page offers beside the scene's spot: a request's ``lights`` entry each.
     light_presets: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # Request fields that go with a named light (the page sends them with it, and the defaults of the
+    # same fields with the others).
+    preset_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 SCENE_PRESETS = {
@@ -56,6 +59,9 @@ SCENE_PRESETS = {
         # pixels were under 20 of 255, the sunlit patches 0.7% white; at 80, 37% and 1.6%).
         light_presets={"sun": {"type": "directional", "direction": [0.0, -0.574, 0.819],
                                "irradiance": [80.0, 80.0, 80.0]}},
+        # The sun's equal-flux VPLs land mostly on the sunlit roof, outside: one frame of 256 left 54% of
+        # the nave black (seed 0), drawn toward the view 1.9% (renderer/passes/vpl.py).
+        preset_settings={"sun": {"vpl_sampling": "view"}},
     ),
     "sponza": ScenePreset(
         Camera((-13.0, 2.0, 0.0), (0.0, 3.5, 0.0), fov_y=60.0),
@@ -70,6 +76,14 @@ def light_presets(scene_name: str, default_light: SpotLight) -> dict[str, dict[s
     the preset's named ones (a sun in Sibenik), each a request's ``lights`` entry."""
     preset = SCENE_PRESETS.get(scene_name.lower())
     return {"default": asdict(default_light), **(preset.light_presets if preset else {})}
+
+
+def scene_presets(scene_name: str, default_light: SpotLight) -> dict[str, Any]:
+    """A scene's ``light_presets`` and their ``light_preset_settings``, as its defaults and frames carry them."""
+    preset = SCENE_PRESETS.get(scene_name.lower())
+    settings = preset.preset_settings if preset else {}
+    return {"light_presets": light_presets(scene_name, default_light),
+            "light_preset_settings": {name: dict(fields) for name, fields in settings.items()}}
 
 
 def derived_view(positions: np.ndarray) -> tuple[Camera, SpotLight, float]:

@@ -135,14 +135,15 @@ def scene_title(entry: dict[str, Any]) -> str:
 
 def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: Settings,
                   settings: dict[str, Any], scene_objects: list[str],
-                  scene_light_presets: dict[str, dict[str, Any]] | None = None) -> str:
+                  scene_light_presets: dict[str, dict[str, Any]] | None = None,
+                  scene_light_preset_settings: dict[str, dict[str, Any]] | None = None) -> str:
     """``hello``, once: the scenes (with a title for people), the views and each method's, the method
     catalogue, the views' legends, the light types' schema and the request fields' docs (the page
     builds its choices, legends, sliders and tooltips from them), the views drawn through the camera
     (``camera_views``: the page's marks go over those), the VPL atlas views (``atlas_views``: a click
     there picks a tile, ``ism_tile``), the device, the server's limits (the page keeps
     within them), the settings in force, the scene's objects and light presets (a ``lights`` entry
-    each) and the replica serving the stream."""
+    each, and the request fields that go with some) and the replica serving the stream."""
     methods = describe_methods()
     return encode_message(
         "hello", scenes=[{**scene, "title": scene_title(scene)} for scene in scenes], device=device,
@@ -150,6 +151,7 @@ def hello_message(scenes: list[dict[str, Any]], device: dict[str, str], server: 
         settings=settings,
         views=list(FIELDS["view"].choices or ()), scene_objects=scene_objects,
         scene_light_presets=scene_light_presets or {},
+        scene_light_preset_settings=scene_light_preset_settings or {},
         method_views={m["name"]: m["views"] for m in methods},
         methods=methods, legends=view_legends(), light_types=light_schema(),
         fields={name: {**spec.schema(), "default": spec.default} for name, spec in FIELDS.items()},
@@ -175,6 +177,7 @@ def stats_message(frame_id: int, preview: bool, request: RenderRequest, rendered
         reference_spp=info.get("reference_spp"), credits=info.get("credits", ""), scene_notes=info.get("notes", []),
         unlit=info.get("unlit"), scene_objects=info.get("objects", []), scene_bounds=info.get("bounds"),
         scene_light_presets=info.get("light_presets", {}),
+        scene_light_preset_settings=info.get("light_preset_settings", {}),
         settings=settings, **fields,
     )
 
@@ -184,7 +187,8 @@ def scene_info(defaults: dict[str, Any]) -> dict[str, Any]:
     frames carry them) from the scene's defaults: for the frames made elsewhere (path traced)."""
     return {"credits": defaults.get("credits", ""), "notes": list(defaults.get("notes", [])),
             "objects": list(defaults.get("objects", [])), "bounds": defaults.get("bounds"),
-            "light_presets": dict(defaults.get("light_presets", {}))}
+            "light_presets": dict(defaults.get("light_presets", {})),
+            "light_preset_settings": dict(defaults.get("light_preset_settings", {}))}
 
 
 def round_passes(passes: dict[str, float]) -> dict[str, float | None]:

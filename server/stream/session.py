@@ -343,7 +343,8 @@ class StreamSession:
         self.scene_info = scene_info(defaults)
         await self.ws.send_text(hello_message(self.state.scenes.listing(), self.worker.device, self.settings,
                                               self.controls.settings(), defaults.get("objects", []),
-                                              defaults.get("light_presets", {})))
+                                              defaults.get("light_presets", {}),
+                                              defaults.get("light_preset_settings", {})))
         receive: asyncio.Task = asyncio.create_task(receive_text(self.ws))
         assert self.state.shutdown is not None and self.state.draining is not None
         shutdown = asyncio.create_task(self.state.shutdown.wait())

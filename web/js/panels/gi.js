@@ -19,6 +19,7 @@ export function setup() {
   $("reference").addEventListener("click", () => send({ reference: true, interactive: false }));
   bind("max_samples", () => ({ max_samples: maxSamples() }), showOutputs);
   bind("bounces", () => ({ bounces: Number($("bounces").value) }));
+  bind("vpl_sampling", () => ({ vpl_sampling: $("vpl_sampling").value }));
   bind("vpl_count", () => ({ vpl_count: vplCount() }), showOutputs);
   bind("point_count", () => ({ point_count: pointCount(), points_per_ism: pointsPerIsm() }), showOutputs);
   bind("points_per_ism", () => ({ points_per_ism: pointsPerIsm() }), showOutputs);
@@ -76,6 +77,8 @@ export function restore(settings, source) {
   if (ismSize) $("ism_size").value = ismSize;
   if (triangles !== undefined && triangles !== null) restoreOption("ism_triangles", triangles);
   if (bounces) $("bounces").value = bounces;
+  const sampling = value("vpl_sampling");
+  if (sampling) $("vpl_sampling").value = sampling;
   showOutputs();
 }
 

@@ -6,7 +6,7 @@
 import { $, fillSelect, make } from "../dom.js";
 import { showError } from "../overlay.js";
 import { bind, send, settled } from "../send.js";
-import { settingsInForce, state } from "../store.js";
+import { setting, settingsInForce, state } from "../store.js";
 
 const MAX_LIGHTS = 8;
 const SLIDER_STEPS = 160;  // a slider without a step in the schema moves in this many steps
@@ -19,6 +19,7 @@ let light = null;  // the selected one
 let signature = null;  // what the controls were last set from (see syncLights)
 let sliders = {};  // field name -> { field, value() } of the sliders shown
 let presets = {};  // the scene's light presets: name -> a lights entry ("default": the scene's own light)
+let settingsOf = {};  // name -> the request fields that go with that preset (the Sibenik sun: vpl_sampling)
 const CUSTOM = "custom";  // the preset select's entry while the lights are none of the presets
 // The fields each light last had in force as each type, by scene, light and type: retyping a light
 // back (point, then directional, then point) brings back where it was and how bright, not the scene's
@@ -37,8 +38,8 @@ export function setup() {
   $("light_add").addEventListener("click", addLight);
   $("light_remove").addEventListener("click", removeLight);
   $("light_preset").addEventListener("change", () => {
-    const preset = presets[$("light_preset").value];
-    if (preset) send({ lights: [preset], light_index: 0, interactive: false });
+    const name = $("light_preset").value;
+    if (presets[name]) send({ lights: [presets[name]], light_index: 0, interactive: false, ...presetSettings(name) });
   });
 }
 
@@ -47,10 +48,12 @@ export const on = {
     const types = Object.keys(hello.light_types);
     fillSelect($("light_type"), types, types[0]);
     presets = hello.scene_light_presets || {};
+    settingsOf = hello.scene_light_preset_settings || {};
     syncLights(hello.settings, true);
   },
   stats(stats) {
     presets = stats.scene_light_presets || presets;
+    settingsOf = stats.scene_light_preset_settings || settingsOf;
     // Not while lights sent are unanswered: a frame of the controls before them would put back the list
     // the next quick Add or Remove builds on (seven quick Removes left two lights now and then).
     if (settled()) syncLights(stats.settings);
@@ -142,6 +145,13 @@ function syncLights(settings, force = false) {
   $("light_type").value = light.type;
   $("light_remove").disabled = lights.length <= 1;
   buildSliders(light);
+}
+
+// The fields a preset goes with: its own, and the defaults of those the scene's other presets set (the
+// scene's spot after the sun goes back to equal-flux VPLs).
+function presetSettings(name) {
+  const keys = new Set(Object.values(settingsOf).flatMap((fields) => Object.keys(fields)));
+  return { ...Object.fromEntries([...keys].map((key) => [key, setting(null, key)])), ...(settingsOf[name] || {}) };
 }
 
 // The preset select lists the scene's presets and shows the one the lights are, else "custom".
