@@ -14,7 +14,7 @@ import math
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 from typing import TYPE_CHECKING, Any
 
 from renderer.core.records import VPL_STRIDE_BYTES, VPL_TEXELS
@@ -251,8 +251,16 @@ def estimate(request: RenderRequest) -> Cost:
     splatted = method(request.method).splats
     per_ism = layout.points_per_ism + layout.ism_triangles
     splats = float(layout.total_vpls * per_ism) * request.samples if splatted else 0.0
+    by_field = dict(_slot_bytes_by_field(request.method, layout))
+    by_field["point_count"] = by_field.get("point_count", 0) + request.point_count * POINT_BYTES
+    return Cost(gather, splats, sum(by_field.values()), by_field)
+
+
+@lru_cache(maxsize=64)
+def _slot_bytes_by_field(method_name: str, layout: Layout) -> tuple[tuple[str, int], ...]:
+    """GPU bytes of a method's slots at a layout, by the field that scales them: the stream asks for
+    every frame's cost, and summing 35 slots took 1.7 ms of the web process's time per frame."""
     by_field: dict[str, int] = defaultdict(int)
-    for slot in method_slots(request.method):
+    for slot in method_slots(method_name):
         by_field[SIZE_CLASS_FIELDS[slot.size]] += slot_bytes(slot, layout)
-    by_field["point_count"] += request.point_count * POINT_BYTES
-    return Cost(gather, splats, sum(by_field.values()), dict(by_field))
+    return tuple(by_field.items())
