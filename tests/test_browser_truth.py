@@ -96,7 +96,11 @@ def test_controls_changed_while_the_stream_is_away_apply_when_it_is_back(page, s
     page.evaluate("window.ism.socket.send(JSON.stringify({cancel: true}))")  # the held view of the last test
     page.click("#progress_resume")
     wait_for_stats(page, "s => !s.preview && s.samples < s.max_samples")  # accumulating: Stop is offered
-    page.click("#reference")  # a measurement runs on the stream: it ends with it
+    # A measurement runs on the stream and ends with it: one that cannot come from the disk cache or end
+    # before the stop (a seed of its own, 4096 spp).
+    page.evaluate("window.ism.socket.send(JSON.stringify({seed: 4242, reference_spp: 4096}))")
+    wait_for_stats(page, "s => !s.preview && s.settings.seed === 4242 && s.settings.reference_spp === 4096")
+    page.click("#reference")
     page.wait_for_selector("#job_reference", state="attached", timeout=20000)
     server.stop()
     page.wait_for_function("!document.getElementById('reconnecting').hidden", timeout=30000)
