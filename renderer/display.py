@@ -29,8 +29,9 @@ def to_display(linear: np.ndarray, radiance: bool, exposure: float, tone: str) -
 
 
 def radiance_display(linear: np.ndarray, request: Any) -> np.ndarray:
-    """A radiance image as `request` shows it (its display fields): the one call of the CLI, sweeps, REST
-    and the stream's references, so a new display field reaches every image from here."""
+    """A radiance image as `request` shows it (its display fields), on the CPU: the one call of the CLI,
+    sweeps, REST and the stream's references. The GPU's present pass and MeanPresenter take the same
+    fields as uniforms (renderer/passes/present.py), so a new display field goes there too."""
     return to_display(linear, True, request.exposure, request.tone_map)
 
 

@@ -18,6 +18,7 @@ from functools import cache, lru_cache
 from typing import TYPE_CHECKING, Any
 
 from renderer.core.records import VPL_STRIDE_BYTES, VPL_TEXELS
+from renderer.core.sampling import VIEW_CANDIDATES, VIEW_PROBES
 from renderer.methods import method
 
 if TYPE_CHECKING:
@@ -248,11 +249,16 @@ def estimate(request: RenderRequest) -> Cost:
     k = gather_interleave(request)
     width, height = layout.indirect_size
     gather = width * height * request.vpl_count * request.bounces / (k * k) * request.samples
+    if request.vpl_sampling == "view":  # each candidate weighed at every probe: gather-like evaluations
+        gather += VIEW_CANDIDATES * request.vpl_count * VIEW_PROBES**2 * request.samples
     splatted = method(request.method).splats
     per_ism = layout.points_per_ism + layout.ism_triangles
     splats = float(layout.total_vpls * per_ism) * request.samples if splatted else 0.0
     by_field = dict(_slot_bytes_by_field(request.method, layout))
     by_field["point_count"] = by_field.get("point_count", 0) + request.point_count * POINT_BYTES
+    if request.vpl_sampling == "view":  # the candidates and their weights
+        scratch = VIEW_CANDIDATES * request.vpl_count * (VPL_STRIDE_BYTES + 4)
+        by_field["vpl_count"] = by_field.get("vpl_count", 0) + scratch
     return Cost(gather, splats, sum(by_field.values()), by_field)
 
 

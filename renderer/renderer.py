@@ -19,7 +19,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from renderer.core.coherence import CoherentVpls
+from renderer.core.coherence import CoherentVpls, history_identity
 from renderer.core.frame import Frame, build_frame
 from renderer.core.gl import check_gl_error, create_context, describe_context
 from renderer.core.pipeline import Gpu, Layout, PassTimer, PassTimings, Pipeline
@@ -294,10 +294,10 @@ class Renderer:
 
     def coherent_vpls(self, key: str | None, request: RenderRequest) -> CoherentVpls | None:
         """The persisting VPL set of history `key` (renderer/core/coherence.py), new when the request's
-        VPL count, seed, scene, RSM size or light views differ from the set's (None without a key)."""
+        VPL count, seed, scene, RSM size, light views or VPL sampling differ (None without a key)."""
         if key is None:
             return None
-        identity = (request.scene, request.vpl_count, request.seed, request.rsm_size, request.light_view_count)
+        identity = history_identity(request)
         kept = self._histories.get(key)
         if kept is None or kept[0] != identity:
             kept = (identity, CoherentVpls(request.vpl_count, request.seed))

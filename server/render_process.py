@@ -211,6 +211,8 @@ class RenderProcess:
                         raise RenderTimeout(f"the render took longer than {deadline_s:g} s and was stopped")
                     raise RenderStopped("cancelled (the render process was restarted to stop it)")
         except (BrokenPipeError, EOFError, ConnectionResetError):
+            if stopping is not None and stopping():  # the shutdown killed the child (its pipe's usual end)
+                raise ServerStopping("the server is stopping") from None
             self._process.join(1)
             code = self._process.exitcode
             self.restart(f"its pipe broke (exit code {code})")

@@ -1,6 +1,6 @@
 // vpl_sampling "view": each candidate VPL's unoccluded contribution to what the camera sees, summed over
-// a grid of G-buffer probes: luminance flux x albedo x cos at the VPL x cos at the probe / (d^2 max(d^2,
-// r_min^2)). No visibility (the ISMs are made after the VPLs are chosen), so it is an importance for
+// a grid of G-buffer probes: luminance flux x albedo x cos at the VPL x cos at the probe / max(d^2,
+// r_min^2), the gather's own form. No visibility (the ISMs are made after the VPLs are chosen), so it is an importance for
 // resampling (renderer/passes/vpl.py), never an estimate: a VPL facing away from everything in view (a
 // sunlit roof's outside over a nave) weighs nothing, one on a floor the sun reaches through a window
 // weighs much.
@@ -32,11 +32,11 @@ void main() {
                 vec4 position = texelFetch(gbufferPosition, pixel, 0);
                 vec3 d = position.xyz - light.position.xyz;
                 float d2 = dot(d, d);
-                float cosLight = dot(light.normal.xyz, d);
-                float cosProbe = -dot(texelFetch(gbufferNormal, pixel, 0).xyz, d);
-                bool seen = position.w > 0.0 && cosLight > 0.0 && cosProbe > 0.0 && d2 > 0.0;
+                float lightDotD = dot(light.normal.xyz, d);  // |d| cos: over d^2 max(d^2, r_min^2), cos cos / max
+                float probeDotD = -dot(texelFetch(gbufferNormal, pixel, 0).xyz, d);
+                bool seen = position.w > 0.0 && lightDotD > 0.0 && probeDotD > 0.0 && d2 > 0.0;
                 float albedo = luminance(texelFetch(gbufferAlbedo, pixel, 0).rgb);
-                sum += seen ? albedo * cosLight * cosProbe / (d2 * max(d2, uRMin2)) : 0.0;
+                sum += seen ? albedo * lightDotD * probeDotD / (d2 * max(d2, uRMin2)) : 0.0;
             }
         }
     }

@@ -893,6 +893,8 @@ def test_sibeniks_sun_preset_replaces_the_lights_and_the_select_says_which_is_in
     wait_for_stats(page, "s => s.settings.scene === 'sibenik/sibenik.obj' && !s.preview", timeout_ms=60000)
     page.wait_for_function("document.getElementById('light_preset').value === 'default'")
     assert page.eval_on_selector_all("#light_preset option", "o => o.map(x => x.value)") == ["default", "sun"]
+    page.select_option("#vpl_sampling", "importance")  # the user's own choice, which the sun's replaces
+    wait_for_stats(page, "s => !s.preview && s.settings.vpl_sampling === 'importance'", timeout_ms=60000)
     page.select_option("#light_preset", "sun")
     stats = wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'directional'", timeout_ms=60000)
     assert stats["settings"]["light"]["direction"] == pytest.approx(sun["direction"])
@@ -908,8 +910,9 @@ def test_sibeniks_sun_preset_replaces_the_lights_and_the_select_says_which_is_in
     page.select_option("#light_preset", "default")
     stats = wait_for_stats(page, "s => !s.preview && s.settings.light.type === 'spot'", timeout_ms=60000)
     page.wait_for_function("document.getElementById('light_preset').value === 'default'")
-    assert stats["settings"].get("vpl_sampling", "flux") == "flux"  # the scene's spot: equal flux again
-    page.wait_for_function("document.getElementById('vpl_sampling').value === 'flux'")
+    assert stats["settings"]["vpl_sampling"] == "importance"  # the scene's spot: the user's choice again
+    page.wait_for_function("document.getElementById('vpl_sampling').value === 'importance'")
+    page.select_option("#vpl_sampling", "flux")
     page.select_option("#scene", "cornell_box")
     wait_for_stats(page, "s => s.settings.scene === 'cornell_box' && !s.preview", timeout_ms=60000)
 

@@ -111,6 +111,14 @@ def test_each_method_names_the_request_fields_it_does_not_use():
 
     assert {"samples", "interleave", "r_min", "rsm_size", "shadow_map_size"} <= set(ignores["reference"])
     assert set(FIELDS) == {*ignores["reference"], *PATH_TRACER_FIELDS, "method", "visibility", "view", *DISPLAY_FIELDS}
+    # ... and each of the path tracer's fields keys its cache, none of the fields it ignores does.
+    from renderer.reference import cache_key
+
+    base = parse_request({})
+    changed = {"scene": "cornell/CornellBox-Original.obj", "width": 64, "height": 64, "seed": 5, "reference_spp": 16,
+               "bounces": 2, "vpl_count": 64, "interleave": 1, "r_min": 0.01, "samples": 4, "rsm_size": 128}
+    keys = {name: cache_key(parse_request({name: value})) != cache_key(base) for name, value in changed.items()}
+    assert keys == {name: name in PATH_TRACER_FIELDS for name in changed}
     assert all(field in FIELDS for fields in ignores.values() for field in fields)
 
 

@@ -151,3 +151,17 @@ def test_mostly_specular_materials_are_named_in_the_scenes_notes(renderer, tmp_p
                                           "vpl_count": 4})).info["notes"] == [notes]
     (tmp_path / "m.mtl").write_text("newmtl mirror\nKd 0.5 0.5 0.5\nKs 0.1 0.1 0.1\nnewmtl wall\nKd 0.7 0.7 0.7\n")
     assert load_scene_file(tmp_path / "m.obj").notes == ()
+
+
+def test_every_light_presets_settings_are_stream_controls_the_request_takes():
+    # The page sends them with the preset in one message: a key the stream does not take would have the
+    # whole message refused, the preset's lights with it.
+    from renderer.request import parse_request
+    from renderer.scenes.presets import SCENE_PRESETS
+    from server.stream.controls import STREAM_FIELDS
+
+    settings = {name: fields for preset in SCENE_PRESETS.values() for name, fields in preset.preset_settings.items()}
+    assert settings, "the Sibenik sun has its VPL sampling"
+    for name, fields in settings.items():
+        assert set(fields) <= set(STREAM_FIELDS), name
+        parse_request(fields)

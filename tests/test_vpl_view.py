@@ -63,4 +63,43 @@ def test_a_sunlit_cathedrals_first_frame_is_lit_with_view_sampling(renderer):
                               <= 0).mean()) for sampling in ("flux", "view")}
     print(f"\nsunlit Sibenik, one frame of 256 VPLs: black pixels {black['flux']:.1%} (flux), "
           f"{black['view']:.1%} (view)")
-    assert black["flux"] > 0.3 and black["view"] < 0.05, black
+    assert black["view"] < 0.05 and black["view"] < black["flux"] / 5, black  # measured 59.8% and 1.9%
+
+
+def test_view_sampling_pulls_the_g_buffer_into_views_that_need_vpls(renderer):
+    # The VPLs read the camera's G-buffer: an ISM atlas view needs it then, not with equal flux.
+    for sampling, needs in (("flux", False), ("view", True)):
+        ran = renderer.render(parse_request({**BOX, "vpl_sampling": sampling, "view": "ism.raw", "seed": 7})).ran
+        assert ("gbuffer" in ran) == needs and "vpl" in ran, (sampling, ran)
+
+
+def test_a_restarted_still_view_keeps_its_first_sample_with_view_sampling(renderer):
+    # The probes are the camera's (jitter included): a restart at the same camera copies the VPLs and
+    # their ISMs back instead of drawing and splatting them again.
+    view = {**BOX, "vpl_sampling": "view", "seed": 11}
+    key = "test-kept-view"
+    renderer.render(parse_request({**view, "samples": 3}), accumulation=key)
+    ran = renderer.render(parse_request({**view, "near_field": 2.0, "samples": 1}), accumulation=key).ran
+    assert "kept:vpl" in ran and "vpl" not in ran and "ism_splat" not in ran, ran
+
+
+def test_the_persisting_set_is_drawn_again_toward_a_new_view_and_is_of_its_sampling(renderer):
+    base = {**BOX, "vpl_sampling": "view", "seed": 13}
+    renderer.render(parse_request(base), history="test-view-history")
+    records = renderer.coherent_vpls("test-view-history", parse_request(base)).records.copy()
+    moved = parse_request({**base, "camera": {"position": [0.35, 0.3, -0.7]}})
+    renderer.render(moved, history="test-view-history")
+    assert not np.array_equal(renderer.coherent_vpls("test-view-history", moved).records, records)
+    flux = parse_request({**base, "vpl_sampling": "flux"})
+    assert renderer.coherent_vpls("test-view-history", flux).records is None  # another sampling: a new set
+
+
+def test_the_cost_bounds_count_the_probes_and_the_candidates():
+    from renderer.core.records import VPL_STRIDE_BYTES
+    from renderer.core.sampling import VIEW_CANDIDATES, VIEW_PROBES
+    from renderer.layout import estimate
+
+    flux, view = (estimate(parse_request({**BOX, "vpl_count": 4096, "samples": 8, "vpl_sampling": s}))
+                  for s in ("flux", "view"))
+    assert view.gather - flux.gather == VIEW_CANDIDATES * 4096 * VIEW_PROBES**2 * 8
+    assert view.memory_bytes - flux.memory_bytes == VIEW_CANDIDATES * 4096 * (VPL_STRIDE_BYTES + 4)

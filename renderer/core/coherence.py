@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +53,12 @@ FADE_FRAMES = 8  # a new VPL's cell grows to its full size over this many frames
 FLUX_EASING = 0.5  # how far a kept VPL's flux moves toward this frame's each frame (1: at once)
 FADE_START = 4.0  # a new VPL's distances count this many times over in its first frame
 ADOPT_FRAMES = 8  # a drag's first frames go from the fresh set's flux to the cells' over this many
+
+
+def history_identity(request: Any) -> tuple[Any, ...]:
+    """What a persisting set is of: a request that differs in any of these starts a new one."""
+    return (request.scene, request.vpl_count, request.seed, request.rsm_size, request.light_view_count,
+            request.vpl_sampling)
 
 
 @dataclass
@@ -94,6 +101,7 @@ class CoherentVpls:
     last: dict[str, int] = field(default_factory=dict)  # the last update's counts, for the bench
     records: np.ndarray | None = None  # the last frame's VPL records, and the lights they were made for
     lights_key: object = None
+    view_key: object = None  # vpl_sampling "view": the camera the set was drawn toward (a move draws afresh)
     adopted_flux: np.ndarray | None = None  # the fresh set's own flux, blended out over ADOPT_FRAMES frames
     adopted_offset: np.ndarray | None = None  # its difference from the cells' flux, taken at adoption
     since_adopted: int = 0

@@ -94,6 +94,9 @@ class RenderPass:
     inputs: tuple[str, ...] = ()
     outputs: ClassVar[tuple[Slot, ...]] = ()
     depends: ClassVar[tuple[str, ...]] = ()
+    # Slots read whose content an aspect in `depends` already states (the G-buffer is the camera's): left
+    # out of the signature, so a rewrite of the same content (a restarted still view) keeps the pass.
+    unversioned: tuple[str, ...] = ()
     # Outputs worth a copy for a still view's first sample (kept.py): the light side, whose later samples
     # draw other VPLs. Only colour textures and buffers; setup must not rely on their contents.
     kept: ClassVar[bool] = False
@@ -317,7 +320,8 @@ class Pipeline:
             name = render_pass.name
             signature = (
                 tuple(frame.aspect(aspect) for aspect in render_pass.depends),
-                tuple(versions.get(slot, 0) for slot in render_pass.reads(frame.view)),
+                tuple(versions.get(slot, 0) for slot in render_pass.reads(frame.view)
+                      if slot not in render_pass.unversioned),
             )
             if self._ran_on.get(name) == signature:
                 continue

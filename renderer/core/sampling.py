@@ -13,6 +13,9 @@ pattern of sample s is the base pattern's per-VPL number u rotated by s * (golde
 
 from __future__ import annotations
 
+VIEW_CANDIDATES = 4  # vpl_sampling "view": equal-flux candidates per VPL (renderer/passes/vpl.py) ...
+VIEW_PROBES = 32  # ... weighed against a VIEW_PROBES x VIEW_PROBES grid of G-buffer probes
+
 GOLDEN_FRACTION = 0.6180339887498949
 
 

@@ -36,14 +36,12 @@ from renderer.core.coherence import RsmTiles
 from renderer.core.gl import bind_textures, set_uniforms
 from renderer.core.pipeline import Gpu, Layout, RenderPass, Resources, Slot
 from renderer.core.records import VPL_STRIDE_BYTES
-from renderer.core.sampling import splat_seed, vpl_rotation
+from renderer.core.sampling import VIEW_CANDIDATES, VIEW_PROBES, splat_seed, vpl_rotation
 
 if TYPE_CHECKING:
     from renderer.core.frame import Frame
 
 EQUAL_FLUX_GROUP = 64  # local size of vpl_equal_flux.comp
-VIEW_CANDIDATES = 4  # vpl_sampling "view": candidates per VPL
-VIEW_PROBES = 32  # ... weighed against a 32 x 32 grid of G-buffer probes
 VIEW_UNIFORM = 0.1  # ... and drawn with this share of uniform probability (defensive: never 0)
 VIEW_INPUTS = ("gbuffer.position", "gbuffer.normal", "gbuffer.albedo")
 
@@ -76,7 +74,10 @@ class VplPass(RenderPass):
         self.ctx = gpu.ctx
         self.layout = layout
         self.view_mode = layout.vpl_sampling == "view"
+        # Toward the view, the probes are the camera's G-buffer: the camera aspect (jitter included) states
+        # it, so a still view restarted at the same camera finds its first sample kept (kept.py).
         self.depends = (*VplPass.depends, "camera") if self.view_mode else VplPass.depends
+        self.unversioned = VIEW_INPUTS
         self.equal_flux = layout.vpl_sampling in ("flux", "view")
         if self.view_mode:
             candidates = VIEW_CANDIDATES * layout.vpl_count
@@ -120,13 +121,15 @@ class VplPass(RenderPass):
         history = frame.vpl_history
         assert history is not None
         lights = (frame.aspect("lights"), frame.scene_input_versions())
-        records = history.records if history.lights_key == lights else None
+        toward = frame.aspect("camera") if self.view_mode else None
+        moved, history.view_key = history.view_key != toward, toward  # drawn toward another view: afresh
+        records = history.records if history.lights_key == lights and not moved else None
         if records is None:
             layout = self.layout
             atlases = [np.frombuffer(resources.texture(name).read(), dtype=np.float32).reshape(
                 *layout.size_of("rsm")[::-1], 4) for name in ("rsm.position", "rsm.normal", "rsm.flux")]
             rsm = RsmTiles.from_atlas(*atlases, frame.light_views, layout.rsm_size, layout.light_tiles_per_row)
-            records = history.update(rsm, frame.scene.diagonal)
+            records = None if moved else history.update(rsm, frame.scene.diagonal)
         history.lights_key = lights
         if records is None:
             self.draw_fresh(frame, resources)
@@ -198,7 +201,9 @@ def resample_toward_view(records: np.ndarray, weights: np.ndarray, count: int, s
     shares). Weights that are all 0 or not finite fall back to the uniform draw."""
     m = len(records)
     lit = (records[:, 3] > 0) & np.isfinite(records).all(axis=1)  # a candidate on geometry: drawable
-    weights = np.where(lit & np.isfinite(weights) & (weights >= 0), weights, 0.0)  # a bad weight: no pull
+    finite = np.isfinite(weights) & (weights >= 0)
+    top = float(weights[lit & finite].max()) if np.any(lit & finite) else 0.0
+    weights = np.where(lit & finite, weights, np.where(lit & (weights == np.inf), top, 0.0))  # inf: the largest
     total = float(weights.sum())
     q = np.where(lit, VIEW_UNIFORM / max(int(lit.sum()), 1), 0.0)
     q = q + (1.0 - VIEW_UNIFORM) * (weights / total if total > 0 and np.isfinite(total) else q / VIEW_UNIFORM)
@@ -206,7 +211,9 @@ def resample_toward_view(records: np.ndarray, weights: np.ndarray, count: int, s
         return records[:count].copy()
     q = q / q.sum()
     u = np.random.default_rng([seed, sample, 0x71E3]).random()
-    chosen = np.searchsorted(np.cumsum(q), (np.arange(count) + u) / count, side="right").clip(0, m - 1)
+    cdf = np.cumsum(q)
+    cdf[np.flatnonzero(q)[-1]:] = 1.0  # no target past the last drawable candidate, whatever the rounding
+    chosen = np.searchsorted(cdf, (np.arange(count) + u) / count, side="right").clip(0, m - 1)
     out = records[chosen].astype(np.float32)
     out[:, 8:11] = (records[chosen, 8:11].astype(np.float64) / (count * q[chosen, None])).astype(np.float32)
     return out

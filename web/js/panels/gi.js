@@ -4,7 +4,7 @@
 // triangles drawn exactly).
 // The sliders are exponents (marked log₂ / log₁₀): 2^n VPLs, 10^x points, 2^n points per ISM, 2^n samples.
 import { setCompareMode } from "../compare.js";
-import { $, make } from "../dom.js";
+import { $, fillSelect, make } from "../dom.js";
 import { endJob, isRunning, startJob } from "../jobs.js";
 import { bind, send } from "../send.js";
 import { setting, state } from "../store.js";
@@ -134,6 +134,13 @@ export const on = {
     state.measuringScene = null;
   },
   hello(hello) {
+    // The VPL sampling modes are the request field's choices, with words for people where the page has them.
+    const sampling = hello.fields?.vpl_sampling;
+    const words = { flux: "equal flux", view: "toward the view" };
+    if (sampling?.choices) {
+      fillSelect($("vpl_sampling"), sampling.choices.map((c) => [c, words[c] || c]),
+        hello.settings.vpl_sampling || sampling.default);
+    }
     // Every method can be compared with: its options go between "nothing" and the error view.
     const select = $("compare_mode");
     for (const option of [...select.options]) if (option.dataset.method) option.remove();

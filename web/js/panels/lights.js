@@ -6,7 +6,8 @@
 import { $, fillSelect, make } from "../dom.js";
 import { showError } from "../overlay.js";
 import { bind, send, settled } from "../send.js";
-import { setting, settingsInForce, state } from "../store.js";
+import { presetSettings, presets, sameLight, setPresets } from "../presets.js";
+import { settingsInForce, state } from "../store.js";
 
 const MAX_LIGHTS = 8;
 const SLIDER_STEPS = 160;  // a slider without a step in the schema moves in this many steps
@@ -18,8 +19,6 @@ let lights = [];  // every light of the settings in force
 let light = null;  // the selected one
 let signature = null;  // what the controls were last set from (see syncLights)
 let sliders = {};  // field name -> { field, value() } of the sliders shown
-let presets = {};  // the scene's light presets: name -> a lights entry ("default": the scene's own light)
-let settingsOf = {};  // name -> the request fields that go with that preset (the Sibenik sun: vpl_sampling)
 const CUSTOM = "custom";  // the preset select's entry while the lights are none of the presets
 // The fields each light last had in force as each type, by scene, light and type: retyping a light
 // back (point, then directional, then point) brings back where it was and how bright, not the scene's
@@ -39,7 +38,8 @@ export function setup() {
   $("light_remove").addEventListener("click", removeLight);
   $("light_preset").addEventListener("change", () => {
     const name = $("light_preset").value;
-    if (presets[name]) send({ lights: [presets[name]], light_index: 0, interactive: false, ...presetSettings(name) });
+    if (presets.lights[name]) send({ lights: [presets.lights[name]], light_index: 0, interactive: false,
+      ...presetSettings(name) });
   });
 }
 
@@ -47,13 +47,11 @@ export const on = {
   hello(hello) {
     const types = Object.keys(hello.light_types);
     fillSelect($("light_type"), types, types[0]);
-    presets = hello.scene_light_presets || {};
-    settingsOf = hello.scene_light_preset_settings || {};
+    setPresets(hello.scene_light_presets, hello.scene_light_preset_settings);
     syncLights(hello.settings, true);
   },
   stats(stats) {
-    presets = stats.scene_light_presets || presets;
-    settingsOf = stats.scene_light_preset_settings || settingsOf;
+    setPresets(stats.scene_light_presets, stats.scene_light_preset_settings);
     // Not while lights sent are unanswered: a frame of the controls before them would put back the list
     // the next quick Add or Remove builds on (seven quick Removes left two lights now and then).
     if (settled()) syncLights(stats.settings);
@@ -147,17 +145,10 @@ function syncLights(settings, force = false) {
   buildSliders(light);
 }
 
-// The fields a preset goes with: its own, and the defaults of those the scene's other presets set (the
-// scene's spot after the sun goes back to equal-flux VPLs).
-function presetSettings(name) {
-  const keys = new Set(Object.values(settingsOf).flatMap((fields) => Object.keys(fields)));
-  return { ...Object.fromEntries([...keys].map((key) => [key, setting(null, key)])), ...(settingsOf[name] || {}) };
-}
-
 // The preset select lists the scene's presets and shows the one the lights are, else "custom".
 function syncPreset() {
-  const names = Object.keys(presets);
-  const current = lights.length === 1 ? names.find((name) => sameLight(presets[name], lights[0])) : undefined;
+  const names = Object.keys(presets.lights);
+  const current = lights.length === 1 ? names.find((name) => sameLight(presets.lights[name], lights[0])) : undefined;
   const shown = current || CUSTOM;
   const options = [...(current ? [] : [CUSTOM]), ...names];
   if ($("light_preset").dataset.options !== options.join("|")) {
@@ -166,13 +157,6 @@ function syncPreset() {
     $("light_preset").dataset.options = options.join("|");
   }
   $("light_preset").value = shown;
-}
-
-// Whether a light has every field of a preset (numbers to 6 digits: the settings went through JSON).
-function sameLight(preset, light) {
-  const same = (a, b) => (Array.isArray(a) ? Array.isArray(b) && a.length === b.length && a.every((x, i) => same(x, b[i]))
-    : typeof a === "number" ? typeof b === "number" && Math.abs(a - b) <= 1e-6 * Math.max(1, Math.abs(a)) : a === b);
-  return Object.entries(preset).every(([key, value]) => same(value, light[key]));
 }
 
 // One slider per field of the light's type with a `slider` in the schema.
