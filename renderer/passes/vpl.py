@@ -18,7 +18,7 @@ The RSM's texels in Morton order form a curve; strata are runs of it. ``vpl_samp
   VPLs land mostly on the sunlit roof outside), at the cost of the VPLs and their ISMs following the
   camera too.
 
-But for ``view``, the VPL flux sums to the RSM flux exactly, and u_i is a fixed per-VPL random number (a
+Except with ``view``, the VPL flux sums to the RSM flux exactly, and u_i is a fixed per-VPL random number (a
 static pattern, stable while the light moves) that accumulated samples rotate. A frame with a
 stream's persisting set (``frame.vpl_history``) updates that set against the RSM instead
 (renderer/core/coherence.py: kept VPLs stay put, their flux from their RSM cells). Writes
@@ -39,10 +39,12 @@ from renderer.core.records import VPL_STRIDE_BYTES
 from renderer.core.sampling import VIEW_CANDIDATES, VIEW_PROBES, splat_seed, vpl_rotation
 
 if TYPE_CHECKING:
+    import moderngl
+
     from renderer.core.frame import Frame
 
 EQUAL_FLUX_GROUP = 64  # local size of vpl_equal_flux.comp
-VIEW_UNIFORM = 0.1  # ... and drawn with this share of uniform probability (defensive: never 0)
+VIEW_UNIFORM = 0.1  # vpl_sampling "view": the share of uniform probability (defensive: none is never drawn)
 VIEW_INPUTS = ("gbuffer.position", "gbuffer.normal", "gbuffer.albedo")
 
 
@@ -170,8 +172,8 @@ class VplPass(RenderPass):
         resampled = resample_toward_view(records, weights, count, frame.seed, frame.sample)
         resources.buffer("vpl.lights").write(resampled.tobytes())
 
-    def draw_candidates(self, frame: Frame, resources: Resources, target: object, count: int) -> None:
-        target.bind_to_storage_buffer(0)  # type: ignore[attr-defined]
+    def draw_candidates(self, frame: Frame, resources: Resources, target: moderngl.Buffer, count: int) -> None:
+        target.bind_to_storage_buffer(0)
         resources.buffer("vpl.cdf").bind_to_storage_buffer(1)
         if self.equal_flux:
             # The table depends only on the RSM; rebuilt with the VPLs because the pass reruns only when
