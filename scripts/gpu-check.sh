@@ -189,7 +189,7 @@ json_of "$WORK/device.log" > "$WORK/device.json"
 # 4. The renderer's tests that use GL (not the server's, whose deadlines assume a CPU's speed).
 TESTS=(tests/test_gl_device.py tests/test_passes.py tests/test_pipeline.py tests/test_cornell.py
        tests/test_accumulation.py tests/test_lights.py tests/test_objects.py tests/test_bounces.py
-       tests/test_cli_and_scenes.py)
+       tests/test_cli_and_scenes.py tests/test_vpl_view.py)
 [ "$QUICK" = 1 ] && TESTS=(tests/test_gl_device.py tests/test_passes.py)
 [ -n "${GPU_CHECK_TESTS:-}" ] && read -r -a TESTS <<< "$GPU_CHECK_TESTS"  # a rehearsal's choice
 step tests "${GPU_CHECK_TESTS_CAP_S:-200}" "$PY" -m pytest -q -rfE -p no:cacheprovider --junitxml="$WORK/tests.xml" "${TESTS[@]}"
