@@ -75,7 +75,11 @@ def test_the_readme_request_table_is_the_field_table():
     """One field table: the README's request table is what `python -m renderer fields` prints."""
     from renderer.request import describe_fields
 
-    assert describe_fields() in README.read_text()
+    table, text = describe_fields(), README.read_text()
+    # On a mismatch, the rows to paste (python -m renderer fields prints the table), not two long strings.
+    stale = [row for row in table.splitlines() if row not in text]
+    assert not stale, "README rows differ from `python -m renderer fields`:\n" + "\n".join(stale)
+    assert table in text, "the rows are all there, but not as one table in this order"
 
 
 def test_the_render_command_has_a_flag_for_every_field_and_the_readme_its_extra_ones():
