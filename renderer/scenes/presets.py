@@ -26,8 +26,8 @@ class ScenePreset:
     exposure: float = 0.0
     # Named lights the page offers beside the scene's spot: a request's ``lights`` entry each.
     light_presets: dict[str, dict[str, Any]] = field(default_factory=dict)
-    # Request fields that go with a named light (the page sends them with it, and the defaults of the
-    # same fields with the others).
+    # Request fields that go with a named light: the page sends them with it, and with another preset
+    # what they were before (web/js/presets.js).
     preset_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
@@ -71,18 +71,13 @@ SCENE_PRESETS = {
 }
 
 
-def light_presets(scene_name: str, default_light: SpotLight) -> dict[str, dict[str, Any]]:
-    """The lights the page offers for a scene (by its file stem): its default light as "default", then
-    the preset's named ones (a sun in Sibenik), each a request's ``lights`` entry."""
-    preset = SCENE_PRESETS.get(scene_name.lower())
-    return {"default": asdict(default_light), **(preset.light_presets if preset else {})}
-
-
 def scene_presets(scene_name: str, default_light: SpotLight) -> dict[str, Any]:
-    """A scene's ``light_presets`` and their ``light_preset_settings``, as its defaults and frames carry them."""
+    """What a scene (by its file stem) offers, as its defaults and frames carry it: ``light_presets``,
+    its default light as "default" then the preset's named ones (a sun in Sibenik), each a request's
+    ``lights`` entry, and ``light_preset_settings``, the request fields some of them go with."""
     preset = SCENE_PRESETS.get(scene_name.lower())
-    settings = preset.preset_settings if preset else {}
-    return {"light_presets": light_presets(scene_name, default_light),
+    lights, settings = (preset.light_presets, preset.preset_settings) if preset else ({}, {})
+    return {"light_presets": {"default": asdict(default_light), **lights},
             "light_preset_settings": {name: dict(fields) for name, fields in settings.items()}}
 
 
